@@ -1,0 +1,1 @@
+"""Command-line front end of haptic-pin (click)."""

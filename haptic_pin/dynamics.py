@@ -1,0 +1,63 @@
+"""Dynamics of the closed chain from Pinocchio's CRBA and RNEA, in joint and task space.
+
+With v = S v_ind and a = S a_ind + Sdot v_ind (see :mod:`haptic_pin.kinematics`), the loop
+constraint forces J_c^T lambda do no work along S (J_c S = 0), so projecting the tree's equations
+of motion M a + h = tau + J_c^T lambda onto S gives the reduced, independent-coordinate dynamics
+
+    M_ind a_ind + h_ind = tau_ind,  M_ind = S^T M S,  h_ind = S^T rnea(q, v, Sdot v_ind),
+
+where tau_ind are the torques of the independent joints (passive joints carry none). In the
+task space of the paper (Eq. 3-5), with v_task = J v_ind and vdot_task = J a_ind + Jdot v_ind,
+
+    tau_ind = J^T (M_m vdot_task + V_m + G_m + F),
+    M_m = J^-T M_ind J^-1,  V_m = J^-T (c_ind - M_ind J^-1 Jdot v_ind),  G_m = J^-T g_ind,
+
+with c_ind = h_ind - g_ind the velocity terms and F the wrench that the tool applies to the
+environment [N, N m] ([f_x, f_y] in world, [tau_x', tau_y', tau_z'] in the tool frame).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from .kinematics import ChainState
+
+__all__ = ["inverse_dynamics", "joint_space_terms", "task_space_terms"]
+
+
+def joint_space_terms(model: pin.Model, data: pin.Data, state: ChainState):
+    """Reduced mass matrix, bias and gravity of the independent coordinates.
+
+    Returns:
+        M_ind: S^T M S [kg m^2 ...], shape (n_ind, n_ind), symmetric positive definite.
+        h_ind: S^T rnea(q, v, Sdot v_ind): velocity and gravity terms [N m], shape (n_ind,).
+        g_ind: S^T g(q): gravity terms [N m], shape (n_ind,).
+    """
+    S = state.S
+    mass = pin.crba(model, data, state.q)
+    M_ind = S.T @ mass @ S
+    h_ind = S.T @ pin.rnea(model, data, state.q, state.v, state.drift)
+    g_ind = S.T @ pin.computeGeneralizedGravity(model, data, state.q)
+    return M_ind, h_ind, g_ind
+
+
+def inverse_dynamics(model: pin.Model, data: pin.Data, state: ChainState, a_ind: np.ndarray) -> np.ndarray:
+    """Independent-joint torques tau_ind = S^T rnea(q, S v_ind, S a_ind + Sdot v_ind) [N m], shape (n_ind,)."""
+    a = state.S @ a_ind + state.drift
+    return state.S.T @ pin.rnea(model, data, state.q, state.v, a)
+
+
+def task_space_terms(M_ind: np.ndarray, h_ind: np.ndarray, g_ind: np.ndarray, state: ChainState):
+    """Task-space M_m, V_m, G_m of Eq. 3-5 from the joint-space terms (see the module docstring).
+
+    Returns:
+        M_m: shape (n_task, n_task) [kg, kg m, kg m^2 blocks].
+        V_m: shape (n_task,) [N, N m].
+        G_m: shape (n_task,) [N, N m].
+    """
+    jac_inv = np.linalg.inv(state.jacobian)
+    M_m = jac_inv.T @ M_ind @ jac_inv
+    V_m = jac_inv.T @ (h_ind - g_ind - M_ind @ (jac_inv @ state.jacobian_dot_v))
+    G_m = jac_inv.T @ g_ind
+    return M_m, V_m, G_m

@@ -1,0 +1,82 @@
+"""Exceptions of haptic-pin.
+
+Every error the library raises on bad input or an impossible request is a :class:`HapticError`.
+Each subclass also derives from the matching builtin (``ValueError``, ``KeyError``, ...), so
+callers that do not know haptic-pin can still catch it, and it carries the data that explain it.
+The command-line front end turns any ``HapticError`` into a one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+
+class HapticError(Exception):
+    """Base class of every haptic-pin error."""
+
+
+class ModelError(HapticError, ValueError):
+    """The mechanism description (URDF or loop-closure file) is unusable.
+
+    Attributes:
+        path: the file at fault, or None.
+    """
+
+    def __init__(self, message: str, path: str | None = None):
+        super().__init__(message)
+        self.path = path
+
+
+class InputError(HapticError, ValueError):
+    """An array argument has the wrong shape or non-finite entries.
+
+    Attributes:
+        name: the argument's name.
+        expected_shape: the shape that was expected.
+        shape: the shape received.
+    """
+
+    def __init__(self, message: str, name: str = "", expected_shape=None, shape=None):
+        super().__init__(message)
+        self.name = name
+        self.expected_shape = expected_shape
+        self.shape = shape
+
+
+class LoopClosureError(HapticError, ValueError):
+    """The closed kinematic loops could not be closed at the requested configuration.
+
+    Raised when the target is out of reach, at a singularity, or when Newton's method does not
+    converge.
+
+    Attributes:
+        residual: norm of the loop-closure residual at the last iterate [m].
+        iterations: Newton iterations performed.
+    """
+
+    def __init__(self, message: str, residual: float, iterations: int):
+        super().__init__(f"{message} (residual {residual:.3g} m after {iterations} iterations)")
+        self.residual = residual
+        self.iterations = iterations
+
+
+class ConfigError(HapticError, ValueError):
+    """A configuration (parameters, options, files of a run) is invalid.
+
+    Attributes:
+        key: the offending parameter name, or None.
+    """
+
+    def __init__(self, message: str, key: str | None = None):
+        super().__init__(message)
+        self.key = key
+
+
+class WorkspaceError(HapticError, ValueError):
+    """A requested pose or motion leaves the mechanism's workspace (joint limits).
+
+    Attributes:
+        joints: names of the joints outside their limits.
+    """
+
+    def __init__(self, message: str, joints: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.joints = joints

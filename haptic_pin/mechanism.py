@@ -1,0 +1,334 @@
+"""The :class:`Mechanism`: a closed-chain haptic device, from its URDF and loop-closure file.
+
+It ties the pipeline together: model (URDF + sidecar -> Pinocchio model, point constraints) ->
+kinematics (loop closure, S, task Jacobian) -> dynamics (M_m, V_m, G_m). All arrays are float64;
+``*_ind`` arrays follow :attr:`Mechanism.independent_joints`.
+
+Example:
+    >>> from haptic_pin import Mechanism
+    >>> mech = Mechanism.default()
+    >>> mech.independent_joints
+    ('motor_left', 'motor_right', 'wrist_yaw', 'wrist_pitch', 'wrist_roll')
+    >>> M_m, V_m, G_m, J = mech.task_dynamics(mech.home, [0.0] * 5)
+    >>> M_m.shape
+    (5, 5)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from . import dynamics
+from ._validation import as_vector
+from .exceptions import LoopClosureError, ModelError, WorkspaceError
+from .kinematics import ChainState, ClosedChain, euler_zyx, rotation_zyx
+from .model import Actuator, MechanismSpec, body_frame_id, build_loops, build_model, default_spec_path, load_spec
+
+__all__ = ["Mechanism", "N_TASK", "TASK_AXES"]
+
+TASK_AXES = ("x", "y", "rx", "ry", "rz")
+"""The paper's five task directions: translation along world x, y; rotation about X', Y', Z'."""
+N_TASK = 5
+
+
+class Mechanism:
+    """A haptic mechanism: a Pinocchio tree plus loop closures, with its kinematics and dynamics.
+
+    Build it with :meth:`default` (the paper's five-dof device) or :meth:`from_urdf`.
+
+    Attributes:
+        urdf_path: the URDF file used.
+        spec: the sidecar declarations (:class:`haptic_pin.model.MechanismSpec`).
+        model: the ``pinocchio.Model`` of the URDF tree (gravity and armature applied).
+        loop_links: [(link_a, link_b), ...], one pair per loop.
+        independent_joints: names of the independent joints; the order of every *_ind array.
+        passive_joints: names of the other joints, solved by loop closure.
+        actuators: one :class:`Actuator` per independent joint (unit drive if not declared).
+        tool_frame: name of the task frame.
+        home: q_ind of the home pose (the workspace centre, tool axes along world axes) [rad].
+    """
+
+    def __init__(self, urdf_path: str | Path, spec: MechanismSpec):
+        self.urdf_path = str(urdf_path)
+        self.spec = spec
+        self.model = build_model(self.urdf_path, spec)
+        self.data = self.model.createData()
+        self.loop_links = [(loop.link_a, loop.link_b) for loop in spec.loops]
+        self.independent_joints = tuple(spec.independent_joints)
+        tool = spec.tool_frame or self._last_link()
+        self.tool_frame = tool
+        self._tool_id = body_frame_id(self.model, tool, spec.path)
+        self._tip_id = body_frame_id(self.model, spec.tip_frame, spec.path) if spec.tip_frame else self._tool_id
+        self.chain = ClosedChain(
+            self.model,
+            build_loops(self.model, spec),
+            self.independent_joints,
+            self._tool_id,
+            spec.passive_seed,
+        )
+        names = self.model.names
+        by_v = {self.model.joints[i].idx_v: names[i] for i in range(1, self.model.njoints)}
+        self.passive_joints = tuple(by_v[i] for i in self.chain.idx_pas)
+        self.actuators = tuple(spec.actuators.get(name, Actuator()) for name in self.independent_joints)
+        self.n_ind = len(self.independent_joints)
+        lower = self.model.lowerPositionLimit[self.chain.idx_ind]
+        upper = self.model.upperPositionLimit[self.chain.idx_ind]
+        unset = lower >= upper
+        self.lower_limits = np.where(unset, -np.inf, lower)
+        """Lower limits of q_ind [rad or m], shape (n_ind,) (-inf where the URDF sets none)."""
+        self.upper_limits = np.where(unset, np.inf, upper)
+        """Upper limits of q_ind, shape (n_ind,)."""
+        self.home = self._find_home()
+        self.chain._q_home = self.chain.close(self.home)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def default(cls) -> Mechanism:
+        """The paper's five-dof device: five-bar linkage plus spherical wrist (``urdf/``)."""
+        return cls.from_urdf(None, loops=default_spec_path())
+
+    @classmethod
+    def from_urdf(cls, urdf_path: str | Path | None, loops: str | Path | MechanismSpec | None = None) -> Mechanism:
+        """Load a mechanism from a URDF and its loop-closure file.
+
+        Args:
+            urdf_path: the URDF; None takes the ``urdf`` entry of the loop-closure file
+                (relative to that file).
+            loops: the loop-closure sidecar (TOML path) or a :class:`MechanismSpec`; None for a
+                plain tree, whose joints are then all independent.
+
+        Raises:
+            ModelError: a file is missing or malformed, or names do not match the URDF.
+        """
+        if loops is None:
+            if urdf_path is None:
+                raise ModelError("give a URDF or a loop-closure file")
+            spec = MechanismSpec(independent_joints=tuple(_joint_names(urdf_path)))
+        elif isinstance(loops, MechanismSpec):
+            spec = loops
+        else:
+            spec = load_spec(loops)
+        if urdf_path is None:
+            if spec.urdf is None:
+                raise ModelError("the loop-closure file names no 'urdf' and none was given", spec.path)
+            base = Path(spec.path).parent if spec.path else Path.cwd()
+            urdf_path = base / spec.urdf
+        return cls(urdf_path, spec)
+
+    def _last_link(self) -> str:
+        bodies = [f for f in self.model.frames if f.type == pin.FrameType.BODY]
+        return bodies[-1].name
+
+    def _find_home(self) -> np.ndarray:
+        """IK of the workspace centre with the tool axes along the world axes; else the seed."""
+        if self.spec.workspace_centre is None or self.n_ind != N_TASK:
+            q = self.chain.close(np.zeros(self.n_ind))
+            return q[self.chain.idx_ind].copy()
+        x, y = self.spec.workspace_centre
+        return self.inverse_kinematics([x, y, 0.0, 0.0, 0.0])
+
+    # ------------------------------------------------------------------ input checks
+    def _q_ind(self, q_ind) -> np.ndarray:
+        return as_vector(q_ind, self.n_ind, "q_ind")
+
+    def _v_ind(self, v_ind, name: str = "v_ind") -> np.ndarray:
+        return as_vector(v_ind, self.n_ind, name)
+
+    def _require_task(self) -> None:
+        if self.n_ind != N_TASK:
+            raise ModelError(
+                f"task-space quantities need {N_TASK} independent joints (x, y, X', Y', Z'); "
+                f"this mechanism has {self.n_ind}"
+            )
+
+    # ------------------------------------------------------------------ kinematics
+    def full_configuration(self, q_ind) -> np.ndarray:
+        """All URDF joint positions, Pinocchio order, with the loops closed [rad], shape (nq,).
+
+        Args:
+            q_ind: independent coordinates [rad], shape (n_ind,).
+
+        Raises:
+            LoopClosureError: the loops cannot close there.
+        """
+        return self.chain.close(self._q_ind(q_ind)).copy()
+
+    def state(self, q_ind, v_ind) -> ChainState:
+        """Kinematics of one state (q_ind [rad], v_ind [rad/s], shapes (n_ind,)), computed once."""
+        return self.chain.state(self._q_ind(q_ind), self._v_ind(v_ind))
+
+    def tool_pose(self, q_ind) -> tuple[np.ndarray, np.ndarray]:
+        """Tool point in world [m], shape (3,), and rotation tool -> world, shape (3, 3)."""
+        self.chain.close(self._q_ind(q_ind))
+        placement = pin.updateFramePlacement(self.model, self.chain.data, self._tool_id)
+        return placement.translation.copy(), placement.rotation.copy()
+
+    def tip_position(self, q_ind) -> np.ndarray:
+        """Tool-tip frame origin in world [m], shape (3,)."""
+        self.chain.close(self._q_ind(q_ind))
+        return pin.updateFramePlacement(self.model, self.chain.data, self._tip_id).translation.copy()
+
+    def joint_positions_in_world(self, q_ind) -> np.ndarray:
+        """Origins of every joint in world [m], shape (njoints - 1, 3), Pinocchio order (for drawing)."""
+        self.chain.close(self._q_ind(q_ind))
+        return np.array([self.chain.data.oMi[i].translation for i in range(1, self.model.njoints)])
+
+    def task_coordinates(self, q_ind) -> np.ndarray:
+        """Task pose [x, y, theta_x', theta_y', theta_z'] ([m], [rad]), shape (5,).
+
+        x, y: tool point in world. The angles are ZYX Euler angles of the tool orientation in world,
+        R = Rz(theta_z') Ry(theta_y') Rx(theta_x'), so that near the home orientation they are the
+        rotations about X', Y', Z'.
+        """
+        self._require_task()
+        position, rotation = self.tool_pose(q_ind)
+        return np.concatenate((position[:2], euler_zyx(rotation)))
+
+    def inverse_kinematics(self, x_task, q_ind_guess=None, tolerance: float = 1e-12, max_iterations: int = 50) -> np.ndarray:
+        """Independent coordinates that put the tool at a task pose, inside the joint limits.
+
+        Newton's method on the full tree, solving the loop closure and the tool pose together,
+        from ``q_ind_guess`` (default: the last closed configuration); when that converges to a
+        branch outside the joint limits (e.g. the wrist's flipped solution), again from home.
+
+        Args:
+            x_task: [x, y, theta_x', theta_y', theta_z'] ([m], [rad]), shape (5,)
+                (see :meth:`task_coordinates`).
+            q_ind_guess: start, shape (5,).
+            tolerance: accepted pose and loop residual [m, rad].
+
+        Returns:
+            q_ind [rad], shape (5,).
+
+        Raises:
+            LoopClosureError: the pose is out of reach or singular.
+            WorkspaceError: the pose is reached only outside the joint limits.
+        """
+        self._require_task()
+        x_task = as_vector(x_task, N_TASK, "x_task")
+        chain = self.chain
+        start = chain._q_warm.copy()
+        if q_ind_guess is not None:
+            start[chain.idx_ind] = self._q_ind(q_ind_guess)
+        starts = [start]
+        if hasattr(self, "home"):
+            starts.append(chain.close(self.home, q_guess=chain._q_home))
+        for q_start in starts:
+            q = self._solve_pose(x_task, q_start, tolerance, max_iterations)
+            q_ind = q[chain.idx_ind].copy()
+            if self.within_limits(q_ind):
+                chain.close(q_ind, q_guess=q)  # checks the assembly mode, stores the warm start
+                return q_ind
+        outside = tuple(
+            name
+            for name, value, lo, hi in zip(self.independent_joints, q_ind, self.lower_limits, self.upper_limits)
+            if not lo <= value <= hi
+        )
+        raise WorkspaceError(
+            f"pose {np.round(x_task, 4).tolist()} is reachable only outside the limits of {', '.join(outside)}",
+            outside,
+        )
+
+    def _solve_pose(self, x_task, q, tolerance, max_iterations) -> np.ndarray:
+        """Newton iterations on [loop residual; tool pose error] over the full q (a new array)."""
+        chain, model, data = self.chain, self.model, self.chain.data
+        target_rotation = rotation_zyx(x_task[2:])
+        norm = np.inf
+        for iteration in range(max_iterations + 1):
+            chain._update_constraints(q)
+            placement = pin.updateFramePlacement(model, data, self._tool_id)
+            rot_err = pin.log3(target_rotation.T @ placement.rotation)
+            residual = np.concatenate((chain._residual, placement.translation[:2] - x_task[:2], rot_err))
+            norm = float(np.linalg.norm(residual))
+            if norm < tolerance:
+                return chain.wrap(q)
+            if iteration == max_iterations or not np.isfinite(norm):
+                break
+            jac_local = pin.getFrameJacobian(model, data, self._tool_id, pin.ReferenceFrame.LOCAL)
+            jacobian = np.vstack(
+                (
+                    chain._jacobian_c,
+                    (placement.rotation @ jac_local[:3])[:2],
+                    pin.Jlog3(target_rotation.T @ placement.rotation) @ jac_local[3:],
+                )
+            )
+            step, *_ = np.linalg.lstsq(jacobian, residual, rcond=None)
+            q = pin.integrate(model, q, -step)
+        raise LoopClosureError(f"pose {np.round(x_task, 4).tolist()} is out of reach", norm, iteration)
+
+    def within_limits(self, q_ind) -> bool:
+        """True when q_ind is inside the URDF joint limits of the independent joints."""
+        q_ind = self._q_ind(q_ind)
+        return bool(np.all(q_ind >= self.lower_limits) and np.all(q_ind <= self.upper_limits))
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q_ind) -> np.ndarray:
+        """Joint-space mass matrix M_ind = S^T M S [kg m^2], shape (n_ind, n_ind)."""
+        st = self.state(q_ind, np.zeros(self.n_ind))
+        return st.S.T @ pin.crba(self.model, self.data, st.q) @ st.S
+
+    def bias(self, q_ind, v_ind) -> np.ndarray:
+        """Velocity and gravity terms h_ind = S^T rnea(q, v, Sdot v_ind) [N m], shape (n_ind,)."""
+        st = self.state(q_ind, v_ind)
+        return st.S.T @ pin.rnea(self.model, self.data, st.q, st.v, st.drift)
+
+    def gravity(self, q_ind) -> np.ndarray:
+        """Gravity terms g_ind = S^T g(q) [N m], shape (n_ind,)."""
+        st = self.state(q_ind, np.zeros(self.n_ind))
+        return st.S.T @ pin.computeGeneralizedGravity(self.model, self.data, st.q)
+
+    def inverse_dynamics(self, q_ind, v_ind, a_ind) -> np.ndarray:
+        """Torques of the independent joints for a motion, passive joints free [N m], shape (n_ind,).
+
+        Args:
+            q_ind [rad], v_ind [rad/s], a_ind [rad/s^2]: shapes (n_ind,).
+        """
+        st = self.state(q_ind, v_ind)
+        return dynamics.inverse_dynamics(self.model, self.data, st, self._v_ind(a_ind, "a_ind"))
+
+    def forward_dynamics(self, q_ind, v_ind, tau_ind) -> np.ndarray:
+        """Independent accelerations under torques tau_ind [N m], passive joints free [rad/s^2], shape (n_ind,)."""
+        st = self.state(q_ind, v_ind)
+        tau_ind = self._v_ind(tau_ind, "tau_ind")
+        M_ind, h_ind, _ = dynamics.joint_space_terms(self.model, self.data, st)
+        return np.linalg.solve(M_ind, tau_ind - h_ind)
+
+    def task_dynamics(self, q_ind, v_ind):
+        """Task-space dynamics of Eq. 3-5: tau_ind = J^T (M_m vdot + V_m + G_m + F).
+
+        Args:
+            q_ind [rad], v_ind [rad/s]: shapes (5,).
+
+        Returns:
+            (M_m (5, 5), V_m (5,), G_m (5,), J (5, 5)); task directions as in
+            :data:`TASK_AXES` ([xdot, ydot] in world, angular velocity in the tool frame).
+        """
+        self._require_task()
+        st = self.state(q_ind, v_ind)
+        M_ind, h_ind, g_ind = dynamics.joint_space_terms(self.model, self.data, st)
+        M_m, V_m, G_m = dynamics.task_space_terms(M_ind, h_ind, g_ind, st)
+        return M_m, V_m, G_m, st.jacobian.copy()
+
+    # ------------------------------------------------------------------ energy
+    def kinetic_energy(self, q_ind, v_ind) -> float:
+        """Kinetic energy of the whole mechanism, armature included [J]."""
+        st = self.state(q_ind, v_ind)
+        M = pin.crba(self.model, self.data, st.q)
+        return 0.5 * float(st.v @ M @ st.v)
+
+    def potential_energy(self, q_ind) -> float:
+        """Gravitational potential energy [J] (zero at the world origin)."""
+        q = self.full_configuration(q_ind)
+        return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+
+def _joint_names(urdf_path) -> list[str]:
+    try:
+        model = pin.buildModelFromUrdf(str(urdf_path))
+    except (RuntimeError, ValueError) as exc:
+        raise ModelError(f"cannot parse URDF {urdf_path}: {str(exc).strip()[:200]}", str(urdf_path)) from None
+    return list(model.names[1:])
+

@@ -1,0 +1,43 @@
+"""Shared fixtures: the paper's device, loaded once, and random task poses inside its workspace."""
+
+import numpy as np
+import pytest
+
+from haptic_pin import Mechanism
+
+# The default device's geometry, read from urdf/fivebar_haptic.urdf (used by closed-form checks).
+BASE_HALF_SEPARATION = 0.02  # [m] motors at x = -0.02 and +0.02
+L_PROXIMAL = 0.12  # [m]
+L_DISTAL = 0.18  # [m]
+
+
+@pytest.fixture(scope="session")
+def mech():
+    return Mechanism.default()
+
+
+def random_task_poses(n, seed=0, margin=1.0):
+    """n task poses [x, y, theta_x', theta_y', theta_z'] drawn over the paper's workspace."""
+    rng = np.random.default_rng(seed)
+    half = 0.05 * margin
+    poses = np.column_stack(
+        (
+            rng.uniform(-half, half, n),
+            0.16 + rng.uniform(-half, half, n),
+            rng.uniform(-np.pi, np.pi, n) * margin,
+            rng.uniform(-np.pi / 6, np.pi / 6, n) * margin,
+            rng.uniform(-np.pi / 6, np.pi / 6, n) * margin,
+        )
+    )
+    return poses
+
+
+@pytest.fixture(scope="session")
+def random_states(mech):
+    """(q_ind, v_ind, a_ind) triples at random poses over the workspace, seeded."""
+    rng = np.random.default_rng(1)
+    states = []
+    for pose in random_task_poses(12, seed=2):
+        q_ind = mech.inverse_kinematics(pose)
+        states.append((q_ind, rng.normal(0.0, 1.0, 5), rng.normal(0.0, 5.0, 5)))
+    return states

@@ -1,0 +1,1 @@
+"""Mechanism descriptions shipped with haptic-pin (URDF trees and their loop-closure files)."""
