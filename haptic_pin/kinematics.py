@@ -142,6 +142,8 @@ class ClosedChain:
         self._residual = np.zeros(self.n_constraints)
         self._jacobian_c = np.zeros((self.n_constraints, model.nv))
         self._mode_sign = 0.0  # fixed by the first successful closure
+        self._q_seed = self._q_warm.copy()
+        self._q_home = None  # set by the owner once the home pose is known
 
     # ------------------------------------------------------------------ loop closure
     def _update_constraints(self, q: np.ndarray) -> None:
@@ -169,9 +171,12 @@ class ClosedChain:
     def close(self, q_ind: np.ndarray, q_guess: np.ndarray | None = None) -> np.ndarray:
         """Solve the passive coordinates for the independent ones.
 
+        Newton's method from ``q_guess`` (default: the last solution, a warm start); if that
+        fails to converge (a far jump), once more from the home configuration and from the seed.
+
         Args:
             q_ind: independent coordinates, shape (n_ind,) (validated by the caller).
-            q_guess: full configuration to start from, shape (nq,); default: the last solution.
+            q_guess: full configuration to start from, shape (nq,).
 
         Returns:
             q: full configuration, shape (nq,), with the loops closed to ``tolerance``. Leaves
@@ -180,7 +185,26 @@ class ClosedChain:
         Raises:
             LoopClosureError: no convergence (out of reach, singular), or the other assembly mode.
         """
-        q = (self._q_warm if q_guess is None else q_guess).copy()
+        first = self._q_warm if q_guess is None else q_guess
+        error = None
+        for start in (first, self._q_home, self._q_seed):
+            if start is None:
+                continue
+            try:
+                q = self._newton(q_ind, start)
+                break
+            except LoopClosureError as exc:
+                error = error or exc
+                if "assembly mode" in str(exc) and start is first and q_guess is not None:
+                    raise
+        else:
+            raise error
+        self._q_warm = q.copy()
+        return q
+
+    def _newton(self, q_ind: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """Newton iterations on the passive coordinates from ``start`` (steps clipped to 0.5)."""
+        q = start.copy()
         q[self.idx_ind] = q_ind
         if self.n_constraints == 0:
             self._update_constraints(q)
@@ -193,12 +217,12 @@ class ClosedChain:
                 break
             if iteration == self.max_iterations or not np.isfinite(norm):
                 raise LoopClosureError("the loop cannot close: out of reach or singular", norm, iteration)
-            jp = self._jacobian_c[:, self.idx_pas]
             try:
-                step = np.linalg.solve(jp, self._residual)
+                step = np.linalg.solve(self._jacobian_c[:, self.idx_pas], self._residual)
             except np.linalg.LinAlgError:
                 raise LoopClosureError("singular loop-closure Jacobian", norm, iteration) from None
-            q[self.idx_pas] -= step
+            largest = np.abs(step).max()
+            q[self.idx_pas] -= step if largest < 0.5 else step * (0.5 / largest)
         det = np.linalg.det(self._jacobian_c[:, self.idx_pas])
         if abs(det) < 1e-12:
             raise LoopClosureError("the loop closes at a singular configuration", norm, iteration)
@@ -206,7 +230,6 @@ class ClosedChain:
             self._mode_sign = np.sign(det)
         elif np.sign(det) != self._mode_sign:
             raise LoopClosureError("the loop closed in the other assembly mode", norm, iteration)
-        self._q_warm = q.copy()
         return q
 
     def wrap(self, q: np.ndarray) -> np.ndarray:

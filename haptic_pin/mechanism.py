@@ -25,7 +25,16 @@ from . import dynamics
 from ._validation import as_vector
 from .exceptions import LoopClosureError, ModelError, WorkspaceError
 from .kinematics import ChainState, ClosedChain, euler_zyx, rotation_zyx
-from .model import Actuator, MechanismSpec, body_frame_id, build_loops, build_model, default_spec_path, load_spec
+from .model import (
+    Actuator,
+    MechanismSpec,
+    body_frame_id,
+    build_loops,
+    build_model,
+    default_spec_path,
+    load_spec,
+    parse_urdf,
+)
 
 __all__ = ["Mechanism", "N_TASK", "TASK_AXES"]
 
@@ -187,7 +196,9 @@ class Mechanism:
         position, rotation = self.tool_pose(q_ind)
         return np.concatenate((position[:2], euler_zyx(rotation)))
 
-    def inverse_kinematics(self, x_task, q_ind_guess=None, tolerance: float = 1e-12, max_iterations: int = 50) -> np.ndarray:
+    def inverse_kinematics(
+        self, x_task, q_ind_guess=None, tolerance: float = 1e-12, max_iterations: int = 50
+    ) -> np.ndarray:
         """Independent coordinates that put the tool at a task pose, inside the joint limits.
 
         Newton's method on the full tree, solving the loop closure and the tool pose together,
@@ -214,8 +225,8 @@ class Mechanism:
         if q_ind_guess is not None:
             start[chain.idx_ind] = self._q_ind(q_ind_guess)
         starts = [start]
-        if hasattr(self, "home"):
-            starts.append(chain.close(self.home, q_guess=chain._q_home))
+        if chain._q_home is not None:
+            starts.append(chain._q_home)
         for q_start in starts:
             q = self._solve_pose(x_task, q_start, tolerance, max_iterations)
             q_ind = q[chain.idx_ind].copy()
@@ -326,9 +337,4 @@ class Mechanism:
 
 
 def _joint_names(urdf_path) -> list[str]:
-    try:
-        model = pin.buildModelFromUrdf(str(urdf_path))
-    except (RuntimeError, ValueError) as exc:
-        raise ModelError(f"cannot parse URDF {urdf_path}: {str(exc).strip()[:200]}", str(urdf_path)) from None
-    return list(model.names[1:])
-
+    return list(parse_urdf(urdf_path).names[1:])

@@ -33,7 +33,9 @@ Sidecar format (all keys but ``independent.joints`` optional)::
 
 from __future__ import annotations
 
+import os
 import sys
+import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -56,6 +58,7 @@ __all__ = [
     "build_model",
     "default_spec_path",
     "load_spec",
+    "parse_urdf",
 ]
 
 
@@ -179,7 +182,10 @@ def load_spec(path: str | Path) -> MechanismSpec:
         bad = set(params) - _ACTUATOR_KEYS
         if bad:
             raise ModelError(f"{path}: actuators.{name} has unknown keys {sorted(bad)}", path)
-        values = {k: float(v) for k, v in params.items()}
+        try:
+            values = {k: float(v) for k, v in params.items()}
+        except (TypeError, ValueError):
+            raise ModelError(f"{path}: actuators.{name} parameters must be numbers", path) from None
         if any(not (v > 0 or (k == "rotor_inertia" and v == 0)) for k, v in values.items()):
             raise ModelError(f"{path}: actuators.{name} parameters must be positive", path)
         actuators[name] = Actuator(**values)
@@ -193,21 +199,46 @@ def load_spec(path: str | Path) -> MechanismSpec:
         tool_frame=tool.get("frame"),
         tip_frame=tool.get("tip"),
         workspace_centre=(
-            _floats(tool["workspace_centre"], 2, "workspace_centre", path)
-            if "workspace_centre" in tool
-            else None
+            _floats(tool["workspace_centre"], 2, "workspace_centre", path) if "workspace_centre" in tool else None
         ),
         workspace_size=(
             _floats(tool["workspace_size"], 2, "workspace_size", path) if "workspace_size" in tool else None
         ),
         orientation_range=(
-            _floats(tool["orientation_range"], 3, "orientation_range", path)
-            if "orientation_range" in tool
-            else None
+            _floats(tool["orientation_range"], 3, "orientation_range", path) if "orientation_range" in tool else None
         ),
         actuators=actuators,
         path=path,
     )
+
+
+def parse_urdf(urdf_path: str | Path) -> pin.Model:
+    """Parse a URDF with Pinocchio, turning urdfdom's console output into the error message.
+
+    Raises:
+        ModelError: the file is missing or is not a valid URDF.
+    """
+    urdf_path = str(urdf_path)
+    if not Path(urdf_path).is_file():
+        raise ModelError(f"URDF file not found: {urdf_path}", urdf_path)
+    with tempfile.TemporaryFile() as captured:
+        sys.stderr.flush()
+        saved = os.dup(2)
+        os.dup2(captured.fileno(), 2)  # urdfdom prints its errors on the C stderr
+        try:
+            model = pin.buildModelFromUrdf(urdf_path)
+            error = None
+        except (RuntimeError, ValueError) as exc:
+            error = str(exc)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        captured.seek(0)
+        console = captured.read().decode(errors="replace")
+    if error is not None:
+        detail = " ".join((console.strip() or error.strip() or "parse error").split())
+        raise ModelError(f"cannot parse URDF {urdf_path}: {detail[:300]}", urdf_path)
+    return model
 
 
 def build_model(urdf_path: str | Path, spec: MechanismSpec) -> pin.Model:
@@ -220,13 +251,7 @@ def build_model(urdf_path: str | Path, spec: MechanismSpec) -> pin.Model:
         ModelError: the URDF cannot be parsed, or names in the sidecar are not in it.
     """
     urdf_path = str(urdf_path)
-    if not Path(urdf_path).is_file():
-        raise ModelError(f"URDF file not found: {urdf_path}", urdf_path)
-    try:
-        model = pin.buildModelFromUrdf(urdf_path)
-    except (RuntimeError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else "parse error"
-        raise ModelError(f"cannot parse URDF {urdf_path}: {first}", urdf_path) from None
+    model = parse_urdf(urdf_path)
     for joint_id in range(1, model.njoints):
         joint = model.joints[joint_id]
         if joint.nq != 1 or joint.nv != 1:
@@ -238,8 +263,7 @@ def build_model(urdf_path: str | Path, spec: MechanismSpec) -> pin.Model:
     for name in spec.independent_joints:
         if not model.existJointName(name):
             raise ModelError(
-                f"independent joint '{name}' is not a joint of {urdf_path} "
-                f"(joints: {', '.join(model.names[1:])})",
+                f"independent joint '{name}' is not a joint of {urdf_path} (joints: {', '.join(model.names[1:])})",
                 spec.path,
             )
     for name in list(spec.passive_seed) + list(spec.actuators):
@@ -298,9 +322,7 @@ def build_loops(model: pin.Model, spec: MechanismSpec, n_samples: int = 8, seed:
         frame_a = model.frames[body_frame_id(model, loop.link_a, spec.path)]
         frame_b = model.frames[body_frame_id(model, loop.link_b, spec.path)]
         if frame_a.parentJoint == frame_b.parentJoint:
-            raise ModelError(
-                f"loop {loop.link_a} = {loop.link_b}: both links are on one rigid body", spec.path
-            )
+            raise ModelError(f"loop {loop.link_a} = {loop.link_b}: both links are on one rigid body", spec.path)
         constraint = pin.PointAnchorConstraintModel(
             model, frame_a.parentJoint, frame_a.placement, frame_b.parentJoint, frame_b.placement
         )

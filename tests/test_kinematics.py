@@ -94,9 +94,7 @@ def test_velocity_map_and_drift_by_finite_differences(mech, random_states):
         for i in range(5):
             dq = np.zeros(5)
             dq[i] = FD_STEP
-            fd_S[:, i] = (
-                mech.full_configuration(q_ind + dq) - mech.full_configuration(q_ind - dq)
-            ) / (2 * FD_STEP)
+            fd_S[:, i] = (mech.full_configuration(q_ind + dq) - mech.full_configuration(q_ind - dq)) / (2 * FD_STEP)
         np.testing.assert_allclose(st.S, fd_S, atol=FD_TOL)
         # drift = d/dt (S v_ind) along q_ind(t) = q_ind + t v_ind, a_ind = 0
         s_plus = mech.state(q_ind + FD_STEP * v_ind, v_ind).S
@@ -154,9 +152,7 @@ def test_assembly_mode_is_kept(mech):
         mech.chain.close(mech.home, q_guess=flipped)
 
 
-@pytest.mark.parametrize(
-    "bad", [np.zeros(4), np.zeros((5, 1)), [0, 0, np.nan, 0, 0], [0, np.inf, 0, 0, 0], "abc"]
-)
+@pytest.mark.parametrize("bad", [np.zeros(4), np.zeros((5, 1)), [0, 0, np.nan, 0, 0], [0, np.inf, 0, 0, 0], "abc"])
 def test_bad_arrays_raise_input_error(mech, bad):
     with pytest.raises(InputError):
         mech.full_configuration(bad)

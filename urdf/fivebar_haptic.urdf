@@ -39,7 +39,7 @@
     <child link="proximal_left"/>
     <origin xyz="-0.02 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="1.75" upper="4.01" effort="1.2" velocity="20"/>
+    <limit lower="1.75" upper="4.01" effort="1.22" velocity="20"/>
   </joint>
   <link name="proximal_left">
     <inertial>
@@ -81,7 +81,7 @@
     <child link="wrist_yaw_link"/>
     <origin xyz="0 0 0" rpy="0 0 -0.735869"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-1.309" upper="1.309" effort="0.3" velocity="20"/>
+    <limit lower="-1.309" upper="1.309" effort="0.21" velocity="20"/>
   </joint>
   <link name="wrist_yaw_link">
     <inertial>
@@ -96,7 +96,7 @@
     <child link="wrist_pitch_link"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.7854" upper="0.7854" effort="0.3" velocity="20"/>
+    <limit lower="-0.7854" upper="0.7854" effort="0.21" velocity="20"/>
   </joint>
   <link name="wrist_pitch_link">
     <inertial>
@@ -111,7 +111,7 @@
     <child link="endoscope"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="1 0 0"/>
-    <limit lower="-3.3161" upper="3.3161" effort="0.05" velocity="30"/>
+    <limit lower="-3.3161" upper="3.3161" effort="0.21" velocity="30"/>
   </joint>
   <link name="endoscope">
     <inertial>
@@ -135,7 +135,7 @@
     <child link="proximal_right"/>
     <origin xyz="0.02 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.87" upper="1.39" effort="1.2" velocity="20"/>
+    <limit lower="-0.87" upper="1.39" effort="1.22" velocity="20"/>
   </joint>
   <link name="proximal_right">
     <inertial>

@@ -1,0 +1,97 @@
+"""``haptic model``: a summary of a mechanism."""
+
+from __future__ import annotations
+
+import click
+import numpy as np
+
+from haptic_pin.design import PEAK_WRENCH, workspace_report
+
+from ._common import load_mechanism, to_json
+
+
+@click.command()
+@click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of the tree (default: built-in device).")
+@click.option("--loops", type=click.Path(dir_okay=False), help="Loop-closure TOML file declaring loops and joints.")
+@click.option(
+    "--points",
+    default=5,
+    show_default=True,
+    type=click.IntRange(2, 50),
+    help="Workspace grid points per translational axis.",
+)
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (nothing else on stdout).")
+def model(urdf, loops, points, as_json):
+    """Summarise a mechanism: joints, masses, loop closure, workspace and force capability.
+
+    Without options it describes the built-in five-dof device. The workspace check solves the
+    inverse kinematics on a grid of the declared workspace (with the corners of the orientation
+    ranges) and reports the task Jacobian's condition number and the share of each motor's peak
+    torque needed for the paper's peak loads (4.5 N; 150, 150, 10 mN m) plus gravity.
+    """
+    mech = load_mechanism(urdf, loops)
+    m = mech.model
+    joints = []
+    for jid in range(1, m.njoints):
+        name = m.names[jid]
+        idx = m.joints[jid].idx_q
+        joints.append(
+            {
+                "name": name,
+                "role": "independent" if name in mech.independent_joints else "passive",
+                "lower": float(m.lowerPositionLimit[idx]),
+                "upper": float(m.upperPositionLimit[idx]),
+                "armature": float(m.armature[idx]),
+            }
+        )
+    bodies = [{"name": m.names[j], "mass": float(m.inertias[j].mass)} for j in range(1, m.njoints)]
+    summary = {
+        "urdf": mech.urdf_path,
+        "loops": [list(pair) for pair in mech.loop_links],
+        "tool_frame": mech.tool_frame,
+        "joints": joints,
+        "bodies": bodies,
+        "total_mass": sum(b["mass"] for b in bodies),
+        "home": mech.home,
+        "loop_residual_home": float(np.linalg.norm(mech.chain.residual(mech.full_configuration(mech.home)))),
+    }
+    report = None
+    if mech.spec.workspace_centre is not None and mech.n_ind == 5:
+        report = workspace_report(mech, points=points)
+        summary["workspace"] = {
+            "centre": list(mech.spec.workspace_centre),
+            "size": list(mech.spec.workspace_size),
+            "orientation_range": list(mech.spec.orientation_range or ()),
+            "poses_checked": report.n_poses,
+            "unreachable": report.n_unreachable,
+            "cond_jacobian_max": report.cond_jacobian_max,
+            "cond_planar_max": report.cond_planar_max,
+        }
+        summary["force_capability"] = {
+            "peak_wrench": PEAK_WRENCH,
+            "torque_use_max": dict(zip(mech.independent_joints, report.torque_use_max.tolist())),
+            "capable": report.force_capable,
+        }
+    if as_json:
+        click.echo(to_json(summary))
+        return
+    click.echo(f"Mechanism  {mech.urdf_path}")
+    click.echo(f"Loops      {', '.join(' = '.join(p) for p in mech.loop_links) or 'none (a tree)'}")
+    click.echo(f"Tool frame {mech.tool_frame}")
+    click.echo("")
+    click.echo(f"{'joint':<14}{'role':<13}{'limits [rad]':>20}{'armature [kg m^2]':>20}{'body mass [kg]':>16}")
+    for j, b in zip(joints, bodies):
+        limits = f"{j['lower']:+.3f} .. {j['upper']:+.3f}"
+        click.echo(f"{j['name']:<14}{j['role']:<13}{limits:>20}{j['armature']:>20.3e}{b['mass']:>16.3f}")
+    click.echo(f"total moving mass {summary['total_mass']:.3f} kg")
+    click.echo("")
+    click.echo(f"home q_ind [rad]        {np.array2string(mech.home, precision=4, suppress_small=True)}")
+    click.echo(f"loop residual at home   {summary['loop_residual_home']:.2e} m")
+    if report is not None:
+        click.echo("")
+        click.echo(f"workspace: {report.n_poses} poses, {report.n_unreachable} unreachable")
+        click.echo(f"  cond(J) max {report.cond_jacobian_max:.2f}   planar block max {report.cond_planar_max:.3f}")
+        click.echo("force capability (share of peak torque for the paper's peak loads + gravity):")
+        for name, use in zip(mech.independent_joints, report.torque_use_max):
+            click.echo(f"  {name:<12} {100 * use:6.1f} %")
+        click.echo(f"  -> {'every joint meets the peak loads' if report.force_capable else 'NOT force capable'}")
