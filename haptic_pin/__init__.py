@@ -2,30 +2,40 @@
 
 The pipeline runs one way: model (URDF + loop-closure file) -> kinematics (loop closure,
 constraint Jacobians, task Jacobian) -> dynamics (M_m, V_m, G_m) -> control -> simulation.
-:mod:`haptic_pin.stability` (1-dof force-loop stability) stands beside it, without Pinocchio.
+:mod:`haptic_pin.stability` (1-dof force-loop stability) stands beside it and does not import
+Pinocchio: the Pinocchio-based names below are loaded on first use.
 """
 
+from importlib import import_module
+
 from .exceptions import ConfigError, HapticError, InputError, LoopClosureError, ModelError, WorkspaceError
-from .kinematics import ChainState, euler_zyx, rotation_zyx
-from .mechanism import N_TASK, TASK_AXES, Mechanism
-from .model import Actuator, MechanismSpec, load_spec
+
+_LAZY = {
+    "ChainState": "kinematics",
+    "euler_zyx": "kinematics",
+    "rotation_zyx": "kinematics",
+    "Mechanism": "mechanism",
+    "N_TASK": "mechanism",
+    "TASK_AXES": "mechanism",
+    "Actuator": "model",
+    "MechanismSpec": "model",
+    "load_spec": "model",
+}
 
 __all__ = [
-    "N_TASK",
-    "TASK_AXES",
-    "Actuator",
-    "ChainState",
     "ConfigError",
     "HapticError",
     "InputError",
     "LoopClosureError",
-    "Mechanism",
-    "MechanismSpec",
     "ModelError",
-    "euler_zyx",
-    "load_spec",
-    "rotation_zyx",
     "WorkspaceError",
+    *_LAZY,
 ]
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module 'haptic_pin' has no attribute {name!r}")

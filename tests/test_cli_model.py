@@ -3,8 +3,9 @@
 import json
 
 from click.testing import CliRunner
-from haptic_pin.cli.main import main
 from test_model import erd_urdf
+
+from haptic_pin.cli.main import main
 
 
 def test_model_summary_default():

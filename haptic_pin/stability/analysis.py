@@ -1,0 +1,116 @@
+"""One call for the whole 1-dof analysis that ``haptic stability`` prints (plain data)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .loop import TABLE_1, LoopParameters, characteristic_polynomial, closed_loop
+from .margins import k_margin, stable_over_k
+from .routh import routh
+from .sampled import k_margin_sampled, spectral_radius
+
+__all__ = ["PAPER_STIFFNESSES", "StabilityReport", "analyse", "stability_map"]
+
+PAPER_STIFFNESSES = (331.0, 2483.0)
+"""The paper's claims: stable at soft tissue (331 N/m) and bone-like (2483 N/m) stiffness."""
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """Everything the analysis finds at one parameter set (see :func:`analyse`)."""
+
+    parameters: dict
+    model: str
+    sample_time: float
+    delay: int
+    numerator: np.ndarray
+    """Closed-loop numerator at p.k, highest power of s first."""
+    denominator: np.ndarray
+    characteristic_polynomial: np.ndarray
+    routh_array: np.ndarray
+    sign_changes: int
+    stable: bool
+    """Continuous-time loop stable at p.k."""
+    k_max_continuous: float | None
+    """None: unbounded (see ``k_max_continuous_reason``)."""
+    k_max_continuous_reason: str
+    k_max_sampled: float | None
+    """None: stable over the whole search range (1e8 N/m)."""
+    claims: dict
+    """{k: {'continuous': bool, 'sampled': bool}} at the paper's two stiffnesses."""
+    k_values: np.ndarray
+    """The sweep [N/m], shape (points,)."""
+    stable_continuous_sweep: np.ndarray
+    """bool, shape (points,)."""
+    spectral_radius_sweep: np.ndarray
+    """Sampled loop's spectral radius over the sweep, shape (points,)."""
+
+
+def analyse(
+    p: LoopParameters = TABLE_1,
+    model: str = "paper",
+    sample_time: float = 1e-3,
+    delay: int = 0,
+    k_range: tuple[float, float] = (1.0, 1e4),
+    points: int = 400,
+    log: bool = True,
+) -> StabilityReport:
+    """Continuous and sampled stability of the loop at p and over a range of k."""
+    num, den = closed_loop(p, model)
+    char = characteristic_polynomial(p, model)
+    r = routh(char)
+    margin = k_margin(p, model, k_min=0.0)
+    k_sampled = k_margin_sampled(p, model, sample_time, delay)
+    ks = np.geomspace(*k_range, points) if log else np.linspace(*k_range, points)
+    claims = {}
+    for k in PAPER_STIFFNESSES:
+        claims[k] = {
+            "continuous": bool(stable_over_k(p, model, [k])[0]),
+            "sampled": bool(spectral_radius(p, model, [k], sample_time, delay)[0] < 1.0),
+        }
+    return StabilityReport(
+        parameters=p.as_dict(),
+        model=model,
+        sample_time=sample_time,
+        delay=delay,
+        numerator=num,
+        denominator=den,
+        characteristic_polynomial=char,
+        routh_array=r.array,
+        sign_changes=r.sign_changes,
+        stable=r.stable,
+        k_max_continuous=margin.k_max,
+        k_max_continuous_reason=margin.binding,
+        k_max_sampled=k_sampled,
+        claims=claims,
+        k_values=ks,
+        stable_continuous_sweep=stable_over_k(p, model, ks),
+        spectral_radius_sweep=spectral_radius(p, model, ks, sample_time, delay),
+    )
+
+
+def stability_map(
+    p: LoopParameters,
+    model: str,
+    ks: np.ndarray,
+    name: str,
+    values: np.ndarray,
+    sample_time: float | None = None,
+    delay: int = 0,
+) -> np.ndarray:
+    """Stable region over k and a second parameter (e.g. 'Kp' or 'M').
+
+    Returns:
+        bool array, shape (len(values), len(ks)): continuous time when ``sample_time`` is None,
+        else the sampled loop.
+    """
+    grid = np.zeros((len(values), len(ks)), dtype=bool)
+    for i, value in enumerate(values):
+        q = p.with_(**{name: float(value)})
+        if sample_time is None:
+            grid[i] = stable_over_k(q, model, ks)
+        else:
+            grid[i] = spectral_radius(q, model, ks, sample_time, delay) < 1.0
+    return grid
