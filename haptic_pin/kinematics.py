@@ -28,6 +28,30 @@ __all__ = ["ChainState", "ClosedChain", "euler_zyx", "rotation_zyx"]
 LOCAL = pin.ReferenceFrame.LOCAL
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for shape (3,) vectors (np.cross costs ~10 us of generic axis handling)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+def _det(a: np.ndarray) -> float:
+    """Determinant, closed form for 1x1 and 2x2 (the usual planar loop), LAPACK otherwise."""
+    if a.shape == (2, 2):
+        return float(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
+    if a.shape == (1, 1):
+        return float(a[0, 0])
+    return float(np.linalg.det(a))
+
+
+def _inv(a: np.ndarray) -> np.ndarray:
+    """Inverse, closed form for 1x1 and 2x2, LAPACK otherwise (callers check singularity)."""
+    if a.shape == (2, 2):
+        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+        return np.array([[a[1, 1], -a[0, 1]], [-a[1, 0], a[0, 0]]]) / det
+    if a.shape == (1, 1):
+        return 1.0 / a
+    return np.linalg.inv(a)
+
+
 def rotation_zyx(angles) -> np.ndarray:
     """Rotation matrix Rz(theta_z) Ry(theta_y) Rx(theta_x), shape (3, 3).
 
@@ -217,13 +241,13 @@ class ClosedChain:
                 break
             if iteration == self.max_iterations or not np.isfinite(norm):
                 raise LoopClosureError("the loop cannot close: out of reach or singular", norm, iteration)
-            try:
-                step = np.linalg.solve(self._jacobian_c[:, self.idx_pas], self._residual)
-            except np.linalg.LinAlgError:
-                raise LoopClosureError("singular loop-closure Jacobian", norm, iteration) from None
+            jp = self._jacobian_c[:, self.idx_pas]
+            if abs(_det(jp)) < 1e-300:
+                raise LoopClosureError("singular loop-closure Jacobian", norm, iteration)
+            step = _inv(jp) @ self._residual
             largest = np.abs(step).max()
             q[self.idx_pas] -= step if largest < 0.5 else step * (0.5 / largest)
-        det = np.linalg.det(self._jacobian_c[:, self.idx_pas])
+        det = _det(self._jacobian_c[:, self.idx_pas])
         if abs(det) < 1e-12:
             raise LoopClosureError("the loop closes at a singular configuration", norm, iteration)
         if self._mode_sign == 0.0:
@@ -257,7 +281,7 @@ class ClosedChain:
         S = np.zeros((nv, self.n_ind))
         S[ind, np.arange(self.n_ind)] = 1.0
         if len(pas):
-            jp_inv = np.linalg.inv(self._jacobian_c[:, pas])
+            jp_inv = _inv(self._jacobian_c[:, pas])
             S[pas] = -jp_inv @ self._jacobian_c[:, ind]
         # tool Jacobian at q (joint Jacobians already computed by close())
         jac_local = pin.getFrameJacobian(model, data, self.tool_frame, LOCAL)
@@ -281,7 +305,7 @@ class ClosedChain:
         acc_local = pin.getFrameAcceleration(model, data, self.tool_frame, LOCAL)
         vel_local = pin.getFrameVelocity(model, data, self.tool_frame, LOCAL)
         # classical acceleration of the tool point, in world: R (a_lin + w x v_lin)
-        acc_point_world = rotation @ (acc_local.linear + np.cross(vel_local.angular, vel_local.linear))
+        acc_point_world = rotation @ (acc_local.linear + _cross(vel_local.angular, vel_local.linear))
         jac_dot_v = np.concatenate((acc_point_world[:2], acc_local.angular))
         arrays = [q, v, S, drift, jac_task, jac_dot_v, position, rotation]
         for array in arrays:
