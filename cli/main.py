@@ -34,21 +34,10 @@ def main():
 
 
 def _register():
-    from . import model_cmd
+    from . import model_cmd, stability_cmd
 
     main.add_command(model_cmd.model)
-    try:  # commands of later modules register themselves when present
-        from . import stability_cmd
-
-        main.add_command(stability_cmd.stability)
-    except ImportError:  # pragma: no cover
-        pass
-    try:
-        from . import simulate_cmd
-
-        main.add_command(simulate_cmd.simulate)
-    except ImportError:  # pragma: no cover
-        pass
+    main.add_command(stability_cmd.stability)
 
 
 _register()

@@ -19,27 +19,56 @@ from numpy.polynomial import Polynomial
 from .loop import TABLE_1, LoopParameters, _highest_first, raw_characteristic
 from .routh import routh
 
-__all__ = ["KMargin", "affine_in_k", "hurwitz_conditions", "k_margin", "stable_over_k"]
+__all__ = [
+    "KMargin",
+    "affine_in_k",
+    "affine_polynomials",
+    "bisect_boundary",
+    "hurwitz_conditions",
+    "k_margin",
+    "stable_over_k",
+]
 
 
-def affine_in_k(p: LoopParameters, model: str) -> tuple[np.ndarray, np.ndarray]:
-    """(p0, p1), highest power first, with p(s; k) = p0 + k p1, padded to one length.
+def affine_polynomials(at) -> tuple[np.ndarray, np.ndarray]:
+    """(p0, p1), highest power first, padded to one length, with at(x) = p0 + x p1.
 
-    The overall sign is fixed once, so that the leading coefficient is positive.
+    ``at(x)`` returns a characteristic polynomial (highest power first) that is affine in x; the
+    affinity is checked at x = 2 and the sign fixed once so that the leading coefficient is
+    positive.
     """
-
-    def at(k):
-        return _highest_first(raw_characteristic(p.with_(k=k), model))
-
     c0, c1, c2 = at(0.0), at(1.0), at(2.0)
     n = max(len(c0), len(c1), len(c2))
     c0, c1, c2 = (np.pad(c, (n - len(c), 0)) for c in (c0, c1, c2))
     p1 = c1 - c0
     if not np.allclose(c2, c0 + 2 * p1, rtol=1e-9, atol=1e-9 * np.abs(c2).max()):
-        raise AssertionError("characteristic polynomial is not affine in k")
-    if c1[0] < 0:  # one sign for all k: leading coefficient positive
+        raise AssertionError("characteristic polynomial is not affine in the parameter")
+    if c1[0] < 0:
         c0, p1 = -c0, -p1
     return c0, p1
+
+
+def affine_in_k(p: LoopParameters, model: str) -> tuple[np.ndarray, np.ndarray]:
+    """(p0, p1), highest power first, with p(s; k) = p0 + k p1 (leading coefficient positive)."""
+    return affine_polynomials(lambda k: _highest_first(raw_characteristic(p.with_(k=k), model)))
+
+
+def bisect_boundary(stable, lo: float, hi: float, rel: float = 1e-15, max_steps: int = 200) -> tuple[float, float]:
+    """Narrow [lo, hi] around the value where ``stable(x)`` changes, keeping stable(lo) as it is.
+
+    Returns:
+        (lo, hi) with hi - lo <= rel * |hi| (or after max_steps halvings).
+    """
+    side = stable(lo)
+    for _ in range(max_steps):
+        if hi - lo <= rel * abs(hi):
+            break
+        mid = 0.5 * (lo + hi)
+        if stable(mid) == side:
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi
 
 
 def _det_poly(matrix: list[list[Polynomial]]) -> Polynomial:
@@ -116,9 +145,7 @@ def k_margin(p: LoopParameters = TABLE_1, model: str = "paper", k_min: float = 0
     for k_root, name in sorted(candidates):
         lo, hi = 0.999999 * k_root, 1.000001 * k_root
         if _stable(p0, p1, lo) and not _stable(p0, p1, hi):
-            for _ in range(80):  # bisection on the Routh test, to machine precision
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if _stable(p0, p1, mid) else (lo, mid)
+            lo, _ = bisect_boundary(lambda k: _stable(p0, p1, k), lo, hi)  # on the Routh test
             return KMargin(lo, name, as_lists)
     # no condition changes sign for k > k_min: name the leading terms that keep them positive
     terms = []

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .loop import TABLE_1, LoopParameters
-from .margins import affine_in_k
+from .loop import TABLE_1, LoopParameters, _highest_first, raw_characteristic
+from .margins import affine_in_k, affine_polynomials, bisect_boundary
 from .routh import routh
 
 __all__ = ["RootLocus", "batched_roots", "root_locus"]
@@ -69,18 +69,10 @@ class RootLocus:
 def _polys(p: LoopParameters, model: str, parameter: str):
     if parameter == "k":
         return affine_in_k(p, model)
-    if parameter == "gain":
-        base = p.with_(Kp=0.0, Ki=0.0, Kd=0.0)
-        from .loop import _highest_first, raw_characteristic
-
-        c0 = _highest_first(raw_characteristic(base, model))
-        c1 = _highest_first(raw_characteristic(p, model))
-        n = max(len(c0), len(c1))
-        c0, c1 = (np.pad(c, (n - len(c), 0)) for c in (c0, c1))
-        p1 = c1 - c0  # affine in the gain scale: p(g) = p(0) + g (p(1) - p(0))
-        if c1[0] < 0:
-            c0, p1 = -c0, -p1
-        return c0, p1
+    if parameter == "gain":  # p(g) = det with the gains scaled by g: affine in g
+        return affine_polynomials(
+            lambda g: _highest_first(raw_characteristic(p.with_(Kp=g * p.Kp, Ki=g * p.Ki, Kd=g * p.Kd), model))
+        )
     raise ValueError(f"parameter must be 'gain' or 'k', got {parameter!r}")
 
 
@@ -104,14 +96,8 @@ def root_locus(
     unstable = np.array([not routh(p0 + g * p1).stable for g in values])
     crossings = []
     for i in np.flatnonzero(unstable[1:] != unstable[:-1]):
-        lo, hi = values[i], values[i + 1]
         stable_lo = not unstable[i]
-        for _ in range(80):
-            mid = 0.5 * (lo + hi)
-            if routh(p0 + mid * p1).stable == stable_lo:
-                lo = mid
-            else:
-                hi = mid
+        _, hi = bisect_boundary(lambda g: routh(p0 + g * p1).stable, values[i], values[i + 1])
         crossings.append((float(hi), "enters" if stable_lo else "leaves"))
     crossing = next((value for value, way in crossings if way == "enters"), None)
     poles = np.roots(p0 + crossing * p1) if crossing is not None else None

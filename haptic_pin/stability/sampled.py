@@ -25,6 +25,7 @@ from scipy.linalg import expm
 
 from ..exceptions import ConfigError
 from .loop import TABLE_1, LoopParameters
+from .margins import bisect_boundary
 
 __all__ = [
     "closed_loop_matrices",
@@ -183,13 +184,9 @@ def k_margin_sampled(
     if not unstable.any():
         return None
     i = int(np.argmax(unstable))
-    lo, hi = ks[i - 1], ks[i]
-    while hi - lo > 1e-10 * hi:
-        mid = 0.5 * (lo + hi)
-        if spectral_radius(p, model, [mid], sample_time, delay)[0] < 1.0:
-            lo = mid
-        else:
-            hi = mid
+    lo, _ = bisect_boundary(
+        lambda k: spectral_radius(p, model, [k], sample_time, delay)[0] < 1.0, ks[i - 1], ks[i], rel=1e-10
+    )
     return float(lo)
 
 
