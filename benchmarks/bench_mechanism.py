@@ -31,31 +31,38 @@ def main() -> None:
     q_ind = mech.inverse_kinematics([0.02, 0.15, 0.3, 0.2, -0.1])
     v_ind = np.array([0.5, -0.3, 1.0, 0.5, -1.0])
     a_ind = np.array([2.0, 1.0, -3.0, 0.5, 4.0])
-    # a warm-started loop closure, as in a control tick: the motors moved by 1 ms of v_ind
-    step = 1e-3 * v_ind
-    toggle = [q_ind, q_ind + step]
+    # along a 1 kHz trajectory: each call at the next sample, warm-started from the previous one
+    # (the motors move by 1 ms of v_ind per call, back and forth), as in a control tick
+    path = [q_ind + 1e-3 * k * v_ind for k in range(50)]
+    path = path + path[::-1]
     counter = [0]
 
-    def closure():
-        counter[0] ^= 1
-        mech.chain.close(toggle[counter[0]])
+    def along(fn):
+        def call():
+            counter[0] = (counter[0] + 1) % len(path)
+            return fn(path[counter[0]])
+
+        return call
 
     q = mech.full_configuration(q_ind)
     data = mech.model.createData()
     rows = [
-        ("loop closure, warm-started", closure, None),
-        ("state (closure, S, Sdot v, J, Jdot v)", lambda: mech.state(q_ind, v_ind), None),
-        ("inverse_dynamics", lambda: mech.inverse_dynamics(q_ind, v_ind, a_ind), 20.0),
-        ("task_dynamics", lambda: mech.task_dynamics(q_ind, v_ind), 40.0),
-        ("forward_dynamics", lambda: mech.forward_dynamics(q_ind, v_ind, a_ind), None),
+        ("loop closure, warm-started (1 kHz path)", along(lambda x: mech.chain.close(x)), None),
+        ("state, same pose as last call", lambda: mech.state(q_ind, v_ind), None),
+        ("state (1 kHz path)", along(lambda x: mech.state(x, v_ind)), None),
+        ("inverse_dynamics, same pose", lambda: mech.inverse_dynamics(q_ind, v_ind, a_ind), 20.0),
+        ("inverse_dynamics (1 kHz path)", along(lambda x: mech.inverse_dynamics(x, v_ind, a_ind)), 20.0),
+        ("task_dynamics, same pose", lambda: mech.task_dynamics(q_ind, v_ind), 40.0),
+        ("task_dynamics (1 kHz path)", along(lambda x: mech.task_dynamics(x, v_ind)), 40.0),
+        ("forward_dynamics (1 kHz path)", along(lambda x: mech.forward_dynamics(x, v_ind, a_ind)), None),
         ("pinocchio rnea (reference)", lambda: pin.rnea(mech.model, data, q, q, q), None),
         ("pinocchio crba (reference)", lambda: pin.crba(mech.model, data, q), None),
     ]
-    print(f"{'call':<40}{'median [us]':>12}{'target [us]':>13}")
+    print(f"{'call':<44}{'median [us]':>12}{'target [us]':>13}")
     for name, fn, target in rows:
         us = median_us(fn)
         mark = "" if target is None else f"{target:>10.0f} {'ok' if us <= target else 'MISSED'}"
-        print(f"{name:<40}{us:>12.1f}{mark:>13}")
+        print(f"{name:<44}{us:>12.1f}{mark:>13}")
 
 
 if __name__ == "__main__":

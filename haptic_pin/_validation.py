@@ -2,17 +2,26 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .exceptions import InputError
 
 
 def as_vector(value, size: int, name: str) -> np.ndarray:
-    """Return ``value`` as a new finite float64 vector of shape (size,).
+    """Return ``value`` as a finite float64 vector of shape (size,).
+
+    A float64 array of the right shape is returned as it is (no copy: this is the fast path of
+    every call inside a simulation loop, and no caller modifies its inputs); anything else is
+    converted into a new array.
 
     Raises:
         InputError: on a wrong shape or a NaN/Inf entry.
     """
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (size,):
+        if math.isfinite(value @ value):  # (an overflow to inf falls through to the full check)
+            return value
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:

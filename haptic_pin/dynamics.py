@@ -20,13 +20,14 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv
 
-from .kinematics import ChainState
+from .kinematics import ChainState, JointState
 
 __all__ = ["inverse_dynamics", "joint_space_terms", "task_space_terms"]
 
 
-def joint_space_terms(model: pin.Model, data: pin.Data, state: ChainState):
+def joint_space_terms(model: pin.Model, data: pin.Data, state: JointState | ChainState):
     """Reduced mass matrix, bias and gravity of the independent coordinates.
 
     Returns:
@@ -42,7 +43,7 @@ def joint_space_terms(model: pin.Model, data: pin.Data, state: ChainState):
     return M_ind, h_ind, g_ind
 
 
-def inverse_dynamics(model: pin.Model, data: pin.Data, state: ChainState, a_ind: np.ndarray) -> np.ndarray:
+def inverse_dynamics(model: pin.Model, data: pin.Data, state: JointState | ChainState, a_ind: np.ndarray) -> np.ndarray:
     """Independent-joint torques tau_ind = S^T rnea(q, S v_ind, S a_ind + Sdot v_ind) [N m], shape (n_ind,)."""
     a = state.S @ a_ind + state.drift
     return state.S.T @ pin.rnea(model, data, state.q, state.v, a)
@@ -56,8 +57,13 @@ def task_space_terms(M_ind: np.ndarray, h_ind: np.ndarray, g_ind: np.ndarray, st
         V_m: shape (n_task,) [N, N m].
         G_m: shape (n_task,) [N, N m].
     """
-    jac_inv = np.linalg.inv(state.jacobian)
-    M_m = jac_inv.T @ M_ind @ jac_inv
-    V_m = jac_inv.T @ (h_ind - g_ind - M_ind @ (jac_inv @ state.jacobian_dot_v))
-    G_m = jac_inv.T @ g_ind
+    n = state.jacobian.shape[0]
+    # J^-T from LAPACK directly (~1 us; numpy.linalg ~4 us)
+    _, _, jac_inv_t, info = dgesv(state.jacobian.T, np.eye(n))
+    if info != 0:
+        raise np.linalg.LinAlgError("the task Jacobian is singular: the tool cannot move in every task direction")
+    M_m = jac_inv_t @ M_ind @ jac_inv_t.T
+    G_m = jac_inv_t @ g_ind
+    # J^-T M_ind J^-1 Jdot v = M_m Jdot v
+    V_m = jac_inv_t @ h_ind - G_m - M_m @ state.jacobian_dot_v
     return M_m, V_m, G_m

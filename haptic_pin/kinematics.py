@@ -15,41 +15,45 @@ Notation (all arrays float64):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from .exceptions import LoopClosureError, ModelError
 from .model import PointLoop
 
-__all__ = ["ChainState", "ClosedChain", "euler_zyx", "rotation_zyx"]
+__all__ = ["ChainState", "ClosedChain", "JointState", "euler_zyx", "rotation_zyx"]
 
 LOCAL = pin.ReferenceFrame.LOCAL
+LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for shape (3,) vectors (np.cross costs ~10 us of generic axis handling)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+def _neg_inv_det(jacobian: np.ndarray, columns: np.ndarray) -> tuple[np.ndarray | None, float]:
+    """Minus the inverse (what every caller needs) and the determinant of the square block
+    jacobian[:, columns].
 
-
-def _det(a: np.ndarray) -> float:
-    """Determinant, closed form for 1x1 and 2x2 (the usual planar loop), LAPACK otherwise."""
-    if a.shape == (2, 2):
-        return float(a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0])
-    if a.shape == (1, 1):
-        return float(a[0, 0])
-    return float(np.linalg.det(a))
-
-
-def _inv(a: np.ndarray) -> np.ndarray:
-    """Inverse, closed form for 1x1 and 2x2, LAPACK otherwise (callers check singularity)."""
-    if a.shape == (2, 2):
-        det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-        return np.array([[a[1, 1], -a[0, 1]], [-a[1, 0], a[0, 0]]]) / det
-    if a.shape == (1, 1):
-        return 1.0 / a
-    return np.linalg.inv(a)
+    Closed form for 1x1 and 2x2 (the usual planar loop), LAPACK otherwise (numpy.linalg's
+    wrappers cost ~4 us per call, the closed form well under 1 us). The inverse is None when the
+    block is singular.
+    """
+    n = len(columns)
+    if n == 2:
+        (r0, r1), (c0, c1) = jacobian.tolist(), columns.tolist()
+        a00, a01, a10, a11 = r0[c0], r0[c1], r1[c0], r1[c1]
+        det = a00 * a11 - a01 * a10
+        if det == 0.0:
+            return None, 0.0
+        return np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]]), det
+    block = jacobian[:, columns]
+    if n == 1:
+        det = float(block[0, 0])
+        return (None if det == 0.0 else np.array([[-1.0 / det]])), det
+    det = float(np.linalg.det(block))
+    _, _, inverse, info = _dgesv(block, -np.eye(n))
+    return (None if info != 0 else inverse), det
 
 
 def rotation_zyx(angles) -> np.ndarray:
@@ -85,9 +89,21 @@ def euler_zyx(rotation: np.ndarray) -> np.ndarray:
     )
 
 
-@dataclass(frozen=True)
-class ChainState:
-    """Kinematics of one state of the closed chain, computed once (arrays are read-only)."""
+class JointState(NamedTuple):
+    """Joint-space kinematics of one state of the closed chain (fresh arrays, owned by the caller)."""
+
+    q: np.ndarray
+    """Joint positions of the whole tree [rad or m], shape (nv,)."""
+    v: np.ndarray
+    """Joint velocities of the whole tree, v = S v_ind [rad/s or m/s], shape (nv,)."""
+    S: np.ndarray
+    """Velocity map, shape (nv, n_ind)."""
+    drift: np.ndarray
+    """Sdot v_ind, shape (nv,) [rad/s^2 or m/s^2]."""
+
+
+class ChainState(NamedTuple):
+    """Kinematics of one state of the closed chain, computed once (fresh arrays, owned by the caller)."""
 
     q: np.ndarray
     """Joint positions of the whole tree [rad or m], shape (nv,)."""
@@ -132,7 +148,7 @@ class ClosedChain:
         independent_joints: tuple[str, ...],
         tool_frame: int,
         passive_seed: dict[str, float] | None = None,
-        tolerance: float = 1e-13,
+        tolerance: float = 1e-14,
         max_iterations: int = 30,
     ):
         self.model = model
@@ -165,22 +181,41 @@ class ClosedChain:
             self._q_warm[model.joints[model.getJointId(name)].idx_q] = value
         self._residual = np.zeros(self.n_constraints)
         self._jacobian_c = np.zeros((self.n_constraints, model.nv))
+        self._loop_rows = []  # (loop, rows^T contiguous, slice of the stacked rows)
+        row = 0
+        for loop in loops:
+            r = loop.rows.shape[1]
+            self._loop_rows.append((loop, np.ascontiguousarray(loop.rows.T), slice(row, row + r)))
+            row += r
+        self._S_template = np.zeros((model.nv, self.n_ind))
+        self._S_template[self.idx_ind, np.arange(self.n_ind)] = 1.0
+        self._zeros_nv = np.zeros(model.nv)
+        self._n_pas = len(self.idx_pas)
+        self._pas_list = self.idx_pas.tolist()
+        # one loop, two rows, two passive joints: the planar five-bar, solved in scalar arithmetic
+        self._planar = len(loops) == 1 and self._n_pas == 2
+        self._s_pas = np.zeros((self._n_pas, self.n_ind))  # dq_pas/dq_ind at the last closure
+        self._neg_jp_inv = np.zeros((self._n_pas,) * 2)  # -(dC/dq_pas)^-1 at the last closure
         self._mode_sign = 0.0  # fixed by the first successful closure
         self._q_seed = self._q_warm.copy()
         self._q_home = None  # set by the owner once the home pose is known
 
     # ------------------------------------------------------------------ loop closure
     def _update_constraints(self, q: np.ndarray) -> None:
-        """Fill the residual (n_c,) [m] and J_c (n_c, nv) at q (also leaves oMi in self.data)."""
+        """Fill the residual (n_c,) [m] and J_c (n_c, nv) at q (also leaves oMi and the joint
+        Jacobians of q in self.data)."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
-        row = 0
-        for loop in self.loops:
+        if len(self._loop_rows) == 1:  # the usual case: no stacking
+            loop, rows_t, _ = self._loop_rows[0]
             loop.constraint.calc(model, data, loop.data)
-            r = loop.rows.shape[1]
-            self._residual[row : row + r] = loop.rows.T @ loop.data.constraint_position_error
-            self._jacobian_c[row : row + r] = loop.rows.T @ loop.constraint.jacobian(model, data, loop.data)
-            row += r
+            self._residual = rows_t @ loop.data.constraint_position_error
+            self._jacobian_c = rows_t @ loop.constraint.jacobian(model, data, loop.data)
+            return
+        for loop, rows_t, span in self._loop_rows:
+            loop.constraint.calc(model, data, loop.data)
+            np.dot(rows_t, loop.data.constraint_position_error, out=self._residual[span])
+            np.dot(rows_t, loop.constraint.jacobian(model, data, loop.data), out=self._jacobian_c[span])
 
     def residual(self, q: np.ndarray) -> np.ndarray:
         """Loop-closure residual at the full configuration q [m], shape (n_c,)."""
@@ -195,21 +230,31 @@ class ClosedChain:
     def close(self, q_ind: np.ndarray, q_guess: np.ndarray | None = None) -> np.ndarray:
         """Solve the passive coordinates for the independent ones.
 
-        Newton's method from ``q_guess`` (default: the last solution, a warm start); if that
-        fails to converge (a far jump), once more from the home configuration and from the seed.
+        Newton's method from ``q_guess``, by default from the last solution moved to first order
+        along the loop, q_pas += S_pas (q_ind - q_ind_last) (a warm start with a predictor step:
+        for the moves of a 1 kHz control tick one Newton step then reaches the tolerance); if
+        that fails to converge (a far jump), once more from the home configuration and from the
+        seed.
 
         Args:
             q_ind: independent coordinates, shape (n_ind,) (validated by the caller).
             q_guess: full configuration to start from, shape (nq,).
 
         Returns:
-            q: full configuration, shape (nq,), with the loops closed to ``tolerance``. Leaves
-            the joint placements and J_c of q in the internal caches.
+            q: full configuration, shape (nq,), with the loops closed to ``tolerance`` (a new
+            array). Leaves the joint placements, joint Jacobians and J_c of q in the caches.
 
         Raises:
             LoopClosureError: no convergence (out of reach, singular), or the other assembly mode.
         """
-        first = self._q_warm if q_guess is None else q_guess
+        if q_guess is None:
+            first = self._q_warm.copy()
+            if self._n_pas:
+                step = self._s_pas @ (q_ind - first[self.idx_ind])
+                if step @ step < 0.25:
+                    first[self.idx_pas] += step
+        else:
+            first = q_guess
         error = None
         for start in (first, self._q_home, self._q_seed):
             if start is None:
@@ -224,37 +269,73 @@ class ClosedChain:
         else:
             raise error
         self._q_warm = q.copy()
+        if self._n_pas:
+            self._s_pas = self._neg_jp_inv @ self._jacobian_c.take(self.idx_ind, axis=1)
         return q
 
     def _newton(self, q_ind: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """Newton iterations on the passive coordinates from ``start`` (steps clipped to 0.5)."""
+        """Newton iterations on the passive coordinates from ``start`` (steps clipped to 0.5 rad)."""
         q = start.copy()
         q[self.idx_ind] = q_ind
         if self.n_constraints == 0:
             self._update_constraints(q)
             return q
-        norm = np.inf
+        if self._planar:
+            return self._newton_planar(q)
+        pas = self.idx_pas
+        norm, neg_inv, det = math.inf, None, 0.0
         for iteration in range(self.max_iterations + 1):
             self._update_constraints(q)
-            norm = float(np.linalg.norm(self._residual))
+            residual = self._residual
+            norm = math.sqrt(residual @ residual)
+            neg_inv, det = _neg_inv_det(self._jacobian_c, pas)
             if norm < self.tolerance:
                 break
-            if iteration == self.max_iterations or not np.isfinite(norm):
+            if iteration == self.max_iterations or not math.isfinite(norm):
                 raise LoopClosureError("the loop cannot close: out of reach or singular", norm, iteration)
-            jp = self._jacobian_c[:, self.idx_pas]
-            if abs(_det(jp)) < 1e-300:
+            if neg_inv is None:
                 raise LoopClosureError("singular loop-closure Jacobian", norm, iteration)
-            step = _inv(jp) @ self._residual
-            largest = np.abs(step).max()
-            q[self.idx_pas] -= step if largest < 0.5 else step * (0.5 / largest)
-        det = _det(self._jacobian_c[:, self.idx_pas])
-        if abs(det) < 1e-12:
+            step = neg_inv @ residual
+            largest = math.sqrt(step @ step)
+            q[pas] += step if largest < 0.5 else step * (0.5 / largest)
+        self._accept(neg_inv, det, norm, iteration)
+        return q
+
+    def _newton_planar(self, q: np.ndarray) -> np.ndarray:
+        """:meth:`_newton` for one loop of two independent rows and two passive joints (the planar
+        five-bar), in scalar arithmetic: the same iteration, without numpy's per-call cost."""
+        p0, p1 = self._pas_list
+        norm, det, a00, a01, a10, a11 = math.inf, 0.0, 0.0, 0.0, 0.0, 0.0
+        for iteration in range(self.max_iterations + 1):
+            self._update_constraints(q)
+            (r0, r1), (row0, row1) = self._residual.tolist(), self._jacobian_c.tolist()
+            a00, a01, a10, a11 = row0[p0], row0[p1], row1[p0], row1[p1]
+            det = a00 * a11 - a01 * a10
+            norm = math.sqrt(r0 * r0 + r1 * r1)
+            if norm < self.tolerance:
+                break
+            if iteration == self.max_iterations or not math.isfinite(norm):
+                raise LoopClosureError("the loop cannot close: out of reach or singular", norm, iteration)
+            if det == 0.0:
+                raise LoopClosureError("singular loop-closure Jacobian", norm, iteration)
+            s0, s1 = (a01 * r1 - a11 * r0) / det, (a10 * r0 - a00 * r1) / det
+            largest = math.sqrt(s0 * s0 + s1 * s1)
+            scale = 1.0 if largest < 0.5 else 0.5 / largest
+            q[p0] += scale * s0
+            q[p1] += scale * s1
+        neg_inv = None if det == 0.0 else np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]])
+        self._accept(neg_inv, det, norm, iteration)
+        return q
+
+    def _accept(self, neg_inv: np.ndarray | None, det: float, norm: float, iteration: int) -> None:
+        """Check a converged closure for singularity and assembly mode; keep -(dC/dq_pas)^-1."""
+        if neg_inv is None or abs(det) < 1e-12:
             raise LoopClosureError("the loop closes at a singular configuration", norm, iteration)
         if self._mode_sign == 0.0:
-            self._mode_sign = np.sign(det)
-        elif np.sign(det) != self._mode_sign:
+            self._mode_sign = math.copysign(1.0, det)
+        elif math.copysign(1.0, det) != self._mode_sign:
             raise LoopClosureError("the loop closed in the other assembly mode", norm, iteration)
-        return q
+        self._neg_jp_inv = neg_inv
 
     def wrap(self, q: np.ndarray) -> np.ndarray:
         """Shift revolute coordinates by multiples of 2 pi into [lower, lower + 2 pi) (a copy).
@@ -268,8 +349,10 @@ class ClosedChain:
         return q
 
     # ------------------------------------------------------------------ velocity and task maps
-    def state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> ChainState:
-        """Close the loops and compute S, Sdot v_ind, the tool pose, J and Jdot v_ind.
+    def joint_state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> JointState:
+        """Close the loops and compute S and Sdot v_ind: what joint-space dynamics needs.
+
+        Leaves ``self.data`` with the kinematics of (q, v, a = 0) (see :meth:`state`).
 
         Args:
             q_ind: independent coordinates, shape (n_ind,).
@@ -277,37 +360,45 @@ class ClosedChain:
         """
         model, data = self.model, self.data
         q = self.close(q_ind)
-        nv, pas, ind = model.nv, self.idx_pas, self.idx_ind
-        S = np.zeros((nv, self.n_ind))
-        S[ind, np.arange(self.n_ind)] = 1.0
-        if len(pas):
-            jp_inv = _inv(self._jacobian_c[:, pas])
-            S[pas] = -jp_inv @ self._jacobian_c[:, ind]
-        # tool Jacobian at q (joint Jacobians already computed by close())
-        jac_local = pin.getFrameJacobian(model, data, self.tool_frame, LOCAL)
-        rotation = data.oMf[self.tool_frame].rotation.copy()
-        position = data.oMf[self.tool_frame].translation.copy()
-        jac_task = np.vstack(((rotation @ jac_local[:3])[:2], jac_local[3:])) @ S
-        # drift: a = S a_ind + drift with J_c a + Jdot_c v = 0
+        S = self._S_template.copy()
+        if self._n_pas:
+            S[self.idx_pas] = self._s_pas
         v = S @ v_ind
-        pin.forwardKinematics(model, data, q, v, np.zeros(nv))
-        drift = np.zeros(nv)
-        if len(pas):
+        # accelerations with a = 0: then J_c a + Jdot_c v = Jdot_c v, which the drift cancels
+        pin.forwardKinematics(model, data, q, v, self._zeros_nv)
+        drift = np.zeros(model.nv)
+        if self._n_pas:
             jdot_v = np.empty(self.n_constraints)
-            row = 0
-            for loop in self.loops:
+            for loop, rows_t, span in self._loop_rows:
                 loop.constraint.calc(model, data, loop.data)
-                r = loop.rows.shape[1]
-                jdot_v[row : row + r] = loop.rows.T @ loop.data.constraint_acceleration_error
-                row += r
-            drift[pas] = -jp_inv @ jdot_v
-        pin.forwardKinematics(model, data, q, v, drift)
-        acc_local = pin.getFrameAcceleration(model, data, self.tool_frame, LOCAL)
-        vel_local = pin.getFrameVelocity(model, data, self.tool_frame, LOCAL)
-        # classical acceleration of the tool point, in world: R (a_lin + w x v_lin)
-        acc_point_world = rotation @ (acc_local.linear + _cross(vel_local.angular, vel_local.linear))
-        jac_dot_v = np.concatenate((acc_point_world[:2], acc_local.angular))
-        arrays = [q, v, S, drift, jac_task, jac_dot_v, position, rotation]
-        for array in arrays:
-            array.setflags(write=False)
-        return ChainState(*arrays)
+                np.dot(rows_t, loop.data.constraint_acceleration_error, out=jdot_v[span])
+            drift[self.idx_pas] = self._neg_jp_inv @ jdot_v
+        return JointState(q, v, S, drift)
+
+    def state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> ChainState:
+        """Close the loops and compute S, Sdot v_ind, the tool pose, J and Jdot v_ind.
+
+        One loop closure, one ``forwardKinematics`` (velocities, zero acceleration) and the
+        frame quantities read from it; the terms linear in the acceleration are added as
+        Jacobian products instead of a second kinematics pass.
+
+        Args:
+            q_ind: independent coordinates, shape (n_ind,).
+            v_ind: independent velocities, shape (n_ind,).
+        """
+        model, data, frame = self.model, self.data, self.tool_frame
+        q, v, S, drift = self.joint_state(q_ind, v_ind)
+        # the tool's task Jacobian over the tree: [xdot, ydot] in world, angular velocity in
+        # LOCAL (the joint Jacobians were computed at q by close())
+        jac_world = pin.getFrameJacobian(model, data, frame, LOCAL_WORLD_ALIGNED)
+        jac_local = pin.getFrameJacobian(model, data, frame, LOCAL)
+        jac_tree = np.concatenate((jac_world[:2], jac_local[3:]))
+        # tool acceleration at a = drift: classical point acceleration in world (it carries the
+        # w x v term), angular acceleration in LOCAL; both affine in a, slope jac_tree
+        acc_point = pin.getFrameClassicalAcceleration(model, data, frame, LOCAL_WORLD_ALIGNED).linear
+        acc_angular = pin.getFrameAcceleration(model, data, frame, LOCAL).angular
+        jac_dot_v = np.concatenate((acc_point[:2], acc_angular)) + jac_tree @ drift
+        placement = data.oMf[frame]
+        return ChainState(
+            q, v, S, drift, jac_tree @ S, jac_dot_v, placement.translation.copy(), placement.rotation.copy()
+        )

@@ -297,12 +297,12 @@ class Mechanism:
         Args:
             q_ind [rad], v_ind [rad/s], a_ind [rad/s^2]: shapes (n_ind,).
         """
-        st = self.state(q_ind, v_ind)
+        st = self.chain.joint_state(self._q_ind(q_ind), self._v_ind(v_ind))
         return dynamics.inverse_dynamics(self.model, self.data, st, self._v_ind(a_ind, "a_ind"))
 
     def forward_dynamics(self, q_ind, v_ind, tau_ind) -> np.ndarray:
         """Independent accelerations under torques tau_ind [N m], passive joints free [rad/s^2], shape (n_ind,)."""
-        st = self.state(q_ind, v_ind)
+        st = self.chain.joint_state(self._q_ind(q_ind), self._v_ind(v_ind))
         tau_ind = self._v_ind(tau_ind, "tau_ind")
         M_ind, h_ind, _ = dynamics.joint_space_terms(self.model, self.data, st)
         return np.linalg.solve(M_ind, tau_ind - h_ind)

@@ -118,10 +118,16 @@ def test_task_jacobian_and_its_derivative_by_finite_differences(mech, random_sta
         np.testing.assert_allclose(st.jacobian_dot_v, (j_plus - j_minus) @ v_ind / (2 * FD_STEP), atol=1e-6)
 
 
-def test_state_arrays_are_read_only(mech):
-    st = mech.state(mech.home, np.zeros(5))
-    with pytest.raises(ValueError):
-        st.S[0, 0] = 1.0
+def test_state_arrays_are_owned_by_the_caller(mech):
+    """Editing one state's arrays must not leak into the chain's caches or the next state."""
+    v_ind = np.array([0.3, -0.2, 0.1, 0.4, -0.5])
+    first = mech.state(mech.home, v_ind)
+    reference = [np.array(a, copy=True) for a in first]
+    for array in first:
+        array[...] = np.nan
+    second = mech.state(mech.home, v_ind)
+    for a, b in zip(second, reference):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_out_of_reach_raises_loop_closure_error():
