@@ -34,9 +34,10 @@ def main():
 
 
 def _register():
-    from . import model_cmd, stability_cmd
+    from . import model_cmd, simulate_cmd, stability_cmd
 
     main.add_command(model_cmd.model)
+    main.add_command(simulate_cmd.simulate_cmd, name="simulate")
     main.add_command(stability_cmd.stability)
 
 

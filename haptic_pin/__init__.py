@@ -8,7 +8,15 @@ Pinocchio: the Pinocchio-based names below are loaded on first use.
 
 from importlib import import_module
 
-from .exceptions import ConfigError, HapticError, InputError, LoopClosureError, ModelError, WorkspaceError
+from .exceptions import (
+    ConfigError,
+    HapticError,
+    InputError,
+    LoopClosureError,
+    ModelError,
+    SessionError,
+    WorkspaceError,
+)
 
 _LAZY = {
     "ChainState": "kinematics",
@@ -20,6 +28,14 @@ _LAZY = {
     "Actuator": "model",
     "MechanismSpec": "model",
     "load_spec": "model",
+    "FULL_SCALE": "environment",
+    "UrethraPath": "environment",
+    "VirtualEnvironment": "environment",
+    "Session": "session",
+    "generate_session": "session",
+    "load_session_csv": "session",
+    "simulate": "simulation",
+    "SimulationConfig": "simulation",
 }
 
 __all__ = [
@@ -28,6 +44,7 @@ __all__ = [
     "InputError",
     "LoopClosureError",
     "ModelError",
+    "SessionError",
     "WorkspaceError",
     *_LAZY,
 ]

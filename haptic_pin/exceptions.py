@@ -3,7 +3,7 @@
 Every error the library raises on bad input or an impossible request is a :class:`HapticError`.
 Each subclass also derives from the matching builtin (``ValueError``, ``KeyError``, ...), so
 callers that do not know haptic-pin can still catch it, and it carries the data that explain it.
-The command-line front end turns any ``HapticError`` into a one-line message and exit code 2.
+The command-line front end turns any ``HapticError`` into a one-line message and exit code 1.
 """
 
 from __future__ import annotations
@@ -80,3 +80,18 @@ class WorkspaceError(HapticError, ValueError):
     def __init__(self, message: str, joints: tuple[str, ...] = ()):
         super().__init__(message)
         self.joints = joints
+
+
+class SessionError(HapticError, ValueError):
+    """A recorded session (user motion file) is unreadable or malformed.
+
+    Attributes:
+        path: the file at fault, or None.
+        line: the line number at fault (1-based), or None.
+    """
+
+    def __init__(self, message: str, path: str | None = None, line: int | None = None):
+        where = "" if path is None else f"{path}{'' if line is None else f':{line}'}: "
+        super().__init__(where + message)
+        self.path = path
+        self.line = line

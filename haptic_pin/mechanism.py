@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv
 
 from . import dynamics
 from ._validation import as_vector
@@ -126,6 +127,19 @@ class Mechanism:
             base = Path(spec.path).parent if spec.path else Path.cwd()
             urdf_path = base / spec.urdf
         return cls(urdf_path, spec)
+
+    def with_mass_scale(self, scale: float) -> Mechanism:
+        """A copy whose link masses and rotational inertias are multiplied by ``scale`` (the
+        centres of mass and the motors' reflected inertias unchanged): the real device when this
+        one is the controller's model of it.
+        """
+        if not np.isfinite(scale) or scale <= 0:
+            raise ModelError(f"mass scale must be > 0, got {scale}")
+        other = Mechanism(self.urdf_path, self.spec)
+        for i in range(1, other.model.njoints):
+            inertia = other.model.inertias[i]
+            other.model.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever, scale * inertia.inertia)
+        return other
 
     def _last_link(self) -> str:
         bodies = [f for f in self.model.frames if f.type == pin.FrameType.BODY]
@@ -266,7 +280,10 @@ class Mechanism:
                     pin.Jlog3(target_rotation.T @ placement.rotation) @ jac_local[3:],
                 )
             )
-            step, *_ = np.linalg.lstsq(jacobian, residual, rcond=None)
+            if jacobian.shape[0] == jacobian.shape[1]:  # the usual case: as many equations as joints
+                _, _, step, info = dgesv(jacobian, residual)
+            if jacobian.shape[0] != jacobian.shape[1] or info != 0:
+                step, *_ = np.linalg.lstsq(jacobian, residual, rcond=None)
             q = pin.integrate(model, q, -step)
         raise LoopClosureError(f"pose {np.round(x_task, 4).tolist()} is out of reach", norm, iteration)
 

@@ -1,0 +1,162 @@
+"""``haptic simulate``: open- and closed-loop force control of the device against a session."""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from haptic_pin import ConfigError
+from haptic_pin.simulation import (
+    AXES,
+    SimulationConfig,
+    load_config,
+    progress_total,
+    simulate,
+    summary_json,
+    write_results,
+)
+
+from ._common import load_mechanism
+from ._output import result_folder
+
+
+def _positive(ctx, param, value):
+    if value is not None and not value > 0:
+        raise click.BadParameter(f"must be > 0, got {value}")
+    return value
+
+
+@click.command()
+@click.option(
+    "--control",
+    type=click.Choice(["open", "closed", "both"]),
+    default=None,
+    help="Control law: open loop (Eq. 9), closed-loop PI(D) (Eq. 12), or both.  [default: both]",
+)
+@click.option(
+    "--mode",
+    type=click.Choice(["replay", "coupled"]),
+    default=None,
+    help="replay: the hand imposes the recorded motion (the paper's test); coupled: the hand is a "
+    "mass-spring-damper and the device's dynamics are integrated.  [default: replay]",
+)
+@click.option("--duration", type=float, callback=_positive, help="Session length [s].  [default: 10]")
+@click.option(
+    "--session",
+    "session_file",
+    type=click.Path(dir_okay=False),
+    help="Session CSV (columns t,x,y,rx,ry,rz in s, m, rad) instead of the generated one.",
+)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False),
+    help="TOML or JSON file of parameters (sections as in summary.json's 'parameters'; a summary.json works).",
+)
+@click.option("--kp", type=float, help="Proportional gain K_p [-].  [default: 0.5]")
+@click.option("--ki", type=float, help="Integral gain K_i [1/s].  [default: 200]")
+@click.option("--kd", type=float, help="Derivative gain K_d [s].  [default: 0]")
+@click.option(
+    "--sensor-noise",
+    type=float,
+    help="F/T sensor noise std on the force axes [N]; the torque axes get the same fraction of "
+    "their full scale.  [default: 0.018]",
+)
+@click.option("--seed", type=int, help="Seed of the generated session and the sensor noise.  [default: 0]")
+@click.option("--rate", type=float, callback=_positive, help="Control rate [Hz].  [default: 1000]")
+@click.option("--out", type=click.Path(file_okay=False), help="Result folder (default: new, timestamped).")
+@click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
+@click.option("--no-plots", is_flag=True, help="Write no figures.")
+@click.option("--json", "as_json", is_flag=True, help="Print summary.json on stdout (nothing else there).")
+@click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (five task dofs).")
+@click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
+def simulate_cmd(
+    control,
+    mode,
+    duration,
+    session_file,
+    config_file,
+    kp,
+    ki,
+    kd,
+    sensor_noise,
+    seed,
+    rate,
+    out,
+    force,
+    no_plots,
+    as_json,
+    urdf,
+    loops,
+):
+    """Force control of the haptic device against a testing session (Figs. 5-10).
+
+    With no options: a generated 10 s session at 1 kHz, open and closed loop, replay mode, the
+    default device imperfections (10 % heavier links, friction, drive-gain errors, encoder
+    quantisation, sensor noise and bias, zero-order hold). Prints the force-error table and
+    writes summary.json, the time series (CSV, NPZ) and the figures into a new folder under
+    ./haptic-results/. Options override the --config file, which overrides the defaults.
+    """
+    config = load_config(config_file) if config_file else SimulationConfig()
+    overrides: dict = {}
+    for key, value in (("control", control), ("mode", mode), ("seed", seed), ("rate", rate)):
+        if value is not None:
+            overrides[key] = value
+    session = {}
+    if duration is not None:
+        session["duration"] = duration
+    if session_file is not None:
+        session["file"] = session_file
+    if session:
+        overrides["session"] = session
+    gains = {k: v for k, v in (("kp", kp), ("ki", ki), ("kd", kd)) if v is not None}
+    if gains:
+        overrides["controller"] = gains
+    if sensor_noise is not None:
+        if sensor_noise < 0:
+            raise click.BadParameter("must be >= 0", param_hint="--sensor-noise")
+        fraction = sensor_noise / 4.5
+        overrides["sensor"] = {"noise": [fraction * fs for fs in (4.5, 4.5, 0.15, 0.15, 0.01)]}
+    config = config.replace(overrides)
+    folder = None if (as_json and out is None) else result_folder(out, force, "simulate")
+    mech = load_mechanism(urdf, loops)
+    if mech.n_ind != 5:
+        raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
+    total = progress_total(config)
+    # a progress bar (on stderr) for runs longer than about a second
+    show = total > 3000 and sys.stderr.isatty()
+    if show:
+        with click.progressbar(length=total, label="simulating", file=sys.stderr, show_eta=True) as bar:
+            result = simulate(config, mech, progress=bar.update)
+    else:
+        result = simulate(config, mech)
+    written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=not no_plots)
+    if as_json:
+        click.echo(summary_json(result))
+        return
+    _table(result)
+    if folder is not None:
+        click.echo(f"{len(written)} files in {folder}/")
+
+
+def _table(result) -> None:
+    c = result.config
+    click.echo(
+        f"{c.mode} mode, {result.session.duration:g} s session ({result.session.source}) at {c.rate:g} Hz, "
+        f"K_p = {c.controller.kp:g}, K_i = {c.controller.ki:g} 1/s, K_d = {c.controller.kd:g} s"
+    )
+    click.echo(f"force error F_T - F_des per axis (steady window t >= {c.steady_start:g} s); % of full scale")
+    header = f"{'':12}{'axis':>5}{'rms':>12}{'max |e|':>12}{'steady mean':>13}{'% FS':>8}{'noise':>11}"
+    click.echo(header)
+    for name, loop in result.loops.items():
+        for axis in AXES:
+            m = loop.metrics[axis]
+            unit = "N" if axis.startswith("f") else "N m"
+            click.echo(
+                f"{name if axis == 'fx' else '':12}{axis:>5}{m['rms']:>12.4g}{m['max_abs']:>12.4g}"
+                f"{m['steady_mean']:>13.4g}{m['steady_mean_percent_fs']:>8.2f}{m['noise_rms']:>11.3g} {unit}"
+            )
+        if loop.diverged_at is not None:
+            click.echo(f"{'':12}diverged at t = {loop.diverged_at:.3f} s (left the workspace)")
+    click.echo("wall time: " + ", ".join(f"{k} {v:.2f} s" for k, v in result.wall_time.items()))

@@ -1,0 +1,172 @@
+"""Force-control laws of the paper: open loop (Eq. 5, 7, 9) and closed-loop PI(D) (Eq. 10-12).
+
+Both are computed-torque laws in task space,
+
+    tau = J^T (M_m vdot + V_m + G_m + F),     u = (K_T K_amp N)^-1 tau,
+
+with F = F_r (open loop, Eq. 9) or F = F_in (closed loop, Eq. 12). Since M_m, V_m, G_m come
+from the joint-space terms (see :mod:`haptic_pin.dynamics`) and vdot = J a_ind + Jdot v_ind,
+
+    J^T (M_m vdot + V_m + G_m) = M_ind a_ind + h_ind = S^T rnea(q, v, S a_ind + Sdot v_ind),
+
+so :func:`computed_torque` evaluates the law with one RNEA instead of forming the 5x5 task
+matrices (the identity is checked against :meth:`Mechanism.task_dynamics` in the tests).
+
+Closed loop: F_err = F_des - F_sen, F_in = F_des + K_p F_err + K_i integral(F_err) + K_d dF_err/dt
+(backward differences, integral by the rectangle rule), with anti-windup: the integral is frozen
+while the drive saturates and clamped to +-``integral_limit``.
+
+Sampled-loop stability (:func:`force_loop_poles`): in replay the user's hand imposes the motion,
+so the wrench applied to the hand follows the command one sample later, F_T[k+1] = F_in[k] - d
+(d: friction and model errors). With the sensor's first-order filter the loop is a polynomial
+in z whose roots must lie in the unit circle. Without the filter it is
+z^2 + (K_p + K_i T - 1) z - K_p = 0: stable iff 0 < K_i T < 2 (1 - K_p) and K_p < 1. The paper's
+continuous-time gains (K_p = 1000, Table 1) are therefore unstable in this sampled loop; the
+defaults here (K_p = 0.5, K_i = 200 1/s at 1 kHz) put the poles at 0.87 and -0.57.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .environment import VirtualEnvironment
+from .kinematics import ChainState
+
+__all__ = ["ClosedLoopController", "OpenLoopController", "computed_torque", "force_loop_poles"]
+
+
+def computed_torque(mech, state: ChainState, a_ind: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """tau_ind = J^T (M_m vdot + V_m + G_m + F) with vdot = J a_ind + Jdot v_ind [N m], shape (n_ind,).
+
+    Args:
+        mech: the controller's :class:`~haptic_pin.mechanism.Mechanism`.
+        state: its kinematics at the (estimated) state, ``mech.state(q_ind, v_ind)``.
+        a_ind: (estimated) independent accelerations [rad/s^2], shape (n_ind,).
+        wrench: F, the wrench to apply to the user's hand ([N] world x, y; [N m] tool frame), shape (5,).
+    """
+    S = state.S
+    tau = S.T @ pin.rnea(mech.model, mech.data, state.q, state.v, S @ a_ind + state.drift)
+    return tau + state.jacobian.T @ wrench
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Closed-loop gains of Eq. 10-12, the same on every task axis (dimensionless K_p)."""
+
+    kp: float = 0.5
+    """Proportional gain [-]."""
+    ki: float = 200.0
+    """Integral gain [1/s]."""
+    kd: float = 0.0
+    """Derivative gain [s]."""
+    integral_limit: float = 1.0
+    """Clamp of K_i * integral(F_err), as a fraction of each axis' full scale [-]."""
+    anti_windup: bool = True
+    """Freeze the integral while any drive saturates."""
+
+
+def force_loop_poles(kp: float, ki: float, kd: float, period: float, sensor_bandwidth: float = np.inf) -> np.ndarray:
+    """Closed-loop poles (z-plane) of the sampled force loop in replay (see module docstring).
+
+    Loop: F_T[k+1] = F_in[k] - d;  F_s[k] = alpha F_s[k-1] + (1 - alpha) F_T[k] (first-order
+    sensor filter, alpha = exp(-2 pi f_c T); alpha = 0 for an ideal sensor);
+    F_in = (1 + K_p) F_des + ... - C(z) F_s with C(z) = K_p + K_i T z/(z - 1) + K_d (1 - z^-1)/T.
+
+    Args:
+        kp [-], ki [1/s], kd [s]: gains. period: T [s]. sensor_bandwidth: f_c [Hz].
+
+    Returns:
+        the roots of the characteristic polynomial; the loop is stable iff all |z| < 1.
+    """
+    alpha = 0.0 if not np.isfinite(sensor_bandwidth) else float(np.exp(-2.0 * np.pi * sensor_bandwidth * period))
+    # 1 + z^-1 * (1 - alpha) z / (z - alpha) * C(z) = 0, multiplied by z (z - 1) (z - alpha):
+    #   z (z - 1)(z - alpha) + (1 - alpha) [kp z (z - 1) + ki T z^2 + kd/T (z - 1)^2] = 0
+    z_z1_za = np.polymul(np.polymul([1.0, 0.0], [1.0, -1.0]), [1.0, -alpha])
+    controller = kp * np.array([1.0, -1.0, 0.0]) + ki * period * np.array([1.0, 0.0, 0.0])
+    controller = controller + (kd / period) * np.array([1.0, -2.0, 1.0])
+    return np.roots(np.polyadd(z_z1_za, (1.0 - alpha) * controller))
+
+
+class OpenLoopController:
+    """Eq. 9: tau = J^T (M_m vdot + V_m + G_m + K_r x_e + B_r v) from the controller's model.
+
+    Args:
+        mech: the controller's model of the device (nominal masses, drives).
+        environment: the virtual environment (Eq. 8).
+    """
+
+    closed = False
+
+    def __init__(self, mech, environment: VirtualEnvironment):
+        self.mech = mech
+        self.environment = environment
+
+    def desired_wrench(self, state: ChainState, v_ind: np.ndarray) -> np.ndarray:
+        """F_des = F_r at the (estimated) tool pose and velocity, shape (5,)."""
+        return self.environment.wrench(
+            state.position_tool_in_world, state.rotation_tool_to_world, state.jacobian @ v_ind
+        )
+
+    def reset(self) -> None:
+        """Clear the controller's memory (integral, previous error)."""
+
+    def feedforward(self, state: ChainState, v_ind, a_ind) -> np.ndarray:
+        """The open-loop torque of Eq. 9 at a state (also the closed loop's with zero error) [N m]."""
+        return computed_torque(self.mech, state, a_ind, self.desired_wrench(state, v_ind))
+
+    def command(self, state: ChainState, v_ind, a_ind, f_sensor, saturated: bool, period: float, f_des_of_reading=None):
+        """The torque command for one control tick.
+
+        Args:
+            state: ``mech.state`` at the estimated (q_ind, v_ind).
+            v_ind, a_ind: estimated velocities [rad/s] and accelerations [rad/s^2], shape (n_ind,).
+            f_sensor: force/torque sensor reading, shape (5,) (unused in open loop).
+            saturated: whether the drive saturated at the previous tick (anti-windup).
+            period: control period T [s].
+
+        Returns:
+            (tau_ind [N m] shape (n_ind,), F_des shape (5,)).
+        """
+        f_des = self.desired_wrench(state, v_ind)
+        return computed_torque(self.mech, state, a_ind, f_des), f_des
+
+
+class ClosedLoopController(OpenLoopController):
+    """Eq. 10-12: F_in = F_des + K_p F_err + K_i integral(F_err) (+ K_d dF_err/dt), then
+    tau = J^T (M_m vdot + V_m + G_m + F_in).
+
+    Args:
+        mech, environment: as :class:`OpenLoopController`.
+        gains: :class:`PIDGains`.
+        full_scale: per-axis full scale (for the integral clamp), shape (5,).
+    """
+
+    closed = True
+
+    def __init__(self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray):
+        super().__init__(mech, environment)
+        self.gains = gains
+        self.limit = gains.integral_limit * np.asarray(full_scale, dtype=float)
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = np.zeros(5)
+        self.previous_error = None
+
+    def command(self, state, v_ind, a_ind, f_sensor, saturated, period, f_des_of_reading=None):
+        """As :meth:`OpenLoopController.command`; ``f_des_of_reading`` is the desired wrench at
+        the instant the sensor reading was taken when that is not now (default: F_des now)."""
+        g = self.gains
+        f_des = self.desired_wrench(state, v_ind)
+        error = (f_des if f_des_of_reading is None else f_des_of_reading) - f_sensor
+        if not (g.anti_windup and saturated):
+            self.integral = np.clip(self.integral + g.ki * period * error, -self.limit, self.limit)
+        f_in = f_des + g.kp * error + self.integral
+        if g.kd:
+            previous = error if self.previous_error is None else self.previous_error
+            f_in = f_in + g.kd * (error - previous) / period
+        self.previous_error = error
+        return computed_torque(self.mech, state, a_ind, f_in), f_des

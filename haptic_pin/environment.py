@@ -1,0 +1,230 @@
+"""The virtual environment of Eq. 8: the urethra path A -> B -> C and its tissue wrench.
+
+Task coordinates and wrenches follow :data:`haptic_pin.mechanism.TASK_AXES`: [x, y] of the tool
+point in WORLD [m] (the five-bar plane, gravity along -y), orientation of the tool frame; a
+wrench is [f_x, f_y] [N] in world and [tau_x', tau_y', tau_z'] [N m] in the tool frame.
+
+The path (Fig. 1 of the paper) is a polyline in the x-y plane: insertion point A, intermediate
+point B (where the endoscope turns without translating), bladder C. The desired endoscope axis
+X' is the path tangent; roll about X' and tilt about Y' (out of the plane) are desired zero.
+
+Eq. 8 is F_r = K_r x_e + B_r v, written in the paper without a sign convention. Here F_r is the
+wrench the tissue applies to the tool, so it resists the error and the motion::
+
+    F_r = -K_r x_e - B_r v,
+    x_e = [p - p_c;  log3(R_d^T R)]   (position in world, rotation vector in the tool frame)
+
+with p the tool point, p_c its closest point on the path (the orthogonal projection on the
+nearer segment, or the vertex), R_d the desired orientation at p_c, R the tool orientation, and
+v = [xdot, ydot, omega_x', omega_y', omega_z']. The spring acts across the path only (along it
+the tissue is free but for the damping): the insertion is resisted by friction, as in the
+urethra. The corner at B is rounded by a small arc (see :class:`UrethraPath`) so that the
+closest point, R_d and F_r are continuous.
+
+The haptic device is transparent when the wrench it applies to the user's hand, F_T, equals F_r.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import pinocchio as pin
+
+__all__ = ["FULL_SCALE", "UrethraPath", "VirtualEnvironment"]
+
+FULL_SCALE = np.array([4.5, 4.5, 0.150, 0.150, 0.010])
+"""Full scale per task axis (the paper's measured peak loads): 4.5 N along x and y; 150 mN m
+about X' and Y'; 10 mN m about Z'. Every percentage in haptic-pin is of these."""
+
+
+@dataclass(frozen=True)
+class UrethraPath:
+    """The desired path A -> B -> C in the x-y plane of world [m], its corner at B rounded.
+
+    The corner is a circular arc of ``corner_radius`` tangent to AB and BC, so that the closest
+    path point, the tangent and hence F_r are continuous for a tool within that radius of the
+    path (a sharp corner makes the closest point jump across the bisector). The defaults lie
+    inside the default device's 0.1 m x 0.1 m workspace (centre (0, 0.16) m); the tangent turns
+    from -10.1 deg (AB) to -25.4 deg (BC), inside the wrist's +-30 deg, over 5.3 mm of arc.
+    """
+
+    a: tuple[float, float] = (-0.045, 0.180)
+    b: tuple[float, float] = (0.000, 0.172)
+    c: tuple[float, float] = (0.040, 0.153)
+    corner_radius: float = 0.02
+    """Radius of the arc that rounds the corner at B [m]; 0 for a sharp corner."""
+
+    def __post_init__(self):
+        points = np.array([self.a, self.b, self.c], dtype=float)
+        if points.shape != (3, 2) or not np.all(np.isfinite(points)):
+            raise ValueError("path points a, b, c must be finite (x, y) pairs [m]")
+        lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
+        if np.any(lengths < 1e-6):
+            raise ValueError("path points must be distinct")
+        if not self.corner_radius >= 0.0 or self._cut() >= 0.999 * lengths.min():
+            raise ValueError("corner_radius must be >= 0 and its arc must fit on both segments")
+
+    @property
+    def points(self) -> np.ndarray:
+        """A, B, C [m], shape (3, 2)."""
+        return np.array([self.a, self.b, self.c], dtype=float)
+
+    @cached_property
+    def angles(self) -> np.ndarray:
+        """Tangent angles of AB and BC about world z [rad], shape (2,)."""
+        d = np.diff(self.points, axis=0)
+        return np.arctan2(d[:, 1], d[:, 0])
+
+    def _turn(self) -> float:
+        phi_ab, phi_bc = self.angles
+        return float(np.angle(np.exp(1j * (phi_bc - phi_ab))))
+
+    def _cut(self) -> float:
+        """Distance from B to the arc's tangent points [m]."""
+        return self.corner_radius * abs(np.tan(0.5 * self._turn()))
+
+    @cached_property
+    def pieces(self) -> tuple[float, float, float]:
+        """(start of the arc s1, its end s2, total length) [m]."""
+        l_ab, l_bc = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
+        cut = self._cut()
+        s1 = l_ab - cut
+        s2 = s1 + self.corner_radius * abs(self._turn())
+        return float(s1), float(s2), float(s2 + l_bc - cut)
+
+    @property
+    def length(self) -> float:
+        """Arc length of the whole path [m]."""
+        return self.pieces[2]
+
+    @property
+    def corner_s(self) -> float:
+        """Arc length at the middle of the corner (the point nearest B) [m]."""
+        s1, s2, _ = self.pieces
+        return 0.5 * (s1 + s2)
+
+    def tangent_angle(self, s) -> np.ndarray:
+        """Path tangent angle about world z at arc length s [rad] (desired endoscope axis)."""
+        s1, s2, _ = self.pieces
+        if isinstance(s, float) and s2 > s1:  # the per-tick call
+            return self._geometry[11] + min(max((s - s1) / (s2 - s1), 0.0), 1.0) * self._geometry[12]
+        s = np.asarray(s, dtype=float)
+        phi_ab = self.angles[0]
+        if s2 == s1:
+            return np.where(s <= s1, phi_ab, self.angles[1])
+        return phi_ab + np.clip((s - s1) / (s2 - s1), 0.0, 1.0) * self._turn()
+
+    def normal_at(self, s) -> np.ndarray:
+        """Unit normal (tangent turned +90 deg) at arc length s, shape s.shape + (2,)."""
+        angle = self.tangent_angle(s)
+        return np.stack((-np.sin(angle), np.cos(angle)), axis=-1)
+
+    def point_at(self, s) -> np.ndarray:
+        """Path point at arc length s [m] (clipped to [0, length]), shape s.shape + (2,)."""
+        s = np.clip(np.asarray(s, dtype=float), 0.0, self.length)
+        p = self.points
+        s1, s2, _ = self.pieces
+        phi_ab, phi_bc = self.angles
+        u_ab = np.array([np.cos(phi_ab), np.sin(phi_ab)])
+        u_bc = np.array([np.cos(phi_bc), np.sin(phi_bc)])
+        start_arc = p[1] - self._cut() * u_ab
+        line_ab = p[0] + s[..., None] * u_ab
+        line_bc = p[1] + self._cut() * u_bc + (s - s2)[..., None] * u_bc
+        if s2 == s1:
+            return np.where((s <= s1)[..., None], line_ab, line_bc)
+        turn = self._turn()
+        radius = self.corner_radius * np.sign(turn)
+        centre = start_arc + radius * np.array([-np.sin(phi_ab), np.cos(phi_ab)])
+        angle = self.tangent_angle(s)
+        arc = centre + radius * np.stack((np.sin(angle), -np.cos(angle)), axis=-1)
+        return np.where((s <= s1)[..., None], line_ab, np.where((s >= s2)[..., None], line_bc, arc))
+
+    @cached_property
+    def _geometry(self) -> tuple:
+        """Scalars of the closest-point search, computed once: A, unit vectors, the arc."""
+        (ax, ay), (bx, by) = self.a, self.b
+        phi_ab, phi_bc = self.angles.tolist()
+        s1, s2, total = self.pieces
+        cut, turn = self._cut(), self._turn()
+        ux, uy, wx, wy = math.cos(phi_ab), math.sin(phi_ab), math.cos(phi_bc), math.sin(phi_bc)
+        radius = self.corner_radius * math.copysign(1.0, turn)
+        cx, cy = bx - cut * ux - radius * uy, by - cut * uy + radius * ux
+        return ax, ay, ux, uy, bx + cut * wx, by + cut * wy, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total
+
+    def closest(self, point) -> tuple[np.ndarray, float]:
+        """Closest path point to ``point`` (x, y) [m] and its arc length s [m] (scalar
+        arithmetic: this runs every control tick)."""
+        x, y = float(point[0]), float(point[1])
+        ax, ay, ux, uy, bx, by, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total = self._geometry
+        t = min(max((x - ax) * ux + (y - ay) * uy, 0.0), s1)
+        best = (ax + t * ux, ay + t * uy, t)
+        t = min(max((x - bx) * wx + (y - by) * wy, 0.0), total - s2)
+        candidates = [best, (bx + t * wx, by + t * wy, s2 + t)]
+        if s2 > s1:
+            # the arc point whose tangent angle phi has its radius direction along x - centre
+            rx, ry = x - cx, y - cy
+            phi = math.atan2(rx, -ry) if turn > 0 else math.atan2(-rx, ry)
+            frac = min(max(math.remainder(phi - phi_ab, 2.0 * math.pi) / turn, 0.0), 1.0)
+            phi = phi_ab + frac * turn
+            candidates.append((cx + radius * math.sin(phi), cy - radius * math.cos(phi), s1 + frac * (s2 - s1)))
+        px, py, s = min(candidates, key=lambda c: (c[0] - x) ** 2 + (c[1] - y) ** 2)
+        return np.array([px, py]), s
+
+
+@dataclass(frozen=True)
+class VirtualEnvironment:
+    """Eq. 8: tissue stiffness and damping along the five task axes, and the path.
+
+    Defaults: 331 N/m and 0.4 N s/m in x and y (the paper's soft-tissue values, Table 1);
+    rotational values chosen so that the session's typical deviations (+-30 deg roll, a few
+    degrees of tilt) give torques of the order of the full scale: 0.2 N m/rad about X' (roll),
+    1.2 N m/rad about Y', 0.05 N m/rad about Z'; rotational damping ~1 % of the stiffness in s.
+    """
+
+    stiffness: tuple[float, ...] = (331.0, 331.0, 0.2, 1.2, 0.05)
+    """Diagonal of K_r: [N/m, N/m, N m/rad, N m/rad, N m/rad]."""
+    damping: tuple[float, ...] = (0.4, 0.4, 2e-3, 1.2e-2, 5e-4)
+    """Diagonal of B_r: [N s/m, N s/m, N m s/rad x 3]."""
+    path: UrethraPath = field(default_factory=UrethraPath)
+
+    def __post_init__(self):
+        for name in ("stiffness", "damping"):
+            value = np.asarray(getattr(self, name), dtype=float)
+            if value.shape != (5,) or not np.all(np.isfinite(value)) or np.any(value < 0):
+                raise ValueError(f"environment {name} must be five finite values >= 0")
+
+    @cached_property
+    def _gains(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.stiffness, dtype=float), np.asarray(self.damping, dtype=float)
+
+    def desired_rotation(self, s: float) -> np.ndarray:
+        """R_d at arc length s: X' along the path tangent, zero roll and out-of-plane tilt."""
+        phi = float(self.path.tangent_angle(float(s)))
+        c, n = math.cos(phi), math.sin(phi)
+        return np.array([[c, -n, 0.0], [n, c, 0.0], [0.0, 0.0, 1.0]])
+
+    def pose_error(self, position, rotation) -> np.ndarray:
+        """x_e = [p - p_c (world, [m]); log3(R_d^T R) (tool frame, [rad])], shape (5,).
+
+        Args:
+            position: tool point in world [m], shape (2,) or (3,).
+            rotation: tool orientation, tool -> world, shape (3, 3).
+        """
+        closest, s = self.path.closest(position)
+        rot_err = pin.log3(self.desired_rotation(s).T @ rotation)
+        return np.concatenate((np.asarray(position, dtype=float)[:2] - closest, rot_err))
+
+    def wrench(self, position, rotation, velocity) -> np.ndarray:
+        """F_r = -K_r x_e - B_r v: the tissue's wrench on the tool, shape (5,) [N, N m].
+
+        Args:
+            position: tool point in world [m], shape (2,) or (3,).
+            rotation: tool orientation, shape (3, 3).
+            velocity: [xdot, ydot] [m/s] in world and angular velocity [rad/s] in the tool
+                frame, shape (5,).
+        """
+        stiffness, damping = self._gains
+        return -(stiffness * self.pose_error(position, rotation) + damping * velocity)

@@ -1,0 +1,34 @@
+"""Force-control simulation: the session, the simulated device, its sensor, the control laws and
+the metrics (see :func:`simulate`)."""
+
+from .config import (
+    DeviceConfig,
+    EncoderConfig,
+    HandConfig,
+    SensorConfig,
+    SessionConfig,
+    SimulationConfig,
+    load_config,
+)
+from .metrics import AXES, force_error_metrics
+from .output import summary_json, write_results
+from .runner import LoopResult, SimulationResult, make_session, progress_total, simulate
+
+__all__ = [
+    "AXES",
+    "DeviceConfig",
+    "EncoderConfig",
+    "HandConfig",
+    "LoopResult",
+    "SensorConfig",
+    "SessionConfig",
+    "SimulationConfig",
+    "SimulationResult",
+    "force_error_metrics",
+    "load_config",
+    "make_session",
+    "progress_total",
+    "simulate",
+    "summary_json",
+    "write_results",
+]

@@ -1,0 +1,308 @@
+"""Every parameter of a force-control simulation, as nested frozen dataclasses.
+
+:class:`SimulationConfig` is what :func:`haptic_pin.simulation.simulate` takes. It is built from
+defaults, from a mapping (a TOML/JSON file: one table per section, keys as the field names
+below) and from overrides; :meth:`SimulationConfig.to_dict` gives it back in the same form, so
+``summary.json``'s ``parameters`` repeat a run exactly. Unknown keys are errors.
+
+The defaults are the imperfect device the open-loop law falls short on (Sec. 3 of the paper).
+The wrist encoders and the acceleration filter matter most for the torque axes: the measured
+acceleration feeds M_m vdot, and about Z' (full scale 10 mN m) the quantisation noise of a
+coarser (1024-count) wrist encoder or a 20 Hz filter dominates the closed-loop error.
+Every imperfection can be switched off on its own (neutral value in brackets):
+
+=========================  ==========================================================  ==========
+parameter                  default and where it comes from                             off
+=========================  ==========================================================  ==========
+device.mass_scale          1.10: real links 10 % heavier than the CAD model (screws,    1.0
+                           cables, bearings); masses and rotational inertias scaled
+device.coulomb_friction    motor shaft: 1.5 mN m (five-bar: brushed 25 mm motor's       0
+                           no-load torque ~0.6 mN m plus capstan cable bending), 0.1 mN m
+                           (wrist: 10 mm motor); seen at the joint times the ratio
+device.viscous_friction    motor shaft: 2e-6 / 2e-7 N m s/rad (bearing and brush drag)  0
+device.torque_constant_    0.95: K_T 5 % below the datasheet (warm windings; the        1.0
+ scale                     datasheet tolerance is +-8 %)
+device.amplifier_gain_     1.02: current-loop gain error of the amplifier               1.0
+ scale
+device.saturation          true: amplifier current limit (peak current of each drive)  false
+device.zero_order_hold     true: commands held for one control period                   false
+encoder.counts_per_rev     2000 (500-line quadrature) five-bar, 4096 (1024-line) wrist,  0 (exact)
+                           per motor revolution; the joint sees counts x ratio
+encoder.velocity_cutoff    50 Hz first-order filter on the backward difference          (exact v, a
+encoder.acceleration_      10 Hz first-order filter on the difference of the velocity    when counts
+ cutoff                    estimate                                                       are 0)
+sensor.noise               white noise, std 0.4 % of full scale per axis (Nano17-class  0
+                           F/T sensor with cable noise): 0.018 N, 0.6 / 0.6 / 0.04 mN m
+sensor.bias                0.2 % of full scale per axis, left after taring              0
+sensor.bandwidth           300 Hz first-order (sensor and anti-alias filter)            inf
+=========================  ==========================================================  ==========
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+from ..control import PIDGains
+from ..environment import FULL_SCALE, VirtualEnvironment
+from ..exceptions import ConfigError
+
+__all__ = [
+    "DeviceConfig",
+    "EncoderConfig",
+    "HandConfig",
+    "SensorConfig",
+    "SessionConfig",
+    "SimulationConfig",
+    "load_config",
+]
+
+_FS = tuple(float(x) for x in FULL_SCALE)
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """The user motion: generated (seeded) or read from ``file`` (CSV, see haptic_pin.session)."""
+
+    duration: float = 10.0
+    """[s] of generated session (a file is cut to it when shorter than the file; None = all)."""
+    file: str | None = None
+    """CSV session file; None generates one."""
+    wander: float = 0.008
+    """Peak lateral wander of the generated motion off the path [m]."""
+    roll: float = 0.5
+    """Peak roll about X' of the generated motion [rad]."""
+    tilt: float = 0.05
+    """Peak tilt about Y' and Z' of the generated motion [rad]."""
+
+
+@dataclass(frozen=True)
+class DeviceConfig:
+    """How the simulated device differs from the controller's model (see the module table)."""
+
+    mass_scale: float = 1.10
+    coulomb_friction: tuple[float, ...] = (1.5e-3, 1.5e-3, 1e-4, 1e-4, 1e-4)
+    """Coulomb friction at each motor shaft [N m] (joint side: times the ratio)."""
+    viscous_friction: tuple[float, ...] = (2e-6, 2e-6, 2e-7, 2e-7, 2e-7)
+    """Viscous friction at each motor shaft [N m s/rad] (joint side: times ratio^2)."""
+    friction_velocity: float = 1e-3
+    """Joint speed over which Coulomb friction reaches 76 % (tanh smoothing) [rad/s]."""
+    torque_constant_scale: float = 0.95
+    amplifier_gain_scale: float = 1.02
+    saturation: bool = True
+    zero_order_hold: bool = True
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    """Joint measurement: quantised angles and filtered-difference velocity/acceleration."""
+
+    counts_per_rev: tuple[float, ...] = (2000.0, 2000.0, 4096.0, 4096.0, 4096.0)
+    """Counts per motor revolution; 0 gives the controller the exact q, v, a."""
+    velocity_cutoff: float = 50.0
+    """[Hz]."""
+    acceleration_cutoff: float = 10.0
+    """[Hz]."""
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """The six-axis force/torque sensor at the tool, reduced to the five task axes."""
+
+    noise: tuple[float, ...] = tuple(0.004 * x for x in _FS)
+    """White-noise standard deviation per axis [N, N m]."""
+    bias: tuple[float, ...] = tuple(0.002 * x for x in _FS)
+    """Constant offset per axis [N, N m]."""
+    bandwidth: float = 300.0
+    """First-order cut-off [Hz]; inf for none."""
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    """The user's hand in coupled mode: a mass-spring-damper pulling the tool along the recorded
+    motion (the intended motion). Translation: ~0.2 kg, 300 N/m, 4 N s/m, the order of grasp
+    impedances identified in the haptics literature (e.g. Hajian & Howe 1997; Kuchenbecker et
+    al. 2003). Tilts about Y' and Z': the same hand gripping the endoscope r = 5 cm from the
+    wrist centre (m r^2, k r^2, b r^2). Roll about X': the fingers rolling the endoscope."""
+
+    mass: tuple[float, ...] = (0.2, 0.2, 1e-5, 5e-4, 5e-4)
+    """[kg, kg, kg m^2 x 3]."""
+    stiffness: tuple[float, ...] = (300.0, 300.0, 0.1, 0.75, 0.75)
+    """[N/m, N/m, N m/rad x 3]."""
+    damping: tuple[float, ...] = (4.0, 4.0, 1e-3, 1e-2, 1e-2)
+    """[N s/m, N s/m, N m s/rad x 3]."""
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """A whole run: what to simulate and how."""
+
+    mode: str = "replay"
+    """"replay": the hand imposes the recorded motion; "coupled": the hand is a mass-spring-damper."""
+    control: str = "both"
+    """"open", "closed" or "both"."""
+    rate: float = 1000.0
+    """Control rate [Hz]."""
+    substeps: int = 4
+    """Physics steps per control period in coupled mode."""
+    seed: int = 0
+    """Seeds the generated session and the sensor noise."""
+    steady_start: float = 1.0
+    """Start of the steady-state window of the metrics [s] (the window runs to the end)."""
+    session: SessionConfig = field(default_factory=SessionConfig)
+    environment: VirtualEnvironment = field(default_factory=VirtualEnvironment)
+    device: DeviceConfig = field(default_factory=DeviceConfig)
+    encoder: EncoderConfig = field(default_factory=EncoderConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    controller: PIDGains = field(default_factory=PIDGains)
+    hand: HandConfig = field(default_factory=HandConfig)
+
+    def __post_init__(self):
+        checks = [
+            (self.mode in ("replay", "coupled"), "mode", "must be 'replay' or 'coupled'"),
+            (self.control in ("open", "closed", "both"), "control", "must be 'open', 'closed' or 'both'"),
+            (np.isfinite(self.rate) and self.rate > 0, "rate", "must be > 0 Hz"),
+            (int(self.substeps) == self.substeps and self.substeps >= 1, "substeps", "must be an integer >= 1"),
+            (np.isfinite(self.session.duration) and self.session.duration > 0, "session.duration", "must be > 0 s"),
+            (self.steady_start >= 0, "steady_start", "must be >= 0 s"),
+        ]
+        for ok, key, message in checks:
+            if not ok:
+                raise ConfigError(f"{key} {message}", key)
+        for name in ("coulomb_friction", "viscous_friction"):
+            _check_five(getattr(self.device, name), f"device.{name}", nonnegative=True)
+        _check_five(self.encoder.counts_per_rev, "encoder.counts_per_rev", nonnegative=True)
+        _check_five(self.sensor.noise, "sensor.noise", nonnegative=True)
+        _check_five(self.sensor.bias, "sensor.bias")
+        for name in ("mass", "stiffness", "damping"):
+            _check_five(getattr(self.hand, name), f"hand.{name}", nonnegative=True)
+
+    @classmethod
+    def ideal(cls, **overrides) -> SimulationConfig:
+        """Every imperfection switched off: the device is the controller's model, exactly."""
+        base = cls(
+            device=DeviceConfig(
+                mass_scale=1.0,
+                coulomb_friction=(0.0,) * 5,
+                viscous_friction=(0.0,) * 5,
+                torque_constant_scale=1.0,
+                amplifier_gain_scale=1.0,
+                saturation=False,
+                zero_order_hold=False,
+            ),
+            encoder=EncoderConfig(counts_per_rev=(0.0,) * 5),
+            sensor=SensorConfig(noise=(0.0,) * 5, bias=(0.0,) * 5, bandwidth=float("inf")),
+        )
+        return base.replace(overrides) if overrides else base
+
+    def to_dict(self) -> dict:
+        """Nested plain dict (tuples as lists), the form :meth:`from_mapping` reads."""
+        return _plain(dataclasses.asdict(self))
+
+    @classmethod
+    def from_mapping(cls, mapping: dict) -> SimulationConfig:
+        """From nested tables as in a config file; missing keys keep their defaults.
+
+        Raises:
+            ConfigError: an unknown key or a value of the wrong kind.
+        """
+        return cls().replace(mapping)
+
+    def replace(self, overrides: dict) -> SimulationConfig:
+        """A copy with nested ``overrides`` applied ({"sensor": {"noise": [...]}, "rate": 500})."""
+        return _replace(self, overrides, "")
+
+
+def _check_five(value, key: str, nonnegative: bool = False) -> None:
+    array = np.asarray(value, dtype=float)
+    if array.shape != (5,) or not np.all(np.isfinite(array)) or (nonnegative and np.any(array < 0)):
+        raise ConfigError(f"{key} must be five finite values{' >= 0' if nonnegative else ''}", key)
+
+
+def _plain(obj):
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    return obj
+
+
+def _replace(instance, overrides: dict, prefix: str):
+    if not isinstance(overrides, dict):
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'} must be a table of parameters", prefix.rstrip("."))
+    fields = {f.name: f for f in dataclasses.fields(instance)}
+    hints = typing.get_type_hints(type(instance))
+    changes = {}
+    for key, value in overrides.items():
+        full = prefix + key
+        if key not in fields:
+            known = ", ".join(sorted(fields))
+            raise ConfigError(f"unknown parameter {full!r} (known here: {known})", full)
+        current = getattr(instance, key)
+        if dataclasses.is_dataclass(current):
+            changes[key] = _replace(current, value, full + ".")
+            continue
+        changes[key] = _coerce(value, current, hints[key], full)
+    try:
+        return dataclasses.replace(instance, **changes)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{prefix.rstrip('.') or 'config'}: {exc}", prefix.rstrip(".")) from None
+
+
+def _coerce(value, current, hint, key: str):
+    """Check and convert one parameter value against its default's kind."""
+    if isinstance(current, bool) or hint is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} must be true or false, got {value!r}", key)
+        return value
+    if isinstance(current, tuple):
+        if not isinstance(value, (list, tuple)) or len(value) != len(current):
+            raise ConfigError(f"{key} must be a list of {len(current)} numbers", key)
+        try:
+            return tuple(float(v) for v in value)
+        except (TypeError, ValueError):
+            raise ConfigError(f"{key} must be a list of numbers", key) from None
+    if isinstance(current, str) or value is None or "str" in str(hint):
+        if value is not None and not isinstance(value, str):
+            raise ConfigError(f"{key} must be a string, got {value!r}", key)
+        return value
+    if isinstance(current, int) and not isinstance(current, bool) and hint is int:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+            raise ConfigError(f"{key} must be an integer, got {value!r}", key)
+        return int(value)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key} must be a number, got {value!r}", key)
+    return float(value)
+
+
+def load_config(path: str | Path) -> SimulationConfig:
+    """A :class:`SimulationConfig` from a TOML or JSON file (a ``summary.json`` works too: its
+    ``parameters`` are used).
+
+    Raises:
+        ConfigError: the file cannot be read or parsed, or holds unknown keys.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
+    try:
+        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"cannot parse config {path}: {exc}") from None
+    if isinstance(data, dict) and "parameters" in data:
+        data = data["parameters"]
+    return SimulationConfig.from_mapping(data)

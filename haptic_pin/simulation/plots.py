@@ -1,0 +1,94 @@
+"""Figures of a force-control run, matching the paper's Figs. 5, 6, 7, 8 and 10 (matplotlib;
+each function returns a new Figure; nothing is shown)."""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg", force=False)
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from ..environment import FULL_SCALE  # noqa: E402
+from .metrics import AXES  # noqa: E402
+
+__all__ = ["FIGURES", "plot_actuator_angles", "plot_desired_forces", "plot_force_errors", "plot_path"]
+
+_LABELS = ("f_x [N]", "f_y [N]", "tau_x' [mN m]", "tau_y' [mN m]", "tau_z' [mN m]")
+_SCALE = np.array([1.0, 1.0, 1e3, 1e3, 1e3])  # N, N, mN m
+
+
+def plot_path(result):
+    """Fig. 5: the tool-point path of the session against the desired path A -> B -> C."""
+    path = result.config.environment.path
+    s = np.linspace(0.0, path.length, 400)
+    desired = path.point_at(s)
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.plot(1e3 * desired[:, 0], 1e3 * desired[:, 1], "k--", lw=1.2, label="desired path")
+    ax.plot(1e3 * result.session.pose[:, 0], 1e3 * result.session.pose[:, 1], lw=1.2, label="session (tool point)")
+    for name, point in zip("ABC", path.points):
+        ax.plot(1e3 * point[0], 1e3 * point[1], "ko", ms=4)
+        ax.annotate(name, 1e3 * point, textcoords="offset points", xytext=(4, 4))
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_aspect("equal")
+    ax.set_title("Testing session: tool path and desired path (Fig. 5)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_actuator_angles(result, joint_names):
+    """Fig. 6: the independent-joint histories from inverse kinematics."""
+    traj = result.trajectory
+    fig, axes = plt.subplots(len(joint_names), 1, figsize=(7, 1.5 * len(joint_names)), sharex=True)
+    for ax, name, q in zip(axes, joint_names, traj.q.T):
+        ax.plot(traj.time, np.degrees(q), lw=1.0)
+        ax.set_ylabel(f"{name}\n[deg]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title("Actuator-space histories of the session (Fig. 6)")
+    fig.tight_layout()
+    return fig
+
+
+def _per_axis(time, series, title, ylabel_suffix="", bands=None):
+    fig, axes = plt.subplots(5, 1, figsize=(7, 8), sharex=True)
+    for j, ax in enumerate(axes):
+        ax.plot(time, _SCALE[j] * series[:, j], lw=0.8)
+        if bands is not None:
+            for b in bands:
+                ax.axhline(_SCALE[j] * b[j], color="0.5", lw=0.6, ls=":")
+        ax.set_ylabel(f"{ylabel_suffix}{_LABELS[j]}", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_desired_forces(result):
+    """Fig. 7: the wrench the virtual environment asks for along the session (full scale dotted)."""
+    loop = next(iter(result.loops.values()))
+    return _per_axis(
+        result.time, loop.f_des, "Desired forces and torques F_r (Fig. 7)", bands=(FULL_SCALE, -FULL_SCALE)
+    )
+
+
+def plot_force_errors(loop, time, figure: str):
+    """Figs. 8 / 10: F_T - F_des per axis, with +-5 % of full scale dotted."""
+    m = loop.metrics
+    title = f"{loop.name.replace('_', ' ')} force errors (Fig. {figure}); steady mean " + ", ".join(
+        f"{a} {m[a]['steady_mean_percent_fs']:+.1f}%" for a in AXES[:2]
+    )
+    return _per_axis(time, loop.error, title, "error ", bands=(0.05 * FULL_SCALE, -0.05 * FULL_SCALE))
+
+
+FIGURES = {
+    "fig05_path.png": "tool path against the desired path (Fig. 5)",
+    "fig06_actuator_angles.png": "actuator angles from inverse kinematics (Fig. 6)",
+    "fig07_desired_forces.png": "desired forces F_r (Fig. 7)",
+    "fig08_open_loop_errors.png": "open-loop force errors (Fig. 8)",
+    "fig10_closed_loop_errors.png": "closed-loop force errors (Fig. 10)",
+}
+"""File names written by :func:`haptic_pin.simulation.write_results`, and what each shows."""

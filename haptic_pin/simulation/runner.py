@@ -1,0 +1,324 @@
+"""One call runs a force-control simulation: :func:`simulate`.
+
+Replay (the paper's test): the user's hand imposes the recorded motion (q, v, a from the
+session's inverse kinematics). The wrench the device applies to the hand is what its drives
+produce minus what its own (true) dynamics and friction take,
+
+    F_T = J^-T (tau_drive - tau_friction - tau_needed),  tau_needed = S^T rnea_true(q, v, S a + Sdot v),
+
+with J, tau_needed of the real device (heavier than the model, see DeviceConfig); these depend
+on the motion only, so they are computed once per session and shared by the control laws.
+
+Coupled: the hand is a mass-spring-damper that pulls the tool along the recorded motion, and the
+device's constrained dynamics are integrated (semi-implicit Euler, ``substeps`` per control
+period; the friction's steep slope near zero speed taken implicitly, linearised) with the hand
+mass M_h moving with the tool:
+
+    (M_ind + J^T M_h J) a = tau_drive - tau_friction - h_ind - J^T M_h Jdot v + J^T F_s,
+    F_s = K_h [x_ref - x; log3(R^T R_ref)] + B_h (v_ref - v),     F_T = M_h (J a + Jdot v) - F_s.
+
+Control tick (period T, both modes): encoders and the F/T sensor are sampled, the law computes
+tau, the drives apply it (saturated, true gains) and hold it for T (zero-order hold). With the
+hold switched off the plant sees the command of the same sample (the closed loop then uses the
+previous sensor sample, as any discrete loop must).
+"""
+
+from __future__ import annotations
+
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from ..control import ClosedLoopController, OpenLoopController
+from ..environment import FULL_SCALE
+from ..exceptions import LoopClosureError
+from ..mechanism import Mechanism
+from ..session import JointTrajectory, Session, generate_session, load_session_csv
+from .config import SimulationConfig
+from .device import Drives, ForceSensor, JointEstimator
+from .metrics import AXES, force_error_metrics
+
+__all__ = ["LoopResult", "SimulationResult", "simulate"]
+
+
+@dataclass
+class LoopResult:
+    """Time series and metrics of one control law. Wrenches: shape (N, 5) [N, N m]."""
+
+    name: str
+    """"open_loop" or "closed_loop"."""
+    f_des: np.ndarray
+    """F_des = F_r at the true tool state: what the user should feel."""
+    f_user: np.ndarray
+    """F_T: what the device applies to the user's hand."""
+    f_sensor: np.ndarray
+    """The F/T sensor's reading."""
+    tau: np.ndarray
+    """Joint torques the drives apply [N m], shape (N, n_ind)."""
+    q: np.ndarray
+    """Device joint angles [rad], shape (N, n_ind) (the recorded ones in replay)."""
+    saturated: np.ndarray
+    """Whether any drive saturated, shape (N,)."""
+    metrics: dict = field(default_factory=dict)
+    diverged_at: float | None = None
+    """Time [s] at which a coupled run left the workspace or blew up (then NaN after)."""
+
+    @property
+    def error(self) -> np.ndarray:
+        """F_T - F_des, shape (N, 5)."""
+        return self.f_user - self.f_des
+
+
+@dataclass
+class SimulationResult:
+    """What :func:`simulate` returns."""
+
+    config: SimulationConfig
+    session: Session
+    trajectory: JointTrajectory
+    loops: dict
+    """{"open_loop": LoopResult, "closed_loop": LoopResult} (those that were run)."""
+    wall_time: dict
+    """Seconds spent: {"prepare": ..., "open_loop": ..., "closed_loop": ...}."""
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.trajectory.time
+
+    def summary(self) -> dict:
+        """Metrics per loop, the parameters (enough to repeat the run) and run facts."""
+        out = {name: loop.metrics for name, loop in self.loops.items()}
+        for name, loop in self.loops.items():
+            out[name] = dict(loop.metrics)
+            out[name]["saturated_fraction"] = float(np.mean(loop.saturated))
+            out[name]["diverged_at"] = loop.diverged_at
+        out["parameters"] = self.config.to_dict()
+        out["session"] = {
+            "source": self.session.source,
+            "duration": self.session.duration,
+            "samples": len(self.session.time),
+            "desired_peak": dict(zip(AXES, np.abs(next(iter(self.loops.values())).f_des).max(axis=0).tolist())),
+        }
+        out["full_scale"] = dict(zip(AXES, FULL_SCALE.tolist()))
+        out["wall_time"] = self.wall_time
+        return out
+
+
+class _Plant:
+    """The real device along a recorded motion (replay): J^-T, tau_needed, F_des per sample."""
+
+    def __init__(self, true_mech: Mechanism, environment, traj: JointTrajectory, progress):
+        n = len(traj.time)
+        self.jac_inv_t = np.empty((n, 5, 5))
+        self.tau_needed = np.empty((n, true_mech.n_ind))
+        self.f_des = np.empty((n, 5))
+        self.pose = np.empty((n, 2))
+        self.rotation = np.empty((n, 3, 3))
+        self.v_task = np.empty((n, 5))
+        model, data = true_mech.model, true_mech.data
+        for k in range(n):
+            st = true_mech.state(traj.q[k], traj.v[k])
+            self.tau_needed[k] = st.S.T @ pin.rnea(model, data, st.q, st.v, st.S @ traj.a[k] + st.drift)
+            self.jac_inv_t[k] = np.linalg.inv(st.jacobian).T
+            self.v_task[k] = st.jacobian @ traj.v[k]
+            self.pose[k] = st.position_tool_in_world[:2]
+            self.rotation[k] = st.rotation_tool_to_world
+            self.f_des[k] = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, self.v_task[k])
+            if progress is not None and k % 500 == 499:
+                progress(500)
+
+
+def simulate(
+    config: SimulationConfig | None = None,
+    mech: Mechanism | None = None,
+    session: Session | None = None,
+    progress=None,
+) -> SimulationResult:
+    """Run the configured force-control simulation.
+
+    Args:
+        config: every parameter (default: :class:`SimulationConfig` defaults).
+        mech: the controller's model of the device (default: the paper's device).
+        session: the user motion (default: from ``config.session``, generated or read from CSV).
+        progress: optional callable(n_samples_done_since_last_call) for a progress bar; the
+            total is :func:`progress_total`.
+
+    Returns:
+        :class:`SimulationResult`.
+
+    Raises:
+        SessionError: unreadable session file. WorkspaceError: the session leaves the workspace.
+        ConfigError: inconsistent parameters.
+    """
+    config = config or SimulationConfig()
+    started = _time.perf_counter()
+    mech = mech or Mechanism.default()
+    session = session or make_session(config)
+    if abs(session.rate - config.rate) > 1e-9 * config.rate:
+        session = session.resampled(config.rate)
+    true_mech = mech.with_mass_scale(config.device.mass_scale)
+    traj = session.joint_trajectory(Mechanism(mech.urdf_path, mech.spec), progress)
+    env = config.environment
+    plant = _Plant(true_mech, env, traj, progress) if config.mode == "replay" else None
+    wall = {"prepare": _time.perf_counter() - started}
+    laws = {"open": ["open_loop"], "closed": ["closed_loop"], "both": ["open_loop", "closed_loop"]}[config.control]
+    seeds = np.random.SeedSequence(config.seed).spawn(2)
+    loops = {}
+    for name, seed in zip(("open_loop", "closed_loop"), seeds):
+        if name not in laws:
+            continue
+        t0 = _time.perf_counter()
+        ctrl_mech = Mechanism(mech.urdf_path, mech.spec)  # its own warm starts
+        if name == "open_loop":
+            controller = OpenLoopController(ctrl_mech, env)
+        else:
+            controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE)
+        rng = np.random.default_rng(seed)
+        if config.mode == "replay":
+            loop = _run_replay(name, controller, config, traj, plant, rng, progress)
+        else:
+            loop = _run_coupled(name, controller, config, session, traj, true_mech, rng, progress)
+        loop.metrics = force_error_metrics(traj.time, loop.error, config.steady_start)
+        loops[name] = loop
+        wall[name] = _time.perf_counter() - t0
+    return SimulationResult(config, session, traj, loops, wall)
+
+
+def make_session(config: SimulationConfig) -> Session:
+    """The session a config asks for: its CSV file (cut to ``duration``) or a generated one."""
+    sc = config.session
+    if sc.file is not None:
+        session = load_session_csv(sc.file)
+        if session.duration > sc.duration:
+            keep = session.time <= sc.duration + 1e-12
+            session = Session(session.time[keep], session.pose[keep], session.source)
+        return session
+    return generate_session(
+        sc.duration, config.rate, config.seed, config.environment.path, wander=sc.wander, roll=sc.roll, tilt=sc.tilt
+    )
+
+
+def progress_total(config: SimulationConfig) -> int:
+    """Samples a :func:`simulate` call reports to ``progress`` (for a progress bar's length)."""
+    n = int(np.floor(config.session.duration * config.rate + 1e-9)) + 1
+    loops = 2 if config.control == "both" else 1
+    return n * (1 + (config.mode == "replay") + loops)
+
+
+def _instruments(controller, config: SimulationConfig, rng):
+    period = 1.0 / config.rate
+    drives = Drives(controller.mech.actuators, config.device)
+    estimator = JointEstimator(config.encoder, drives.ratio, period)
+    sensor = ForceSensor(config.sensor, period, rng)
+    return period, drives, estimator, sensor
+
+
+def _run_replay(name, controller, config, traj, plant, rng, progress) -> LoopResult:
+    period, drives, estimator, sensor = _instruments(controller, config, rng)
+    mech = controller.mech
+    n = len(traj.time)
+    f_user, f_sensor, tau_out = np.empty((n, 5)), np.empty((n, 5)), np.empty((n, mech.n_ind))
+    saturated = np.zeros(n, dtype=bool)
+    hold = config.device.zero_order_hold
+    friction = np.array([drives.friction(v) for v in traj.v])
+    controller.reset()
+    # the device starts with the open-loop command of the first sample (no error yet)
+    q_e, v_e, a_e = estimator.update(traj.q[0], traj.v[0], traj.a[0])
+    st = mech.state(q_e, v_e)
+    tau_applied, sat = drives.torque(drives.command(controller.feedforward(st, v_e, a_e)))
+    reading = sensor.read(plant.jac_inv_t[0] @ (tau_applied - friction[0] - plant.tau_needed[0]))
+    f_des_reading = controller.desired_wrench(st, v_e)
+    for k in range(n):
+        if k:
+            q_e, v_e, a_e = estimator.update(traj.q[k], traj.v[k], traj.a[k])
+            st = mech.state(q_e, v_e)
+        if hold:  # the wrench at t_k comes from the command held since t_(k-1)
+            wrench = plant.jac_inv_t[k] @ (tau_applied - friction[k] - plant.tau_needed[k])
+            reading = sensor.read(wrench)
+            tau_cmd, _ = controller.command(st, v_e, a_e, reading, sat, period)
+            tau_applied, sat = drives.torque(drives.command(tau_cmd))
+        else:  # the reading is the previous sample's: compare it with that sample's F_des
+            tau_cmd, f_des_now = controller.command(st, v_e, a_e, reading, sat, period, f_des_reading)
+            f_des_reading = f_des_now
+            tau_applied, sat = drives.torque(drives.command(tau_cmd))
+            wrench = plant.jac_inv_t[k] @ (tau_applied - friction[k] - plant.tau_needed[k])
+            reading = sensor.read(wrench)
+        f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
+        if progress is not None and k % 500 == 499:
+            progress(500)
+    return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
+
+
+def _run_coupled(name, controller, config, session, traj, true_mech, rng, progress) -> LoopResult:
+    period, drives, estimator, sensor = _instruments(controller, config, rng)
+    mech, env, hand = controller.mech, config.environment, config.hand
+    n, substeps = len(traj.time), config.substeps
+    dt = period / substeps
+    m_h, k_h, b_h = np.diag(hand.mass), np.asarray(hand.stiffness), np.asarray(hand.damping)
+    f_user, f_sensor, f_des = (np.full((n, 5), np.nan) for _ in range(3))
+    tau_out, q_out = np.full((n, mech.n_ind), np.nan), np.full((n, mech.n_ind), np.nan)
+    saturated = np.zeros(n, dtype=bool)
+    ref_p, ref_r, ref_v = _reference(Mechanism(true_mech.urdf_path, true_mech.spec), traj)
+    model, data = true_mech.model, true_mech.data
+    q, v, a = traj.q[0].copy(), traj.v[0].copy(), traj.a[0].copy()
+    controller.reset()
+    reading, sat, diverged = None, False, None
+    for k in range(n):
+        try:
+            q_e, v_e, a_e = estimator.update(q, v, a)
+            st_c = mech.state(q_e, v_e)
+            if reading is None:  # first tick: no reading yet, no error
+                reading = controller.desired_wrench(st_c, v_e)
+            tau_cmd, _ = controller.command(st_c, v_e, a_e, reading, sat, period)
+            tau_applied, sat = drives.torque(drives.command(tau_cmd))  # held for the period
+            kn = min(k + 1, n - 1)
+            for j in range(substeps):
+                st = true_mech.state(q, v)
+                S = st.S
+                mass = S.T @ pin.crba(model, data, st.q) @ S
+                h_ind = S.T @ pin.rnea(model, data, st.q, st.v, st.drift)
+                jac, jdv = st.jacobian, st.jacobian_dot_v
+                v_task = jac @ v
+                frac = j / substeps
+                p_ref = ref_p[k] + frac * (ref_p[kn] - ref_p[k])
+                r_ref = ref_r[k] @ pin.exp3(ref_v[k, 2:] * (j * dt))
+                v_ref = ref_v[k] + frac * (ref_v[kn] - ref_v[k])
+                x_err = np.concatenate(
+                    (p_ref - st.position_tool_in_world[:2], pin.log3(st.rotation_tool_to_world.T @ r_ref))
+                )
+                f_spring = k_h * x_err + b_h * (v_ref - v_task)
+                rhs = tau_applied - drives.friction(v) - h_ind - jac.T @ (m_h @ jdv) + jac.T @ f_spring
+                # friction at the new velocity, linearised: f(v + dt a) ~ f(v) + f'(v) dt a
+                lhs = mass + jac.T @ m_h @ jac + np.diag(dt * drives.friction_slope(v))
+                a = np.linalg.solve(lhs, rhs)
+                wrench = m_h @ (jac @ a + jdv) - f_spring
+                if j == 0:
+                    f_des[k] = env.wrench(st.position_tool_in_world, st.rotation_tool_to_world, v_task)
+                    f_user[k], q_out[k] = wrench, q
+                v = v + dt * a  # semi-implicit Euler
+                q = q + dt * v
+            if not np.all(np.isfinite(q)) or not mech.within_limits(q):
+                raise LoopClosureError("the device left its joint limits", float("nan"), 0)
+        except (LoopClosureError, np.linalg.LinAlgError):
+            diverged = float(traj.time[k])
+            f_user[k:], f_des[k:] = np.nan, np.nan
+            break
+        reading = sensor.read(wrench)  # the wrench of the last physics step of the period
+        f_sensor[k], tau_out[k], saturated[k] = reading, tau_applied, sat
+        if progress is not None and k % 500 == 499:
+            progress(500)
+    return LoopResult(name, f_des, f_user, f_sensor, tau_out, q_out, saturated, diverged_at=diverged)
+
+
+def _reference(mech: Mechanism, traj: JointTrajectory):
+    """The hand's reference in coupled mode: tool point [m] (N, 2), orientation (N, 3, 3) and
+    task velocity (N, 5) of the recorded motion."""
+    n = len(traj.time)
+    ref_p, ref_r, ref_v = np.empty((n, 2)), np.empty((n, 3, 3)), np.empty((n, 5))
+    for k in range(n):
+        st = mech.state(traj.q[k], traj.v[k])
+        ref_p[k], ref_r[k] = st.position_tool_in_world[:2], st.rotation_tool_to_world
+        ref_v[k] = st.jacobian @ traj.v[k]
+    return ref_p, ref_r, ref_v

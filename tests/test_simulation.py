@@ -1,0 +1,165 @@
+"""Force-control simulation against independent derivations: exact open-loop errors of single
+imperfections (task-space dynamics of both models), the closed loop's linear recursion, the
+paper's claims on a short default session, seeds, and the coupled mode."""
+
+import numpy as np
+import pytest
+
+from haptic_pin import Mechanism
+from haptic_pin.environment import FULL_SCALE
+from haptic_pin.simulation import SimulationConfig, force_error_metrics, simulate
+from haptic_pin.simulation.metrics import AXES
+
+SHORT = {"session": {"duration": 1.5}}
+
+
+def _task_terms(mech, q, v, a):
+    """M_m vdot + V_m + G_m at a state, from task_dynamics (the task-space form of Eq. 3)."""
+    M_m, V_m, G_m, J = mech.task_dynamics(q, v)
+    return M_m @ (J @ a + mech.state(q, v).jacobian_dot_v) + V_m + G_m
+
+
+@pytest.fixture(scope="module")
+def ideal():
+    return simulate(SimulationConfig.ideal().replace(SHORT))
+
+
+def test_without_imperfections_open_and_closed_loop_render_the_environment_exactly(ideal):
+    for loop in ideal.loops.values():
+        assert np.abs(loop.error).max() < 1e-9 * FULL_SCALE.max()
+        assert np.abs(loop.f_des).max(axis=0)[1] > 1.0  # and the environment did push
+
+
+def _only(overrides):
+    return SimulationConfig.ideal(control="open").replace(SHORT).replace(overrides)
+
+
+def test_drive_gain_error_alone_scales_the_whole_command(mech):
+    """F_T = J^-T (g tau), tau = J^T (M_m vdot + V_m + G_m + F_r): e = (g - 1)(M_m vdot + V_m + G_m + F_r)."""
+    result = simulate(_only({"device": {"torque_constant_scale": 0.95, "amplifier_gain_scale": 1.02}}))
+    loop, traj = result.loops["open_loop"], result.trajectory
+    g = 0.95 * 1.02
+    for k in range(0, len(traj.time), 101):
+        expected = (g - 1.0) * (_task_terms(mech, traj.q[k], traj.v[k], traj.a[k]) + loop.f_des[k])
+        np.testing.assert_allclose(loop.error[k], expected, atol=1e-9)
+
+
+def test_friction_alone_is_felt_through_the_jacobian(mech):
+    """e = -J^-T tau_f(v), tau_f = N c tanh(v / v_s) + N^2 b v (written out here)."""
+    c, b = np.array([2e-3, 1e-3, 3e-4, 2e-4, 1e-4]), np.array([3e-6, 2e-6, 1e-6, 1e-6, 1e-6])
+    result = simulate(_only({"device": {"coulomb_friction": c.tolist(), "viscous_friction": b.tolist()}}))
+    loop, traj = result.loops["open_loop"], result.trajectory
+    ratio = np.array([a.ratio for a in mech.actuators])
+    for k in range(0, len(traj.time), 101):
+        tau_f = ratio * c * np.tanh(traj.v[k] / 1e-3) + ratio**2 * b * traj.v[k]
+        J = mech.state(traj.q[k], traj.v[k]).jacobian
+        np.testing.assert_allclose(loop.error[k], -np.linalg.solve(J.T, tau_f), atol=1e-10)
+
+
+def test_mass_error_alone_is_the_difference_of_the_two_models(mech):
+    result = simulate(_only({"device": {"mass_scale": 1.1}}))
+    loop, traj = result.loops["open_loop"], result.trajectory
+    heavy = mech.with_mass_scale(1.1)
+    for k in range(0, len(traj.time), 101):
+        q, v, a = traj.q[k], traj.v[k], traj.a[k]
+        np.testing.assert_allclose(loop.error[k], _task_terms(mech, q, v, a) - _task_terms(heavy, q, v, a), atol=1e-9)
+    # mostly the weight: ~10 % of the device's gravity along y is not compensated
+    G_y = mech.task_dynamics(traj.q[0], np.zeros(5))[2][1]
+    assert loop.metrics["fy"]["steady_mean"] == pytest.approx(-0.1 * G_y, rel=0.1)
+
+
+@pytest.mark.parametrize("kp, ki", [(0.5, 200.0), (1.2, 100.0)])
+def test_closed_loop_follows_the_sampled_loop_recursion(mech, kp, ki):
+    """With exact states and an ideal sensor the plant is linear in the held command: a torque
+    J(k)^T F set at sample k gives J(k+1)^-T J(k)^T F at sample k+1. So the closed loop's error
+    obeys e[k+1] = e_open[k+1] + P[k+1] (-K_p e[k] + I[k]), I[k] = I[k-1] - K_i T e[k], with
+    P[k+1] = J(k+1)^-T J(k)^T (from the mechanism) and e_open from the open loop. K_p = 1.2
+    breaks the Jury condition K_p < 1: it must diverge."""
+    config = SimulationConfig.ideal().replace(
+        {"session": {"duration": 0.6}, "device": {"mass_scale": 1.1, "zero_order_hold": True}}
+    )
+    config = config.replace({"controller": {"kp": kp, "ki": ki, "integral_limit": 1e9}})
+    result = simulate(config)
+    traj = result.trajectory
+    e_open, e_closed = result.loops["open_loop"].error, result.loops["closed_loop"].error
+    jac = [mech.state(q, v).jacobian for q, v in zip(traj.q, traj.v)]
+    T = 1.0 / config.rate
+    e = np.empty_like(e_open)
+    e[0] = e_open[0]
+    integral = np.zeros(5)
+    for k in range(len(e) - 1):
+        integral = integral - ki * T * e[k]
+        carry = np.linalg.solve(jac[k + 1].T, jac[k].T)
+        e[k + 1] = e_open[k + 1] + carry @ (-kp * e[k] + integral)
+    # (the unstable run is compared before its integral reaches the clamp, 1e9 x full scale)
+    n = len(e) if kp < 1 else 100
+    scale = np.abs(e[:n]).max(axis=0) + 1e-12
+    np.testing.assert_allclose(e_closed[:n] / scale, e[:n] / scale, atol=1e-9)
+    grows = np.abs(e_closed[-50:, 1]).max() > 10 * np.abs(e_open[:, 1]).max()
+    assert grows == (kp >= 1.0)
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    return simulate(SimulationConfig().replace({"session": {"duration": 4.0}}))
+
+
+def test_paper_claims_on_a_default_session(default_run):
+    """Fig. 8: open loop 0.2-0.4 N of persistent error along x and y; Fig. 10: closed loop
+    zero-mean (steady mean < 1 % FS on every axis) and a far smaller RMS."""
+    open_m = default_run.loops["open_loop"].metrics
+    closed_m = default_run.loops["closed_loop"].metrics
+    for axis in ("fx", "fy"):
+        assert 0.15 < abs(open_m[axis]["steady_mean"]) < 0.45
+        assert 0.15 < open_m[axis]["rms"] < 0.45
+    for axis in AXES:
+        assert abs(closed_m[axis]["steady_mean_percent_fs"]) < 1.0
+        assert closed_m[axis]["rms"] < 0.5 * open_m[axis]["rms"]
+
+
+def test_same_seed_same_numbers_and_seeds_matter():
+    config = SimulationConfig().replace({"session": {"duration": 0.6}, "control": "closed"})
+    a = simulate(config).loops["closed_loop"]
+    b = simulate(config).loops["closed_loop"]
+    c = simulate(config.replace({"seed": 1})).loops["closed_loop"]
+    np.testing.assert_array_equal(a.f_user, b.f_user)
+    assert np.abs(a.f_sensor - c.f_sensor).max() > 1e-3
+
+
+def test_metrics_closed_forms():
+    t = np.arange(5001) / 1000.0
+    error = np.zeros((len(t), 5))
+    error[:, 0] = 0.2  # constant
+    error[:, 1] = 4.5 * np.exp(-t / 0.1)  # settles below 2 % FS when 4.5 e^(-t/0.1) < 0.09
+    error[:, 2] = np.random.default_rng(0).normal(0.0, 1e-3, len(t))  # white noise
+    m = force_error_metrics(t, error, steady_start=1.0)
+    assert m["fx"]["rms"] == pytest.approx(0.2) and m["fx"]["steady_mean"] == pytest.approx(0.2)
+    assert m["fx"]["steady_mean_percent_fs"] == pytest.approx(100 * 0.2 / 4.5)
+    assert m["fy"]["settling_time"] == pytest.approx(0.1 * np.log(50.0), abs=0.03)
+    assert m["tx"]["noise_rms"] == pytest.approx(1e-3, rel=0.05)
+    assert m["ty"]["settling_time"] == 0.0
+
+
+def test_coupled_mode_without_imperfections_renders_the_environment():
+    result = simulate(SimulationConfig.ideal(mode="coupled").replace(SHORT))
+    for loop in result.loops.values():
+        assert loop.diverged_at is None
+        for axis in ("fx", "fy", "tx", "ty"):
+            assert loop.metrics[axis]["rms_percent_fs"] < 0.5
+
+
+def test_coupled_mode_default_is_stable_and_bone_stiffness_saturates():
+    config = SimulationConfig().replace({"mode": "coupled", "control": "closed", "session": {"duration": 2.5}})
+    soft = simulate(config).loops["closed_loop"]
+    assert soft.diverged_at is None
+    assert abs(soft.metrics["fy"]["steady_mean_percent_fs"]) < 1.0
+    bone = simulate(config.replace({"environment": {"stiffness": [2483.0, 2483.0, 0.2, 1.2, 0.05]}}))
+    loop = bone.loops["closed_loop"]
+    assert loop.saturated.mean() > 0.1  # 2483 N/m x 8 mm of wander asks for ~20 N: past the motors
+    assert loop.metrics["fy"]["rms"] > 10 * soft.metrics["fy"]["rms"]
+
+
+def test_mechanism_argument_is_used(mech):
+    other = Mechanism.default()
+    result = simulate(SimulationConfig.ideal(control="open").replace({"session": {"duration": 0.6}}), mech=other)
+    assert result.trajectory.q.shape == (601, 5)
