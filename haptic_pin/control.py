@@ -163,7 +163,7 @@ class ClosedLoopController(OpenLoopController):
         f_des = self.desired_wrench(state, v_ind)
         error = (f_des if f_des_of_reading is None else f_des_of_reading) - f_sensor
         if not (g.anti_windup and saturated):
-            self.integral = np.clip(self.integral + g.ki * period * error, -self.limit, self.limit)
+            self.integral = np.minimum(np.maximum(self.integral + g.ki * period * error, -self.limit), self.limit)
         f_in = f_des + g.kp * error + self.integral
         if g.kd:
             previous = error if self.previous_error is None else self.previous_error

@@ -49,8 +49,15 @@ def inverse_dynamics(model: pin.Model, data: pin.Data, state: JointState | Chain
     return state.S.T @ pin.rnea(model, data, state.q, state.v, a)
 
 
-def task_space_terms(M_ind: np.ndarray, h_ind: np.ndarray, g_ind: np.ndarray, state: ChainState):
-    """Task-space M_m, V_m, G_m of Eq. 3-5 from the joint-space terms (see the module docstring).
+_EYE = {}
+
+
+def task_space_terms(model: pin.Model, data: pin.Data, state: ChainState):
+    """Task-space M_m, V_m, G_m of Eq. 3-5 at a state (see the module docstring).
+
+    Computed through Y = J^-T S^T (task wrench per tree torque, shape (n_task, nv)), which folds
+    the reduction to independent coordinates and the map to task space into one product:
+    M_m = Y M Y^T, G_m = Y g, V_m = Y h - G_m - M_m Jdot v.
 
     Returns:
         M_m: shape (n_task, n_task) [kg, kg m, kg m^2 blocks].
@@ -58,12 +65,15 @@ def task_space_terms(M_ind: np.ndarray, h_ind: np.ndarray, g_ind: np.ndarray, st
         G_m: shape (n_task,) [N, N m].
     """
     n = state.jacobian.shape[0]
+    eye = _EYE.get(n)
+    if eye is None:
+        eye = _EYE[n] = np.eye(n)
     # J^-T from LAPACK directly (~1 us; numpy.linalg ~4 us)
-    _, _, jac_inv_t, info = dgesv(state.jacobian.T, np.eye(n))
+    _, _, jac_inv_t, info = dgesv(state.jacobian.T, eye)
     if info != 0:
         raise np.linalg.LinAlgError("the task Jacobian is singular: the tool cannot move in every task direction")
-    M_m = jac_inv_t @ M_ind @ jac_inv_t.T
-    G_m = jac_inv_t @ g_ind
-    # J^-T M_ind J^-1 Jdot v = M_m Jdot v
-    V_m = jac_inv_t @ h_ind - G_m - M_m @ state.jacobian_dot_v
+    y = jac_inv_t @ state.S.T
+    M_m = y @ pin.crba(model, data, state.q) @ y.T
+    G_m = y @ pin.computeGeneralizedGravity(model, data, state.q)
+    V_m = y @ pin.rnea(model, data, state.q, state.v, state.drift) - G_m - M_m @ state.jacobian_dot_v
     return M_m, V_m, G_m

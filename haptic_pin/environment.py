@@ -155,9 +155,12 @@ class UrethraPath:
         return ax, ay, ux, uy, bx + cut * wx, by + cut * wy, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total
 
     def closest(self, point) -> tuple[np.ndarray, float]:
-        """Closest path point to ``point`` (x, y) [m] and its arc length s [m] (scalar
-        arithmetic: this runs every control tick)."""
-        x, y = float(point[0]), float(point[1])
+        """Closest path point to ``point`` (x, y) [m] and its arc length s [m]."""
+        px, py, s = self._closest_xy(float(point[0]), float(point[1]))
+        return np.array([px, py]), s
+
+    def _closest_xy(self, x: float, y: float) -> tuple[float, float, float]:
+        """:meth:`closest` in scalar arithmetic (it runs every control tick): (px, py, s)."""
         ax, ay, ux, uy, bx, by, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total = self._geometry
         t = min(max((x - ax) * ux + (y - ay) * uy, 0.0), s1)
         best = (ax + t * ux, ay + t * uy, t)
@@ -170,8 +173,11 @@ class UrethraPath:
             frac = min(max(math.remainder(phi - phi_ab, 2.0 * math.pi) / turn, 0.0), 1.0)
             phi = phi_ab + frac * turn
             candidates.append((cx + radius * math.sin(phi), cy - radius * math.cos(phi), s1 + frac * (s2 - s1)))
-        px, py, s = min(candidates, key=lambda c: (c[0] - x) ** 2 + (c[1] - y) ** 2)
-        return np.array([px, py]), s
+        px, py, s = candidates[0]
+        for cx_, cy_, s_ in candidates[1:]:
+            if (cx_ - x) ** 2 + (cy_ - y) ** 2 < (px - x) ** 2 + (py - y) ** 2:
+                px, py, s = cx_, cy_, s_
+        return px, py, s
 
 
 @dataclass(frozen=True)
@@ -202,7 +208,7 @@ class VirtualEnvironment:
 
     def desired_rotation(self, s: float) -> np.ndarray:
         """R_d at arc length s: X' along the path tangent, zero roll and out-of-plane tilt."""
-        phi = float(self.path.tangent_angle(float(s)))
+        phi = self.path.tangent_angle(float(s))
         c, n = math.cos(phi), math.sin(phi)
         return np.array([[c, -n, 0.0], [n, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -213,9 +219,10 @@ class VirtualEnvironment:
             position: tool point in world [m], shape (2,) or (3,).
             rotation: tool orientation, tool -> world, shape (3, 3).
         """
-        closest, s = self.path.closest(position)
-        rot_err = pin.log3(self.desired_rotation(s).T @ rotation)
-        return np.concatenate((np.asarray(position, dtype=float)[:2] - closest, rot_err))
+        x, y = position[:2].tolist()
+        px, py, s = self.path._closest_xy(x, y)
+        r0, r1, r2 = pin.log3(self.desired_rotation(s).T @ rotation).tolist()
+        return np.array([x - px, y - py, r0, r1, r2])
 
     def wrench(self, position, rotation, velocity) -> np.ndarray:
         """F_r = -K_r x_e - B_r v: the tissue's wrench on the tool, shape (5,) [N, N m].

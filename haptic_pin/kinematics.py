@@ -63,8 +63,9 @@ def rotation_zyx(angles) -> np.ndarray:
         angles: [theta_x, theta_y, theta_z] [rad], shape (3,) — roll about X', then the tilts
             about Y' and Z' (the order of the paper's task directions).
     """
-    rx, ry, rz = angles
-    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    rx, ry, rz = (float(a) for a in angles)
+    cx, sx, cy, sy = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry)
+    cz, sz = math.cos(rz), math.sin(rz)
     return np.array(
         [
             [cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx],
@@ -115,8 +116,8 @@ class ChainState(NamedTuple):
     """Sdot v_ind, shape (nv,) [rad/s^2 or m/s^2]."""
     jacobian: np.ndarray
     """Task Jacobian J, shape (n_task, n_ind)."""
-    jacobian_dot_v: np.ndarray
-    """Jdot v_ind, shape (n_task,): task acceleration when a_ind = 0."""
+    jacobian_dot_v: np.ndarray | None
+    """Jdot v_ind, shape (n_task,): task acceleration when a_ind = 0 (None when not asked for)."""
     position_tool_in_world: np.ndarray
     """Tool point in world [m], shape (3,)."""
     rotation_tool_to_world: np.ndarray
@@ -191,9 +192,11 @@ class ClosedChain:
         self._S_template[self.idx_ind, np.arange(self.n_ind)] = 1.0
         self._zeros_nv = np.zeros(model.nv)
         self._n_pas = len(self.idx_pas)
+        self._q_warm_ind = self._q_warm[self.idx_ind]
         self._pas_list = self.idx_pas.tolist()
         # one loop, two rows, two passive joints: the planar five-bar, solved in scalar arithmetic
         self._planar = len(loops) == 1 and self._n_pas == 2
+        self._selection = loops[0].selection if self._planar else None
         self._s_pas = np.zeros((self._n_pas, self.n_ind))  # dq_pas/dq_ind at the last closure
         self._neg_jp_inv = np.zeros((self._n_pas,) * 2)  # -(dC/dq_pas)^-1 at the last closure
         self._mode_sign = 0.0  # fixed by the first successful closure
@@ -249,10 +252,17 @@ class ClosedChain:
         """
         if q_guess is None:
             first = self._q_warm.copy()
-            if self._n_pas:
-                step = self._s_pas @ (q_ind - first[self.idx_ind])
-                if step @ step < 0.25:
-                    first[self.idx_pas] += step
+            if self._planar:  # the usual call, on the fast path; the general loop on failure
+                p0, p1 = self._pas_list
+                s0, s1 = (self._s_pas @ (q_ind - self._q_warm_ind)).tolist()
+                first[p0] += s0
+                first[p1] += s1
+                try:
+                    return self._accept_warm(self._newton_planar(first, q_ind))
+                except LoopClosureError:
+                    pass
+            elif self._n_pas:
+                first[self.idx_pas] += self._s_pas @ (q_ind - self._q_warm_ind)
         else:
             first = q_guess
         error = None
@@ -268,7 +278,25 @@ class ClosedChain:
                     raise
         else:
             raise error
+        return self._accept_warm(q)
+
+    def adopt(self, q: np.ndarray) -> None:
+        """Take q, at which the constraints were just evaluated and close, as the last closure:
+        check its assembly mode and keep it as the warm start (used by inverse kinematics).
+
+        Raises:
+            LoopClosureError: q is singular or in the other assembly mode.
+        """
+        if self.n_constraints:
+            residual = self._residual
+            neg_inv, det = _neg_inv_det(self._jacobian_c, self.idx_pas)
+            self._accept(neg_inv, det, math.sqrt(residual @ residual), 0)
+        self._accept_warm(q.copy())
+
+    def _accept_warm(self, q: np.ndarray) -> np.ndarray:
+        """Keep q as the next warm start, with dq_pas/dq_ind there for the predictor."""
         self._q_warm = q.copy()
+        self._q_warm_ind = q[self.idx_ind]
         if self._n_pas:
             self._s_pas = self._neg_jp_inv @ self._jacobian_c.take(self.idx_ind, axis=1)
         return q
@@ -281,7 +309,7 @@ class ClosedChain:
             self._update_constraints(q)
             return q
         if self._planar:
-            return self._newton_planar(q)
+            return self._newton_planar(q, None)
         pas = self.idx_pas
         norm, neg_inv, det = math.inf, None, 0.0
         for iteration in range(self.max_iterations + 1):
@@ -301,13 +329,26 @@ class ClosedChain:
         self._accept(neg_inv, det, norm, iteration)
         return q
 
-    def _newton_planar(self, q: np.ndarray) -> np.ndarray:
+    def _newton_planar(self, q: np.ndarray, q_ind: np.ndarray | None) -> np.ndarray:
         """:meth:`_newton` for one loop of two independent rows and two passive joints (the planar
-        five-bar), in scalar arithmetic: the same iteration, without numpy's per-call cost."""
+        five-bar), in scalar arithmetic: the same iteration, without numpy's per-call cost.
+        Iterates on q in place (after setting q_ind into it, when given)."""
+        if q_ind is not None:
+            q[self.idx_ind] = q_ind
         p0, p1 = self._pas_list
+        model, data = self.model, self.data
+        loop, rows_t, _ = self._loop_rows[0]
+        constraint, cdata, sel = loop.constraint, loop.data, self._selection
         norm, det, a00, a01, a10, a11 = math.inf, 0.0, 0.0, 0.0, 0.0, 0.0
         for iteration in range(self.max_iterations + 1):
-            self._update_constraints(q)
+            pin.computeJointJacobians(model, data, q)
+            constraint.calc(model, data, cdata)
+            if sel is None:
+                self._residual = rows_t @ cdata.constraint_position_error
+                self._jacobian_c = rows_t @ constraint.jacobian(model, data, cdata)
+            else:  # rows that are coordinate axes: a view, no product
+                self._residual = cdata.constraint_position_error[sel]
+                self._jacobian_c = constraint.jacobian(model, data, cdata)[sel]
             (r0, r1), (row0, row1) = self._residual.tolist(), self._jacobian_c.tolist()
             a00, a01, a10, a11 = row0[p0], row0[p1], row1[p0], row1[p1]
             det = a00 * a11 - a01 * a10
@@ -323,8 +364,10 @@ class ClosedChain:
             scale = 1.0 if largest < 0.5 else 0.5 / largest
             q[p0] += scale * s0
             q[p1] += scale * s1
-        neg_inv = None if det == 0.0 else np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]])
-        self._accept(neg_inv, det, norm, iteration)
+        if abs(det) < 1e-12 or (self._mode_sign != 0.0 and math.copysign(1.0, det) != self._mode_sign):
+            self._accept(None if det == 0.0 else np.eye(2), det, norm, iteration)  # raises the right error
+        self._mode_sign = math.copysign(1.0, det)
+        self._neg_jp_inv = np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]])
         return q
 
     def _accept(self, neg_inv: np.ndarray | None, det: float, norm: float, iteration: int) -> None:
@@ -369,13 +412,18 @@ class ClosedChain:
         drift = np.zeros(model.nv)
         if self._n_pas:
             jdot_v = np.empty(self.n_constraints)
-            for loop, rows_t, span in self._loop_rows:
+            if self._selection is not None:
+                loop = self._loop_rows[0][0]
                 loop.constraint.calc(model, data, loop.data)
-                np.dot(rows_t, loop.data.constraint_acceleration_error, out=jdot_v[span])
+                jdot_v = loop.data.constraint_acceleration_error[self._selection]
+            else:
+                for loop, rows_t, span in self._loop_rows:
+                    loop.constraint.calc(model, data, loop.data)
+                    np.dot(rows_t, loop.data.constraint_acceleration_error, out=jdot_v[span])
             drift[self.idx_pas] = self._neg_jp_inv @ jdot_v
         return JointState(q, v, S, drift)
 
-    def state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> ChainState:
+    def state(self, q_ind: np.ndarray, v_ind: np.ndarray, jacobian_dot_v: bool = True) -> ChainState:
         """Close the loops and compute S, Sdot v_ind, the tool pose, J and Jdot v_ind.
 
         One loop closure, one ``forwardKinematics`` (velocities, zero acceleration) and the
@@ -385,6 +433,8 @@ class ClosedChain:
         Args:
             q_ind: independent coordinates, shape (n_ind,).
             v_ind: independent velocities, shape (n_ind,).
+            jacobian_dot_v: False leaves ``jacobian_dot_v`` None (a computed-torque law written
+                with RNEA does not need it).
         """
         model, data, frame = self.model, self.data, self.tool_frame
         q, v, S, drift = self.joint_state(q_ind, v_ind)
@@ -395,9 +445,11 @@ class ClosedChain:
         jac_tree = np.concatenate((jac_world[:2], jac_local[3:]))
         # tool acceleration at a = drift: classical point acceleration in world (it carries the
         # w x v term), angular acceleration in LOCAL; both affine in a, slope jac_tree
-        acc_point = pin.getFrameClassicalAcceleration(model, data, frame, LOCAL_WORLD_ALIGNED).linear
-        acc_angular = pin.getFrameAcceleration(model, data, frame, LOCAL).angular
-        jac_dot_v = np.concatenate((acc_point[:2], acc_angular)) + jac_tree @ drift
+        jac_dot_v = None
+        if jacobian_dot_v:
+            acc_point = pin.getFrameClassicalAcceleration(model, data, frame, LOCAL_WORLD_ALIGNED).linear
+            acc_angular = pin.getFrameAcceleration(model, data, frame, LOCAL).angular
+            jac_dot_v = np.concatenate((acc_point[:2], acc_angular)) + jac_tree @ drift
         placement = data.oMf[frame]
         return ChainState(
             q, v, S, drift, jac_tree @ S, jac_dot_v, placement.translation.copy(), placement.rotation.copy()

@@ -16,6 +16,7 @@ Example:
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -179,9 +180,10 @@ class Mechanism:
         """
         return self.chain.close(self._q_ind(q_ind)).copy()
 
-    def state(self, q_ind, v_ind) -> ChainState:
-        """Kinematics of one state (q_ind [rad], v_ind [rad/s], shapes (n_ind,)), computed once."""
-        return self.chain.state(self._q_ind(q_ind), self._v_ind(v_ind))
+    def state(self, q_ind, v_ind, jacobian_dot_v: bool = True) -> ChainState:
+        """Kinematics of one state (q_ind [rad], v_ind [rad/s], shapes (n_ind,)), computed once
+        (``jacobian_dot_v=False`` skips Jdot v_ind)."""
+        return self.chain.state(self._q_ind(q_ind), self._v_ind(v_ind), jacobian_dot_v)
 
     def tool_pose(self, q_ind) -> tuple[np.ndarray, np.ndarray]:
         """Tool point in world [m], shape (3,), and rotation tool -> world, shape (3, 3)."""
@@ -237,7 +239,9 @@ class Mechanism:
         chain = self.chain
         start = chain._q_warm.copy()
         if q_ind_guess is not None:
-            start[chain.idx_ind] = self._q_ind(q_ind_guess)
+            guess = self._q_ind(q_ind_guess)
+            start[chain.idx_pas] += chain._s_pas @ (guess - chain._q_warm_ind)  # first order along the loop
+            start[chain.idx_ind] = guess
         starts = [start]
         if chain._q_home is not None:
             starts.append(chain._q_home)
@@ -245,7 +249,7 @@ class Mechanism:
             q = self._solve_pose(x_task, q_start, tolerance, max_iterations)
             q_ind = q[chain.idx_ind].copy()
             if self.within_limits(q_ind):
-                chain.close(q_ind, q_guess=q)  # checks the assembly mode, stores the warm start
+                chain.adopt(q)  # checks the assembly mode, stores the warm start
                 return q_ind
         outside = tuple(
             name
@@ -261,25 +265,27 @@ class Mechanism:
         """Newton iterations on [loop residual; tool pose error] over the full q (a new array)."""
         chain, model, data = self.chain, self.model, self.chain.data
         target_rotation = rotation_zyx(x_task[2:])
-        norm = np.inf
+        target_xy = x_task[:2]
+        n_c = chain.n_constraints
+        residual = np.empty(n_c + N_TASK)
+        jacobian = np.empty((n_c + N_TASK, model.nv))
+        norm = math.inf
         for iteration in range(max_iterations + 1):
             chain._update_constraints(q)
             placement = pin.updateFramePlacement(model, data, self._tool_id)
-            rot_err = pin.log3(target_rotation.T @ placement.rotation)
-            residual = np.concatenate((chain._residual, placement.translation[:2] - x_task[:2], rot_err))
-            norm = float(np.linalg.norm(residual))
+            rot_rel = target_rotation.T @ placement.rotation
+            residual[:n_c] = chain._residual
+            residual[n_c : n_c + 2] = placement.translation[:2] - target_xy
+            residual[n_c + 2 :] = pin.log3(rot_rel)
+            norm = math.sqrt(residual @ residual)
             if norm < tolerance:
                 return chain.wrap(q)
-            if iteration == max_iterations or not np.isfinite(norm):
+            if iteration == max_iterations or not math.isfinite(norm):
                 break
             jac_local = pin.getFrameJacobian(model, data, self._tool_id, pin.ReferenceFrame.LOCAL)
-            jacobian = np.vstack(
-                (
-                    chain._jacobian_c,
-                    (placement.rotation @ jac_local[:3])[:2],
-                    pin.Jlog3(target_rotation.T @ placement.rotation) @ jac_local[3:],
-                )
-            )
+            jacobian[:n_c] = chain._jacobian_c
+            jacobian[n_c : n_c + 2] = placement.rotation[:2] @ jac_local[:3]
+            jacobian[n_c + 2 :] = pin.Jlog3(rot_rel) @ jac_local[3:]
             if jacobian.shape[0] == jacobian.shape[1]:  # the usual case: as many equations as joints
                 _, _, step, info = dgesv(jacobian, residual)
             if jacobian.shape[0] != jacobian.shape[1] or info != 0:
@@ -290,7 +296,7 @@ class Mechanism:
     def within_limits(self, q_ind) -> bool:
         """True when q_ind is inside the URDF joint limits of the independent joints."""
         q_ind = self._q_ind(q_ind)
-        return bool(np.all(q_ind >= self.lower_limits) and np.all(q_ind <= self.upper_limits))
+        return bool((q_ind >= self.lower_limits).all() and (q_ind <= self.upper_limits).all())
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q_ind) -> np.ndarray:
@@ -336,9 +342,8 @@ class Mechanism:
         """
         self._require_task()
         st = self.state(q_ind, v_ind)
-        M_ind, h_ind, g_ind = dynamics.joint_space_terms(self.model, self.data, st)
-        M_m, V_m, G_m = dynamics.task_space_terms(M_ind, h_ind, g_ind, st)
-        return M_m, V_m, G_m, st.jacobian.copy()
+        M_m, V_m, G_m = dynamics.task_space_terms(self.model, self.data, st)
+        return M_m, V_m, G_m, st.jacobian
 
     # ------------------------------------------------------------------ energy
     def kinetic_energy(self, q_ind, v_ind) -> float:

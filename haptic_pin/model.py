@@ -304,6 +304,16 @@ class PointLoop:
     data: object  # its constraint data
     rows: np.ndarray
 
+    @property
+    def selection(self) -> slice | None:
+        """The rows as a slice of the residual's components when they are consecutive
+        coordinate axes (the usual planar loop: slice(0, 2)), else None."""
+        r = self.rows.shape[1]
+        for start in range(4 - r):
+            if np.array_equal(self.rows, np.eye(3)[:, start : start + r]):
+                return slice(start, start + r)
+        return None
+
 
 def build_loops(model: pin.Model, spec: MechanismSpec, n_samples: int = 8, seed: int = 0) -> list[PointLoop]:
     """Create the point-anchor constraints of ``spec.loops`` and find each loop's independent rows.
@@ -338,5 +348,10 @@ def build_loops(model: pin.Model, spec: MechanismSpec, n_samples: int = 8, seed:
         u, sing, _ = np.linalg.svd(np.hstack(stacked))
         rank = int(np.sum(sing > 1e-9 * max(sing[0], 1e-300)))
         rows = u[:, :rank].copy()
+        # prefer the coordinate axes of frame a when they span the same directions (a planar
+        # loop drawn in its frame's x-y plane): then the rows are a selection, not a product
+        axes = [i for i in range(3) if np.linalg.norm(rows.T[:, i]) > 1.0 - 1e-9]
+        if len(axes) == rank:
+            rows = np.eye(3)[:, axes]
         loops.append(PointLoop(loop, constraint, cdata, rows))
     return loops

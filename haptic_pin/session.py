@@ -87,6 +87,8 @@ class Session:
         q = np.empty((len(self.time), mech.n_ind))
         guess = None
         for k, pose in enumerate(self.pose):
+            if k >= 2:  # extrapolate the last two solutions: Newton then needs one step
+                guess = 2.0 * q[k - 1] - q[k - 2]
             try:
                 q[k] = guess = mech.inverse_kinematics(pose, q_ind_guess=guess)
             except (WorkspaceError, LoopClosureError) as exc:

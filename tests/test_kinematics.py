@@ -164,3 +164,16 @@ def test_bad_arrays_raise_input_error(mech, bad):
         mech.full_configuration(bad)
     with pytest.raises(InputError):
         mech.task_dynamics(mech.home, bad)
+
+
+def test_planar_fast_path_equals_the_general_newton(random_states):
+    """The scalar planar closure and its row selection give what the general path gives."""
+    fast, general = Mechanism.default(), Mechanism.default()
+    chain = general.chain
+    chain._planar, chain._selection = False, None
+    loop = chain.loops[0]
+    assert loop.selection == slice(0, 2)  # the planar loop's rows are frame a's x and y
+    for q_ind, v_ind, _ in random_states:
+        a, b = fast.state(q_ind, v_ind), general.state(q_ind, v_ind)
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(x, y, atol=1e-12)

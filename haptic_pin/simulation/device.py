@@ -36,6 +36,11 @@ class Drives:
         self.coulomb = np.asarray(config.coulomb_friction) * self.ratio
         self.viscous = np.asarray(config.viscous_friction) * self.ratio**2
         self.friction_velocity = config.friction_velocity
+        # per-tick constants: volts -> amperes and amperes -> joint torque of the real drives
+        self._peak_voltage = self.peak_current / self.amplifier_gain
+        self._torque_per_volt = self.torque_per_amp * self.amplifier_gain
+        self._inverse_velocity = 1.0 / self.friction_velocity
+        self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous))
 
     def command(self, tau_ind: np.ndarray) -> np.ndarray:
         """Controller side: u = (K_T K_amp N)^-1 tau with the model's constants [V] (Eq. 7)."""
@@ -43,14 +48,15 @@ class Drives:
 
     def torque(self, u: np.ndarray) -> tuple[np.ndarray, bool]:
         """Device side: joint torques [N m] of the real drives for command u [V], and whether
-        any amplifier hit its current limit."""
-        current = self.amplifier_gain * u
-        clipped = np.clip(current, -self.peak_current, self.peak_current)
-        return self.torque_per_amp * clipped, bool(np.any(clipped != current))
+        any amplifier hit its current limit (i = K_amp u clipped to +-I_peak, tau = N K_T i)."""
+        clipped = np.minimum(np.maximum(u, -self._peak_voltage), self._peak_voltage)
+        return self._torque_per_volt * clipped, bool((clipped != u).any())
 
     def friction(self, v_ind: np.ndarray) -> np.ndarray:
         """Joint-side friction torque opposing v_ind [N m], shape (n_ind,)."""
-        return self.coulomb * np.tanh(v_ind / self.friction_velocity) + self.viscous * v_ind
+        if not self._has_friction:
+            return np.zeros_like(v_ind)
+        return self.coulomb * np.tanh(v_ind * self._inverse_velocity) + self.viscous * v_ind
 
     def friction_slope(self, v_ind: np.ndarray) -> np.ndarray:
         """d(friction)/dv [N m s/rad], shape (n_ind,): steep near v = 0 (c / v_s), which makes an
@@ -73,28 +79,37 @@ class JointEstimator:
         counts = np.asarray(config.counts_per_rev) * ratio
         self.exact = bool(np.all(counts == 0))
         self.resolution = np.where(counts > 0, 2.0 * np.pi / np.where(counts > 0, counts, 1.0), 0.0)
+        """Joint angle per count [rad], shape (n_ind,) (0: exact)."""
+        self._partly_exact = bool(np.any(counts == 0)) and not self.exact
+        self._counts_per_rad = np.where(counts > 0, counts / (2.0 * np.pi), 1.0)
+        self._rad_per_count = np.where(counts > 0, self.resolution, 1.0)
         self.period = period
         self.alpha_v = float(np.exp(-2.0 * np.pi * config.velocity_cutoff * period))
         self.alpha_a = float(np.exp(-2.0 * np.pi * config.acceleration_cutoff * period))
+        self._gain_v = (1.0 - self.alpha_v) / period  # filter weight of the raw difference
+        self._gain_a = (1.0 - self.alpha_a) / period
         self.q = self.v = self.a = None
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """Encoder reading of joint angles q [rad] (exact where the resolution is 0)."""
-        r = self.resolution
-        return np.where(r > 0, np.round(q / np.where(r > 0, r, 1.0)) * r, q)
+        measured = np.round(q * self._counts_per_rad) * self._rad_per_count
+        if self._partly_exact:
+            measured = np.where(self.resolution > 0, measured, q)
+        return measured
 
     def update(self, q: np.ndarray, v: np.ndarray, a: np.ndarray):
-        """One sample: the true (q, v, a) of the device in, the estimate (q, v, a) out."""
+        """One sample: the true (q, v, a) of the device in, the estimate (q, v, a) out.
+
+        v_k = alpha_v v_(k-1) + (1 - alpha_v) (q_k - q_(k-1)) / T, and the same for a from v.
+        """
         if self.exact:
             return q, v, a
         q_meas = self.quantise(q)
         if self.q is None:  # start at rest at the first reading
             self.q, self.v, self.a = q_meas, np.zeros_like(q), np.zeros_like(q)
             return q_meas, self.v, self.a
-        v_raw = (q_meas - self.q) / self.period
-        v_new = self.alpha_v * self.v + (1.0 - self.alpha_v) * v_raw
-        a_raw = (v_new - self.v) / self.period
-        self.a = self.alpha_a * self.a + (1.0 - self.alpha_a) * a_raw
+        v_new = self.alpha_v * self.v + self._gain_v * (q_meas - self.q)
+        self.a = self.alpha_a * self.a + self._gain_a * (v_new - self.v)
         self.q, self.v = q_meas, v_new
         return q_meas, v_new, self.a
 
@@ -109,22 +124,33 @@ class ForceSensor:
         rng: numpy Generator for the noise (seeded by the run).
     """
 
-    def __init__(self, config: SensorConfig, period: float, rng: np.random.Generator):
+    def __init__(self, config: SensorConfig, period: float, rng: np.random.Generator, block: int = 4096):
         self.noise = np.asarray(config.noise, dtype=float)
         self.bias = np.asarray(config.bias, dtype=float)
-        self.alpha = (
-            0.0 if not np.isfinite(config.bandwidth) else float(np.exp(-2.0 * np.pi * config.bandwidth * period))
-        )
+        bandwidth = config.bandwidth
+        self.alpha = 0.0 if not np.isfinite(bandwidth) else float(np.exp(-2.0 * np.pi * bandwidth * period))
         self.rng = rng
         self.state = None
+        self._noisy = bool(np.any(self.noise))
+        self._block = block
+        self._draws = np.empty((0, 5))
+        self._next = 0
+
+    def _white(self) -> np.ndarray:
+        """Next white-noise sample (drawn in blocks: the same stream, fewer calls)."""
+        if self._next == len(self._draws):
+            self._draws = self.noise * self.rng.standard_normal((self._block, 5))
+            self._next = 0
+        self._next += 1
+        return self._draws[self._next - 1]
 
     def read(self, wrench: np.ndarray) -> np.ndarray:
         """The reading [N, N m], shape (5,), of the wrench the device applies to the hand."""
         raw = wrench + self.bias
-        if np.any(self.noise):
-            raw = raw + self.noise * self.rng.standard_normal(5)
+        if self._noisy:
+            raw += self._white()
         if self.state is None or self.alpha == 0.0:
             self.state = raw
         else:
-            self.state = self.alpha * self.state + (1.0 - self.alpha) * raw
+            self.state = self.alpha * (self.state - raw) + raw
         return self.state

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
+from scipy.linalg.lapack import dgesv
 
 from ..control import ClosedLoopController, OpenLoopController
 from ..environment import FULL_SCALE
@@ -114,18 +115,14 @@ class _Plant:
         self.jac_inv_t = np.empty((n, 5, 5))
         self.tau_needed = np.empty((n, true_mech.n_ind))
         self.f_des = np.empty((n, 5))
-        self.pose = np.empty((n, 2))
-        self.rotation = np.empty((n, 3, 3))
-        self.v_task = np.empty((n, 5))
         model, data = true_mech.model, true_mech.data
+        eye = np.eye(5)
         for k in range(n):
-            st = true_mech.state(traj.q[k], traj.v[k])
+            st = true_mech.state(traj.q[k], traj.v[k], jacobian_dot_v=False)
             self.tau_needed[k] = st.S.T @ pin.rnea(model, data, st.q, st.v, st.S @ traj.a[k] + st.drift)
-            self.jac_inv_t[k] = np.linalg.inv(st.jacobian).T
-            self.v_task[k] = st.jacobian @ traj.v[k]
-            self.pose[k] = st.position_tool_in_world[:2]
-            self.rotation[k] = st.rotation_tool_to_world
-            self.f_des[k] = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, self.v_task[k])
+            self.jac_inv_t[k] = dgesv(st.jacobian.T, eye)[2]
+            velocity = st.jacobian @ traj.v[k]
+            self.f_des[k] = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, velocity)
             if progress is not None and k % 500 == 499:
                 progress(500)
 
@@ -226,14 +223,14 @@ def _run_replay(name, controller, config, traj, plant, rng, progress) -> LoopRes
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet)
     q_e, v_e, a_e = estimator.update(traj.q[0], traj.v[0], traj.a[0])
-    st = mech.state(q_e, v_e)
+    st = mech.state(q_e, v_e, jacobian_dot_v=False)
     tau_applied, sat = drives.torque(drives.command(controller.feedforward(st, v_e, a_e)))
     reading = sensor.read(plant.jac_inv_t[0] @ (tau_applied - friction[0] - plant.tau_needed[0]))
     f_des_reading = controller.desired_wrench(st, v_e)
     for k in range(n):
         if k:
             q_e, v_e, a_e = estimator.update(traj.q[k], traj.v[k], traj.a[k])
-            st = mech.state(q_e, v_e)
+            st = mech.state(q_e, v_e, jacobian_dot_v=False)
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = plant.jac_inv_t[k] @ (tau_applied - friction[k] - plant.tau_needed[k])
             reading = sensor.read(wrench)
@@ -268,7 +265,7 @@ def _run_coupled(name, controller, config, session, traj, true_mech, rng, progre
     for k in range(n):
         try:
             q_e, v_e, a_e = estimator.update(q, v, a)
-            st_c = mech.state(q_e, v_e)
+            st_c = mech.state(q_e, v_e, jacobian_dot_v=False)
             if reading is None:  # first tick: no reading yet, no error
                 reading = controller.desired_wrench(st_c, v_e)
             tau_cmd, _ = controller.command(st_c, v_e, a_e, reading, sat, period)

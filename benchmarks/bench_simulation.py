@@ -1,0 +1,84 @@
+"""Cost of the force-control simulation on this machine (a table, not a test).
+
+    python benchmarks/bench_simulation.py
+
+Targets (issue 3): closed-loop control tick (state update, dynamics, control law, sensor model)
+<= 50 us median; a 10 s, 1 kHz session in replay <= 1 s and in coupled mode <= 5 s.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from haptic_pin import Mechanism
+from haptic_pin.control import ClosedLoopController
+from haptic_pin.environment import FULL_SCALE
+from haptic_pin.session import generate_session
+from haptic_pin.simulation import SimulationConfig, simulate
+from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
+
+
+def tick_costs(n: int = 3000) -> dict:
+    """Median us of each part of a closed-loop replay tick, along a real session."""
+    config = SimulationConfig()
+    mech = Mechanism.default()
+    traj = generate_session(n / 1000.0 + 0.5, 1000.0, seed=0).joint_trajectory(Mechanism.default())
+    controller = ClosedLoopController(mech, config.environment, config.controller, FULL_SCALE)
+    drives = Drives(mech.actuators, config.device)
+    estimator = JointEstimator(config.encoder, drives.ratio, 1e-3)
+    sensor = ForceSensor(config.sensor, 1e-3, np.random.default_rng(0))
+    parts = {k: [] for k in ("encoders", "state", "law", "drives", "sensor", "tick")}
+    jit = np.eye(5)
+    clock = time.perf_counter
+    for k in range(n):
+        t0 = clock()
+        q, v, a = estimator.update(traj.q[k], traj.v[k], traj.a[k])
+        t1 = clock()
+        st = mech.state(q, v, jacobian_dot_v=False)
+        t2 = clock()
+        tau, _ = controller.command(st, v, a, np.zeros(5), False, 1e-3)
+        t3 = clock()
+        tau_applied, _ = drives.torque(drives.command(tau))
+        friction = drives.friction(traj.v[k])
+        wrench = jit @ (tau_applied - friction)
+        t4 = clock()
+        sensor.read(wrench)
+        t5 = clock()
+        for key, dt in zip(parts, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t5 - t0)):
+            parts[key].append(dt)
+    return {k: 1e6 * float(np.median(v)) for k, v in parts.items()}
+
+
+def run_time(mode: str, control: str) -> dict:
+    config = SimulationConfig().replace({"mode": mode, "control": control, "session": {"duration": 10.0}})
+    t0 = time.perf_counter()
+    result = simulate(config)
+    return {"total": time.perf_counter() - t0, **result.wall_time}
+
+
+def main() -> None:
+    costs = tick_costs()
+    print(f"{'closed-loop replay tick, part':<40}{'median [us]':>12}{'target':>10}")
+    for key, us in costs.items():
+        target = "50" if key == "tick" else ""
+        mark = "" if not target else (" ok" if us <= 50 else " MISSED")
+        print(f"{key:<40}{us:>12.1f}{target:>10}{mark}")
+    print()
+    print(f"{'10 s session at 1 kHz':<40}{'prepare [s]':>12}{'law [s]':>10}{'total [s]':>11}{'target':>8}")
+    for mode, target in (("replay", 1.0), ("coupled", 5.0)):
+        times = run_time(mode, "closed")
+        law = times["closed_loop"]
+        mark = "ok" if law + times["prepare"] <= target else "MISSED"
+        row = f"{mode + ', closed loop':<40}{times['prepare']:>12.2f}{law:>10.2f}{times['total']:>11.2f}"
+        print(f"{row}{target:>7.0f} {mark}")
+    times = run_time("replay", "both")
+    print(
+        f"{'replay, open and closed (the default)':<40}{times['prepare']:>12.2f}"
+        f"{times['open_loop'] + times['closed_loop']:>10.2f}{times['total']:>11.2f}"
+    )
+
+
+if __name__ == "__main__":
+    main()
