@@ -29,6 +29,7 @@ def tick_costs(n: int = 3000) -> dict:
     drives = Drives(mech.actuators, config.device)
     estimator = JointEstimator(config.encoder, drives.ratio, 1e-3)
     sensor = ForceSensor(config.sensor, 1e-3, np.random.default_rng(0))
+    friction = [drives.friction(v) for v in traj.v]
     parts = {k: [] for k in ("encoders", "state", "law", "drives", "sensor", "tick")}
     jit = np.eye(5)
     clock = time.perf_counter
@@ -36,13 +37,12 @@ def tick_costs(n: int = 3000) -> dict:
         t0 = clock()
         q, v, a = estimator.update(traj.q[k], traj.v[k], traj.a[k])
         t1 = clock()
-        st = mech.state(q, v, jacobian_dot_v=False)
+        st = mech.chain.state(q, v, False)
         t2 = clock()
         tau, _ = controller.command(st, v, a, np.zeros(5), False, 1e-3)
         t3 = clock()
-        tau_applied, _ = drives.torque(drives.command(tau))
-        friction = drives.friction(traj.v[k])
-        wrench = jit @ (tau_applied - friction)
+        tau_applied, _ = drives.apply(tau)
+        wrench = jit @ (tau_applied - friction[k])
         t4 = clock()
         sensor.read(wrench)
         t5 = clock()

@@ -8,6 +8,8 @@ import numpy as np
 
 from .exceptions import InputError
 
+_FLOAT64 = np.dtype(np.float64)
+
 
 def as_vector(value, size: int, name: str) -> np.ndarray:
     """Return ``value`` as a finite float64 vector of shape (size,).
@@ -19,9 +21,13 @@ def as_vector(value, size: int, name: str) -> np.ndarray:
     Raises:
         InputError: on a wrong shape or a NaN/Inf entry.
     """
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (size,):
-        if math.isfinite(value @ value):  # (an overflow to inf falls through to the full check)
-            return value
+    if (
+        type(value) is np.ndarray
+        and value.dtype is _FLOAT64
+        and value.shape == (size,)
+        and math.isfinite(np.add.reduce(value))  # (an overflow to inf falls through to the full check)
+    ):
+        return value
     try:
         array = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:

@@ -411,12 +411,12 @@ class ClosedChain:
         pin.forwardKinematics(model, data, q, v, self._zeros_nv)
         drift = np.zeros(model.nv)
         if self._n_pas:
-            jdot_v = np.empty(self.n_constraints)
             if self._selection is not None:
                 loop = self._loop_rows[0][0]
                 loop.constraint.calc(model, data, loop.data)
                 jdot_v = loop.data.constraint_acceleration_error[self._selection]
             else:
+                jdot_v = np.empty(self.n_constraints)
                 for loop, rows_t, span in self._loop_rows:
                     loop.constraint.calc(model, data, loop.data)
                     np.dot(rows_t, loop.data.constraint_acceleration_error, out=jdot_v[span])

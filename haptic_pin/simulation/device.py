@@ -41,10 +41,18 @@ class Drives:
         self._torque_per_volt = self.torque_per_amp * self.amplifier_gain
         self._inverse_velocity = 1.0 / self.friction_velocity
         self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous))
+        self._peak_demand = self._peak_voltage * self.nominal_gain  # torque demand at the current limit
+        self._demand_gain = self._torque_per_volt / self.nominal_gain  # true torque per demanded torque
 
     def command(self, tau_ind: np.ndarray) -> np.ndarray:
         """Controller side: u = (K_T K_amp N)^-1 tau with the model's constants [V] (Eq. 7)."""
         return tau_ind / self.nominal_gain
+
+    def apply(self, tau_ind: np.ndarray) -> tuple[np.ndarray, bool]:
+        """The real drives' joint torques for the controller's demand tau_ind, and whether any
+        amplifier saturated: ``torque(command(tau_ind))`` in three array operations."""
+        clipped = np.minimum(np.maximum(tau_ind, -self._peak_demand), self._peak_demand)
+        return self._demand_gain * clipped, bool((clipped != tau_ind).any())
 
     def torque(self, u: np.ndarray) -> tuple[np.ndarray, bool]:
         """Device side: joint torques [N m] of the real drives for command u [V], and whether

@@ -223,23 +223,23 @@ def _run_replay(name, controller, config, traj, plant, rng, progress) -> LoopRes
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet)
     q_e, v_e, a_e = estimator.update(traj.q[0], traj.v[0], traj.a[0])
-    st = mech.state(q_e, v_e, jacobian_dot_v=False)
-    tau_applied, sat = drives.torque(drives.command(controller.feedforward(st, v_e, a_e)))
+    st = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
+    tau_applied, sat = drives.apply(controller.feedforward(st, v_e, a_e))
     reading = sensor.read(plant.jac_inv_t[0] @ (tau_applied - friction[0] - plant.tau_needed[0]))
     f_des_reading = controller.desired_wrench(st, v_e)
     for k in range(n):
         if k:
             q_e, v_e, a_e = estimator.update(traj.q[k], traj.v[k], traj.a[k])
-            st = mech.state(q_e, v_e, jacobian_dot_v=False)
+            st = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = plant.jac_inv_t[k] @ (tau_applied - friction[k] - plant.tau_needed[k])
             reading = sensor.read(wrench)
             tau_cmd, _ = controller.command(st, v_e, a_e, reading, sat, period)
-            tau_applied, sat = drives.torque(drives.command(tau_cmd))
+            tau_applied, sat = drives.apply(tau_cmd)
         else:  # the reading is the previous sample's: compare it with that sample's F_des
             tau_cmd, f_des_now = controller.command(st, v_e, a_e, reading, sat, period, f_des_reading)
             f_des_reading = f_des_now
-            tau_applied, sat = drives.torque(drives.command(tau_cmd))
+            tau_applied, sat = drives.apply(tau_cmd)
             wrench = plant.jac_inv_t[k] @ (tau_applied - friction[k] - plant.tau_needed[k])
             reading = sensor.read(wrench)
         f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
@@ -265,11 +265,11 @@ def _run_coupled(name, controller, config, session, traj, true_mech, rng, progre
     for k in range(n):
         try:
             q_e, v_e, a_e = estimator.update(q, v, a)
-            st_c = mech.state(q_e, v_e, jacobian_dot_v=False)
+            st_c = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
             if reading is None:  # first tick: no reading yet, no error
                 reading = controller.desired_wrench(st_c, v_e)
             tau_cmd, _ = controller.command(st_c, v_e, a_e, reading, sat, period)
-            tau_applied, sat = drives.torque(drives.command(tau_cmd))  # held for the period
+            tau_applied, sat = drives.apply(tau_cmd)  # held for the period
             kn = min(k + 1, n - 1)
             for j in range(substeps):
                 st = true_mech.state(q, v)
