@@ -34,6 +34,9 @@ def main():
 
 
 def _register():
+    import matplotlib
+
+    matplotlib.use("Agg")  # the CLI writes figure files and never opens a window
     from . import model_cmd, simulate_cmd, stability_cmd
 
     main.add_command(model_cmd.model)

@@ -59,7 +59,8 @@ class Mechanism:
         passive_joints: names of the other joints, solved by loop closure.
         actuators: one :class:`Actuator` per independent joint (unit drive if not declared).
         tool_frame: name of the task frame.
-        home: q_ind of the home pose (the workspace centre, tool axes along world axes) [rad].
+        home: q_ind of the home pose [rad]: the workspace centre with the tool axes along the world
+            axes, or (no five-dof workspace declared) the middle of the joint ranges.
     """
 
     def __init__(self, urdf_path: str | Path, spec: MechanismSpec):
@@ -149,7 +150,11 @@ class Mechanism:
     def _find_home(self) -> np.ndarray:
         """IK of the workspace centre with the tool axes along the world axes; else the seed."""
         if self.spec.workspace_centre is None or self.n_ind != N_TASK:
-            q = self.chain.close(np.zeros(self.n_ind))
+            # the middle of the independent joints' ranges (0 where the URDF sets no limits)
+            limited = np.isfinite(self.lower_limits) & np.isfinite(self.upper_limits)
+            middle = np.zeros(self.n_ind)
+            middle[limited] = 0.5 * (self.lower_limits[limited] + self.upper_limits[limited])
+            q = self.chain.close(middle)
             return q[self.chain.idx_ind].copy()
         x, y = self.spec.workspace_centre
         return self.inverse_kinematics([x, y, 0.0, 0.0, 0.0])

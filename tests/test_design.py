@@ -48,3 +48,28 @@ def test_peak_loads_within_motor_peak_torque(mech, sweep):
     peak = np.array([a.peak_joint_torque for a in mech.actuators])
     for _, _, J, gravity in sweep:
         assert np.all(np.abs(gravity) + np.abs(J.T) @ PEAK_WRENCH <= peak)
+
+
+def test_planar_map_agrees_with_the_jacobian(mech):
+    from haptic_pin.design import planar_map
+
+    pm = planar_map(mech, nx=5, ny=5, margin=0.0)
+    assert np.all(np.isfinite(pm.cond)) and np.all(pm.torque_use < 1.0)
+    i, j = 1, 3
+    q_ind = mech.inverse_kinematics([pm.x[j], pm.y[i], 0.0, 0.0, 0.0])
+    J = mech.task_dynamics(q_ind, np.zeros(5))[3]
+    assert pm.cond[i, j] == pytest.approx(np.linalg.cond(J))
+    assert pm.cond_planar[i, j] == pytest.approx(np.linalg.cond(J[:2, :2]))
+
+
+def test_singularity_map_signs(mech):
+    from haptic_pin.design import singularity_map
+
+    q1, q2, det_pas, det_task = singularity_map(mech, n=9)
+    # inside the joint limits: one assembly mode, no serial singularity
+    assert np.all(np.isfinite(det_pas)) and len(np.unique(np.sign(det_pas))) == 1
+    assert len(np.unique(np.sign(det_task))) == 1
+    # wider: the task Jacobian's determinant changes sign (a singular curve)
+    _, _, _, wide = singularity_map(mech, n=21, q1_range=(0.8, 4.8), q2_range=(-1.6, 2.3))
+    finite = wide[np.isfinite(wide)]
+    assert finite.min() < 0 < finite.max()

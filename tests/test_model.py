@@ -152,3 +152,29 @@ def test_loop_that_cannot_close(tmp_path):
 def test_missing_loop_file():
     with pytest.raises(ModelError, match="cannot read"):
         load_spec("/nonexistent/loops.toml")
+
+
+def test_second_five_bar_example_through_the_same_loader():
+    """examples/fivebar_planar (the README's worked example): a different, horizontal five-bar
+    with two independent joints. Its tip from the loop closure equals the circle intersection."""
+    from pathlib import Path
+
+    toml = Path(__file__).resolve().parent.parent / "examples" / "fivebar_planar" / "fivebar_planar.toml"
+    mech = Mechanism.from_urdf(None, loops=toml)
+    assert mech.independent_joints == ("motor_a", "motor_b") and mech.passive_joints == ("elbow_a", "elbow_b")
+    d, l1, l2 = 0.03, 0.10, 0.15
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q_ind = mech.home + rng.uniform(-0.3, 0.3, 2)
+        ea = np.array([-d + l1 * np.cos(q_ind[0]), l1 * np.sin(q_ind[0])])
+        eb = np.array([d + l1 * np.cos(q_ind[1]), l1 * np.sin(q_ind[1])])
+        half = np.linalg.norm(eb - ea) / 2
+        mid = (ea + eb) / 2
+        normal = np.array([-(eb - ea)[1], (eb - ea)[0]]) / (2 * half)
+        tip = mid + np.sqrt(l2**2 - half**2) * normal  # elbows out: the tip above the elbows
+        position, _ = mech.tool_pose(q_ind)
+        np.testing.assert_allclose(position[:2], tip, atol=1e-12)
+        M = mech.mass_matrix(q_ind)
+        assert np.all(np.linalg.eigvalsh(M) > 0)
+    # horizontal: gravity does no work
+    np.testing.assert_allclose(mech.gravity(mech.home), 0.0, atol=1e-15)

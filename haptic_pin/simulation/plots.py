@@ -3,14 +3,11 @@ each function returns a new Figure; nothing is shown)."""
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from ..environment import FULL_SCALE  # noqa: E402
-from .metrics import AXES  # noqa: E402
+from ..environment import FULL_SCALE
+from .metrics import AXES
 
 __all__ = ["FIGURES", "plot_actuator_angles", "plot_desired_forces", "plot_force_errors", "plot_path"]
 

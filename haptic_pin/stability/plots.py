@@ -3,14 +3,11 @@ returns the Figure; nothing is shown)."""
 
 from __future__ import annotations
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .analysis import PAPER_STIFFNESSES, StabilityReport  # noqa: E402
-from .rootlocus import RootLocus  # noqa: E402
+from .analysis import PAPER_STIFFNESSES, StabilityReport
+from .rootlocus import RootLocus
 
 __all__ = ["plot_k_sweep", "plot_root_locus", "plot_stability_map", "plot_step"]
 
