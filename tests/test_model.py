@@ -178,3 +178,22 @@ def test_second_five_bar_example_through_the_same_loader():
         assert np.all(np.linalg.eigvalsh(M) > 0)
     # horizontal: gravity does no work
     np.testing.assert_allclose(mech.gravity(mech.home), 0.0, atol=1e-15)
+
+
+def test_every_subpackage_is_packaged():
+    """A non-editable install ships only the packages pyproject lists: every package folder of
+    the library must be there (the Quick start installs with 'pip install .')."""
+    from pathlib import Path
+
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
+    root = Path(__file__).resolve().parent.parent
+    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(("haptic_pin", *p.parent.relative_to(root / "haptic_pin").parts))
+        for p in (root / "haptic_pin").rglob("__init__.py")
+    }
+    assert found <= listed
