@@ -197,6 +197,7 @@ class ClosedChain:
         # one loop, two rows, two passive joints: the planar five-bar, solved in scalar arithmetic
         self._planar = len(loops) == 1 and self._n_pas == 2
         self._selection = loops[0].selection if self._planar else None
+        self._selection_single = loops[0].selection if len(loops) == 1 else None
         self._s_pas = np.zeros((self._n_pas, self.n_ind))  # dq_pas/dq_ind at the last closure
         self._neg_jp_inv = np.zeros((self._n_pas,) * 2)  # -(dC/dq_pas)^-1 at the last closure
         self._mode_sign = 0.0  # fixed by the first successful closure
@@ -212,8 +213,13 @@ class ClosedChain:
         if len(self._loop_rows) == 1:  # the usual case: no stacking
             loop, rows_t, _ = self._loop_rows[0]
             loop.constraint.calc(model, data, loop.data)
-            self._residual = rows_t @ loop.data.constraint_position_error
-            self._jacobian_c = rows_t @ loop.constraint.jacobian(model, data, loop.data)
+            sel = self._selection_single
+            if sel is None:
+                self._residual = rows_t @ loop.data.constraint_position_error
+                self._jacobian_c = rows_t @ loop.constraint.jacobian(model, data, loop.data)
+            else:  # rows that are coordinate axes: a view, no product
+                self._residual = loop.data.constraint_position_error[sel]
+                self._jacobian_c = loop.constraint.jacobian(model, data, loop.data)[sel]
             return
         for loop, rows_t, span in self._loop_rows:
             loop.constraint.calc(model, data, loop.data)
@@ -388,7 +394,9 @@ class ClosedChain:
         """
         q = q.copy()
         rev = self._revolute
-        q[rev] = self._lower[rev] + np.mod(q[rev] - self._lower[rev], 2.0 * np.pi)
+        offset = q[rev] - self._lower[rev]
+        if offset.min() < 0.0 or offset.max() >= 2.0 * np.pi:  # (usually nothing to do)
+            q[rev] = self._lower[rev] + np.mod(offset, 2.0 * np.pi)
         return q
 
     # ------------------------------------------------------------------ velocity and task maps

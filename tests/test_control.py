@@ -4,7 +4,13 @@ force loop's poles against the closed form, and the closed loop's integral and a
 import numpy as np
 import pytest
 
-from haptic_pin.control import ClosedLoopController, PIDGains, computed_torque, force_loop_poles
+from haptic_pin.control import (
+    ClosedLoopController,
+    OpenLoopController,
+    PIDGains,
+    computed_torque,
+    force_loop_poles,
+)
 from haptic_pin.environment import FULL_SCALE, VirtualEnvironment
 
 
@@ -83,3 +89,19 @@ def test_integral_freezes_while_saturated_and_is_clamped(mech):
     ctrl = ClosedLoopController(mech, env, PIDGains(anti_windup=False), FULL_SCALE)
     ctrl.command(st, np.zeros(5), np.zeros(5), reading, True, 1e-3)
     assert np.any(ctrl.integral != 0)
+
+
+def test_derivative_term_acts_on_the_error_difference(mech):
+    env = VirtualEnvironment()
+    st = mech.state(mech.home, np.full(5, 0.1))
+    zero = np.zeros(5)
+    f_des = OpenLoopController(mech, env).desired_wrench(st, np.full(5, 0.1))
+    readings = [f_des - np.array([0.2, 0.1, 0.0, 0.0, 0.0]), f_des - np.array([0.5, -0.3, 0.01, 0.0, 0.002])]
+    taus = {}
+    for kd in (0.0, 2e-3):
+        ctrl = ClosedLoopController(mech, env, PIDGains(kd=kd), FULL_SCALE)
+        for reading in readings:
+            tau, _ = ctrl.command(st, np.full(5, 0.1), zero, reading, False, 1e-3)
+        taus[kd] = tau
+    e1, e2 = f_des - readings[0], f_des - readings[1]
+    np.testing.assert_allclose(taus[2e-3] - taus[0.0], st.jacobian.T @ (2e-3 * (e2 - e1) / 1e-3), atol=1e-12)

@@ -158,7 +158,10 @@ def simulate(
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     traj = session.joint_trajectory(Mechanism(mech.urdf_path, mech.spec), progress)
     env = config.environment
-    plant = _Plant(true_mech, env, traj, progress) if config.mode == "replay" else None
+    if config.mode == "replay":
+        plant = _Plant(true_mech, env, traj, progress)
+    else:  # the hand's reference, shared by the control laws
+        plant = _reference(Mechanism(true_mech.urdf_path, true_mech.spec), traj)
     wall = {"prepare": _time.perf_counter() - started}
     laws = {"open": ["open_loop"], "closed": ["closed_loop"], "both": ["open_loop", "closed_loop"]}[config.control]
     seeds = np.random.SeedSequence(config.seed).spawn(2)
@@ -176,7 +179,7 @@ def simulate(
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, rng, progress)
         else:
-            loop = _run_coupled(name, controller, config, session, traj, true_mech, rng, progress)
+            loop = _run_coupled(name, controller, config, plant, traj, true_mech, rng, progress)
         loop.metrics = force_error_metrics(traj.time, loop.error, config.steady_start)
         loops[name] = loop
         wall[name] = _time.perf_counter() - t0
@@ -248,16 +251,17 @@ def _run_replay(name, controller, config, traj, plant, rng, progress) -> LoopRes
     return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
 
 
-def _run_coupled(name, controller, config, session, traj, true_mech, rng, progress) -> LoopResult:
+def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
     period, drives, estimator, sensor = _instruments(controller, config, rng)
     mech, env, hand = controller.mech, config.environment, config.hand
     n, substeps = len(traj.time), config.substeps
     dt = period / substeps
-    m_h, k_h, b_h = np.diag(hand.mass), np.asarray(hand.stiffness), np.asarray(hand.damping)
+    m_h, k_h, b_h = np.asarray(hand.mass), np.asarray(hand.stiffness), np.asarray(hand.damping)  # diagonals
+    diagonal = np.diag_indices(mech.n_ind)
     f_user, f_sensor, f_des = (np.full((n, 5), np.nan) for _ in range(3))
     tau_out, q_out = np.full((n, mech.n_ind), np.nan), np.full((n, mech.n_ind), np.nan)
     saturated = np.zeros(n, dtype=bool)
-    ref_p, ref_r, ref_v = _reference(Mechanism(true_mech.urdf_path, true_mech.spec), traj)
+    ref_p, ref_r, ref_v = reference
     model, data = true_mech.model, true_mech.data
     q, v, a = traj.q[0].copy(), traj.v[0].copy(), traj.a[0].copy()
     controller.reset()
@@ -272,7 +276,7 @@ def _run_coupled(name, controller, config, session, traj, true_mech, rng, progre
             tau_applied, sat = drives.apply(tau_cmd)  # held for the period
             kn = min(k + 1, n - 1)
             for j in range(substeps):
-                st = true_mech.state(q, v)
+                st = true_mech.chain.state(q, v)  # (internal, finite arrays: no input checks)
                 S = st.S
                 mass = S.T @ pin.crba(model, data, st.q) @ S
                 h_ind = S.T @ pin.rnea(model, data, st.q, st.v, st.drift)
@@ -286,11 +290,15 @@ def _run_coupled(name, controller, config, session, traj, true_mech, rng, progre
                     (p_ref - st.position_tool_in_world[:2], pin.log3(st.rotation_tool_to_world.T @ r_ref))
                 )
                 f_spring = k_h * x_err + b_h * (v_ref - v_task)
-                rhs = tau_applied - drives.friction(v) - h_ind - jac.T @ (m_h @ jdv) + jac.T @ f_spring
-                # friction at the new velocity, linearised: f(v + dt a) ~ f(v) + f'(v) dt a
-                lhs = mass + jac.T @ m_h @ jac + np.diag(dt * drives.friction_slope(v))
-                a = np.linalg.solve(lhs, rhs)
-                wrench = m_h @ (jac @ a + jdv) - f_spring
+                rhs = tau_applied - drives.friction(v) - h_ind + jac.T @ (f_spring - m_h * jdv)
+                # hand mass on the tool: J^T M_h J; friction at the new velocity, linearised:
+                # f(v + dt a) ~ f(v) + f'(v) dt a
+                lhs = mass + (jac.T * m_h) @ jac
+                lhs[diagonal] += dt * drives.friction_slope(v)
+                _, _, a, info = dgesv(lhs, rhs)
+                if info:
+                    raise np.linalg.LinAlgError("singular mass matrix")
+                wrench = m_h * (jac @ a + jdv) - f_spring
                 if j == 0:
                     f_des[k] = env.wrench(st.position_tool_in_world, st.rotation_tool_to_world, v_task)
                     f_user[k], q_out[k] = wrench, q
