@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pinocchio as pin
 
 from haptic_pin import Mechanism
 from haptic_pin.control import ClosedLoopController
@@ -51,6 +52,34 @@ def tick_costs(n: int = 3000) -> dict:
     return {k: 1e6 * float(np.median(v)) for k, v in parts.items()}
 
 
+def pinocchio_floor(n: int = 3000) -> float:
+    """Median us of the Pinocchio calls alone that one tick makes (two Newton evaluations of
+    the loop, the velocity pass, the tool Jacobians, one RNEA): the floor under the Python glue."""
+    mech = Mechanism.default()
+    chain, model = mech.chain, mech.model
+    data = model.createData()
+    loop = chain.loops[0]
+    q = mech.full_configuration(mech.home)
+    v = np.full(model.nv, 0.1)
+    zero = np.zeros(model.nv)
+    frame = chain.tool_frame
+    lwa, local = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED, pin.ReferenceFrame.LOCAL
+    samples = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        for _ in range(2):
+            pin.computeJointJacobians(model, data, q)
+            loop.constraint.calc(model, data, loop.data)
+            loop.constraint.jacobian(model, data, loop.data)
+        pin.forwardKinematics(model, data, q, v, zero)
+        loop.constraint.calc(model, data, loop.data)
+        pin.getFrameJacobian(model, data, frame, lwa)
+        pin.getFrameJacobian(model, data, frame, local)
+        pin.rnea(model, data, q, v, zero)
+        samples.append(time.perf_counter() - t0)
+    return 1e6 * float(np.median(samples))
+
+
 def run_time(mode: str, control: str) -> dict:
     config = SimulationConfig().replace({"mode": mode, "control": control, "session": {"duration": 10.0}})
     t0 = time.perf_counter()
@@ -65,6 +94,7 @@ def main() -> None:
         target = "50" if key == "tick" else ""
         mark = "" if not target else (" ok" if us <= 50 else " MISSED")
         print(f"{key:<40}{us:>12.1f}{target:>10}{mark}")
+    print(f"{'(Pinocchio calls alone in a tick)':<40}{pinocchio_floor():>12.1f}")
     print()
     print(f"{'10 s session at 1 kHz':<40}{'prepare [s]':>12}{'law [s]':>10}{'total [s]':>11}{'target':>8}")
     for mode, target in (("replay", 1.0), ("coupled", 5.0)):

@@ -147,7 +147,7 @@ def _table(result) -> None:
         f"K_p = {c.controller.kp:g}, K_i = {c.controller.ki:g} 1/s, K_d = {c.controller.kd:g} s"
     )
     click.echo(f"force error F_T - F_des per axis (steady window t >= {c.steady_start:g} s); % of full scale")
-    header = f"{'':12}{'axis':>5}{'rms':>12}{'max |e|':>12}{'steady mean':>13}{'% FS':>8}{'noise':>11}"
+    header = f"{'':12}{'axis':>5}{'rms':>12}{'max |e|':>12}{'steady mean':>13}{'% FS':>9}{'noise':>11}"
     click.echo(header)
     for name, loop in result.loops.items():
         for axis in AXES:
@@ -155,7 +155,7 @@ def _table(result) -> None:
             unit = "N" if axis.startswith("f") else "N m"
             click.echo(
                 f"{name if axis == 'fx' else '':12}{axis:>5}{m['rms']:>12.4g}{m['max_abs']:>12.4g}"
-                f"{m['steady_mean']:>13.4g}{m['steady_mean_percent_fs']:>8.2f}{m['noise_rms']:>11.3g} {unit}"
+                f"{m['steady_mean']:>13.4g} {m['steady_mean_percent_fs']:>8.2f}{m['noise_rms']:>11.3g} {unit}"
             )
         if loop.diverged_at is not None:
             click.echo(f"{'':12}diverged at t = {loop.diverged_at:.3f} s (left the workspace)")
