@@ -130,6 +130,17 @@ class Mechanism:
             urdf_path = base / spec.urdf
         return cls(urdf_path, spec)
 
+    def clone(self) -> Mechanism:
+        """An independent copy: the same model (inertias, armature, gravity as they are now, not as
+        in the files) with its own Pinocchio data and warm starts."""
+        other = Mechanism(self.urdf_path, self.spec)
+        model = other.model
+        for i in range(1, model.njoints):
+            model.inertias[i] = self.model.inertias[i].copy()
+        model.armature = self.model.armature.copy()
+        model.gravity = self.model.gravity.copy()
+        return other
+
     def with_mass_scale(self, scale: float) -> Mechanism:
         """A copy whose link masses and rotational inertias are multiplied by ``scale`` (the
         centres of mass and the motors' reflected inertias unchanged): the real device when this
@@ -137,7 +148,7 @@ class Mechanism:
         """
         if not np.isfinite(scale) or scale <= 0:
             raise ModelError(f"mass scale must be > 0, got {scale}")
-        other = Mechanism(self.urdf_path, self.spec)
+        other = self.clone()
         for i in range(1, other.model.njoints):
             inertia = other.model.inertias[i]
             other.model.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever, scale * inertia.inertia)

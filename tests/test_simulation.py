@@ -163,3 +163,16 @@ def test_mechanism_argument_is_used(mech):
     other = Mechanism.default()
     result = simulate(SimulationConfig.ideal(control="open").replace({"session": {"duration": 0.6}}), mech=other)
     assert result.trajectory.q.shape == (601, 5)
+
+
+def test_the_mechanism_given_is_the_controllers_model(mech):
+    """A controller model 10 % heavier than the files, and a device 'mass_scale' of 1/1.1:
+    the device is then exactly the files' model, which the open loop does not know."""
+    heavy = mech.with_mass_scale(1.1)
+    base = SimulationConfig.ideal(control="open").replace({"session": {"duration": 0.6}})
+    exact = simulate(base.replace({"device": {"mass_scale": 1.0}}), mech=heavy).loops["open_loop"]
+    assert np.abs(exact.error).max() < 1e-9  # device = controller's model: exact
+    off = simulate(base, mech=mech).loops["open_loop"]
+    wrong = simulate(base.replace({"device": {"mass_scale": 1 / 1.1}}), mech=heavy).loops["open_loop"]
+    # a device lighter than the model: gravity over-compensated, the error along y turns positive
+    assert wrong.metrics["fy"]["steady_mean"] > 0.1 > abs(off.metrics["fy"]["steady_mean"])

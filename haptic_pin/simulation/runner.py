@@ -137,7 +137,8 @@ def simulate(
 
     Args:
         config: every parameter (default: :class:`SimulationConfig` defaults).
-        mech: the controller's model of the device (default: the paper's device).
+        mech: the controller's model of the device (default: the paper's device); the simulated
+            device is this model with ``config.device.mass_scale`` applied.
         session: the user motion (default: from ``config.session``, generated or read from CSV).
         progress: optional callable(n_samples_done_since_last_call) for a progress bar; the
             total is :func:`progress_total`.
@@ -156,12 +157,12 @@ def simulate(
     if abs(session.rate - config.rate) > 1e-9 * config.rate:
         session = session.resampled(config.rate)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
-    traj = session.joint_trajectory(Mechanism(mech.urdf_path, mech.spec), progress)
+    traj = session.joint_trajectory(mech.clone(), progress)
     env = config.environment
     if config.mode == "replay":
         plant = _Plant(true_mech, env, traj, progress)
     else:  # the hand's reference, shared by the control laws
-        plant = _reference(Mechanism(true_mech.urdf_path, true_mech.spec), traj)
+        plant = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
     laws = {"open": ["open_loop"], "closed": ["closed_loop"], "both": ["open_loop", "closed_loop"]}[config.control]
     seeds = np.random.SeedSequence(config.seed).spawn(2)
@@ -170,7 +171,7 @@ def simulate(
         if name not in laws:
             continue
         t0 = _time.perf_counter()
-        ctrl_mech = Mechanism(mech.urdf_path, mech.spec)  # its own warm starts
+        ctrl_mech = mech.clone()  # the model given, with its own warm starts
         if name == "open_loop":
             controller = OpenLoopController(ctrl_mech, env)
         else:
