@@ -68,7 +68,12 @@ def _positive(ctx, param, value):
 @click.option("--out", type=click.Path(file_okay=False), help="Result folder (default: new, timestamped).")
 @click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
 @click.option("--no-plots", is_flag=True, help="Write no figures.")
-@click.option("--json", "as_json", is_flag=True, help="Print summary.json on stdout (nothing else there).")
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help="Print summary.json on stdout (nothing else there); files are then written only with --out.",
+)
 @click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (five task dofs).")
 @click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
 def simulate_cmd(
