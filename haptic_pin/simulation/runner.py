@@ -25,6 +25,7 @@ previous sensor sample, as any discrete loop must).
 
 from __future__ import annotations
 
+import dataclasses
 import time as _time
 from dataclasses import dataclass, field
 
@@ -44,7 +45,7 @@ from .metrics import AXES, force_error_metrics
 __all__ = ["LoopResult", "SimulationResult", "simulate"]
 
 
-@dataclass
+@dataclass(frozen=True)
 class LoopResult:
     """Time series and metrics of one control law. Wrenches: shape (N, 5) [N, N m]."""
 
@@ -72,7 +73,7 @@ class LoopResult:
         return self.f_user - self.f_des
 
 
-@dataclass
+@dataclass(frozen=True)
 class SimulationResult:
     """What :func:`simulate` returns."""
 
@@ -90,7 +91,7 @@ class SimulationResult:
 
     def summary(self) -> dict:
         """Metrics per loop, the parameters (enough to repeat the run) and run facts."""
-        out = {name: loop.metrics for name, loop in self.loops.items()}
+        out = {}
         for name, loop in self.loops.items():
             out[name] = dict(loop.metrics)
             out[name]["saturated_fraction"] = float(np.mean(loop.saturated))
@@ -181,8 +182,7 @@ def simulate(
             loop = _run_replay(name, controller, config, traj, plant, rng, progress)
         else:
             loop = _run_coupled(name, controller, config, plant, traj, true_mech, rng, progress)
-        loop.metrics = force_error_metrics(traj.time, loop.error, config.steady_start)
-        loops[name] = loop
+        loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
         wall[name] = _time.perf_counter() - t0
     return SimulationResult(config, session, traj, loops, wall)
 
