@@ -22,7 +22,11 @@ so the wrench applied to the hand follows the command one sample later, F_T[k+1]
 in z whose roots must lie in the unit circle. Without the filter it is
 z^2 + (K_p + K_i T - 1) z - K_p = 0: stable iff 0 < K_i T < 2 (1 - K_p) and K_p < 1. The paper's
 continuous-time gains (K_p = 1000, Table 1) are therefore unstable in this sampled loop; the
-defaults here (K_p = 0.5, K_i = 200 1/s at 1 kHz) put the poles at 0.87 and -0.57.
+defaults here (K_p = 0.5, K_i = 200 1/s at 1 kHz) put the poles at 0.87 and -0.57. The 1-dof
+sampled analysis (:mod:`haptic_pin.stability.sampled`, ``haptic stability``) says the same of
+the paper's loop: at 1 kHz K_p = 1000 is unstable at 2483 N/m, gains in the tens are not. In
+coupled mode the hand's compliance sits between the device and the wrench, which relaxes the
+bound (K_p = 1.5 stays stable there with the default hand).
 """
 
 from __future__ import annotations
