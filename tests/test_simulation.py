@@ -155,8 +155,13 @@ def test_coupled_mode_default_is_stable_and_bone_stiffness_saturates():
     assert abs(soft.metrics["fy"]["steady_mean_percent_fs"]) < 1.0
     bone = simulate(config.replace({"environment": {"stiffness": [2483.0, 2483.0, 0.2, 1.2, 0.05]}}))
     loop = bone.loops["closed_loop"]
-    assert loop.saturated.mean() > 0.1  # 2483 N/m x 8 mm of wander asks for ~20 N: past the motors
+    # the lagged acceleration estimate in M_m vdot destabilises the ~12 Hz hand-device-spring
+    # resonance: a limit cycle bounded by the current limit
+    assert loop.saturated.mean() > 0.1
     assert loop.metrics["fy"]["rms"] > 10 * soft.metrics["fy"]["rms"]
+    # with exact joint velocities and accelerations the same environment is stable
+    exact = simulate(bone.config.replace({"encoder": {"counts_per_rev": [0.0] * 5}})).loops["closed_loop"]
+    assert exact.saturated.mean() == 0.0 and exact.metrics["fy"]["rms"] < 0.05
 
 
 def test_mechanism_argument_is_used(mech):
