@@ -7,6 +7,7 @@ import sys
 import click
 
 from haptic_pin import ConfigError
+from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import (
     AXES,
     SimulationConfig,
@@ -121,8 +122,8 @@ def simulate_cmd(
     if sensor_noise is not None:
         if sensor_noise < 0:
             raise click.BadParameter("must be >= 0", param_hint="--sensor-noise")
-        fraction = sensor_noise / 4.5
-        overrides["sensor"] = {"noise": [fraction * fs for fs in (4.5, 4.5, 0.15, 0.15, 0.01)]}
+        fraction = sensor_noise / FULL_SCALE[0]  # the same fraction of every axis' full scale
+        overrides["sensor"] = {"noise": [fraction * fs for fs in FULL_SCALE.tolist()]}
     config = config.replace(overrides)
     folder = None if (as_json and out is None) else result_folder(out, force, "simulate")
     mech = load_mechanism(urdf, loops)

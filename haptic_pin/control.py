@@ -34,8 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
+from . import dynamics
 from .environment import VirtualEnvironment
 from .kinematics import ChainState
 
@@ -51,9 +51,7 @@ def computed_torque(mech, state: ChainState, a_ind: np.ndarray, wrench: np.ndarr
         a_ind: (estimated) independent accelerations [rad/s^2], shape (n_ind,).
         wrench: F, the wrench to apply to the user's hand ([N] world x, y; [N m] tool frame), shape (5,).
     """
-    S = state.S
-    tau = S.T @ pin.rnea(mech.model, mech.data, state.q, state.v, S @ a_ind + state.drift)
-    return tau + state.jacobian.T @ wrench
+    return dynamics.inverse_dynamics(mech.model, mech.data, state, a_ind) + state.jacobian.T @ wrench
 
 
 @dataclass(frozen=True)

@@ -24,23 +24,26 @@ from scipy.linalg.lapack import dgesv
 
 from .kinematics import ChainState, JointState
 
-__all__ = ["inverse_dynamics", "joint_space_terms", "task_space_terms"]
+__all__ = ["inverse_dynamics", "joint_space_terms", "mass_and_bias", "task_space_terms"]
 
 
-def joint_space_terms(model: pin.Model, data: pin.Data, state: JointState | ChainState):
-    """Reduced mass matrix, bias and gravity of the independent coordinates.
+def mass_and_bias(model: pin.Model, data: pin.Data, state: JointState | ChainState):
+    """Reduced mass matrix and bias of the independent coordinates (what forward dynamics needs).
 
     Returns:
         M_ind: S^T M S [kg m^2 ...], shape (n_ind, n_ind), symmetric positive definite.
         h_ind: S^T rnea(q, v, Sdot v_ind): velocity and gravity terms [N m], shape (n_ind,).
-        g_ind: S^T g(q): gravity terms [N m], shape (n_ind,).
     """
     S = state.S
-    mass = pin.crba(model, data, state.q)
-    M_ind = S.T @ mass @ S
+    M_ind = S.T @ pin.crba(model, data, state.q) @ S
     h_ind = S.T @ pin.rnea(model, data, state.q, state.v, state.drift)
-    g_ind = S.T @ pin.computeGeneralizedGravity(model, data, state.q)
-    return M_ind, h_ind, g_ind
+    return M_ind, h_ind
+
+
+def joint_space_terms(model: pin.Model, data: pin.Data, state: JointState | ChainState):
+    """:func:`mass_and_bias` and the gravity terms g_ind = S^T g(q) [N m], shape (n_ind,)."""
+    M_ind, h_ind = mass_and_bias(model, data, state)
+    return M_ind, h_ind, state.S.T @ pin.computeGeneralizedGravity(model, data, state.q)
 
 
 def inverse_dynamics(model: pin.Model, data: pin.Data, state: JointState | ChainState, a_ind: np.ndarray) -> np.ndarray:

@@ -78,13 +78,15 @@ class UrethraPath:
         d = np.diff(self.points, axis=0)
         return np.arctan2(d[:, 1], d[:, 0])
 
+    @cached_property
     def _turn(self) -> float:
+        """Signed turn of the tangent at B, BC angle - AB angle, in (-pi, pi] [rad]."""
         phi_ab, phi_bc = self.angles
         return float(np.angle(np.exp(1j * (phi_bc - phi_ab))))
 
     def _cut(self) -> float:
         """Distance from B to the arc's tangent points [m]."""
-        return self.corner_radius * abs(np.tan(0.5 * self._turn()))
+        return self.corner_radius * abs(np.tan(0.5 * self._turn))
 
     @cached_property
     def pieces(self) -> tuple[float, float, float]:
@@ -92,7 +94,7 @@ class UrethraPath:
         l_ab, l_bc = np.linalg.norm(np.diff(self.points, axis=0), axis=1)
         cut = self._cut()
         s1 = l_ab - cut
-        s2 = s1 + self.corner_radius * abs(self._turn())
+        s2 = s1 + self.corner_radius * abs(self._turn)
         return float(s1), float(s2), float(s2 + l_bc - cut)
 
     @property
@@ -110,12 +112,12 @@ class UrethraPath:
         """Path tangent angle about world z at arc length s [rad] (desired endoscope axis)."""
         s1, s2, _ = self.pieces
         if isinstance(s, float) and s2 > s1:  # the per-tick call
-            return self._geometry[11] + min(max((s - s1) / (s2 - s1), 0.0), 1.0) * self._geometry[12]
+            return float(self.angles[0]) + min(max((s - s1) / (s2 - s1), 0.0), 1.0) * self._turn
         s = np.asarray(s, dtype=float)
         phi_ab = self.angles[0]
         if s2 == s1:
             return np.where(s <= s1, phi_ab, self.angles[1])
-        return phi_ab + np.clip((s - s1) / (s2 - s1), 0.0, 1.0) * self._turn()
+        return phi_ab + np.clip((s - s1) / (s2 - s1), 0.0, 1.0) * self._turn
 
     def normal_at(self, s) -> np.ndarray:
         """Unit normal (tangent turned +90 deg) at arc length s, shape s.shape + (2,)."""
@@ -135,7 +137,7 @@ class UrethraPath:
         line_bc = p[1] + self._cut() * u_bc + (s - s2)[..., None] * u_bc
         if s2 == s1:
             return np.where((s <= s1)[..., None], line_ab, line_bc)
-        turn = self._turn()
+        turn = self._turn
         radius = self.corner_radius * np.sign(turn)
         centre = start_arc + radius * np.array([-np.sin(phi_ab), np.cos(phi_ab)])
         angle = self.tangent_angle(s)
@@ -148,7 +150,7 @@ class UrethraPath:
         (ax, ay), (bx, by) = self.a, self.b
         phi_ab, phi_bc = self.angles.tolist()
         s1, s2, total = self.pieces
-        cut, turn = self._cut(), self._turn()
+        cut, turn = self._cut(), self._turn
         ux, uy, wx, wy = math.cos(phi_ab), math.sin(phi_ab), math.cos(phi_bc), math.sin(phi_bc)
         radius = self.corner_radius * math.copysign(1.0, turn)
         cx, cy = bx - cut * ux - radius * uy, by - cut * uy + radius * ux

@@ -196,8 +196,8 @@ class ClosedChain:
         self._pas_list = self.idx_pas.tolist()
         # one loop, two rows, two passive joints: the planar five-bar, solved in scalar arithmetic
         self._planar = len(loops) == 1 and self._n_pas == 2
-        self._selection = loops[0].selection if self._planar else None
-        self._selection_single = loops[0].selection if len(loops) == 1 else None
+        # a single loop whose rows are coordinate axes reads them as a slice (see PointLoop)
+        self._selection = loops[0].selection if len(loops) == 1 else None
         self._s_pas = np.zeros((self._n_pas, self.n_ind))  # dq_pas/dq_ind at the last closure
         self._neg_jp_inv = np.zeros((self._n_pas,) * 2)  # -(dC/dq_pas)^-1 at the last closure
         self._mode_sign = 0.0  # fixed by the first successful closure
@@ -213,7 +213,7 @@ class ClosedChain:
         if len(self._loop_rows) == 1:  # the usual case: no stacking
             loop, rows_t, _ = self._loop_rows[0]
             loop.constraint.calc(model, data, loop.data)
-            sel = self._selection_single
+            sel = self._selection
             if sel is None:
                 self._residual = rows_t @ loop.data.constraint_position_error
                 self._jacobian_c = rows_t @ loop.constraint.jacobian(model, data, loop.data)
@@ -342,19 +342,9 @@ class ClosedChain:
         if q_ind is not None:
             q[self.idx_ind] = q_ind
         p0, p1 = self._pas_list
-        model, data = self.model, self.data
-        loop, rows_t, _ = self._loop_rows[0]
-        constraint, cdata, sel = loop.constraint, loop.data, self._selection
         norm, det, a00, a01, a10, a11 = math.inf, 0.0, 0.0, 0.0, 0.0, 0.0
         for iteration in range(self.max_iterations + 1):
-            pin.computeJointJacobians(model, data, q)
-            constraint.calc(model, data, cdata)
-            if sel is None:
-                self._residual = rows_t @ cdata.constraint_position_error
-                self._jacobian_c = rows_t @ constraint.jacobian(model, data, cdata)
-            else:  # rows that are coordinate axes: a view, no product
-                self._residual = cdata.constraint_position_error[sel]
-                self._jacobian_c = constraint.jacobian(model, data, cdata)[sel]
+            self._update_constraints(q)
             (r0, r1), (row0, row1) = self._residual.tolist(), self._jacobian_c.tolist()
             a00, a01, a10, a11 = row0[p0], row0[p1], row1[p0], row1[p1]
             det = a00 * a11 - a01 * a10
@@ -370,10 +360,8 @@ class ClosedChain:
             scale = 1.0 if largest < 0.5 else 0.5 / largest
             q[p0] += scale * s0
             q[p1] += scale * s1
-        if abs(det) < 1e-12 or (self._mode_sign != 0.0 and math.copysign(1.0, det) != self._mode_sign):
-            self._accept(None if det == 0.0 else np.eye(2), det, norm, iteration)  # raises the right error
-        self._mode_sign = math.copysign(1.0, det)
-        self._neg_jp_inv = np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]])
+        neg_inv = None if det == 0.0 else np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]])
+        self._accept(neg_inv, det, norm, iteration)
         return q
 
     def _accept(self, neg_inv: np.ndarray | None, det: float, norm: float, iteration: int) -> None:

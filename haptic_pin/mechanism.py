@@ -343,7 +343,7 @@ class Mechanism:
         """Independent accelerations under torques tau_ind [N m], passive joints free [rad/s^2], shape (n_ind,)."""
         st = self.chain.joint_state(self._q_ind(q_ind), self._v_ind(v_ind))
         tau_ind = self._v_ind(tau_ind, "tau_ind")
-        M_ind, h_ind, _ = dynamics.joint_space_terms(self.model, self.data, st)
+        M_ind, h_ind = dynamics.mass_and_bias(self.model, self.data, st)
         return np.linalg.solve(M_ind, tau_ind - h_ind)
 
     def task_dynamics(self, q_ind, v_ind):

@@ -170,7 +170,7 @@ def test_planar_fast_path_equals_the_general_newton(random_states):
     """The scalar planar closure and its row selection give what the general path gives."""
     fast, general = Mechanism.default(), Mechanism.default()
     chain = general.chain
-    chain._planar, chain._selection, chain._selection_single = False, None, None
+    chain._planar, chain._selection = False, None
     loop = chain.loops[0]
     assert loop.selection == slice(0, 2)  # the planar loop's rows are frame a's x and y
     for q_ind, v_ind, _ in random_states:

@@ -181,3 +181,22 @@ def test_the_mechanism_given_is_the_controllers_model(mech):
     wrong = simulate(base.replace({"device": {"mass_scale": 1 / 1.1}}), mech=heavy).loops["open_loop"]
     # a device lighter than the model: gravity over-compensated, the error along y turns positive
     assert wrong.metrics["fy"]["steady_mean"] > 0.1 > abs(off.metrics["fy"]["steady_mean"])
+
+
+def test_drives_apply_eq7_with_the_real_gains_and_the_current_limit(mech):
+    """u = tau / (K_T K_amp N) with the model's constants; i = K_amp' u clipped to +-I_peak;
+    tau' = N K_T' i (written out here from the actuators)."""
+    from haptic_pin.simulation import DeviceConfig
+    from haptic_pin.simulation.device import Drives
+
+    config = DeviceConfig(torque_constant_scale=0.9, amplifier_gain_scale=1.1)
+    drives = Drives(mech.actuators, config)
+    demand = np.array([0.2, -5.0, 0.01, -0.02, 3.0])  # joints 2 and 5 beyond their peak
+    out, saturated = drives.apply(demand)
+    expected = []
+    for a, tau in zip(mech.actuators, demand):
+        u = tau / (a.torque_constant * a.amplifier_gain * a.ratio)
+        i = np.clip(1.1 * a.amplifier_gain * u, -a.peak_current, a.peak_current)
+        expected.append(a.ratio * 0.9 * a.torque_constant * i)
+    np.testing.assert_allclose(out, expected, rtol=1e-12)
+    assert saturated and not drives.apply(0.01 * demand)[1]

@@ -36,29 +36,20 @@ class Drives:
         self.coulomb = np.asarray(config.coulomb_friction) * self.ratio
         self.viscous = np.asarray(config.viscous_friction) * self.ratio**2
         self.friction_velocity = config.friction_velocity
-        # per-tick constants: volts -> amperes and amperes -> joint torque of the real drives
-        self._peak_voltage = self.peak_current / self.amplifier_gain
-        self._torque_per_volt = self.torque_per_amp * self.amplifier_gain
+        # Eq. 7 folded into per-tick constants: the controller commands u = tau / (K_T K_amp N)
+        # with its model's constants [V]; the amplifier gives i = K_amp' u, clipped to +-I_peak;
+        # the motor and capstan give N K_T' i (primes: the real device's values)
+        peak_voltage = self.peak_current / self.amplifier_gain
+        self._peak_demand = peak_voltage * self.nominal_gain  # torque demand at the current limit
+        self._demand_gain = self.torque_per_amp * self.amplifier_gain / self.nominal_gain
         self._inverse_velocity = 1.0 / self.friction_velocity
         self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous))
-        self._peak_demand = self._peak_voltage * self.nominal_gain  # torque demand at the current limit
-        self._demand_gain = self._torque_per_volt / self.nominal_gain  # true torque per demanded torque
-
-    def command(self, tau_ind: np.ndarray) -> np.ndarray:
-        """Controller side: u = (K_T K_amp N)^-1 tau with the model's constants [V] (Eq. 7)."""
-        return tau_ind / self.nominal_gain
 
     def apply(self, tau_ind: np.ndarray) -> tuple[np.ndarray, bool]:
-        """The real drives' joint torques for the controller's demand tau_ind, and whether any
-        amplifier saturated: ``torque(command(tau_ind))`` in three array operations."""
+        """The real drives' joint torques [N m] for the controller's demand tau_ind [N m], shape
+        (n_ind,), and whether any amplifier hit its current limit."""
         clipped = np.minimum(np.maximum(tau_ind, -self._peak_demand), self._peak_demand)
         return self._demand_gain * clipped, bool((clipped != tau_ind).any())
-
-    def torque(self, u: np.ndarray) -> tuple[np.ndarray, bool]:
-        """Device side: joint torques [N m] of the real drives for command u [V], and whether
-        any amplifier hit its current limit (i = K_amp u clipped to +-I_peak, tau = N K_T i)."""
-        clipped = np.minimum(np.maximum(u, -self._peak_voltage), self._peak_voltage)
-        return self._torque_per_volt * clipped, bool((clipped != u).any())
 
     def friction(self, v_ind: np.ndarray) -> np.ndarray:
         """Joint-side friction torque opposing v_ind [N m], shape (n_ind,)."""

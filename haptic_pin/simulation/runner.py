@@ -33,6 +33,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
+from .. import dynamics
 from ..control import ClosedLoopController, OpenLoopController
 from ..environment import FULL_SCALE
 from ..exceptions import LoopClosureError
@@ -109,18 +110,20 @@ class SimulationResult:
 
 
 class _Plant:
-    """The real device along a recorded motion (replay): J^-T, tau_needed, F_des per sample."""
+    """The real device along a recorded motion (replay), per sample: J^-T and the joint torques
+    its own dynamics and friction take, tau_needed + tau_friction [N m]; and F_des. They depend
+    on the motion only, so both control laws share them."""
 
-    def __init__(self, true_mech: Mechanism, environment, traj: JointTrajectory, progress):
+    def __init__(self, true_mech: Mechanism, drives: Drives, environment, traj: JointTrajectory, progress):
         n = len(traj.time)
         self.jac_inv_t = np.empty((n, 5, 5))
-        self.tau_needed = np.empty((n, true_mech.n_ind))
+        self.tau_taken = drives.friction(traj.v)  # (N, n_ind), friction first
         self.f_des = np.empty((n, 5))
         model, data = true_mech.model, true_mech.data
         eye = np.eye(5)
         for k in range(n):
             st = true_mech.state(traj.q[k], traj.v[k], jacobian_dot_v=False)
-            self.tau_needed[k] = st.S.T @ pin.rnea(model, data, st.q, st.v, st.S @ traj.a[k] + st.drift)
+            self.tau_taken[k] += dynamics.inverse_dynamics(model, data, st, traj.a[k])
             self.jac_inv_t[k] = dgesv(st.jacobian.T, eye)[2]
             velocity = st.jacobian @ traj.v[k]
             self.f_des[k] = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, velocity)
@@ -160,10 +163,11 @@ def simulate(
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     traj = session.joint_trajectory(mech.clone(), progress)
     env = config.environment
+    plant = reference = None  # what the control laws share: the device along the motion, or the hand's reference
     if config.mode == "replay":
-        plant = _Plant(true_mech, env, traj, progress)
-    else:  # the hand's reference, shared by the control laws
-        plant = _reference(true_mech.clone(), traj)
+        plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
+    else:
+        reference = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
     laws = {"open": ["open_loop"], "closed": ["closed_loop"], "both": ["open_loop", "closed_loop"]}[config.control]
     seeds = np.random.SeedSequence(config.seed).spawn(2)
@@ -181,7 +185,7 @@ def simulate(
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, rng, progress)
         else:
-            loop = _run_coupled(name, controller, config, plant, traj, true_mech, rng, progress)
+            loop = _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress)
         loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
         wall[name] = _time.perf_counter() - t0
     return SimulationResult(config, session, traj, loops, wall)
@@ -223,20 +227,20 @@ def _run_replay(name, controller, config, traj, plant, rng, progress) -> LoopRes
     f_user, f_sensor, tau_out = np.empty((n, 5)), np.empty((n, 5)), np.empty((n, mech.n_ind))
     saturated = np.zeros(n, dtype=bool)
     hold = config.device.zero_order_hold
-    friction = np.array([drives.friction(v) for v in traj.v])
+    jac_inv_t, taken = plant.jac_inv_t, plant.tau_taken
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet)
     q_e, v_e, a_e = estimator.update(traj.q[0], traj.v[0], traj.a[0])
     st = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
     tau_applied, sat = drives.apply(controller.feedforward(st, v_e, a_e))
-    reading = sensor.read(plant.jac_inv_t[0] @ (tau_applied - friction[0] - plant.tau_needed[0]))
+    reading = sensor.read(jac_inv_t[0] @ (tau_applied - taken[0]))
     f_des_reading = controller.desired_wrench(st, v_e)
     for k in range(n):
         if k:
             q_e, v_e, a_e = estimator.update(traj.q[k], traj.v[k], traj.a[k])
             st = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
-            wrench = plant.jac_inv_t[k] @ (tau_applied - friction[k] - plant.tau_needed[k])
+            wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
             tau_cmd, _ = controller.command(st, v_e, a_e, reading, sat, period)
             tau_applied, sat = drives.apply(tau_cmd)
@@ -244,7 +248,7 @@ def _run_replay(name, controller, config, traj, plant, rng, progress) -> LoopRes
             tau_cmd, f_des_now = controller.command(st, v_e, a_e, reading, sat, period, f_des_reading)
             f_des_reading = f_des_now
             tau_applied, sat = drives.apply(tau_cmd)
-            wrench = plant.jac_inv_t[k] @ (tau_applied - friction[k] - plant.tau_needed[k])
+            wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
         f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
         if progress is not None and k % 500 == 499:
@@ -278,9 +282,7 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
             kn = min(k + 1, n - 1)
             for j in range(substeps):
                 st = true_mech.chain.state(q, v)  # (internal, finite arrays: no input checks)
-                S = st.S
-                mass = S.T @ pin.crba(model, data, st.q) @ S
-                h_ind = S.T @ pin.rnea(model, data, st.q, st.v, st.drift)
+                mass, h_ind = dynamics.mass_and_bias(model, data, st)
                 jac, jdv = st.jacobian, st.jacobian_dot_v
                 v_task = jac @ v
                 frac = j / substeps
