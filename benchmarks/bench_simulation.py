@@ -4,6 +4,11 @@
 
 Targets (issue 3): closed-loop control tick (state update, dynamics, control law, sensor model)
 <= 50 us median; a 10 s, 1 kHz session in replay <= 1 s and in coupled mode <= 5 s.
+
+The tick is timed as a real-time controller runs it, one state at a time (coupled mode does
+that). A replay does not: the hand imposes the motion, so the states, the model terms and F_des
+are computed for the whole motion first and only the force loop runs tick by tick; its
+per-tick share is printed too.
 """
 
 from __future__ import annotations
@@ -80,11 +85,17 @@ def pinocchio_floor(n: int = 3000) -> float:
     return 1e6 * float(np.median(samples))
 
 
-def run_time(mode: str, control: str) -> dict:
+def run_time(mode: str, control: str, repeat: int = 3) -> dict:
+    """Wall times [s] of a 10 s session (the run with the median total of ``repeat``, after a
+    short warm-up run that pays the one-time imports and caches)."""
     config = SimulationConfig().replace({"mode": mode, "control": control, "session": {"duration": 10.0}})
-    t0 = time.perf_counter()
-    result = simulate(config)
-    return {"total": time.perf_counter() - t0, **result.wall_time}
+    simulate(config.replace({"session": {"duration": 1.0}}))
+    runs = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        result = simulate(config)
+        runs.append({"total": time.perf_counter() - t0, **result.wall_time})
+    return sorted(runs, key=lambda r: r["total"])[repeat // 2]
 
 
 def main() -> None:
@@ -103,6 +114,9 @@ def main() -> None:
         mark = "ok" if law + times["prepare"] <= target else "MISSED"
         row = f"{mode + ', closed loop':<40}{times['prepare']:>12.2f}{law:>10.2f}{times['total']:>11.2f}"
         print(f"{row}{target:>7.0f} {mark}")
+        if mode == "replay":
+            per_tick = 1e2 * (times["prepare"] + law)  # [us] per sample: 10 000 samples
+            print(f"{'  (replay, all of it per 1 ms sample)':<40}{per_tick:>12.1f} us")
     times = run_time("replay", "both")
     print(
         f"{'replay, open and closed (the default)':<40}{times['prepare']:>12.2f}"

@@ -20,6 +20,7 @@ from .exceptions import (
 
 _LAZY = {
     "ChainState": "kinematics",
+    "ChainStates": "kinematics",
     "euler_zyx": "kinematics",
     "rotation_zyx": "kinematics",
     "Mechanism": "mechanism",

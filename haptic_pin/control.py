@@ -37,7 +37,7 @@ import numpy as np
 
 from . import dynamics
 from .environment import VirtualEnvironment
-from .kinematics import ChainState
+from .kinematics import ChainState, ChainStates
 
 __all__ = ["ClosedLoopController", "OpenLoopController", "computed_torque", "force_loop_poles"]
 
@@ -95,6 +95,13 @@ def force_loop_poles(kp: float, ki: float, kd: float, period: float, sensor_band
 class OpenLoopController:
     """Eq. 9: tau = J^T (M_m vdot + V_m + G_m + K_r x_e + B_r v) from the controller's model.
 
+    A control tick is :meth:`command`: the desired wrench F_des at the estimated state, the
+    wrench to render F (:meth:`force_command`: F_des here, F_in in closed loop) and the
+    computed torque. The two parts that need the mechanism, F_des and
+    J^T (M_m vdot + V_m + G_m), have batched forms (:meth:`desired_wrenches`,
+    :func:`~haptic_pin.dynamics.inverse_dynamics_along`) for a replay, where the motion and
+    hence the estimated states are known before the loop runs.
+
     Args:
         mech: the controller's model of the device (nominal masses, drives).
         environment: the virtual environment (Eq. 8).
@@ -112,12 +119,25 @@ class OpenLoopController:
             state.position_tool_in_world, state.rotation_tool_to_world, state.jacobian @ v_ind
         )
 
+    def desired_wrenches(self, states: ChainStates, v_ind: np.ndarray) -> np.ndarray:
+        """:meth:`desired_wrench` along N states (``v_ind`` shape (N, n_ind)), shape (N, 5)."""
+        velocity = np.einsum("kij,kj->ki", states.jacobian, v_ind)
+        return self.environment.wrenches(states.position_tool_in_world, states.rotation_tool_to_world, velocity)
+
     def reset(self) -> None:
         """Clear the controller's memory (integral, previous error)."""
 
-    def feedforward(self, state: ChainState, v_ind, a_ind) -> np.ndarray:
-        """The open-loop torque of Eq. 9 at a state (also the closed loop's with zero error) [N m]."""
-        return computed_torque(self.mech, state, a_ind, self.desired_wrench(state, v_ind))
+    def force_command(self, f_des, f_sensor, saturated: bool, period: float, f_des_of_reading=None) -> np.ndarray:
+        """The wrench the computed torque renders this tick: F_des in open loop, shape (5,).
+
+        Args:
+            f_des: desired wrench now, shape (5,).
+            f_sensor: force/torque sensor reading, shape (5,) (unused in open loop).
+            saturated: whether the drive saturated at the previous tick (anti-windup).
+            period: control period T [s].
+            f_des_of_reading: F_des at the instant the reading was taken when that is not now.
+        """
+        return f_des
 
     def command(self, state: ChainState, v_ind, a_ind, f_sensor, saturated: bool, period: float, f_des_of_reading=None):
         """The torque command for one control tick.
@@ -125,15 +145,14 @@ class OpenLoopController:
         Args:
             state: ``mech.state`` at the estimated (q_ind, v_ind).
             v_ind, a_ind: estimated velocities [rad/s] and accelerations [rad/s^2], shape (n_ind,).
-            f_sensor: force/torque sensor reading, shape (5,) (unused in open loop).
-            saturated: whether the drive saturated at the previous tick (anti-windup).
-            period: control period T [s].
+            f_sensor, saturated, period, f_des_of_reading: as :meth:`force_command`.
 
         Returns:
             (tau_ind [N m] shape (n_ind,), F_des shape (5,)).
         """
         f_des = self.desired_wrench(state, v_ind)
-        return computed_torque(self.mech, state, a_ind, f_des), f_des
+        wrench = self.force_command(f_des, f_sensor, saturated, period, f_des_of_reading)
+        return computed_torque(self.mech, state, a_ind, wrench), f_des
 
 
 class ClosedLoopController(OpenLoopController):
@@ -158,11 +177,10 @@ class ClosedLoopController(OpenLoopController):
         self.integral = np.zeros(5)
         self.previous_error = None
 
-    def command(self, state, v_ind, a_ind, f_sensor, saturated, period, f_des_of_reading=None):
-        """As :meth:`OpenLoopController.command`; ``f_des_of_reading`` is the desired wrench at
-        the instant the sensor reading was taken when that is not now (default: F_des now)."""
+    def force_command(self, f_des, f_sensor, saturated, period, f_des_of_reading=None):
+        """F_in of Eq. 12, shape (5,); the error is F_des - F_sen with F_des of the reading's
+        instant (``f_des_of_reading``, default F_des now)."""
         g = self.gains
-        f_des = self.desired_wrench(state, v_ind)
         error = (f_des if f_des_of_reading is None else f_des_of_reading) - f_sensor
         if not (g.anti_windup and saturated):
             self.integral = np.minimum(np.maximum(self.integral + g.ki * period * error, -self.limit), self.limit)
@@ -171,4 +189,4 @@ class ClosedLoopController(OpenLoopController):
             previous = error if self.previous_error is None else self.previous_error
             f_in = f_in + g.kd * (error - previous) / period
         self.previous_error = error
-        return computed_torque(self.mech, state, a_ind, f_in), f_des
+        return f_in

@@ -22,9 +22,9 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
-from .kinematics import ChainState, JointState
+from .kinematics import ChainState, ChainStates, JointState
 
-__all__ = ["inverse_dynamics", "joint_space_terms", "mass_and_bias", "task_space_terms"]
+__all__ = ["inverse_dynamics", "inverse_dynamics_along", "joint_space_terms", "mass_and_bias", "task_space_terms"]
 
 
 def mass_and_bias(model: pin.Model, data: pin.Data, state: JointState | ChainState):
@@ -50,6 +50,21 @@ def inverse_dynamics(model: pin.Model, data: pin.Data, state: JointState | Chain
     """Independent-joint torques tau_ind = S^T rnea(q, S v_ind, S a_ind + Sdot v_ind) [N m], shape (n_ind,)."""
     a = state.S @ a_ind + state.drift
     return state.S.T @ pin.rnea(model, data, state.q, state.v, a)
+
+
+def inverse_dynamics_along(model: pin.Model, data: pin.Data, states: ChainStates, a_ind: np.ndarray) -> np.ndarray:
+    """:func:`inverse_dynamics` along N states: one RNEA per sample, the projections done for
+    all at once [N m], shape (N, n_ind).
+
+    Args:
+        states: from :meth:`~haptic_pin.kinematics.ClosedChain.states`.
+        a_ind: independent accelerations [rad/s^2], shape (N, n_ind).
+    """
+    S = states.S
+    a = np.einsum("kij,kj->ki", S, a_ind) + states.drift
+    rnea = pin.rnea
+    tau = np.array([rnea(model, data, q, v, ak) for q, v, ak in zip(states.q, states.v, a)]).reshape(a.shape)
+    return np.einsum("kji,kj->ki", S, tau)
 
 
 _EYE = {}

@@ -181,6 +181,33 @@ class UrethraPath:
                 px, py, s = cx_, cy_, s_
         return px, py, s
 
+    def closest_along(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`closest` for N points at once (the same candidates, as arrays): the closest
+        path points [m], shape (N, 2), and their arc lengths s [m], shape (N,).
+
+        Args:
+            points: (x, y) [m], shape (N, 2) (or (N, 3): z is ignored).
+        """
+        ax, ay, ux, uy, bx, by, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total = self._geometry
+        x, y = points[:, 0], points[:, 1]
+        t = np.clip((x - ax) * ux + (y - ay) * uy, 0.0, s1)
+        candidates = [(ax + t * ux, ay + t * uy, t)]
+        t = np.clip((x - bx) * wx + (y - by) * wy, 0.0, total - s2)
+        candidates.append((bx + t * wx, by + t * wy, s2 + t))
+        if s2 > s1:
+            rx, ry = x - cx, y - cy
+            phi = np.arctan2(rx, -ry) if turn > 0 else np.arctan2(-rx, ry)
+            offset = phi - phi_ab
+            offset = offset - 2.0 * np.pi * np.round(offset / (2.0 * np.pi))  # math.remainder's range
+            frac = np.clip(offset / turn, 0.0, 1.0)
+            phi = phi_ab + frac * turn
+            candidates.append((cx + radius * np.sin(phi), cy - radius * np.cos(phi), s1 + frac * (s2 - s1)))
+        stack = np.array(candidates)  # (candidate, coordinate, N)
+        distance = (stack[:, 0] - x) ** 2 + (stack[:, 1] - y) ** 2
+        best = np.argmin(distance, axis=0)  # the first of equals, as in the scalar search
+        chosen = stack[best, :, np.arange(len(x))]  # (N, 3)
+        return chosen[:, :2], chosen[:, 2]
+
 
 @dataclass(frozen=True)
 class VirtualEnvironment:
@@ -237,3 +264,24 @@ class VirtualEnvironment:
         """
         stiffness, damping = self._gains
         return -(stiffness * self.pose_error(position, rotation) + damping * velocity)
+
+    def wrenches(self, positions: np.ndarray, rotations: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+        """:meth:`wrench` along N poses, shape (N, 5) [N, N m].
+
+        Args:
+            positions: tool points in world [m], shape (N, 2) or (N, 3).
+            rotations: tool orientations, shape (N, 3, 3).
+            velocities: task velocities as in :meth:`wrench`, shape (N, 5).
+        """
+        nearest, s = self.path.closest_along(positions)
+        phi = self.path.tangent_angle(s)
+        c, s = np.cos(phi)[:, None], np.sin(phi)[:, None]
+        # R_d^T R with R_d the rotation by phi about world z: its rows are rotated, the third kept
+        relative = np.stack(
+            (c * rotations[:, 0] + s * rotations[:, 1], c * rotations[:, 1] - s * rotations[:, 0], rotations[:, 2]),
+            axis=1,
+        )
+        rotation_error = np.array([pin.log3(r) for r in relative]).reshape(-1, 3)
+        pose_error = np.column_stack((positions[:, :2] - nearest, rotation_error))
+        stiffness, damping = self._gains
+        return -(stiffness * pose_error + damping * velocities)

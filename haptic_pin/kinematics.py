@@ -25,7 +25,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 from .exceptions import LoopClosureError, ModelError
 from .model import PointLoop
 
-__all__ = ["ChainState", "ClosedChain", "JointState", "euler_zyx", "rotation_zyx"]
+__all__ = ["ChainState", "ChainStates", "ClosedChain", "JointState", "euler_zyx", "rotation_zyx"]
 
 LOCAL = pin.ReferenceFrame.LOCAL
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -63,7 +63,7 @@ def rotation_zyx(angles) -> np.ndarray:
         angles: [theta_x, theta_y, theta_z] [rad], shape (3,) — roll about X', then the tilts
             about Y' and Z' (the order of the paper's task directions).
     """
-    rx, ry, rz = (float(a) for a in angles)
+    rx, ry, rz = angles.tolist() if isinstance(angles, np.ndarray) else (float(a) for a in angles)
     cx, sx, cy, sy = math.cos(rx), math.sin(rx), math.cos(ry), math.sin(ry)
     cz, sz = math.cos(rz), math.sin(rz)
     return np.array(
@@ -122,6 +122,26 @@ class ChainState(NamedTuple):
     """Tool point in world [m], shape (3,)."""
     rotation_tool_to_world: np.ndarray
     """Tool orientation, shape (3, 3)."""
+
+
+class ChainStates(NamedTuple):
+    """:class:`ChainState` along a sequence of N states, stacked on a leading axis (fresh
+    arrays; no Jdot v_ind)."""
+
+    q: np.ndarray
+    """Joint positions of the whole tree, shape (N, nv)."""
+    v: np.ndarray
+    """Joint velocities of the whole tree, shape (N, nv)."""
+    S: np.ndarray
+    """Velocity maps, shape (N, nv, n_ind)."""
+    drift: np.ndarray
+    """Sdot v_ind, shape (N, nv)."""
+    jacobian: np.ndarray
+    """Task Jacobians J, shape (N, n_task, n_ind)."""
+    position_tool_in_world: np.ndarray
+    """Tool point in world [m], shape (N, 3)."""
+    rotation_tool_to_world: np.ndarray
+    """Tool orientations, shape (N, 3, 3)."""
 
 
 class ClosedChain:
@@ -388,6 +408,33 @@ class ClosedChain:
         return q
 
     # ------------------------------------------------------------------ velocity and task maps
+    def _velocity_pass(self, q: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+        """Jdot_c v (n_c,) at a closed configuration q and a velocity v = S v_ind (both (nv,)),
+        from one ``forwardKinematics`` with zero acceleration, which it leaves in ``self.data``
+        (None without loops)."""
+        model, data = self.model, self.data
+        # accelerations with a = 0: then J_c a + Jdot_c v = Jdot_c v, which the drift cancels
+        pin.forwardKinematics(model, data, q, v, self._zeros_nv)
+        if not self._n_pas:
+            return None
+        if self._selection is not None:
+            loop = self._loop_rows[0][0]
+            loop.constraint.calc(model, data, loop.data)
+            return loop.data.constraint_acceleration_error[self._selection]
+        jdot_v = np.empty(self.n_constraints)
+        for loop, rows_t, span in self._loop_rows:
+            loop.constraint.calc(model, data, loop.data)
+            np.dot(rows_t, loop.data.constraint_acceleration_error, out=jdot_v[span])
+        return jdot_v
+
+    def _tool_jacobians(self) -> tuple[np.ndarray, np.ndarray]:
+        """The tool frame's Jacobians over the tree at the configuration just closed, in
+        LOCAL_WORLD_ALIGNED and in LOCAL, shape (6, nv) each (linear rows first)."""
+        model, data, frame = self.model, self.data, self.tool_frame
+        return pin.getFrameJacobian(model, data, frame, LOCAL_WORLD_ALIGNED), pin.getFrameJacobian(
+            model, data, frame, LOCAL
+        )
+
     def joint_state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> JointState:
         """Close the loops and compute S and Sdot v_ind: what joint-space dynamics needs.
 
@@ -397,25 +444,14 @@ class ClosedChain:
             q_ind: independent coordinates, shape (n_ind,).
             v_ind: independent velocities, shape (n_ind,).
         """
-        model, data = self.model, self.data
         q = self.close(q_ind)
         S = self._S_template.copy()
         if self._n_pas:
             S[self.idx_pas] = self._s_pas
         v = S @ v_ind
-        # accelerations with a = 0: then J_c a + Jdot_c v = Jdot_c v, which the drift cancels
-        pin.forwardKinematics(model, data, q, v, self._zeros_nv)
-        drift = np.zeros(model.nv)
+        jdot_v = self._velocity_pass(q, v)
+        drift = np.zeros(self.model.nv)
         if self._n_pas:
-            if self._selection is not None:
-                loop = self._loop_rows[0][0]
-                loop.constraint.calc(model, data, loop.data)
-                jdot_v = loop.data.constraint_acceleration_error[self._selection]
-            else:
-                jdot_v = np.empty(self.n_constraints)
-                for loop, rows_t, span in self._loop_rows:
-                    loop.constraint.calc(model, data, loop.data)
-                    np.dot(rows_t, loop.data.constraint_acceleration_error, out=jdot_v[span])
             drift[self.idx_pas] = self._neg_jp_inv @ jdot_v
         return JointState(q, v, S, drift)
 
@@ -436,8 +472,7 @@ class ClosedChain:
         q, v, S, drift = self.joint_state(q_ind, v_ind)
         # the tool's task Jacobian over the tree: [xdot, ydot] in world, angular velocity in
         # LOCAL (the joint Jacobians were computed at q by close())
-        jac_world = pin.getFrameJacobian(model, data, frame, LOCAL_WORLD_ALIGNED)
-        jac_local = pin.getFrameJacobian(model, data, frame, LOCAL)
+        jac_world, jac_local = self._tool_jacobians()
         jac_tree = np.concatenate((jac_world[:2], jac_local[3:]))
         # tool acceleration at a = drift: classical point acceleration in world (it carries the
         # w x v term), angular acceleration in LOCAL; both affine in a, slope jac_tree
@@ -450,3 +485,103 @@ class ClosedChain:
         return ChainState(
             q, v, S, drift, jac_tree @ S, jac_dot_v, placement.translation.copy(), placement.rotation.copy()
         )
+
+    def states(
+        self, q_ind: np.ndarray, v_ind: np.ndarray, q_guess: np.ndarray | None = None, progress=None
+    ) -> ChainStates:
+        """:meth:`state` (without Jdot v_ind) along a sequence of N states. The per-sample work
+        is Pinocchio's passes and the closure; the products are done once for the whole stack.
+
+        Args:
+            q_ind: independent coordinates, shape (N, n_ind).
+            v_ind: independent velocities, shape (N, n_ind).
+            q_guess: full configurations near the solutions, shape (N, nq) (e.g. the closed
+                configurations of a nearby motion): the loops of all samples are then closed
+                together, Newton's iteration run on the stack. Without it, sample after sample,
+                each warm-started from the last (:meth:`close`).
+            progress: optional callable(n_done), called every 500 samples (a progress bar).
+
+        Raises:
+            LoopClosureError: a loop cannot close, or closes in the other assembly mode or at
+                a singular configuration (the message names the first such sample).
+        """
+        n, nv, n_c, n_pas = len(q_ind), self.model.nv, self.n_constraints, self._n_pas
+        placements, frame = self.data.oMf, self.tool_frame
+        jac_c = np.zeros((n, n_c, nv))
+        jac_tree, position, rotation = np.empty((n, 5, nv)), np.empty((n, 3)), np.empty((n, 3, 3))
+
+        def keep_tool_terms(k):  # at a configuration just closed, its joint Jacobians in self.data
+            jac_world, jac_local = self._tool_jacobians()
+            jac_tree[k, :2], jac_tree[k, 2:] = jac_world[:2], jac_local[3:]
+            placement = placements[frame]
+            position[k], rotation[k] = placement.translation, placement.rotation
+
+        if q_guess is None:
+            q_all = np.empty((n, nv))
+            for k in range(n):
+                q_all[k] = self.close(q_ind[k])
+                jac_c[k] = self._jacobian_c
+                keep_tool_terms(k)
+        else:
+            q_all = self._close_stack(q_ind, q_guess, jac_c, keep_tool_terms)
+        if progress is not None:
+            progress(n // 2)
+        # S = [I; S_pas] with J_c,pas S_pas = -J_c,ind; the drift Sdot v_ind = -(J_c,pas)^-1 Jdot_c v
+        S = np.broadcast_to(self._S_template, (n, nv, self.n_ind)).copy()
+        if n_pas:
+            jac_pas = jac_c[:, :, self.idx_pas]
+            neg_inv = -np.linalg.inv(jac_pas)
+            S[:, self.idx_pas] = neg_inv @ jac_c[:, :, self.idx_ind]
+        v_all = np.einsum("kij,kj->ki", S, v_ind)
+        drift = np.zeros((n, nv))
+        if n_pas:
+            jdot_v = np.empty((n, n_c))
+            for k in range(n):
+                jdot_v[k] = self._velocity_pass(q_all[k], v_all[k])
+            drift[:, self.idx_pas] = np.einsum("kij,kj->ki", neg_inv, jdot_v)
+        if progress is not None:
+            progress(n - n // 2)
+        return ChainStates(q_all, v_all, S, drift, jac_tree @ S, position, rotation)
+
+    def _close_stack(self, q_ind, q_guess, jac_c, keep_tool_terms) -> np.ndarray:
+        """Newton's iteration of :meth:`_newton` on a stack of samples: per sample the
+        residual and J_c (Pinocchio), for the stack the steps. Fills ``jac_c`` (N, n_c, nv) at
+        the solutions, calls ``keep_tool_terms(k)`` there, keeps the last sample as the warm
+        start; returns the closed configurations (N, nq)."""
+        n, pas = len(q_ind), self.idx_pas
+        q_all = np.array(q_guess, dtype=np.float64)
+        q_all[:, self.idx_ind] = q_ind
+        residual = np.zeros((n, self.n_constraints))
+        active = np.arange(n)
+        for iteration in range(self.max_iterations + 1):
+            still = []
+            for k in active.tolist():
+                self._update_constraints(q_all[k])
+                residual[k], jac_c[k] = self._residual, self._jacobian_c
+                if math.sqrt(self._residual @ self._residual) < self.tolerance:
+                    keep_tool_terms(k)
+                else:
+                    still.append(k)
+            if not still:
+                break
+            active = np.array(still)
+            norm = float(np.linalg.norm(residual[active[0]]))
+            if iteration == self.max_iterations or not np.all(np.isfinite(residual[active])):
+                raise LoopClosureError(
+                    f"the loop cannot close at sample {active[0]}: out of reach or singular", norm, iteration
+                )
+            try:
+                step = np.linalg.solve(jac_c[active][:, :, pas], -residual[active][:, :, None])[:, :, 0]
+            except np.linalg.LinAlgError:
+                raise LoopClosureError("singular loop-closure Jacobian in the stack", norm, iteration) from None
+            largest = np.linalg.norm(step, axis=1, keepdims=True)
+            q_all[active[:, None], pas] += step * np.minimum(1.0, 0.5 / np.maximum(largest, 1e-300))
+        if self._n_pas:
+            det = np.linalg.det(jac_c[:, :, pas])
+            bad = np.flatnonzero((np.abs(det) < 1e-12) | (np.sign(det) != (self._mode_sign or np.sign(det[0]))))
+            if len(bad):
+                k = int(bad[0])
+                kind = "at a singular configuration" if abs(det[k]) < 1e-12 else "in the other assembly mode"
+                raise LoopClosureError(f"the loop closes {kind} at sample {k}", float(np.linalg.norm(residual[k])), 0)
+        self.close(q_ind[-1], q_all[-1])  # the last sample becomes the warm start (and fixes the mode if unset)
+        return q_all

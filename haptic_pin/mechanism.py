@@ -250,6 +250,12 @@ class Mechanism:
             LoopClosureError: the pose is out of reach or singular.
             WorkspaceError: the pose is reached only outside the joint limits.
         """
+        return self.closed_inverse_kinematics(x_task, q_ind_guess, tolerance, max_iterations)[self.chain.idx_ind]
+
+    def closed_inverse_kinematics(
+        self, x_task, q_ind_guess=None, tolerance: float = 1e-12, max_iterations: int = 50
+    ) -> np.ndarray:
+        """:meth:`inverse_kinematics`, returning the whole closed configuration q [rad], shape (nq,)."""
         self._require_task()
         x_task = as_vector(x_task, N_TASK, "x_task")
         chain = self.chain
@@ -263,10 +269,10 @@ class Mechanism:
             starts.append(chain._q_home)
         for q_start in starts:
             q = self._solve_pose(x_task, q_start, tolerance, max_iterations)
-            q_ind = q[chain.idx_ind].copy()
-            if self.within_limits(q_ind):
+            q_ind = q[chain.idx_ind]
+            if (q_ind >= self.lower_limits).all() and (q_ind <= self.upper_limits).all():  # within_limits
                 chain.adopt(q)  # checks the assembly mode, stores the warm start
-                return q_ind
+                return q
         outside = tuple(
             name
             for name, value, lo, hi in zip(self.independent_joints, q_ind, self.lower_limits, self.upper_limits)

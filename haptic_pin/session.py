@@ -41,6 +41,9 @@ class JointTrajectory:
     """v_ind [rad/s], shape (N, n_ind)."""
     a: np.ndarray
     """a_ind [rad/s^2], shape (N, n_ind)."""
+    configuration: np.ndarray | None = None
+    """The closed configurations of the whole tree the inverse kinematics found, shape (N, nq)
+    (a start for closing the loops again along the motion; None when not known)."""
 
 
 @dataclass(frozen=True)
@@ -85,12 +88,16 @@ class Session:
             WorkspaceError: the motion leaves the workspace (names the time and the joints).
         """
         q = np.empty((len(self.time), mech.n_ind))
+        configuration = np.empty((len(self.time), mech.model.nq))
         guess = None
         for k, pose in enumerate(self.pose):
-            if k >= 2:  # extrapolate the last two solutions: Newton then needs one step
+            if k >= 3:  # extrapolate the last three solutions (error ~ T^3 x jerk): one Newton step
+                guess = 3.0 * (q[k - 1] - q[k - 2]) + q[k - 3]
+            elif k == 2:
                 guess = 2.0 * q[k - 1] - q[k - 2]
             try:
-                q[k] = guess = mech.inverse_kinematics(pose, q_ind_guess=guess)
+                configuration[k] = mech.closed_inverse_kinematics(pose, q_ind_guess=guess)
+                q[k] = guess = configuration[k, mech.chain.idx_ind]
             except (WorkspaceError, LoopClosureError) as exc:
                 joints = getattr(exc, "joints", ())
                 raise WorkspaceError(
@@ -101,7 +108,7 @@ class Session:
             if progress is not None and k % 500 == 499:
                 progress(500)
         spline = CubicSpline(self.time, q, axis=0)
-        return JointTrajectory(self.time.copy(), q, spline(self.time, 1), spline(self.time, 2))
+        return JointTrajectory(self.time.copy(), q, spline(self.time, 1), spline(self.time, 2), configuration)
 
 
 def _smooth_noise(rng: np.random.Generator, t: np.ndarray, amplitude: float, band=(0.1, 0.6), n: int = 4):

@@ -112,6 +112,21 @@ class JointEstimator:
         self.q, self.v = q_meas, v_new
         return q_meas, v_new, self.a
 
+    def along(self, q: np.ndarray, v: np.ndarray, a: np.ndarray):
+        """:meth:`update` over a whole motion from a fresh start (the filters as one recursion
+        each, scipy's ``lfilter``): the estimates (q, v, a), shapes (N, n_ind) like the inputs.
+        Leaves the estimator as after the last sample."""
+        if self.exact:
+            return q, v, a
+        from scipy.signal import lfilter  # (scipy.signal costs ~0.5 s to import: only when used)
+
+        q_meas = self.quantise(q)
+        # v_k = alpha_v v_(k-1) + gain_v (q_k - q_(k-1)), from v_0 = 0 (and the same for a from v)
+        v_est = lfilter([self._gain_v], [1.0, -self.alpha_v], np.diff(q_meas, axis=0, prepend=q_meas[:1]), axis=0)
+        a_est = lfilter([self._gain_a], [1.0, -self.alpha_a], np.diff(v_est, axis=0, prepend=v_est[:1]), axis=0)
+        self.q, self.v, self.a = q_meas[-1], v_est[-1], a_est[-1]
+        return q_meas, v_est, a_est
+
 
 class ForceSensor:
     """Six-axis F/T sensor at the tool (its five task components): bias, white noise, then a

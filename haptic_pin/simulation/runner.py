@@ -110,25 +110,38 @@ class SimulationResult:
 
 
 class _Plant:
-    """The real device along a recorded motion (replay), per sample: J^-T and the joint torques
-    its own dynamics and friction take, tau_needed + tau_friction [N m]; and F_des. They depend
-    on the motion only, so both control laws share them."""
+    """The real device along a recorded motion (replay), per sample: J^-T, the joint torques
+    its own dynamics and friction take, tau_needed + tau_friction [N m], and F_des (F_r at the
+    true pose). They depend on the motion only, so both control laws share them."""
 
     def __init__(self, true_mech: Mechanism, drives: Drives, environment, traj: JointTrajectory, progress):
-        n = len(traj.time)
-        self.jac_inv_t = np.empty((n, 5, 5))
-        self.tau_taken = drives.friction(traj.v)  # (N, n_ind), friction first
-        self.f_des = np.empty((n, 5))
-        model, data = true_mech.model, true_mech.data
-        eye = np.eye(5)
-        for k in range(n):
-            st = true_mech.state(traj.q[k], traj.v[k], jacobian_dot_v=False)
-            self.tau_taken[k] += dynamics.inverse_dynamics(model, data, st, traj.a[k])
-            self.jac_inv_t[k] = dgesv(st.jacobian.T, eye)[2]
-            velocity = st.jacobian @ traj.v[k]
-            self.f_des[k] = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, velocity)
-            if progress is not None and k % 500 == 499:
-                progress(500)
+        self.states = states = true_mech.chain.states(traj.q, traj.v, traj.configuration, progress)
+        needed = dynamics.inverse_dynamics_along(true_mech.model, true_mech.data, states, traj.a)
+        self.tau_taken = drives.friction(traj.v) + needed  # (N, n_ind)
+        self.jac_inv_t = np.linalg.inv(states.jacobian.transpose(0, 2, 1))  # (N, 5, 5)
+        velocity = np.einsum("kij,kj->ki", states.jacobian, traj.v)
+        self.f_des = environment.wrenches(states.position_tool_in_world, states.rotation_tool_to_world, velocity)
+
+
+class _Estimates:
+    """What the controller computes from its encoders along a replayed motion, per sample. The
+    estimates (quantised angles, filtered differences) are of the imposed motion alone, so the
+    terms of the law that need the mechanism are the same for both laws and computed once:
+    J^T, the computed torque without the wrench, J^T (M_m vdot + V_m + G_m) = M_ind a + h_ind
+    [N m], and F_des at the estimated pose and velocity. Only the force loop, cheap, runs tick
+    by tick."""
+
+    def __init__(self, controller: OpenLoopController, config: SimulationConfig, plant: _Plant, traj, progress):
+        mech = controller.mech
+        estimator = JointEstimator(config.encoder, Drives(mech.actuators, config.device).ratio, 1.0 / config.rate)
+        q_e, v_e, a_e = estimator.along(traj.q, traj.v, traj.a)
+        # the loops close near the true configurations, moved to first order: q + S (q_e - q)
+        true = plant.states
+        guess = true.q + np.einsum("kij,kj->ki", true.S, q_e - traj.q)
+        states = mech.chain.states(q_e, v_e, guess, progress)
+        self.tau_model = dynamics.inverse_dynamics_along(mech.model, mech.data, states, a_e)  # (N, n_ind)
+        self.jac_t = np.ascontiguousarray(states.jacobian.transpose(0, 2, 1))  # (N, n_ind, 5)
+        self.f_des = controller.desired_wrenches(states, v_e)  # (N, 5)
 
 
 def simulate(
@@ -163,9 +176,11 @@ def simulate(
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     traj = session.joint_trajectory(mech.clone(), progress)
     env = config.environment
-    plant = reference = None  # what the control laws share: the device along the motion, or the hand's reference
+    plant = estimates = reference = None  # what the laws share: the device along the motion and
+    # the controller's estimates of it (replay), or the hand's reference (coupled)
     if config.mode == "replay":
         plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
+        estimates = _Estimates(OpenLoopController(mech.clone(), env), config, plant, traj, progress)
     else:
         reference = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
@@ -183,7 +198,7 @@ def simulate(
             controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE)
         rng = np.random.default_rng(seed)
         if config.mode == "replay":
-            loop = _run_replay(name, controller, config, traj, plant, rng, progress)
+            loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:
             loop = _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress)
         loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
@@ -209,7 +224,7 @@ def progress_total(config: SimulationConfig) -> int:
     """Samples a :func:`simulate` call reports to ``progress`` (for a progress bar's length)."""
     n = int(np.floor(config.session.duration * config.rate + 1e-9)) + 1
     loops = 2 if config.control == "both" else 1
-    return n * (1 + (config.mode == "replay") + loops)
+    return n * (1 + 2 * (config.mode == "replay") + loops)
 
 
 def _instruments(controller, config: SimulationConfig, rng):
@@ -220,34 +235,31 @@ def _instruments(controller, config: SimulationConfig, rng):
     return period, drives, estimator, sensor
 
 
-def _run_replay(name, controller, config, traj, plant, rng, progress) -> LoopResult:
-    period, drives, estimator, sensor = _instruments(controller, config, rng)
-    mech = controller.mech
+def _run_replay(name, controller, config, traj, plant, estimates, rng, progress) -> LoopResult:
+    """The force loop of one law along the replayed motion, tick by tick, on the terms
+    precomputed along it: tau = [M_ind a + h_ind] + J^T F with F from ``force_command``."""
+    period = 1.0 / config.rate
+    drives = Drives(controller.mech.actuators, config.device)
+    sensor = ForceSensor(config.sensor, period, rng)
     n = len(traj.time)
-    f_user, f_sensor, tau_out = np.empty((n, 5)), np.empty((n, 5)), np.empty((n, mech.n_ind))
+    f_user, f_sensor, tau_out = np.empty((n, 5)), np.empty((n, 5)), np.empty((n, controller.mech.n_ind))
     saturated = np.zeros(n, dtype=bool)
     hold = config.device.zero_order_hold
     jac_inv_t, taken = plant.jac_inv_t, plant.tau_taken
+    tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
+    force_command = controller.force_command
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet)
-    q_e, v_e, a_e = estimator.update(traj.q[0], traj.v[0], traj.a[0])
-    st = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
-    tau_applied, sat = drives.apply(controller.feedforward(st, v_e, a_e))
+    tau_applied, sat = drives.apply(tau_model[0] + jac_t[0] @ f_des[0])
     reading = sensor.read(jac_inv_t[0] @ (tau_applied - taken[0]))
-    f_des_reading = controller.desired_wrench(st, v_e)
     for k in range(n):
-        if k:
-            q_e, v_e, a_e = estimator.update(traj.q[k], traj.v[k], traj.a[k])
-            st = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
-            tau_cmd, _ = controller.command(st, v_e, a_e, reading, sat, period)
-            tau_applied, sat = drives.apply(tau_cmd)
+            tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ force_command(f_des[k], reading, sat, period))
         else:  # the reading is the previous sample's: compare it with that sample's F_des
-            tau_cmd, f_des_now = controller.command(st, v_e, a_e, reading, sat, period, f_des_reading)
-            f_des_reading = f_des_now
-            tau_applied, sat = drives.apply(tau_cmd)
+            f_in = force_command(f_des[k], reading, sat, period, f_des[k - 1] if k else f_des[0])
+            tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
         f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
@@ -323,10 +335,5 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
 def _reference(mech: Mechanism, traj: JointTrajectory):
     """The hand's reference in coupled mode: tool point [m] (N, 2), orientation (N, 3, 3) and
     task velocity (N, 5) of the recorded motion."""
-    n = len(traj.time)
-    ref_p, ref_r, ref_v = np.empty((n, 2)), np.empty((n, 3, 3)), np.empty((n, 5))
-    for k in range(n):
-        st = mech.state(traj.q[k], traj.v[k])
-        ref_p[k], ref_r[k] = st.position_tool_in_world[:2], st.rotation_tool_to_world
-        ref_v[k] = st.jacobian @ traj.v[k]
-    return ref_p, ref_r, ref_v
+    st = mech.chain.states(traj.q, traj.v, traj.configuration)
+    return st.position_tool_in_world[:, :2], st.rotation_tool_to_world, np.einsum("kij,kj->ki", st.jacobian, traj.v)
