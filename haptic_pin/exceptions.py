@@ -48,12 +48,14 @@ class LoopClosureError(HapticError, ValueError):
     converge.
 
     Attributes:
+        reason: what went wrong, without the numbers.
         residual: norm of the loop-closure residual at the last iterate [m].
         iterations: Newton iterations performed.
     """
 
     def __init__(self, message: str, residual: float, iterations: int):
         super().__init__(f"{message} (residual {residual:.3g} m after {iterations} iterations)")
+        self.reason = message
         self.residual = residual
         self.iterations = iterations
 

@@ -519,7 +519,10 @@ class ClosedChain:
         if q_guess is None:
             q_all = np.empty((n, nv))
             for k in range(n):
-                q_all[k] = self.close(q_ind[k])
+                try:
+                    q_all[k] = self.close(q_ind[k])
+                except LoopClosureError as exc:
+                    raise LoopClosureError(f"{exc.reason} at sample {k}", exc.residual, exc.iterations) from None
                 jac_c[k] = self._jacobian_c
                 keep_tool_terms(k)
         else:

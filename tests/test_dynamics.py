@@ -211,3 +211,14 @@ def test_second_derivation_lagrangian_fivebar():
         a4 = S @ a_ind[:2] + drift
         tau_lagrange = S.T @ (np.asarray(mass_f(*q4), float) @ a4 + np.asarray(bias_f(q4, v4), float).ravel())
         np.testing.assert_allclose(tau, tau_lagrange, rtol=REL_TOL, atol=1e-12)
+
+
+def test_inverse_dynamics_along_a_stack_equals_each_state(mech, random_states):
+    from haptic_pin import dynamics
+
+    q_ind, v_ind, a_ind = (np.array(x) for x in zip(*random_states))
+    states = mech.clone().chain.states(q_ind, v_ind)
+    expected = [mech.inverse_dynamics(q, v, a) for q, v, a in zip(q_ind, v_ind, a_ind)]
+    np.testing.assert_allclose(
+        dynamics.inverse_dynamics_along(mech.model, mech.data, states, a_ind), expected, rtol=0, atol=1e-12
+    )

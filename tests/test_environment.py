@@ -18,12 +18,28 @@ def test_closest_point_matches_a_dense_search(path):
     dense = path.point_at(s_dense)
     rng = np.random.default_rng(3)
     lo, hi = path.points.min(axis=0) - 0.01, path.points.max(axis=0) + 0.01
-    for point in rng.uniform(lo, hi, size=(150, 2)):
+    points = rng.uniform(lo, hi, size=(150, 2))
+    closest_all, s_all = path.closest_along(points)  # the batched search, checked point by point too
+    for point, closest_b, s_b in zip(points, closest_all, s_all):
         closest, s = path.closest(point)
         k = np.argmin(((dense - point) ** 2).sum(axis=1))
         # same distance (to the sampling resolution), and the returned s names the returned point
         assert np.linalg.norm(closest - point) == pytest.approx(np.linalg.norm(dense[k] - point), abs=2e-6)
         np.testing.assert_allclose(path.point_at(s), closest, atol=1e-12)
+        np.testing.assert_allclose(closest_b, closest, atol=1e-15)
+        assert s_b == pytest.approx(s, abs=1e-15)
+
+
+@pytest.mark.parametrize("path", PATHS, ids=["default", "left-turn", "sharp"])
+def test_wrenches_along_poses_equal_the_wrench_at_each(path):
+    env = VirtualEnvironment(path=path)
+    rng = np.random.default_rng(4)
+    lo, hi = path.points.min(axis=0) - 0.01, path.points.max(axis=0) + 0.01
+    positions = np.column_stack((rng.uniform(lo, hi, size=(200, 2)), np.zeros(200)))
+    rotations = np.array([pin.exp3(w) for w in rng.normal(0.0, 0.3, size=(200, 3))])
+    velocities = rng.normal(0.0, 0.1, size=(200, 5))
+    expected = [env.wrench(p, r, v) for p, r, v in zip(positions, rotations, velocities)]
+    np.testing.assert_allclose(env.wrenches(positions, rotations, velocities), expected, rtol=0, atol=1e-12)
 
 
 def test_path_is_arc_length_parametrised_and_tangent():

@@ -177,3 +177,50 @@ def test_planar_fast_path_equals_the_general_newton(random_states):
         a, b = fast.state(q_ind, v_ind), general.state(q_ind, v_ind)
         for x, y in zip(a, b):
             np.testing.assert_allclose(x, y, atol=1e-12)
+
+
+def _motion(mech, duration=1.0, seed=3):
+    from haptic_pin.session import generate_session
+
+    return generate_session(duration, 1000.0, seed=seed).joint_trajectory(mech.clone())
+
+
+def test_states_along_a_motion_equal_the_state_of_each_sample(mech):
+    """Both ways of closing a stack (sample after sample; all together from a guess) give
+    :meth:`state` at every sample, and the stack's loops are closed."""
+    traj = _motion(mech)
+    single = mech.clone()
+    expected = [single.chain.state(q, v, False) for q, v in zip(traj.q, traj.v)]
+    rng = np.random.default_rng(5)
+    guess = traj.configuration + rng.normal(0.0, 1e-4, traj.configuration.shape)  # off the loop
+    for stack in (mech.clone().chain.states(traj.q, traj.v), mech.clone().chain.states(traj.q, traj.v, guess)):
+        for name in ("q", "v", "S", "drift", "jacobian", "position_tool_in_world", "rotation_tool_to_world"):
+            np.testing.assert_allclose(
+                getattr(stack, name), [getattr(e, name) for e in expected], rtol=0, atol=1e-12, err_msg=name
+            )
+        assert max(np.linalg.norm(mech.chain.residual(q)) for q in stack.q[::50]) < 1e-12
+
+
+def test_closed_inverse_kinematics_is_the_closed_configuration(mech):
+    traj = _motion(mech, duration=0.6)
+    for k in range(0, len(traj.time), 60):
+        np.testing.assert_allclose(traj.configuration[k], mech.full_configuration(traj.q[k]), atol=1e-12)
+
+
+def test_stacked_closure_keeps_the_assembly_mode_and_reports_the_sample(mech):
+    traj = _motion(mech, duration=0.6)
+    model = mech.model
+    i_el = model.joints[model.getJointId("elbow_left")].idx_q
+    i_er = model.joints[model.getJointId("elbow_right")].idx_q
+    i_mr = model.joints[model.getJointId("motor_right")].idx_q
+    guess = traj.configuration.copy()
+    k = 7  # start this sample on the other assembly mode's exact solution
+    guess[k, i_el], guess[k, i_er], _ = closed_form_passive(guess[k, 0], guess[k, i_mr], mode=-1.0)
+    with pytest.raises(LoopClosureError, match="other assembly mode at sample 7"):
+        mech.clone().chain.states(traj.q, traj.v, guess)
+    c = BASE_HALF_SEPARATION / L_PROXIMAL  # the singular motor angles of test_out_of_reach
+    q_ind = traj.q.copy()
+    q_ind[3, :2] = np.arccos(c), np.arccos(-c)
+    for guess in (traj.configuration, None):
+        with pytest.raises(LoopClosureError, match="sample 3"):
+            mech.clone().chain.states(q_ind, traj.v, guess)

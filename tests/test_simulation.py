@@ -200,3 +200,72 @@ def test_drives_apply_eq7_with_the_real_gains_and_the_current_limit(mech):
         expected.append(a.ratio * 0.9 * a.torque_constant * i)
     np.testing.assert_allclose(out, expected, rtol=1e-12)
     assert saturated and not drives.apply(0.01 * demand)[1]
+
+
+def _replay_tick_by_tick(config, mech, traj):
+    """The replay written out with the per-state API, one sample at a time: the estimator's
+    update, the controller's state and command at each tick, and the real device's dynamics
+    and J at each sample (what :func:`simulate` computes along the whole motion first)."""
+    from haptic_pin.control import ClosedLoopController, OpenLoopController, computed_torque
+    from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
+
+    period = 1.0 / config.rate
+    device = mech.with_mass_scale(config.device.mass_scale)
+    drives = Drives(mech.actuators, config.device)
+    out = {}
+    for name, seed in zip(("open_loop", "closed_loop"), np.random.SeedSequence(config.seed).spawn(2)):
+        model = mech.clone()
+        if name == "open_loop":
+            controller = OpenLoopController(model, config.environment)
+        else:
+            controller = ClosedLoopController(model, config.environment, config.controller, FULL_SCALE)
+        estimator = JointEstimator(config.encoder, drives.ratio, period)
+        sensor = ForceSensor(config.sensor, period, np.random.default_rng(seed))
+        f_user = []
+        for k in range(len(traj.time)):
+            q, v, a = traj.q[k], traj.v[k], traj.a[k]
+            q_e, v_e, a_e = estimator.update(q, v, a)
+            st = model.state(q_e, v_e, False)
+            jac_inv_t = np.linalg.inv(device.state(q, v).jacobian.T)
+            taken = device.inverse_dynamics(q, v, a) + drives.friction(v)
+            if k == 0:  # the first command: open loop, no error yet
+                f_previous = controller.desired_wrench(st, v_e)
+                tau_applied, sat = drives.apply(computed_torque(model, st, a_e, f_previous))
+                if not config.device.zero_order_hold:
+                    reading = sensor.read(jac_inv_t @ (tau_applied - taken))
+            if config.device.zero_order_hold:  # the wrench of the held command, then the new command
+                wrench = jac_inv_t @ (tau_applied - taken)
+                tau_cmd, _ = controller.command(st, v_e, a_e, sensor.read(wrench), sat, period)
+                tau_applied, sat = drives.apply(tau_cmd)
+            else:  # the command from the last reading, then its wrench at once
+                tau_cmd, f_previous = controller.command(st, v_e, a_e, reading, sat, period, f_previous)
+                tau_applied, sat = drives.apply(tau_cmd)
+                wrench = jac_inv_t @ (tau_applied - taken)
+                reading = sensor.read(wrench)
+            f_user.append(wrench)
+        out[name] = np.array(f_user)
+    return out
+
+
+@pytest.mark.parametrize("hold", [True, False], ids=["zoh", "no-hold"])
+def test_replay_along_the_motion_equals_the_replay_tick_by_tick(mech, hold):
+    """Every imperfection on (friction, masses, gains, limit, encoders, sensor noise and bias)."""
+    config = SimulationConfig().replace({"session": {"duration": 0.8}, "device": {"zero_order_hold": hold}})
+    result = simulate(config)
+    expected = _replay_tick_by_tick(config, mech, result.trajectory)
+    for name, loop in result.loops.items():
+        assert np.abs(expected[name]).max(axis=0)[1] > 0.5  # the device did push
+        np.testing.assert_allclose(loop.f_user, expected[name], rtol=0, atol=1e-11)
+
+
+def test_estimator_along_a_motion_equals_its_updates(mech):
+    from haptic_pin.simulation.device import Drives, JointEstimator
+
+    config = SimulationConfig()
+    traj = simulate(config.replace({"session": {"duration": 0.6}, "control": "open"})).trajectory
+    ratio = Drives(mech.actuators, config.device).ratio
+    one, whole = JointEstimator(config.encoder, ratio, 1e-3), JointEstimator(config.encoder, ratio, 1e-3)
+    steps = [one.update(q, v, a) for q, v, a in zip(traj.q, traj.v, traj.a)]
+    for part, along in zip(zip(*steps), whole.along(traj.q, traj.v, traj.a)):
+        np.testing.assert_allclose(along, np.array(part), rtol=0, atol=1e-12)
+    assert np.abs(whole.along(traj.q, traj.v, traj.a)[0] - traj.q).max() > 0  # it did quantise

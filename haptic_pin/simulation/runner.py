@@ -7,7 +7,13 @@ produce minus what its own (true) dynamics and friction take,
     F_T = J^-T (tau_drive - tau_friction - tau_needed),  tau_needed = S^T rnea_true(q, v, S a + Sdot v),
 
 with J, tau_needed of the real device (heavier than the model, see DeviceConfig); these depend
-on the motion only, so they are computed once per session and shared by the control laws.
+on the motion only, so they are computed once per session and shared by the control laws. So
+does what the controller derives from its encoders: the estimates are of the imposed motion
+(quantisation and filters, no noise), hence so are its states, its model torque
+J^T (M_m vdot + V_m + G_m) and F_des. All of these are computed along the whole motion first,
+with the batched forms of the per-tick calls (:meth:`ClosedChain.states`,
+:func:`dynamics.inverse_dynamics_along`, :meth:`VirtualEnvironment.wrenches`); only the force
+loop (sensor, F_in, drives) runs tick by tick. The result is the tick-by-tick replay's (tested).
 
 Coupled: the hand is a mass-spring-damper that pulls the tool along the recorded motion, and the
 device's constrained dynamics are integrated (semi-implicit Euler, ``substeps`` per control
@@ -249,9 +255,10 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
     force_command = controller.force_command
     controller.reset()
-    # the device starts with the open-loop command of the first sample (no error yet)
+    # the device starts with the open-loop command of the first sample (no error yet); without
+    # the hold, the first tick's reading (the previous sample's) is of that command too
     tau_applied, sat = drives.apply(tau_model[0] + jac_t[0] @ f_des[0])
-    reading = sensor.read(jac_inv_t[0] @ (tau_applied - taken[0]))
+    reading = None if hold else sensor.read(jac_inv_t[0] @ (tau_applied - taken[0]))
     for k in range(n):
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
