@@ -6,6 +6,9 @@ errors exit with 2 (click's convention). No physics lives here.
 
 from __future__ import annotations
 
+import os
+import sys
+
 import click
 
 from haptic_pin import HapticError
@@ -34,9 +37,12 @@ def main():
 
 
 def _register():
-    import matplotlib
-
-    matplotlib.use("Agg")  # the CLI writes figure files and never opens a window
+    # the CLI writes figure files and never opens a window: the Agg backend, chosen without
+    # importing matplotlib (0.2 s) until a command draws
+    if "matplotlib" in sys.modules:
+        sys.modules["matplotlib"].use("Agg")
+    else:
+        os.environ["MPLBACKEND"] = "Agg"
     from . import model_cmd, simulate_cmd, stability_cmd
 
     main.add_command(model_cmd.model)

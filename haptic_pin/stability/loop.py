@@ -30,12 +30,15 @@ physical loop every coefficient is positive for positive parameters.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 from numpy.polynomial import polynomial as P
 
 from ..exceptions import ConfigError
+
+if TYPE_CHECKING:
+    import control
 
 __all__ = ["LoopParameters", "TABLE_1", "characteristic_polynomial", "closed_loop", "step_input_response"]
 
@@ -206,6 +209,8 @@ def step_input_response(
     Returns:
         (time [s], F_sen per newton of step [-], the transfer function F_sen / F_ref).
     """
+    import control  # (python-control and scipy.signal take ~0.6 s to import: only when used)
+
     matrix, rhs, index = _equations(p, model, "force")
     num, den = _normalised(*_solve(matrix, rhs, index))
     tf = control.tf(num, den)
