@@ -27,7 +27,8 @@ from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
 
 
 def tick_costs(n: int = 3000) -> dict:
-    """Median us of each part of a closed-loop replay tick, along a real session."""
+    """Median us of each part of a closed-loop control tick run one state at a time (as a
+    real-time controller and the coupled mode run it), along a real session."""
     config = SimulationConfig()
     mech = Mechanism.default()
     traj = generate_session(n / 1000.0 + 0.5, 1000.0, seed=0).joint_trajectory(Mechanism.default())
@@ -100,7 +101,7 @@ def run_time(mode: str, control: str, repeat: int = 3) -> dict:
 
 def main() -> None:
     costs = tick_costs()
-    print(f"{'closed-loop replay tick, part':<40}{'median [us]':>12}{'target':>10}")
+    print(f"{'control tick, one state at a time: part':<40}{'median [us]':>12}{'target':>10}")
     for key, us in costs.items():
         target = "50" if key == "tick" else ""
         mark = "" if not target else (" ok" if us <= 50 else " MISSED")
