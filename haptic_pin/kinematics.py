@@ -554,6 +554,8 @@ class ClosedChain:
         n, pas = len(q_ind), self.idx_pas
         q_all = np.array(q_guess, dtype=np.float64)
         q_all[:, self.idx_ind] = q_ind
+        if n == 0:
+            return q_all
         residual = np.zeros((n, self.n_constraints))
         active = np.arange(n)
         for iteration in range(self.max_iterations + 1):

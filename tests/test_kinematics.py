@@ -199,6 +199,9 @@ def test_states_along_a_motion_equal_the_state_of_each_sample(mech):
                 getattr(stack, name), [getattr(e, name) for e in expected], rtol=0, atol=1e-12, err_msg=name
             )
         assert max(np.linalg.norm(mech.chain.residual(q)) for q in stack.q[::50]) < 1e-12
+    for guess in (None, traj.configuration[:0]):  # an empty motion: empty stacks
+        empty = mech.clone().chain.states(traj.q[:0], traj.v[:0], guess)
+        assert empty.S.shape == (0, mech.model.nv, 5) and empty.jacobian.shape == (0, 5, 5)
 
 
 def test_closed_inverse_kinematics_is_the_closed_configuration(mech):
