@@ -499,7 +499,8 @@ class ClosedChain:
                 configurations of a nearby motion): the loops of all samples are then closed
                 together, Newton's iteration run on the stack. Without it, sample after sample,
                 each warm-started from the last (:meth:`close`).
-            progress: optional callable(n_done), called every 500 samples (a progress bar).
+            progress: optional callable(n_done), called after the closure and at the end
+                with the samples done since the last call (a progress bar).
 
         Raises:
             LoopClosureError: a loop cannot close, or closes in the other assembly mode or at
