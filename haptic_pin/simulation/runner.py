@@ -118,9 +118,11 @@ class SimulationResult:
 class _Plant:
     """The real device along a recorded motion (replay), per sample: J^-T, the joint torques
     its own dynamics and friction take, tau_needed + tau_friction [N m], and F_des (F_r at the
-    true pose). They depend on the motion only, so both control laws share them."""
+    true pose). They depend on the motion only, so both control laws share them, and the
+    drives (stateless) that turn the laws' commands into torques."""
 
     def __init__(self, true_mech: Mechanism, drives: Drives, environment, traj: JointTrajectory, progress):
+        self.drives = drives
         self.states = states = true_mech.chain.states(traj.q, traj.v, traj.configuration, progress)
         needed = dynamics.inverse_dynamics_along(true_mech.model, true_mech.data, states, traj.a)
         self.tau_taken = drives.friction(traj.v) + needed  # (N, n_ind)
@@ -139,7 +141,7 @@ class _Estimates:
 
     def __init__(self, controller: OpenLoopController, config: SimulationConfig, plant: _Plant, traj, progress):
         mech = controller.mech
-        estimator = JointEstimator(config.encoder, Drives(mech.actuators, config.device).ratio, 1.0 / config.rate)
+        estimator = JointEstimator(config.encoder, plant.drives.ratio, 1.0 / config.rate)
         q_e, v_e, a_e = estimator.along(traj.q, traj.v, traj.a)
         # the loops close near the true configurations, moved to first order: q + S (q_e - q)
         true = plant.states
@@ -245,7 +247,7 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     """The force loop of one law along the replayed motion, tick by tick, on the terms
     precomputed along it: tau = [M_ind a + h_ind] + J^T F with F from ``force_command``."""
     period = 1.0 / config.rate
-    drives = Drives(controller.mech.actuators, config.device)
+    drives = plant.drives
     sensor = ForceSensor(config.sensor, period, rng)
     n = len(traj.time)
     f_user, f_sensor, tau_out = np.empty((n, 5)), np.empty((n, 5)), np.empty((n, controller.mech.n_ind))
