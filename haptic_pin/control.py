@@ -127,6 +127,13 @@ class OpenLoopController:
     def reset(self) -> None:
         """Clear the controller's memory (integral, previous error)."""
 
+    def memory(self) -> dict:
+        """The law's states that carry from tick to tick, {name: array}: none in open loop."""
+        return {}
+
+    def set_memory(self, memory: dict) -> None:
+        """Set the states named by :meth:`memory` (arrays of the same shapes)."""
+
     def force_command(self, f_des, f_sensor, saturated: bool, period: float, f_des_of_reading=None) -> np.ndarray:
         """The wrench the computed torque renders this tick: F_des in open loop, shape (5,).
 
@@ -176,6 +183,22 @@ class ClosedLoopController(OpenLoopController):
     def reset(self) -> None:
         self.integral = np.zeros(5)
         self.previous_error = None
+
+    def memory(self) -> dict:
+        """{"integral": K_i integral(F_err) [N, N m] (5,)} when K_i != 0, and {"previous_error":
+        F_err of the last tick (5,)} when K_d != 0 (a state that never changes is left out)."""
+        out = {}
+        if self.gains.ki:
+            out["integral"] = self.integral.copy()
+        if self.gains.kd:
+            out["previous_error"] = np.zeros(5) if self.previous_error is None else self.previous_error.copy()
+        return out
+
+    def set_memory(self, memory: dict) -> None:
+        if "integral" in memory:
+            self.integral = np.array(memory["integral"], dtype=float)
+        if "previous_error" in memory:
+            self.previous_error = np.array(memory["previous_error"], dtype=float)
 
     def force_command(self, f_des, f_sensor, saturated, period, f_des_of_reading=None):
         """F_in of Eq. 12, shape (5,); the error is F_des - F_sen with F_des of the reading's

@@ -25,7 +25,8 @@ device.torque_constant_    0.95: K_T 5 % below the datasheet (warm windings; the
 device.amplifier_gain_     1.02: current-loop gain error of the amplifier               1.0
  scale
 device.saturation          true: amplifier current limit (peak current of each drive)  false
-device.zero_order_hold     true: commands held for one control period                   false
+device.zero_order_hold     true: commands held for one control period (replay; coupled  false
+                           mode always holds, false is refused there)
 encoder.counts_per_rev     2000 (500-line quadrature) five-bar, 4096 (1024-line) wrist,  0 (exact)
                            per motor revolution; the joint sees counts x ratio
 encoder.velocity_cutoff    50 Hz first-order filter on the backward difference          (exact v, a
@@ -153,8 +154,10 @@ class SimulationConfig:
     """"open", "closed" or "both"."""
     rate: float = 1000.0
     """Control rate [Hz]."""
-    substeps: int = 4
-    """Physics steps per control period in coupled mode."""
+    substeps: int = 1
+    """Physics steps (RK4, the Coulomb friction implicit) per control period in coupled mode: one
+    is enough (the stability margin changes by < 1e-5 relative from 1 to 4 steps and agrees with
+    the exact zero-order hold of the linearised plant; ``haptic stability --config`` reports it)."""
     seed: int = 0
     """Seeds the generated session and the sensor noise."""
     steady_start: float = 1.0
@@ -189,7 +192,9 @@ class SimulationConfig:
 
     @classmethod
     def ideal(cls, **overrides) -> SimulationConfig:
-        """Every imperfection switched off: the device is the controller's model, exactly."""
+        """Every imperfection switched off: the device is the controller's model, exactly (in
+        coupled mode the drives still hold each command for a period: a sampled law has no
+        other way to drive a dynamic plant)."""
         base = cls(
             device=DeviceConfig(
                 mass_scale=1.0,
@@ -198,7 +203,7 @@ class SimulationConfig:
                 torque_constant_scale=1.0,
                 amplifier_gain_scale=1.0,
                 saturation=False,
-                zero_order_hold=False,
+                zero_order_hold=overrides.get("mode") == "coupled",
             ),
             encoder=EncoderConfig(counts_per_rev=(0.0,) * 5),
             sensor=SensorConfig(noise=(0.0,) * 5, bias=(0.0,) * 5, bandwidth=float("inf")),

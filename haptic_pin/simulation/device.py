@@ -44,6 +44,7 @@ class Drives:
         self._demand_gain = self.torque_per_amp * self.amplifier_gain / self.nominal_gain
         self._inverse_velocity = 1.0 / self.friction_velocity
         self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous))
+        self.has_coulomb = bool(np.any(self.coulomb))
 
     def apply(self, tau_ind: np.ndarray) -> tuple[np.ndarray, bool]:
         """The real drives' joint torques [N m] for the controller's demand tau_ind [N m], shape
@@ -56,6 +57,19 @@ class Drives:
         if not self._has_friction:
             return np.zeros_like(v_ind)
         return self.coulomb * np.tanh(v_ind * self._inverse_velocity) + self.viscous * v_ind
+
+    def viscous_friction(self, v_ind: np.ndarray) -> np.ndarray:
+        """The viscous part of :meth:`friction` [N m], shape (n_ind,)."""
+        return self.viscous * v_ind
+
+    def coulomb_friction(self, v_ind: np.ndarray) -> np.ndarray:
+        """The Coulomb part of :meth:`friction`, c tanh(v / v_s) [N m], shape (n_ind,)."""
+        return self.coulomb * np.tanh(v_ind * self._inverse_velocity)
+
+    def coulomb_slope(self, v_ind: np.ndarray) -> np.ndarray:
+        """d(Coulomb friction)/dv [N m s/rad], shape (n_ind,): c / v_s near v = 0."""
+        x = np.minimum(np.abs(v_ind) / self.friction_velocity, 350.0)  # cosh overflows past ~710
+        return self.coulomb / self.friction_velocity / np.cosh(x) ** 2
 
     def friction_slope(self, v_ind: np.ndarray) -> np.ndarray:
         """d(friction)/dv [N m s/rad], shape (n_ind,): steep near v = 0 (c / v_s), which makes an
@@ -72,10 +86,13 @@ class JointEstimator:
         config: counts per motor revolution and filter cut-offs.
         ratio: drive ratio per joint (joint counts = motor counts x ratio), shape (n_ind,).
         period: sampling period T [s].
+        quantise: False keeps the filters but reads the angles unrounded (the small-signal
+            model of the encoders that a linear analysis uses).
     """
 
-    def __init__(self, config: EncoderConfig, ratio: np.ndarray, period: float):
+    def __init__(self, config: EncoderConfig, ratio: np.ndarray, period: float, quantise: bool = True):
         counts = np.asarray(config.counts_per_rev) * ratio
+        self.quantised = quantise
         self.exact = bool(np.all(counts == 0))
         self.resolution = np.where(counts > 0, 2.0 * np.pi / np.where(counts > 0, counts, 1.0), 0.0)
         """Joint angle per count [rad], shape (n_ind,) (0: exact)."""
@@ -91,6 +108,8 @@ class JointEstimator:
 
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """Encoder reading of joint angles q [rad] (exact where the resolution is 0)."""
+        if not self.quantised:
+            return q
         measured = np.round(q * self._counts_per_rad) * self._rad_per_count
         if self._partly_exact:
             measured = np.where(self.resolution > 0, measured, q)

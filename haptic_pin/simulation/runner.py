@@ -16,12 +16,8 @@ with the batched forms of the per-tick calls (:meth:`ClosedChain.states`,
 loop (sensor, F_in, drives) runs tick by tick. The result is the tick-by-tick replay's (tested).
 
 Coupled: the hand is a mass-spring-damper that pulls the tool along the recorded motion, and the
-device's constrained dynamics are integrated (semi-implicit Euler, ``substeps`` per control
-period; the friction's steep slope near zero speed taken implicitly, linearised) with the hand
-mass M_h moving with the tool:
-
-    (M_ind + J^T M_h J) a = tau_drive - tau_friction - h_ind - J^T M_h Jdot v + J^T F_s,
-    F_s = K_h [x_ref - x; log3(R^T R_ref)] + B_h (v_ref - v),     F_T = M_h (J a + Jdot v) - F_s.
+device's constrained dynamics are integrated with the hand's mass moving with the tool
+(:mod:`.coupled`: the equations, the integrator and the loop with its states explicit).
 
 Control tick (period T, both modes): encoders and the F/T sensor are sampled, the law computes
 tau, the drives apply it (saturated, true gains) and hold it for T (zero-order hold). With the
@@ -36,16 +32,15 @@ import time as _time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
-from scipy.linalg.lapack import dgesv
 
 from .. import dynamics
 from ..control import ClosedLoopController, OpenLoopController
 from ..environment import FULL_SCALE
-from ..exceptions import LoopClosureError
+from ..exceptions import ConfigError, LoopClosureError
 from ..mechanism import Mechanism
 from ..session import JointTrajectory, Session, generate_session, load_session_csv
 from .config import SimulationConfig
+from .coupled import CoupledLoop, Hand, HandReference
 from .device import Drives, ForceSensor, JointEstimator
 from .metrics import AXES, force_error_metrics
 
@@ -176,6 +171,12 @@ def simulate(
         ConfigError: inconsistent parameters.
     """
     config = config or SimulationConfig()
+    if config.mode == "coupled" and not config.device.zero_order_hold:
+        raise ConfigError(
+            "device.zero_order_hold = false is a replay idealisation; in coupled mode the drives hold "
+            "each command for the control period (set it true)",
+            "device.zero_order_hold",
+        )
     started = _time.perf_counter()
     mech = mech or Mechanism.default()
     session = session or make_session(config)
@@ -279,63 +280,25 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
 
 def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
     period, drives, estimator, sensor = _instruments(controller, config, rng)
-    mech, env, hand = controller.mech, config.environment, config.hand
-    n, substeps = len(traj.time), config.substeps
-    dt = period / substeps
-    m_h, k_h, b_h = np.asarray(hand.mass), np.asarray(hand.stiffness), np.asarray(hand.damping)  # diagonals
-    diagonal = np.diag_indices(mech.n_ind)
+    hand = Hand.from_config(config.hand)
+    loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, config.substeps)
+    n, n_ind = len(traj.time), controller.mech.n_ind
     f_user, f_sensor, f_des = (np.full((n, 5), np.nan) for _ in range(3))
-    tau_out, q_out = np.full((n, mech.n_ind), np.nan), np.full((n, mech.n_ind), np.nan)
+    tau_out, q_out = np.full((n, n_ind), np.nan), np.full((n, n_ind), np.nan)
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
-    model, data = true_mech.model, true_mech.data
-    q, v, a = traj.q[0].copy(), traj.v[0].copy(), traj.a[0].copy()
-    controller.reset()
-    reading, sat, diverged = None, False, None
+    loop.start(traj.q[0], traj.v[0], traj.a[0])
+    diverged = None
     for k in range(n):
+        kn = min(k + 1, n - 1)
+        target = HandReference(ref_p[k], ref_p[kn], ref_r[k], ref_v[k], ref_v[kn])
         try:
-            q_e, v_e, a_e = estimator.update(q, v, a)
-            st_c = mech.chain.state(q_e, v_e, False)  # estimates: valid arrays
-            if reading is None:  # first tick: no reading yet, no error
-                reading = controller.desired_wrench(st_c, v_e)
-            tau_cmd, _ = controller.command(st_c, v_e, a_e, reading, sat, period)
-            tau_applied, sat = drives.apply(tau_cmd)  # held for the period
-            kn = min(k + 1, n - 1)
-            for j in range(substeps):
-                st = true_mech.chain.state(q, v)  # (internal, finite arrays: no input checks)
-                mass, h_ind = dynamics.mass_and_bias(model, data, st)
-                jac, jdv = st.jacobian, st.jacobian_dot_v
-                v_task = jac @ v
-                frac = j / substeps
-                p_ref = ref_p[k] + frac * (ref_p[kn] - ref_p[k])
-                r_ref = ref_r[k] @ pin.exp3(ref_v[k, 2:] * (j * dt))
-                v_ref = ref_v[k] + frac * (ref_v[kn] - ref_v[k])
-                x_err = np.concatenate(
-                    (p_ref - st.position_tool_in_world[:2], pin.log3(st.rotation_tool_to_world.T @ r_ref))
-                )
-                f_spring = k_h * x_err + b_h * (v_ref - v_task)
-                rhs = tau_applied - drives.friction(v) - h_ind + jac.T @ (f_spring - m_h * jdv)
-                # hand mass on the tool: J^T M_h J; friction at the new velocity, linearised:
-                # f(v + dt a) ~ f(v) + f'(v) dt a
-                lhs = mass + (jac.T * m_h) @ jac
-                lhs[diagonal] += dt * drives.friction_slope(v)
-                _, _, a, info = dgesv(lhs, rhs)
-                if info:
-                    raise np.linalg.LinAlgError("singular mass matrix")
-                wrench = m_h * (jac @ a + jdv) - f_spring
-                if j == 0:
-                    f_des[k] = env.wrench(st.position_tool_in_world, st.rotation_tool_to_world, v_task)
-                    f_user[k], q_out[k] = wrench, q
-                v = v + dt * a  # semi-implicit Euler
-                q = q + dt * v
-            if not np.all(np.isfinite(q)) or not mech.within_limits(q):
-                raise LoopClosureError("the device left its joint limits", float("nan"), 0)
+            tau_out[k], f_user[k], f_des[k], q_out[k] = loop.step(target, config.environment)
         except (LoopClosureError, np.linalg.LinAlgError):
             diverged = float(traj.time[k])
-            f_user[k:], f_des[k:] = np.nan, np.nan
+            f_user[k:], f_des[k:], tau_out[k:], q_out[k:] = np.nan, np.nan, np.nan, np.nan
             break
-        reading = sensor.read(wrench)  # the wrench of the last physics step of the period
-        f_sensor[k], tau_out[k], saturated[k] = reading, tau_applied, sat
+        f_sensor[k], saturated[k] = loop.reading, loop.saturated
         if progress is not None and k % 500 == 499:
             progress(500)
     return LoopResult(name, f_des, f_user, f_sensor, tau_out, q_out, saturated, diverged_at=diverged)

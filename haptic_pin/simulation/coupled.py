@@ -1,0 +1,259 @@
+"""Coupled mode: the hand holds the tool, the device's constrained dynamics are integrated.
+
+The hand (:class:`Hand`) is a mass-spring-damper in task space that pulls the tool towards a
+reference (the recorded motion, or a still pose); its mass moves with the tool. With the task
+velocity v_t = J v_ind (world [xdot, ydot], tool-frame angular velocity omega) the equations of
+motion of device + hand, in the independent coordinates, are
+
+    (M_ind + J^T M_h J) a = tau_drive - tau_friction - h_ind + J^T (F_s - M_h Jdot v - g_h),
+    F_s = K_h [x_ref - x; log3(R^T R_ref)] + B_h (v_ref - v_t),
+    g_h = [0, 0, omega x (I_h omega)]       (Euler's equations of the hand's rotational inertia),
+    F_T = M_h (J a + Jdot v) + g_h - F_s    (the wrench the device applies to the hand).
+
+One control period (:meth:`CoupledLoop.step`) is: the tick (encoders and the last sensor reading
+in, the law's torque out, through the drives: saturated, true gains) and ``substeps`` physics
+steps with that torque held (zero-order hold): RK4 on the smooth dynamics, the Coulomb
+friction's steep slope near zero speed as an implicit kick (:meth:`CoupledLoop.physics`). The
+instruments sample at the period's end: the sensor reads the wrench there, exact encoders pass
+the acceleration there. :class:`CoupledLoop` keeps every state of this loop explicit
+(:meth:`~CoupledLoop.state_vector`), so the stability analysis linearises exactly the map that
+the simulation iterates (:mod:`haptic_pin.stability.predictive`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg.lapack import dgesv
+
+from .. import dynamics
+from ..exceptions import LoopClosureError
+from ..integrators import rk4_step
+from .config import HandConfig
+from .device import Drives, ForceSensor, JointEstimator
+
+__all__ = ["CoupledLoop", "Hand", "HandReference"]
+
+
+@dataclass(frozen=True)
+class Hand:
+    """The user's hand as a diagonal mass-spring-damper on the five task axes.
+
+    Arrays of shape (5,): ``mass`` [kg, kg, kg m^2 x 3] (the rotational part is the diagonal
+    inertia I_h in the tool frame), ``stiffness`` [N/m, N/m, N m/rad x 3], ``damping``
+    [N s/m, N s/m, N m s/rad x 3].
+    """
+
+    mass: np.ndarray
+    stiffness: np.ndarray
+    damping: np.ndarray
+
+    @classmethod
+    def from_config(cls, config: HandConfig) -> Hand:
+        return cls(*(np.array(getattr(config, name), dtype=float) for name in ("mass", "stiffness", "damping")))
+
+    def spring(self, x_error: np.ndarray, velocity_error: np.ndarray) -> np.ndarray:
+        """F_s = K_h x_err + B_h v_err: the arm's pull on the hand [N, N m], shape (5,)."""
+        return self.stiffness * x_error + self.damping * velocity_error
+
+    def gyroscopic(self, v_task: np.ndarray) -> np.ndarray:
+        """g_h = [0, 0, omega x (I_h omega)] [N m], shape (5,), omega = v_task[2:] (tool frame)."""
+        omega = v_task[2:]
+        out = np.zeros(5)
+        out[2:] = np.cross(omega, self.mass[2:] * omega)
+        return out
+
+
+@dataclass(frozen=True)
+class HandReference:
+    """Where the hand pulls the tool over one control period [t_k, t_k+1]: the tool point [m]
+    (shape (2,)) and task velocity (shape (5,)) at both ends (linearly interpolated), the
+    orientation at t_k (shape (3, 3), turned at the angular velocity of t_k)."""
+
+    position: np.ndarray
+    position_next: np.ndarray
+    rotation: np.ndarray
+    velocity: np.ndarray
+    velocity_next: np.ndarray
+
+    @classmethod
+    def still(cls, position: np.ndarray, rotation: np.ndarray) -> HandReference:
+        """A hand holding still at a tool point (shape (2,)) and orientation."""
+        zero = np.zeros(5)
+        return cls(position, position, rotation, zero, zero)
+
+
+class CoupledLoop:
+    """The coupled control loop with every state explicit: device, encoders, sensor, law.
+
+    Args:
+        controller: the law (``command``, ``reset``; see :mod:`haptic_pin.control`), holding the
+            controller's model ``controller.mech``.
+        true_mech: the simulated device.
+        drives, estimator, sensor: the device's instruments (:mod:`.device`).
+        hand: :class:`Hand`.
+        period: control period T [s]. substeps: physics steps per period.
+    """
+
+    def __init__(self, controller, true_mech, drives: Drives, estimator: JointEstimator, sensor: ForceSensor,
+                 hand: Hand, period: float, substeps: int):
+        self.controller, self.true_mech = controller, true_mech
+        self.drives, self.estimator, self.sensor, self.hand = drives, estimator, sensor, hand
+        self.period, self.substeps = period, int(substeps)
+        self.dt = period / self.substeps
+        self.n = true_mech.n_ind
+        self._diagonal = np.diag_indices(self.n)
+        self.q = self.v = self.a = None
+        self._cached = None
+        self.reading = None
+        self.saturated = False
+
+    # ------------------------------------------------------------------ state
+    def start(self, q_ind: np.ndarray, v_ind: np.ndarray, a_ind: np.ndarray) -> None:
+        """Device at (q, v, a) [rad, rad/s, rad/s^2] (shapes (n_ind,)), instruments and law fresh."""
+        self.q, self.v, self.a = (np.array(x, dtype=float) for x in (q_ind, v_ind, a_ind))
+        self.controller.reset()
+        self.reading, self.saturated = None, False
+
+    def state_layout(self) -> dict:
+        """{name: size} of :meth:`state_vector`, in order: the device (q, v and the last physics
+        step's a, which exact encoders pass on), the estimator's memory (when it filters), the
+        sensor's last reading, and the law's memory (``controller.memory``)."""
+        layout = {"q": self.n, "v": self.n, "a": self.n}
+        if not self.estimator.exact:
+            layout.update(estimator_q=self.n, estimator_v=self.n, estimator_a=self.n)
+        layout["reading"] = 5
+        for name, value in self.controller.memory().items():
+            layout["law_" + name] = len(value)
+        return layout
+
+    def state_vector(self) -> np.ndarray:
+        """Every state of the loop at a tick boundary (before the tick), shape (n_state,)."""
+        parts = [self.q, self.v, self.a]
+        if not self.estimator.exact:
+            parts += [self.estimator.q, self.estimator.v, self.estimator.a]
+        parts.append(self.reading)
+        parts += list(self.controller.memory().values())
+        return np.concatenate(parts)
+
+    def set_state_vector(self, x: np.ndarray) -> None:
+        """Set every state from a vector laid out as :meth:`state_layout`."""
+        values, i = {}, 0
+        for name, size in self.state_layout().items():
+            values[name] = np.array(x[i : i + size], dtype=float)
+            i += size
+        self.q, self.v, self.a = values["q"], values["v"], values["a"]
+        if not self.estimator.exact:
+            est = self.estimator
+            est.q, est.v, est.a = values["estimator_q"], values["estimator_v"], values["estimator_a"]
+        self.reading = values["reading"]
+        self.sensor.state = self.reading.copy()  # the sensor's filter state is its last reading
+        self.controller.set_memory({k[4:]: v for k, v in values.items() if k.startswith("law_")})
+        self.saturated = False
+
+    # ------------------------------------------------------------------ the loop
+    def tick(self) -> np.ndarray:
+        """The control tick: encoders, state, law, drives. Returns the torque the drives apply
+        over the next period [N m], shape (n_ind,) (and sets ``saturated``)."""
+        controller = self.controller
+        q_e, v_e, a_e = self.estimator.update(self.q, self.v, self.a)
+        st_c = controller.mech.chain.state(q_e, v_e, False)
+        if self.reading is None:  # first tick: no reading yet, no error
+            self.reading = controller.desired_wrench(st_c, v_e)
+        tau_cmd, _ = controller.command(st_c, v_e, a_e, self.reading, self.saturated, self.period)
+        tau_applied, self.saturated = self.drives.apply(tau_cmd)
+        return tau_applied
+
+    def _terms(self, q, v):
+        """The true device's chain state, M_ind and h_ind at (q, v), kept for the next call at
+        the same arrays (the end of a period is the start of the next)."""
+        if self._cached is not None and self._cached[0] is q and self._cached[1] is v:
+            return self._cached[2]
+        mech = self.true_mech
+        st = mech.chain.state(q, v)  # (internal, finite arrays: no input checks)
+        terms = (st, *dynamics.mass_and_bias(mech.model, mech.data, st))
+        self._cached = (q, v, terms)
+        return terms
+
+    def acceleration(self, q, v, tau_applied, reference: HandReference, t: float, coulomb: bool = True):
+        """The continuous-time dynamics at time t [s] into the period: (a [rad/s^2] shape
+        (n_ind,), F_T [N, N m] shape (5,), the true chain state, the mass M_ind + J^T M_h J).
+        ``coulomb`` False leaves the Coulomb friction out (the integrator treats it apart)."""
+        hand, drives = self.hand, self.drives
+        st, mass, h_ind = self._terms(q, v)
+        jac, jdv = st.jacobian, st.jacobian_dot_v
+        v_task = jac @ v
+        frac = t / self.period
+        p_ref = reference.position + frac * (reference.position_next - reference.position)
+        r_ref = reference.rotation @ pin.exp3(reference.velocity[2:] * t)
+        v_ref = reference.velocity + frac * (reference.velocity_next - reference.velocity)
+        x_err = np.concatenate((p_ref - st.position_tool_in_world[:2], pin.log3(st.rotation_tool_to_world.T @ r_ref)))
+        f_spring = hand.spring(x_err, v_ref - v_task)
+        gyro = hand.gyroscopic(v_task)
+        friction = drives.friction(v) if coulomb else drives.viscous_friction(v)
+        rhs = tau_applied - friction - h_ind + jac.T @ (f_spring - hand.mass * jdv - gyro)
+        lhs = mass + (jac.T * hand.mass) @ jac  # the hand's mass on the tool: J^T M_h J
+        _, _, a, info = dgesv(lhs, rhs)
+        if info:
+            raise np.linalg.LinAlgError("singular mass matrix")
+        wrench = hand.mass * (jac @ a + jdv) + gyro - f_spring
+        return a, wrench, st, lhs
+
+    def step(self, reference: HandReference, environment=None):
+        """One control period: :meth:`tick`, then :meth:`physics` with the torque held.
+
+        Returns:
+            (tau_applied [N m] (n_ind,), F_T at t_k [N, N m] (5,), F_des at the true state at
+            t_k (5,) (None without ``environment``), q at t_k (n_ind,)).
+
+        Raises:
+            LoopClosureError: the device left its joint limits or the state is not finite.
+            numpy.linalg.LinAlgError: singular mass matrix.
+        """
+        q_start = self.q
+        tau_applied = self.tick()
+        f_user, f_des = self.physics(tau_applied, reference, environment)
+        return tau_applied, f_user, f_des, q_start
+
+    def physics(self, tau_applied: np.ndarray, reference: HandReference, environment=None):
+        """The device and hand over one period with the drive torque held [N m] (n_ind,): moves
+        (q, v) on, and samples the acceleration a and the wrench F_T at the period's end (the
+        sensor reads F_T).
+
+        Each of the ``substeps`` steps is a classic RK4 step of the smooth dynamics (everything
+        but Coulomb friction; fourth order, so the result does not depend on the step), then the
+        Coulomb friction over the step as an implicit (linearised) kick,
+        (M + dt c'(v)) dv = -dt c(v): its slope c / v_s near zero speed is too steep for an
+        explicit scheme (Lie splitting, first order in the friction alone).
+
+        Returns:
+            (F_T at the period's start [N, N m] (5,), F_des there (5,) or None).
+        """
+        q, v, dt, drives = self.q, self.v, self.dt, self.drives
+        a, f_user, st, _ = self.acceleration(q, v, tau_applied, reference, 0.0)
+        f_des = None
+        if environment is not None:
+            f_des = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, st.jacobian @ v)
+
+        def smooth(q_, v_, t_):
+            return self.acceleration(q_, v_, tau_applied, reference, t_, coulomb=False)[0]
+
+        for j in range(self.substeps):
+            q, v = rk4_step(smooth, q, v, dt, j * dt)
+            if drives.has_coulomb:
+                mass = self.acceleration(q, v, tau_applied, reference, (j + 1) * dt, coulomb=False)[3]
+                mass[self._diagonal] += dt * drives.coulomb_slope(v)
+                _, _, dv, info = dgesv(mass, -dt * drives.coulomb_friction(v))
+                if info:
+                    raise np.linalg.LinAlgError("singular mass matrix")
+                v = v + dv
+        if not np.all(np.isfinite(q)) or not self.true_mech.within_limits(q):
+            raise LoopClosureError("the device left its joint limits", float("nan"), 0)
+        # the instruments sample at the period's end: the wrench and the acceleration there
+        a, wrench, _, _ = self.acceleration(q, v, tau_applied, reference, self.period)
+        self.q, self.v, self.a = q, v, a
+        self.last_wrench = wrench
+        self.reading = self.sensor.read(wrench)
+        return f_user, f_des

@@ -1,0 +1,105 @@
+"""The coupled mode's physics (haptic_pin.simulation.coupled): the hand's Euler equations against
+Pinocchio's rigid-body algebra, the energy of device + hand conserved by the integrator at its
+order, and the explicit loop state."""
+
+import dataclasses
+
+import numpy as np
+import pinocchio as pin
+
+from haptic_pin import Mechanism
+from haptic_pin.control import OpenLoopController
+from haptic_pin.simulation import SimulationConfig
+from haptic_pin.simulation.config import HandConfig
+from haptic_pin.simulation.coupled import CoupledLoop, Hand, HandReference
+from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
+
+
+def test_hand_gyroscopic_term_is_eulers_equation():
+    """omega x (I omega) against Pinocchio's v x* (I v) of a rigid body turning about its centre."""
+    rng = np.random.default_rng(0)
+    hand = Hand.from_config(HandConfig())
+    inertia = pin.Inertia(1.0, np.zeros(3), np.diag(hand.mass[2:]))
+    for _ in range(5):
+        v_task = rng.normal(size=5) * 3.0
+        expected = inertia.vxiv(pin.Motion(np.zeros(3), v_task[2:])).angular
+        assert np.allclose(hand.gyroscopic(v_task)[2:], expected, rtol=0, atol=1e-15)
+        assert np.all(hand.gyroscopic(v_task)[:2] == 0)
+
+
+def _free_loop(mech, hand, substeps, period=1e-3):
+    """A coupled loop with ideal drives and no friction: the torque is what we hold."""
+    config = SimulationConfig.ideal(mode="coupled")
+    drives = Drives(mech.actuators, config.device)
+    estimator = JointEstimator(config.encoder, drives.ratio, period)
+    sensor = ForceSensor(config.sensor, period, np.random.default_rng(0))
+    controller = OpenLoopController(mech.clone(), config.environment)
+    return CoupledLoop(controller, mech, drives, estimator, sensor, hand, period, substeps)
+
+
+def _energy(mech, hand, loop, reference, q, v):
+    st = mech.chain.state(q, v)
+    v_task = st.jacobian @ v
+    kinetic = mech.kinetic_energy(q, v) + 0.5 * v_task @ (hand.mass * v_task)
+    x_err = np.concatenate(
+        (reference.position - st.position_tool_in_world[:2], pin.log3(st.rotation_tool_to_world.T @ reference.rotation))
+    )
+    return kinetic + mech.potential_energy(q) + 0.5 * x_err @ (hand.stiffness * x_err)
+
+
+def test_device_and_hand_conserve_energy_at_the_integrators_order():
+    """No damping, no friction, no drive torque: T + V (gravity, the hand's springs) is constant
+    along the coupled physics; the drift falls >= 16x when the step halves (RK4). (The hand's
+    rotational stiffness is isotropic here: then K log3 is a potential's gradient. The
+    gyroscopic torque does no work, so it is checked against Euler's equations above.)"""
+    mech = Mechanism.default()
+    hand = Hand(np.array([0.2, 0.2, 1e-5, 5e-4, 5e-4]), np.array([300.0, 300.0, 0.5, 0.5, 0.5]), np.zeros(5))
+    q0 = mech.inverse_kinematics([0.01, 0.17, 0.3, 0.1, -0.1])
+    position, rotation = mech.tool_pose(mech.inverse_kinematics([0.0, 0.16, 0.0, 0.0, 0.0]))
+    reference = HandReference.still(position[:2].copy(), rotation.copy())
+    drift = []
+    for period in (1e-3, 5e-4):
+        loop = _free_loop(mech, hand, 1, period)
+        loop.start(q0, np.array([0.5, -0.3, 1.0, 0.5, 2.0]), np.zeros(5))
+        e0 = _energy(mech, hand, loop, reference, loop.q, loop.v)
+        for _ in range(int(round(0.2 / period))):
+            loop.physics(np.zeros(5), reference)
+        drift.append(abs(_energy(mech, hand, loop, reference, loop.q, loop.v) - e0))
+        assert drift[-1] < 1e-5 * abs(e0)
+    assert drift[0] / drift[1] > 16.0  # RK4's local error: 2^5 = 32 per halving
+
+
+def test_loop_state_vector_round_trips_and_steps_reproducibly():
+    """set_state_vector(state_vector()) leaves the loop where it was: two runs of a period from
+    the same vector give the same next vector."""
+    config = SimulationConfig().replace({"mode": "coupled", "control": "closed"})
+    mech = Mechanism.default()
+    from haptic_pin.control import ClosedLoopController
+    from haptic_pin.environment import FULL_SCALE
+
+    period = 1.0 / config.rate
+    drives = Drives(mech.actuators, config.device)
+    loop = CoupledLoop(
+        ClosedLoopController(mech.clone(), config.environment, config.controller, FULL_SCALE),
+        mech.with_mass_scale(1.1),
+        drives,
+        JointEstimator(config.encoder, drives.ratio, period),
+        ForceSensor(dataclasses.replace(config.sensor, noise=(0.0,) * 5), period, np.random.default_rng(0)),
+        Hand.from_config(config.hand),
+        period,
+        1,
+    )
+    q0 = mech.inverse_kinematics([0.0, 0.16, 0.1, 0.0, 0.0])
+    position, rotation = mech.tool_pose(q0)
+    reference = HandReference.still(position[:2] + 0.001, rotation)
+    loop.start(q0, np.zeros(5), np.zeros(5))
+    for _ in range(20):
+        loop.step(reference)
+    x = loop.state_vector()
+    assert len(x) == sum(loop.state_layout().values())
+    loop.set_state_vector(x)
+    loop.step(reference)
+    first = loop.state_vector()
+    loop.set_state_vector(x)
+    loop.step(reference)
+    assert np.allclose(first, loop.state_vector(), rtol=1e-12, atol=1e-13)  # (loop closures warm-started)
