@@ -1,0 +1,538 @@
+"""Stability of the loop that runs: the sampled closed-loop map of the simulated coupled system.
+
+``haptic simulate --mode coupled`` iterates one control period of a loop whose states are all
+explicit (:class:`haptic_pin.simulation.coupled.CoupledLoop`): the five-dof device (q, v and the
+last physics step's a), the encoders' filters, the force sensor's filter, the law's integral,
+with the hand (mass-spring-damper) holding the tool and the virtual environment rendered. This
+module linearises *that map* about an equilibrium, x[k+1] = A x[k], by central finite
+differences of one period of the simulator's own step (same law, same drives, same substep
+integrator), and reads stability off the spectral radius of A; the eigenvector of the largest
+eigenvalue says which axis oscillates and at what frequency.
+
+Small-signal model (what the linearisation keeps and drops, each stated in the result):
+
+* encoders: filters kept, quantisation dropped (a dither, not a dynamic);
+* Coulomb friction: dropped by default. The simulator's tanh friction has a slope c/v_s near
+  zero speed (v_s = 1 mrad/s) that would damp only oscillations below ~1 mrad/s at the joints;
+  for any larger one a Coulomb force acts as a relay whose describing-function damping
+  4c/(pi A w) vanishes as the amplitude grows, so the boundary of growth from a visible
+  perturbation is that of the viscous part (``coulomb="tangent"`` keeps the tangent slope);
+* sensor noise dropped (bias kept: it moves the equilibrium only); drives unsaturated (the
+  equilibrium torque is checked against the current limit).
+
+The environment's stiffness and damping enter the map affinely about a fixed equilibrium
+(F_des = -K_r x_e - B_r v is linear in them and reaches the torque through linear operations),
+so A(k, b) = A_0 + k A_k + b A_b from three linearisations; k_max and the Z-width are then
+eigenvalue sweeps of that affine family, and k_max is refined with the equilibrium re-solved at
+the stiffness found (the equilibrium moves with k by the sag of the unmodelled weight, < 1 mm).
+
+``exact_zoh=True`` replaces the substep integrator by the exact zero-order-hold discretisation
+of the linearised continuous plant (a second derivation of the same map, used to show that the
+result does not depend on the integrator).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm
+
+from ..environment import FULL_SCALE
+from ..exceptions import ConfigError, HapticError, LoopClosureError, WorkspaceError
+
+__all__ = [
+    "LinearisedLoop",
+    "OperatingPoint",
+    "StabilityPrediction",
+    "config_stability",
+    "k_max_config",
+    "linearise",
+    "operating_point",
+    "predict",
+    "still_session",
+]
+
+AXES = ("fx", "fy", "tx", "ty", "tz")
+
+
+class LinearisationError(HapticError, ValueError):
+    """The configured loop cannot be linearised at the operating pose (no equilibrium, a
+    singular pose, a pose outside the workspace, saturated drives). ``pose`` is the pose."""
+
+    def __init__(self, message: str, pose=None):
+        super().__init__(message)
+        self.pose = None if pose is None else tuple(float(x) for x in pose)
+
+
+@dataclass(frozen=True)
+class OperatingPoint:
+    """Where the loop is linearised: the hand holds still at ``pose`` and the tool rests near it.
+
+    pose: [x, y, theta_x', theta_y', theta_z'] ([m], [rad]), shape (5,). q_ind: the device's
+    joint angles there [rad], shape (n_ind,). source: how the pose was chosen.
+    """
+
+    pose: np.ndarray
+    q_ind: np.ndarray
+    source: str
+
+
+@dataclass(frozen=True)
+class LinearisedLoop:
+    """The sampled closed-loop map about an equilibrium, affine in the environment's
+    translational stiffness k and damping b (the same on x and y): A(k, b) = A0 + k Ak + b Ab.
+
+    Arrays: A0, Ak, Ab shape (n, n); x_eq the equilibrium state (n,), laid out as ``layout``
+    ({name: size}); k0, b0 the stiffness [N/m] and damping [N s/m] at which x_eq was found.
+    """
+
+    A0: np.ndarray
+    Ak: np.ndarray
+    Ab: np.ndarray
+    x_eq: np.ndarray
+    layout: dict
+    k0: float
+    b0: float
+    period: float
+    assumptions: tuple
+
+    def matrix(self, k: float, b: float | None = None) -> np.ndarray:
+        """A(k, b), shape (n, n)."""
+        b = self.b0 if b is None else b
+        return self.A0 + (k - self.k0) * self.Ak + (b - self.b0) * self.Ab
+
+    def radius(self, ks, bs=None) -> np.ndarray:
+        """Spectral radius of A(k, b) for arrays of k (and b), shape like ``ks``."""
+        ks = np.asarray(ks, dtype=float)
+        bs = np.full_like(ks, self.b0) if bs is None else np.broadcast_to(np.asarray(bs, dtype=float), ks.shape)
+        stack = (
+            self.A0[None]
+            + (ks.ravel() - self.k0)[:, None, None] * self.Ak[None]
+            + (bs.ravel() - self.b0)[:, None, None] * self.Ab[None]
+        )
+        return np.abs(np.linalg.eigvals(stack)).max(axis=1).reshape(ks.shape)
+
+    def mode(self, k: float, b: float | None = None) -> dict:
+        """The least stable mode at (k, b): |z|, frequency [Hz], and the force axis it moves
+        most (the sensor reading's share of each axis' full scale)."""
+        w, vec = np.linalg.eig(self.matrix(k, b))
+        i = int(np.argmax(np.abs(w)))
+        z, v = w[i], vec[:, i]
+        start = _offset(self.layout, "reading")
+        reading = np.abs(v[start : start + 5]) / FULL_SCALE
+        return {
+            "abs_z": float(abs(z)),
+            "frequency": float(abs(np.angle(z)) / (2.0 * np.pi * self.period)),
+            "axis": AXES[int(np.argmax(reading))] if np.any(reading > 0) else None,
+        }
+
+
+@dataclass(frozen=True)
+class StabilityPrediction:
+    """What :func:`predict` says of a configuration at an operating point."""
+
+    k_configured: float
+    """Translational stiffness of the config [N/m]."""
+    stable: bool
+    """At the configured stiffness."""
+    spectral_radius: float
+    """Of A at the configured stiffness."""
+    k_max_sampled: float | None
+    """Largest translational stiffness [N/m] below which the loop is stable (None: stable to
+    the top of the range; 0.0: unstable at the bottom of it)."""
+    unstable_mode: dict | None
+    """{"abs_z", "frequency" [Hz], "axis"} just above k_max (None when k_max is None)."""
+    k_range: tuple
+    operating_point: OperatingPoint
+    linearised: LinearisedLoop
+
+    def to_dict(self) -> dict:
+        return {
+            "k_configured": self.k_configured,
+            "stable": self.stable,
+            "spectral_radius": self.spectral_radius,
+            "k_max_sampled": self.k_max_sampled,
+            "unstable_mode": self.unstable_mode,
+            "k_range": list(self.k_range),
+            "pose": self.operating_point.pose.tolist(),
+            "pose_source": self.operating_point.source,
+            "assumptions": list(self.linearised.assumptions),
+        }
+
+
+def _offset(layout: dict, name: str) -> int:
+    """Index of the first entry of ``name`` in a state vector laid out as ``layout``."""
+    start = 0
+    for key, size in layout.items():
+        if key == name:
+            return start
+        start += size
+    raise KeyError(name)
+
+
+# ---------------------------------------------------------------------------- building the loop
+def _analysis_config(config, coulomb: str):
+    """The config of the small-signal loop (see the module docstring)."""
+    if coulomb not in ("dropped", "tangent"):
+        raise ConfigError(f"coulomb must be 'dropped' or 'tangent', got {coulomb!r}", "coulomb")
+    changes = {"sensor": {"noise": [0.0] * 5}, "device": {"saturation": False, "zero_order_hold": True}}
+    if coulomb == "dropped":
+        changes["device"]["coulomb_friction"] = [0.0] * 5
+    return config.replace(changes)
+
+
+def _build_loop(config, mech, k: float, b: float, substeps: int | None):
+    """A :class:`CoupledLoop` of the small-signal config with translational (k, b)."""
+    from ..control import ClosedLoopController, OpenLoopController
+    from ..simulation.coupled import CoupledLoop, Hand
+    from ..simulation.device import Drives, ForceSensor, JointEstimator
+
+    env = config.environment
+    stiffness = (k, k) + tuple(env.stiffness[2:])
+    damping = (b, b) + tuple(env.damping[2:])
+    env = dataclasses.replace(env, stiffness=stiffness, damping=damping)
+    ctrl_mech = mech.clone()
+    if config.control == "open":
+        controller = OpenLoopController(ctrl_mech, env)
+    else:
+        controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE)
+    true_mech = mech.with_mass_scale(config.device.mass_scale)
+    period = 1.0 / config.rate
+    drives = Drives(mech.actuators, config.device)
+    estimator = JointEstimator(config.encoder, drives.ratio, period, quantise=False)
+    sensor = ForceSensor(config.sensor, period, np.random.default_rng(0))
+    hand = Hand.from_config(config.hand)
+    loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, substeps or config.substeps)
+    return loop, env
+
+
+def operating_point(config, mech, pose=None) -> OperatingPoint:
+    """The pose to analyse: ``pose`` if given, else the session's first sample at least 10 mm
+    along the path from its entry A (the tool inside the tissue, on a straight part of the
+    path, where the tissue's stiffness acts along the path's normal).
+
+    Raises:
+        LinearisationError: a pose of the wrong size, not finite, or outside the workspace.
+    """
+    source = "given"
+    if pose is None:
+        from ..simulation.runner import make_session
+
+        session = make_session(config)
+        path = config.environment.path
+        _, s = path.closest_along(session.pose[:, :2])
+        inside = np.nonzero(s >= 0.01)[0]
+        if len(inside) == 0:
+            raise LinearisationError("the session never goes 10 mm into the path: give a pose")
+        k = int(inside[0])
+        pose = session.pose[k]
+        source = f"session sample at t = {session.time[k]:.3f} s"
+    pose = np.asarray(pose, dtype=float)
+    if pose.shape != (5,) or not np.all(np.isfinite(pose)):
+        raise LinearisationError(f"a pose is five finite numbers x, y [m], rx, ry, rz [rad]; got {pose.tolist()}")
+    try:
+        q_ind = mech.inverse_kinematics(pose)
+    except (LoopClosureError, WorkspaceError) as exc:
+        raise LinearisationError(f"pose {np.round(pose, 4).tolist()} is outside the workspace: {exc}", pose) from None
+    return OperatingPoint(pose, q_ind, source)
+
+
+def _period(loop, x: np.ndarray, reference) -> np.ndarray:
+    """One period of the simulator's loop from state x: the next state."""
+    loop.set_state_vector(x)
+    loop.step(reference)
+    return loop.state_vector()
+
+
+def _steps(loop, x: np.ndarray) -> np.ndarray:
+    """Central-difference steps per state: angles 1e-6 rad, velocities 1e-5 rad/s,
+    accelerations 1e-3 rad/s^2, forces 1e-6 N (relative above 1)."""
+    h = np.empty_like(x)
+    i = 0
+    scale = {"q": 1e-6, "v": 1e-5, "a": 1e-3, "estimator_q": 1e-6, "estimator_v": 1e-5, "estimator_a": 1e-3}
+    for name, size in loop.state_layout().items():
+        h[i : i + size] = scale.get(name, 1e-6)
+        i += size
+    return h * np.maximum(1.0, np.abs(x))
+
+
+_TAU_STEP = 1e-6  # [N m]
+
+
+def _tick_jacobian(loop, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Linearised tick about x: d tau / d x (n_ind, n) and d x_after / d x (n, n), where x_after
+    is the state after the tick (encoder filters and the law's memory updated)."""
+    n_x, h = len(x), _steps(loop, x)
+    T = np.empty((loop.n, n_x))
+    C = np.empty((n_x, n_x))
+    for i in range(n_x):
+        out = []
+        for sign in (1.0, -1.0):
+            xx = x.copy()
+            xx[i] += sign * h[i]
+            loop.set_state_vector(xx)
+            out.append((loop.tick(), loop.state_vector()))
+        T[:, i] = (out[0][0] - out[1][0]) / (2.0 * h[i])
+        C[:, i] = (out[0][1] - out[1][1]) / (2.0 * h[i])
+    return T, C
+
+
+def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference) -> np.ndarray:
+    """The physics of one period by the simulator's substeps, linearised: d [q+, v+, a+, F_T]
+    / d [q, v, tau], shape (3 n_ind + 5, 3 n_ind) (F_T: the wrench the sensor reads)."""
+    n = loop.n
+    z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
+    h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
+    P = np.empty((3 * n + 5, 3 * n))
+    for i in range(3 * n):
+        out = []
+        for sign in (1.0, -1.0):
+            z = z0.copy()
+            z[i] += sign * h[i]
+            loop.set_state_vector(np.concatenate((z[: 2 * n], x[2 * n :])))
+            loop.physics(z[2 * n :], reference)
+            out.append(np.concatenate((loop.q, loop.v, loop.a, loop.last_wrench)))
+        P[:, i] = (out[0] - out[1]) / (2.0 * h[i])
+    return P
+
+
+def _plant_jacobian_exact(loop, x: np.ndarray, tau: np.ndarray, reference) -> np.ndarray:
+    """As :func:`_plant_jacobian` with the linearised continuous plant discretised exactly:
+    d[q, v]/dt = [v, a(q, v, tau)] with tau held, exp([[F, G], [0, 0]] T); a and F_T at the
+    end of the period follow from the continuous outputs there."""
+    n = loop.n
+    z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
+    h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
+    out = np.empty((n + 5, 3 * n))  # [a; F_T] against [q, v, tau], continuous time
+    for i in range(3 * n):
+        res = []
+        for sign in (1.0, -1.0):
+            z = z0.copy()
+            z[i] += sign * h[i]
+            a, wrench, _, _ = loop.acceleration(z[:n], z[n : 2 * n], z[2 * n :], reference, 0.0)
+            res.append(np.concatenate((a, wrench)))
+        out[:, i] = (res[0] - res[1]) / (2.0 * h[i])
+    F = np.zeros((3 * n, 3 * n))
+    F[np.arange(n), n + np.arange(n)] = 1.0  # dq/dt = v
+    F[n : 2 * n] = out[:n]
+    e = expm(F * loop.period)  # [[Phi, Gamma], [0, I]]
+    qv = e[: 2 * n]
+    P = np.empty((3 * n + 5, 3 * n))
+    P[: 2 * n] = qv
+    P[2 * n :] = out @ np.vstack((qv, np.hstack((np.zeros((n, 2 * n)), np.eye(n)))))
+    return P
+
+
+def _compose(loop, T: np.ndarray, C: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """The period map's Jacobian from the tick's (T, C) and the plant's P."""
+    n = loop.n
+    A = C.copy()
+    # the plant sees (q, v) after the tick (unchanged by it) and the tick's torque
+    inputs = np.vstack((C[: 2 * n], T))  # d [q, v, tau] / d x
+    device = P @ inputs  # d [q+, v+, a+, F_T] / d x
+    A[: 3 * n] = device[: 3 * n]
+    i = _offset(loop.state_layout(), "reading")
+    alpha = loop.sensor.alpha  # reading+ = alpha reading + (1 - alpha) (F_T + bias)
+    A[i : i + 5] = alpha * C[i : i + 5] + (1.0 - alpha) * device[3 * n :]
+    return A
+
+
+def _jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> np.ndarray:
+    """d x[k+1] / d x[k] of one period about x, shape (n, n)."""
+    loop.set_state_vector(x)
+    tau = loop.tick()
+    T, C = _tick_jacobian(loop, x)
+    plant = _plant_jacobian_exact if exact_zoh else _plant_jacobian
+    return _compose(loop, T, C, plant(loop, x, tau, reference))
+
+
+def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
+    """A first guess of the equilibrium: at rest at the pose, the estimator there, the sensor
+    reading F_des + bias, the law's memory zero."""
+    zero = np.zeros(loop.n)
+    loop.start(point.q_ind, zero, zero)
+    st = loop.controller.mech.chain.state(point.q_ind, zero, False)
+    parts = {name: np.zeros(size) for name, size in loop.state_layout().items()}
+    parts["q"] = point.q_ind.copy()
+    if "estimator_q" in parts:
+        parts["estimator_q"] = point.q_ind.copy()
+    parts["reading"] = loop.controller.desired_wrench(st, zero) + np.asarray(loop.sensor.bias)
+    return np.concatenate(list(parts.values()))
+
+
+def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 40) -> np.ndarray:
+    """The equilibrium x = step(x) by chord-Newton iterations (the Jacobian refreshed once, when
+    the first guess's transient is gone)."""
+    x = _initial_state(loop, point)
+    A = _jacobian(loop, x, reference)
+    eye = np.eye(len(x))
+    refreshed = False
+    r = _period(loop, x, reference) - x
+    first = np.abs(r).max()
+    for _ in range(iterations):
+        if np.all(np.abs(r) <= 1e-12 * np.maximum(1.0, np.abs(x))):
+            break
+        if not refreshed and np.abs(r).max() < 1e-3 * first:
+            A, refreshed = _jacobian(loop, x, reference), True
+        dx, *_ = np.linalg.lstsq(A - eye, -r, rcond=None)
+        x = x + dx
+        r = _period(loop, x, reference) - x
+    if not np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
+        raise LinearisationError(
+            f"no equilibrium of the loop near pose {np.round(point.pose, 4).tolist()} "
+            f"(residual {np.abs(r).max():.3g} after {iterations} iterations): the loop drifts or diverges",
+            point.pose,
+        )
+    return x
+
+
+def _check_drives(loop, x, point) -> None:
+    loop.set_state_vector(x)
+    tau = loop.tick()
+    peak = loop.drives._peak_demand * loop.drives._demand_gain
+    if np.any(np.abs(tau) > peak):
+        raise LinearisationError(
+            f"the drives saturate at the equilibrium of pose {np.round(point.pose, 4).tolist()}: no small-signal model",
+            point.pose,
+        )
+
+
+# ---------------------------------------------------------------------------- the analysis
+def linearise(config, mech=None, pose=None, substeps: int | None = None, coulomb: str = "dropped",
+              exact_zoh: bool = False) -> tuple[LinearisedLoop, OperatingPoint]:
+    """Linearise the simulated coupled loop about its equilibrium at an operating pose.
+
+    Args:
+        config: :class:`~haptic_pin.simulation.SimulationConfig` (its environment's x stiffness
+            and damping are k0, b0; control "both" analyses the closed loop).
+        mech: the controller's model (default: the paper's device).
+        pose: task pose (5,) or None (see :func:`operating_point`).
+        substeps: physics steps per period (default: the config's).
+        coulomb: "dropped" or "tangent" (module docstring).
+        exact_zoh: discretise the linearised plant exactly instead of the substep integrator.
+
+    Raises:
+        LinearisationError: no equilibrium, a pose outside the workspace, saturated drives.
+    """
+    from ..mechanism import Mechanism
+    from ..simulation.coupled import HandReference
+
+    mech = mech or Mechanism.default()
+    small = _analysis_config(config, coulomb)
+    point = operating_point(small, mech, pose)
+    k0, b0 = float(config.environment.stiffness[0]), float(config.environment.damping[0])
+    loop, _ = _build_loop(small, mech, k0, b0, substeps)
+    position, rotation = mech.tool_pose(point.q_ind)
+    reference = HandReference.still(position[:2].copy(), rotation.copy())
+    try:
+        x_eq = _equilibrium(loop, point, reference)
+        _check_drives(loop, x_eq, point)
+        loop.set_state_vector(x_eq)
+        tau = loop.tick()
+        plant = _plant_jacobian_exact if exact_zoh else _plant_jacobian
+        P = plant(loop, x_eq, tau, reference)  # the plant does not see k or b
+        dk, db = max(1.0, 0.05 * k0), max(0.1, 0.05 * b0)
+        A0 = _compose(loop, *_tick_jacobian(loop, x_eq), P)
+        loop_k, _ = _build_loop(small, mech, k0 + dk, b0, substeps)
+        loop_b, _ = _build_loop(small, mech, k0, b0 + db, substeps)
+        Ak = (_compose(loop, *_tick_jacobian(loop_k, x_eq), P) - A0) / dk
+        Ab = (_compose(loop, *_tick_jacobian(loop_b, x_eq), P) - A0) / db
+    except (LoopClosureError, np.linalg.LinAlgError) as exc:
+        raise LinearisationError(
+            f"the loop cannot be linearised at pose {np.round(point.pose, 4).tolist()}: {exc}", point.pose
+        ) from None
+    assumptions = (
+        "encoder quantisation dropped (filters kept)",
+        "Coulomb friction dropped (viscous kept)" if coulomb == "dropped" else "Coulomb friction: tangent slope",
+        "sensor noise dropped, drives unsaturated",
+        "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4 step(s) per period)",
+        "hand holding still at the pose",
+    )
+    lin = LinearisedLoop(A0, Ak, Ab, x_eq, loop.state_layout(), k0, b0, loop.period, assumptions)
+    return lin, point
+
+
+def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 400) -> float | None:
+    """The lowest k in [k_lo, k_hi] with spectral radius >= 1 (grid, then bisection)."""
+    ks = np.concatenate(([k_lo], np.geomspace(max(k_lo, 1.0), k_hi, points))) if k_hi > 1 else np.linspace(
+        k_lo, k_hi, points)
+    r = lin.radius(ks, None if b is None else np.full_like(ks, b))
+    bad = np.nonzero(r >= 1.0)[0]
+    if len(bad) == 0:
+        return None
+    i = int(bad[0])
+    if i == 0:
+        return float(ks[0])
+    lo, hi = ks[i - 1], ks[i]
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if lin.radius(np.array([mid]), None if b is None else np.array([b]))[0] >= 1.0:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo <= 1e-9 * hi:
+            break
+    return float(0.5 * (lo + hi))
+
+
+def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int | None = None,
+            coulomb: str = "dropped", exact_zoh: bool = False, refine: bool = True) -> StabilityPrediction:
+    """k_max [N/m] of the simulated coupled loop over a factor on its translational stiffness.
+
+    The environment's x and y stiffness are set to one k swept over ``k_range`` (the rotational
+    stiffness and all damping as configured); k_max is the first k at which the spectral radius
+    reaches 1. With ``refine`` the equilibrium is re-solved at the k_max found and the search
+    repeated there (the equilibrium moves with k).
+
+    Raises:
+        LinearisationError, ConfigError.
+    """
+    k_lo, k_hi = (float(k_range[0]), float(k_range[1]))
+    if not (np.isfinite(k_lo) and np.isfinite(k_hi) and 0 <= k_lo < k_hi):
+        raise ConfigError(f"the stiffness range must be finite with 0 <= k_min < k_max, got {k_range}", "k_range")
+    lin, point = linearise(config, mech, pose, substeps, coulomb, exact_zoh)
+    k_max = _first_unstable(lin, k_lo, k_hi)
+    if refine and k_max is not None and k_max > k_lo:
+        stiffness = [k_max, k_max] + list(config.environment.stiffness[2:])
+        lin_at = linearise(config.replace({"environment": {"stiffness": stiffness}}), mech, point.pose, substeps,
+                           coulomb, exact_zoh)[0]
+        k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max))
+        k_max = k_ref if k_ref is not None else k_max
+    k_conf = lin.k0
+    radius = float(lin.radius(np.array([k_conf]))[0])
+    mode = None
+    if k_max is not None:
+        mode = lin.mode(max(k_max * (1 + 1e-3), k_max + 1e-6))
+    return StabilityPrediction(k_conf, radius < 1.0, radius, k_max, mode, (k_lo, k_hi), point, lin)
+
+
+def still_session(config, pose, offset: float = 0.001, duration: float = 2.0):
+    """A session in which the hand holds still at ``pose`` moved ``offset`` [m] along the path's
+    normal (into the tissue): the nonlinear check of a prediction (the tool starts there, the
+    tissue pushes it back, and the transient shows whether the loop decays or grows).
+
+    Returns:
+        :class:`~haptic_pin.session.Session` at the config's rate.
+    """
+    from ..session import Session
+
+    pose = np.array(pose, dtype=float)
+    path = config.environment.path
+    _, s = path.closest(pose[:2])
+    pose[:2] += offset * path.normal_at(s)
+    time = np.arange(int(round(duration * config.rate)) + 1) / config.rate
+    return Session(time, np.tile(pose, (len(time), 1)), f"still hand {offset * 1e3:g} mm off the path")
+
+
+def k_max_config(config, **kwargs) -> float | None:
+    """:func:`predict`'s k_max_sampled [N/m] (None: stable to the top of the range)."""
+    return predict(config, **kwargs).k_max_sampled
+
+
+def config_stability(config, mech=None, pose=None) -> dict:
+    """The stability metrics of a configuration for sweeps: {"k_max_sampled": float | None,
+    "stable": bool, "spectral_radius": float} (see :func:`predict`)."""
+    p = predict(config, mech, pose)
+    return {"k_max_sampled": p.k_max_sampled, "stable": p.stable, "spectral_radius": p.spectral_radius}
