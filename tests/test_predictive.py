@@ -41,7 +41,7 @@ def _growth(config, mech, prediction, factor, duration=2.5):
 def test_the_map_two_ways(mech):
     """The Jacobian composed from the tick's and the plant's equals central differences of whole
     periods of the simulator's step."""
-    small = P._analysis_config(DEFAULT, "dropped")
+    small = P._analysis_config(DEFAULT)
     point = P.operating_point(small, mech, [0.0, 0.16, 0.1, 0.05, 0.0])
     loop, _ = P._build_loop(small, mech, 331.0, 0.4, None)
     position, rotation = mech.tool_pose(point.q_ind)
@@ -119,3 +119,25 @@ def test_bad_poses_are_one_line_errors(pose, mech):
     with pytest.raises(P.LinearisationError) as info:
         P.predict(IDEAL, mech, pose=pose)
     assert "\n" not in str(info.value)
+
+
+def test_one_sample_of_delay_predicted_and_confirmed(mech):
+    config = IDEAL.replace({"device": {"delay": 1}})
+    prediction = P.predict(config, mech)
+    assert prediction.k_max_sampled < 0.6 * P.predict(IDEAL, mech).k_max_sampled  # delay costs margin
+    assert _growth(config, mech, prediction, 0.9) < 0.7
+    assert _growth(config, mech, prediction, 1.1) > 1.5
+
+
+def test_the_1dof_reduction_agrees_with_the_five_dof_prediction(mech):
+    """The 1-dof law along the path's normal (the task inertia e^T M_m e, the hand, the same
+    filters, law, hold and delay) against the five-dof map: k_max within 1 %."""
+    from haptic_pin.stability.reduced import reduced_loop
+
+    for config in (IDEAL, IDEAL.replace({"controller": {"kp": 0.2, "ki": 100.0}}), DEFAULT,
+                   IDEAL.replace({"device": {"delay": 1}}), IDEAL.replace({"control": "open"})):
+        prediction = P.predict(config, mech)
+        reduced = reduced_loop(config, mech, prediction.operating_point.pose)
+        assert reduced.k_max_sampled(b=config.environment.damping[0]) == pytest.approx(
+            prediction.k_max_sampled, rel=0.01
+        )

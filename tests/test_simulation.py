@@ -269,3 +269,13 @@ def test_estimator_along_a_motion_equals_its_updates(mech):
     for part, along in zip(zip(*steps), whole.along(traj.q, traj.v, traj.a)):
         np.testing.assert_allclose(along, np.array(part), rtol=0, atol=1e-12)
     assert np.abs(whole.along(traj.q, traj.v, traj.a)[0] - traj.q).max() > 0  # it did quantise
+
+
+def test_command_delay_shifts_the_open_loop_torque_in_replay():
+    """Open loop does not read the sensor: with a delay of d periods the drives apply exactly
+    the torque of d samples before (the first one until then)."""
+    base = SimulationConfig().replace({"control": "open", "session": {"duration": 1.0}})
+    plain = simulate(base).loops["open_loop"].tau
+    for d in (1, 3):
+        delayed = simulate(base.replace({"device": {"delay": d}})).loops["open_loop"].tau
+        assert np.array_equal(delayed[d:], plain[:-d]) and np.array_equal(delayed[:d], np.repeat(plain[:1], d, axis=0))

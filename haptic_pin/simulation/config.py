@@ -27,6 +27,7 @@ device.amplifier_gain_     1.02: current-loop gain error of the amplifier       
 device.saturation          true: amplifier current limit (peak current of each drive)  false
 device.zero_order_hold     true: commands held for one control period (replay; coupled  false
                            mode always holds, false is refused there)
+device.delay               0 periods of command delay (computation, bus)                0
 encoder.counts_per_rev     2000 (500-line quadrature) five-bar, 4096 (1024-line) wrist,  0 (exact)
                            per motor revolution; the joint sees counts x ratio
 encoder.velocity_cutoff    50 Hz first-order filter on the backward difference          (exact v, a
@@ -102,6 +103,9 @@ class DeviceConfig:
     amplifier_gain_scale: float = 1.02
     saturation: bool = True
     zero_order_hold: bool = True
+    delay: int = 0
+    """Command delay [control periods]: the drives apply the torque computed ``delay`` ticks
+    before (computation and bus latency); 0 for none."""
 
 
 @dataclass(frozen=True)
@@ -178,6 +182,7 @@ class SimulationConfig:
             (int(self.substeps) == self.substeps and self.substeps >= 1, "substeps", "must be an integer >= 1"),
             (np.isfinite(self.session.duration) and self.session.duration > 0, "session.duration", "must be > 0 s"),
             (self.steady_start >= 0, "steady_start", "must be >= 0 s"),
+            (0 <= self.device.delay <= 100, "device.delay", "must be an integer from 0 to 100 periods"),
         ]
         for ok, key, message in checks:
             if not ok:

@@ -105,6 +105,8 @@ class CoupledLoop:
         self.dt = period / self.substeps
         self.n = true_mech.n_ind
         self._diagonal = np.diag_indices(self.n)
+        self.delay = int(getattr(drives, "delay", 0))
+        self._pending = []  # the commands computed but not applied yet, oldest first
         self.q = self.v = self.a = None
         self._cached = None
         self.reading = None
@@ -116,15 +118,19 @@ class CoupledLoop:
         self.q, self.v, self.a = (np.array(x, dtype=float) for x in (q_ind, v_ind, a_ind))
         self.controller.reset()
         self.reading, self.saturated = None, False
+        self._pending = []
 
     def state_layout(self) -> dict:
         """{name: size} of :meth:`state_vector`, in order: the device (q, v and the last physics
         step's a, which exact encoders pass on), the estimator's memory (when it filters), the
-        sensor's last reading, and the law's memory (``controller.memory``)."""
+        sensor's last reading, the commands still in the delay line, and the law's memory
+        (``controller.memory``)."""
         layout = {"q": self.n, "v": self.n, "a": self.n}
         if not self.estimator.exact:
             layout.update(estimator_q=self.n, estimator_v=self.n, estimator_a=self.n)
         layout["reading"] = 5
+        for i in range(self.delay):
+            layout[f"pending_{i}"] = self.n
         for name, value in self.controller.memory().items():
             layout["law_" + name] = len(value)
         return layout
@@ -135,6 +141,7 @@ class CoupledLoop:
         if not self.estimator.exact:
             parts += [self.estimator.q, self.estimator.v, self.estimator.a]
         parts.append(self.reading)
+        parts += self._pending or [np.zeros(self.n)] * self.delay  # (none yet before the first tick)
         parts += list(self.controller.memory().values())
         return np.concatenate(parts)
 
@@ -150,6 +157,7 @@ class CoupledLoop:
             est.q, est.v, est.a = values["estimator_q"], values["estimator_v"], values["estimator_a"]
         self.reading = values["reading"]
         self.sensor.state = self.reading.copy()  # the sensor's filter state is its last reading
+        self._pending = [values[f"pending_{i}"] for i in range(self.delay)]
         self.controller.set_memory({k[4:]: v for k, v in values.items() if k.startswith("law_")})
         self.saturated = False
 
@@ -164,6 +172,11 @@ class CoupledLoop:
             self.reading = controller.desired_wrench(st_c, v_e)
         tau_cmd, _ = controller.command(st_c, v_e, a_e, self.reading, self.saturated, self.period)
         tau_applied, self.saturated = self.drives.apply(tau_cmd)
+        if self.delay:  # the drives apply the command of ``delay`` ticks before (the first until then)
+            if not self._pending:
+                self._pending = [tau_applied] * self.delay
+            self._pending.append(tau_applied)
+            tau_applied = self._pending.pop(0)
         return tau_applied
 
     def _terms(self, q, v):

@@ -36,6 +36,8 @@ class Drives:
         self.coulomb = np.asarray(config.coulomb_friction) * self.ratio
         self.viscous = np.asarray(config.viscous_friction) * self.ratio**2
         self.friction_velocity = config.friction_velocity
+        self.delay = int(config.delay)
+        """Command delay [control periods]."""
         # Eq. 7 folded into per-tick constants: the controller commands u = tau / (K_T K_amp N)
         # with its model's constants [V]; the amplifier gives i = K_amp' u, clipped to +-I_peak;
         # the motor and capstan give N K_T' i (primes: the real device's values)

@@ -262,6 +262,7 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     # the hold, the first tick's reading (the previous sample's) is of that command too
     tau_applied, sat = drives.apply(tau_model[0] + jac_t[0] @ f_des[0])
     reading = None if hold else sensor.read(jac_inv_t[0] @ (tau_applied - taken[0]))
+    pending = [tau_applied] * drives.delay  # the delay line: commands not applied yet, oldest first
     for k in range(n):
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
@@ -270,6 +271,10 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:  # the reading is the previous sample's: compare it with that sample's F_des
             f_in = force_command(f_des[k], reading, sat, period, f_des[k - 1] if k else f_des[0])
             tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
+        if pending:
+            pending.append(tau_applied)
+            tau_applied = pending.pop(0)
+        if not hold:
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
         f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat

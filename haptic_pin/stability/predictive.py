@@ -15,8 +15,9 @@ Small-signal model (what the linearisation keeps and drops, each stated in the r
 * Coulomb friction: dropped by default. The simulator's tanh friction has a slope c/v_s near
   zero speed (v_s = 1 mrad/s) that would damp only oscillations below ~1 mrad/s at the joints;
   for any larger one a Coulomb force acts as a relay whose describing-function damping
-  4c/(pi A w) vanishes as the amplitude grows, so the boundary of growth from a visible
-  perturbation is that of the viscous part (``coulomb="tangent"`` keeps the tangent slope);
+  4c/(pi A w) vanishes as the amplitude grows, so the boundary of growth from a large enough
+  perturbation is that of the viscous part. (The simulated device with its Coulomb friction is
+  stable somewhat beyond this k_max for small perturbations: the prediction is a lower bound.)
 * sensor noise dropped (bias kept: it moves the equilibrium only); drives unsaturated (the
   equilibrium torque is checked against the current limit).
 
@@ -173,13 +174,10 @@ def _offset(layout: dict, name: str) -> int:
 
 
 # ---------------------------------------------------------------------------- building the loop
-def _analysis_config(config, coulomb: str):
+def _analysis_config(config):
     """The config of the small-signal loop (see the module docstring)."""
-    if coulomb not in ("dropped", "tangent"):
-        raise ConfigError(f"coulomb must be 'dropped' or 'tangent', got {coulomb!r}", "coulomb")
     changes = {"sensor": {"noise": [0.0] * 5}, "device": {"saturation": False, "zero_order_hold": True}}
-    if coulomb == "dropped":
-        changes["device"]["coulomb_friction"] = [0.0] * 5
+    changes["device"]["coulomb_friction"] = [0.0] * 5
     return config.replace(changes)
 
 
@@ -400,7 +398,7 @@ def _check_drives(loop, x, point) -> None:
 
 
 # ---------------------------------------------------------------------------- the analysis
-def linearise(config, mech=None, pose=None, substeps: int | None = None, coulomb: str = "dropped",
+def linearise(config, mech=None, pose=None, substeps: int | None = None,
               exact_zoh: bool = False) -> tuple[LinearisedLoop, OperatingPoint]:
     """Linearise the simulated coupled loop about its equilibrium at an operating pose.
 
@@ -410,7 +408,6 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None, coulomb
         mech: the controller's model (default: the paper's device).
         pose: task pose (5,) or None (see :func:`operating_point`).
         substeps: physics steps per period (default: the config's).
-        coulomb: "dropped" or "tangent" (module docstring).
         exact_zoh: discretise the linearised plant exactly instead of the substep integrator.
 
     Raises:
@@ -420,7 +417,7 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None, coulomb
     from ..simulation.coupled import HandReference
 
     mech = mech or Mechanism.default()
-    small = _analysis_config(config, coulomb)
+    small = _analysis_config(config)
     point = operating_point(small, mech, pose)
     k0, b0 = float(config.environment.stiffness[0]), float(config.environment.damping[0])
     loop, _ = _build_loop(small, mech, k0, b0, substeps)
@@ -445,9 +442,9 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None, coulomb
         ) from None
     assumptions = (
         "encoder quantisation dropped (filters kept)",
-        "Coulomb friction dropped (viscous kept)" if coulomb == "dropped" else "Coulomb friction: tangent slope",
+        "Coulomb friction dropped (viscous kept): a lower bound of the device with it",
         "sensor noise dropped, drives unsaturated",
-        "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4 step(s) per period)",
+        "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4/period)",
         "hand holding still at the pose",
     )
     lin = LinearisedLoop(A0, Ak, Ab, x_eq, loop.state_layout(), k0, b0, loop.period, assumptions)
@@ -478,7 +475,7 @@ def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, point
 
 
 def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int | None = None,
-            coulomb: str = "dropped", exact_zoh: bool = False, refine: bool = True) -> StabilityPrediction:
+            exact_zoh: bool = False, refine: bool = True) -> StabilityPrediction:
     """k_max [N/m] of the simulated coupled loop over a factor on its translational stiffness.
 
     The environment's x and y stiffness are set to one k swept over ``k_range`` (the rotational
@@ -492,12 +489,12 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     k_lo, k_hi = (float(k_range[0]), float(k_range[1]))
     if not (np.isfinite(k_lo) and np.isfinite(k_hi) and 0 <= k_lo < k_hi):
         raise ConfigError(f"the stiffness range must be finite with 0 <= k_min < k_max, got {k_range}", "k_range")
-    lin, point = linearise(config, mech, pose, substeps, coulomb, exact_zoh)
+    lin, point = linearise(config, mech, pose, substeps, exact_zoh)
     k_max = _first_unstable(lin, k_lo, k_hi)
     if refine and k_max is not None and k_max > k_lo:
         stiffness = [k_max, k_max] + list(config.environment.stiffness[2:])
         lin_at = linearise(config.replace({"environment": {"stiffness": stiffness}}), mech, point.pose, substeps,
-                           coulomb, exact_zoh)[0]
+                           exact_zoh)[0]
         k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max))
         k_max = k_ref if k_ref is not None else k_max
     k_conf = lin.k0
