@@ -1,10 +1,11 @@
-"""``haptic stability``: the 1-dof force-loop analysis of the paper's Sec. 5."""
+"""``haptic stability``: the paper's 1-dof readings (Sec. 5) and the loop that runs."""
 
 from __future__ import annotations
 
 import click
 import numpy as np
 
+from haptic_pin import ConfigError
 from haptic_pin.stability import (
     TABLE_1,
     LoopParameters,
@@ -19,81 +20,149 @@ from ._common import to_json
 from ._output import result_folder
 
 _D = TABLE_1
+READINGS = {
+    "paper": "the paper's reading of Fig. 12 (gives Eq. 18): the plant 1/P, no acceleration feed-forward, "
+    "no filters, no hand",
+    "physical": "Eq. 13's device held by a massless hand (spring-damper), ideal sensor; no feed-forward, no filters",
+    "reduced": "the simulated law along the path's normal: task inertia, hand mass-spring-damper, feed-forward on "
+    "the filtered acceleration, sensor filter, PI(D), hold, delay (1 dof of the loop that runs)",
+}
+_LOOP_ONLY = ("device_mass", "device_damping", "virtual_mass", "hand_stiffness", "hand_damping")
+
+
+def _finite(ctx, param, value):
+    if value is not None and not np.isfinite(value):
+        raise click.BadParameter(f"must be a finite number, got {value}")
+    return value
+
+
+def _positive(ctx, param, value):
+    _finite(ctx, param, value)
+    if value is not None and not value > 0:
+        raise click.BadParameter(f"must be > 0, got {value}")
+    return value
+
+
+def _nonnegative(ctx, param, value):
+    _finite(ctx, param, value)
+    if value is not None and value < 0:
+        raise click.BadParameter(f"must be >= 0, got {value}")
+    return value
+
+
+def _pose(ctx, param, value):
+    if value is None:
+        return None
+    try:
+        pose = [float(x) for x in value.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"must be five numbers x,y,rx,ry,rz [m, rad], got {value!r}") from None
+    if len(pose) != 5 or not np.all(np.isfinite(pose)):
+        raise click.BadParameter(f"must be five finite numbers x,y,rx,ry,rz [m, rad], got {value!r}")
+    return pose
+
+
+_help = {
+    "stiffness": "Virtual stiffness k [N/m] (with --config: the x and y stiffness).  [default: 331]",
+    "damping": "Virtual damping b [N s/m] (with --config: x and y).  [default: 0.4]",
+}
 
 
 @click.command()
-@click.option("--stiffness", "k", type=float, default=_D.k, show_default=True, help="Virtual stiffness k [N/m].")
-@click.option("--virtual-damping", "b", type=float, default=_D.b, show_default=True, help="Virtual damping b [N s/m].")
-@click.option("--virtual-mass", "m", type=float, default=_D.m, show_default=True, help="Virtual mass m [kg].")
-@click.option("--device-mass", "M", type=float, default=_D.M, show_default=True, help="Device mass M [kg].")
-@click.option(
-    "--device-damping", "B", type=float, default=_D.B, show_default=True, help="Device viscous friction B [N s/m]."
-)
-@click.option("--kp", type=float, default=_D.Kp, show_default=True, help="Proportional force gain K_p [-].")
-@click.option("--ki", type=float, default=_D.Ki, show_default=True, help="Integral force gain K_i [1/s].")
-@click.option("--kd", type=float, default=_D.Kd, show_default=True, help="Derivative force gain K_d [s].")
-@click.option(
-    "--hand-stiffness", type=float, default=_D.k_hand, show_default=True, help="Hand stiffness [N/m] (physical model)."
-)
-@click.option(
-    "--hand-damping", type=float, default=_D.b_hand, show_default=True, help="Hand damping [N s/m] (physical model)."
-)
-@click.option(
-    "--model",
-    type=click.Choice(["paper", "physical"]),
-    default="paper",
-    show_default=True,
-    help="paper: the reading of Fig. 12 that gives Eq. 18; physical: Eq. 13 held by a hand.",
-)
-@click.option("--sample-time", type=float, default=1e-3, show_default=True, help="Sampling period T [s].")
-@click.option("--delay", type=click.IntRange(0, 20), default=0, show_default=True, help="Delay [samples].")
-@click.option("--k-min", type=float, default=1.0, show_default=True, help="Sweep start [N/m].")
-@click.option("--k-max", type=float, default=1e4, show_default=True, help="Sweep end [N/m].")
+@click.option("--config", "config_file", type=click.Path(dir_okay=False),
+              help="Analyse the loop that runs: the config of 'haptic simulate' (TOML/JSON), its device, "
+              "instruments, hand and law in coupled mode.")
+@click.option("--pose", callback=_pose, metavar="X,Y,RX,RY,RZ",
+              help="Operating pose [m, rad] of the loop that runs (default: the session's first sample "
+              "10 mm along the path).")
+@click.option("--model", type=click.Choice(["paper", "physical", "reduced"]), default=None,
+              help="1-dof reading: paper (Eq. 18), physical (Eq. 13 held by a hand), reduced (the loop that "
+              "runs along one axis; implies the default config without --config).  [default: paper]")
+@click.option("--stiffness", "k", type=float, callback=_nonnegative, help=_help["stiffness"])
+@click.option("--virtual-damping", "b", type=float, callback=_nonnegative, help=_help["damping"])
+@click.option("--virtual-mass", "virtual_mass", type=float, callback=_nonnegative,
+              help="Virtual mass m [kg] (paper/physical).  [default: 0.5]")
+@click.option("--device-mass", "device_mass", type=float, callback=_positive,
+              help="Device mass M [kg] (paper/physical).  [default: 0.27]")
+@click.option("--device-damping", "device_damping", type=float, callback=_nonnegative,
+              help="Device viscous friction B [N s/m] (paper/physical).  [default: 0.2]")
+@click.option("--kp", type=float, callback=_finite, help="Proportional force gain K_p [-].  [default: 1000, or the config's]")
+@click.option("--ki", type=float, callback=_finite, help="Integral force gain K_i [1/s].  [default: 100, or the config's]")
+@click.option("--kd", type=float, callback=_finite, help="Derivative force gain K_d [s].  [default: 0, or the config's]")
+@click.option("--hand-stiffness", type=float, callback=_nonnegative,
+              help="Hand stiffness [N/m] (physical).  [default: 200]")
+@click.option("--hand-damping", type=float, callback=_nonnegative, help="Hand damping [N s/m] (physical).  [default: 2]")
+@click.option("--sample-time", type=float, callback=_positive,
+              help="Sampling period T [s] (with --config: 1 / rate).  [default: 0.001]")
+@click.option("--delay", type=click.IntRange(0, 20), default=None, help="Command delay [samples].  [default: 0]")
+@click.option("--k-min", type=float, default=None, callback=_nonnegative,
+              help="Sweep start [N/m].  [default: 1; 0 with --config]")
+@click.option("--k-max", type=float, default=None, callback=_positive,
+              help="Sweep end, and the top of the k_max search with --config [N/m].  [default: 1e4; 2e4]")
 @click.option("--points", type=click.IntRange(2, 100000), default=400, show_default=True, help="Sweep points.")
 @click.option("--log/--linear", default=True, show_default=True, help="Log- or linearly spaced sweep.")
-@click.option("--out", type=click.Path(file_okay=False), help="Folder for the figures (default: new, timestamped).")
+@click.option("--why", is_flag=True, help="Loop that runs: k_max with each element made ideal in turn.")
+@click.option("--convergence", is_flag=True,
+              help="Loop that runs: k_max with 1, 2, 4 integrator steps and the exact ZOH of the linearised plant.")
+@click.option("--zwidth", is_flag=True, help="Loop that runs: the stable (k, b) region; writes zwidth.png/.csv/.json.")
+@click.option("--b-max", type=float, default=20.0, show_default=True, callback=_positive,
+              help="Z-width: top of the virtual damping range [N s/m].")
+@click.option("--workspace", is_flag=True,
+              help="Loop that runs: k_max over the planar workspace; writes stiffness_map.png/.npz.")
+@click.option("--grid", type=click.IntRange(2, 50), default=10, show_default=True,
+              help="--workspace: grid points per axis.")
+@click.option("--out", type=click.Path(file_okay=False), help="Folder for the files (default: new, timestamped).")
 @click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
-@click.option("--no-plots", is_flag=True, help="Write no figures.")
-@click.option("--json", "as_json", is_flag=True, help="Print the results as JSON (nothing else on stdout).")
-def stability(
-    k,
-    b,
-    m,
-    M,
-    B,
-    kp,
-    ki,
-    kd,
-    hand_stiffness,
-    hand_damping,
-    model,
-    sample_time,
-    delay,
-    k_min,
-    k_max,
-    points,
-    log,
-    out,
-    force,
-    no_plots,
-    as_json,
-):
-    """Stability of the 1-dof force loop (Eq. 13-18): Routh-Hurwitz, k margin, sampled time.
+@click.option("--no-plots", is_flag=True, help="Write no files.")
+@click.option("--json", "as_json", is_flag=True, help="Print the results as JSON (nothing else on stdout; files only "
+              "with --out).")
+def stability(config_file, pose, model, out, force, no_plots, as_json, **opts):
+    """Stability of the force loop: the paper's 1-dof readings (Eq. 13-18) or the loop that runs.
 
-    With no options: the paper's Table 1 case (k = 331 N/m, b = 0.4 N s/m, K_p = 1000, K_i = 100,
-    K_d = 0). Prints the characteristic polynomial, the Routh array, stability at the paper's
-    331 and 2483 N/m, k_max in continuous time and sampled at --sample-time with --delay, and
-    writes root locus, k sweep, step response and stability map PNGs.
+    Without --config: the paper's Table 1 case (k = 331 N/m, b = 0.4 N s/m, K_p = 1000, K_i = 100,
+    K_d = 0) in the 1-dof reading --model: the characteristic polynomial, the Routh array,
+    stability at the paper's 331 and 2483 N/m, the stable range of k in continuous time and
+    sampled at --sample-time with --delay; figures: root locus, k sweep, step response,
+    stability map.
+
+    With --config (or --model reduced, --why, --convergence, --zwidth, --workspace): the loop
+    that 'haptic simulate --mode coupled' runs, linearised at a pose (five dofs, the law with its
+    filters, the hand, the hold and delay): k_max of the translational stiffness, the unstable
+    mode, and what limits it.
     """
-    if k_min <= 0 and log:
+    loop_that_runs = config_file is not None or model == "reduced" or any(
+        opts[f] for f in ("why", "convergence", "zwidth", "workspace")
+    ) or pose is not None
+    lo, hi = opts["k_min"], opts["k_max"]
+    if lo is not None and hi is not None and lo >= hi:
+        raise click.BadParameter(f"--k-min ({lo}) must be below --k-max ({hi})", param_hint="--k-min")
+    files = (not no_plots) and (out is not None or not as_json)
+    if loop_that_runs:
+        _loop_that_runs(config_file, pose, model, out, force, files, as_json, opts)
+    else:
+        _one_dof(model or "paper", out, force, files, as_json, opts)
+
+
+# ---------------------------------------------------------------------------- the 1-dof readings
+def _one_dof(model, out, force, files, as_json, o):
+    k_min = 1.0 if o["k_min"] is None else o["k_min"]
+    k_max = 1e4 if o["k_max"] is None else o["k_max"]
+    if k_min <= 0 and o["log"]:
         raise click.BadParameter("must be > 0 for a log sweep", param_hint="--k-min")
     if k_min >= k_max:
         raise click.BadParameter(f"--k-min ({k_min}) must be below --k-max ({k_max})", param_hint="--k-min")
-    p = LoopParameters(M=M, B=B, m=m, b=b, k=k, Kp=kp, Ki=ki, Kd=kd, k_hand=hand_stiffness, b_hand=hand_damping)
-    report = analyse(p, model, sample_time, delay, (k_min, k_max), points, log)
-    folder = None if no_plots else result_folder(out, force, "stability")
+    pick = lambda name, default: default if o[name] is None else o[name]  # noqa: E731
+    p = LoopParameters(
+        M=pick("device_mass", _D.M), B=pick("device_damping", _D.B), m=pick("virtual_mass", _D.m),
+        b=pick("b", _D.b), k=pick("k", _D.k), Kp=pick("kp", _D.Kp), Ki=pick("ki", _D.Ki), Kd=pick("kd", _D.Kd),
+        k_hand=pick("hand_stiffness", _D.k_hand), b_hand=pick("hand_damping", _D.b_hand),
+    )
+    sample_time, delay = pick("sample_time", 1e-3), pick("delay", 0)
+    report = analyse(p, model, sample_time, delay, (k_min, k_max), o["points"], o["log"])
+    folder = result_folder(out, force, "stability") if files else None
     data = {
         "model": model,
+        "assumes": READINGS[model],
         "numerator": report.numerator,
         "denominator": report.denominator,
         "characteristic_polynomial": report.characteristic_polynomial,
@@ -103,6 +172,8 @@ def stability(
         "k_max_continuous": report.k_max_continuous,
         "k_max_continuous_reason": report.k_max_continuous_reason,
         "k_max_sampled": report.k_max_sampled,
+        "stable_range_continuous": report.interval_continuous,
+        "stable_range_sampled": report.interval_sampled,
         "sample_time": sample_time,
         "delay": delay,
         "paper_claims": {f"{k_:g}": v for k_, v in report.claims.items()},
@@ -114,29 +185,42 @@ def stability(
     if as_json:
         click.echo(to_json(data))
         return
-    fmt = lambda v: "unbounded" if v is None else f"{v:.6g} N/m"  # noqa: E731
-    click.echo(f"1-dof force loop, {model} model, k = {k:g} N/m")
+    click.echo(f"1-dof force loop, {model} model, k = {p.k:g} N/m")
+    click.echo(f"assumes: {READINGS[model]}")
     click.echo(
         f"characteristic polynomial (s^n .. s^0): {np.array2string(report.characteristic_polynomial, precision=6)}"
     )
     click.echo("Routh array:")
     for i, row in enumerate(report.routh_array):
         click.echo(f"  s^{len(report.routh_array) - 1 - i}: " + "  ".join(f"{x:12.6g}" for x in row))
-    click.echo(f"sign changes {report.sign_changes}: {'stable' if report.stable else 'NOT stable'} at k = {k:g} N/m")
+    click.echo(f"sign changes {report.sign_changes}: {'stable' if report.stable else 'NOT stable'} at k = {p.k:g} N/m")
     for k_, v in report.claims.items():
         click.echo(
             f"k = {k_:g} N/m: continuous {'stable' if v['continuous'] else 'UNSTABLE'}, "
             f"sampled {'stable' if v['sampled'] else 'UNSTABLE'}"
         )
-    click.echo(f"k_max continuous: {fmt(report.k_max_continuous)}")
-    if report.k_max_continuous is None:
+    click.echo(f"continuous time: {_range_text(report.interval_continuous, p.k)}")
+    if report.interval_continuous is not None and report.interval_continuous[1] is None:
         click.echo(f"  ({report.k_max_continuous_reason})")
+    click.echo(f"sampled (T = {sample_time:g} s, delay {delay}): {_range_text(report.interval_sampled, p.k, 1e8)}")
+    fmt = lambda v: "unbounded" if v is None else f"{v:.6g} N/m"  # noqa: E731
+    click.echo(f"k_max continuous: {fmt(report.k_max_continuous)}")
     click.echo(
         f"k_max sampled (T = {sample_time:g} s, delay {delay}): "
         f"{'above 1e8 N/m' if report.k_max_sampled is None else fmt(report.k_max_sampled)}"
     )
+    if report.k_max_continuous == 0.0 or report.k_max_sampled == 0.0:
+        click.echo("  (k_max = 0: unstable just above k = 0; a stable range above it is given on the lines above)")
     if folder is not None:
         click.echo(f"figures in {folder}/")
+
+
+def _range_text(interval, k, top=None):
+    if interval is None:
+        return f"UNSTABLE at k = {k:g} N/m"
+    low, high = interval
+    high_text = f"{high:.6g} N/m" if high is not None else ("above 1e8 N/m" if top else "unbounded")
+    return f"stable for k from {low:.6g} to {high_text} (around k = {k:g} N/m)"
 
 
 def _figures(folder, p, model, report, sample_time, delay, k_min, k_max):
@@ -145,21 +229,178 @@ def _figures(folder, p, model, report, sample_time, delay, k_min, k_max):
     from haptic_pin.stability.plots import plot_k_sweep, plot_root_locus, plot_stability_map, plot_step
 
     folder.mkdir(parents=True, exist_ok=True)
-    fig = plot_root_locus(root_locus(p, model, "gain"), f"Root locus over a controller gain scale ({model})")
+    locus = root_locus(p, model, "gain")
+    fig = plot_root_locus(
+        locus, f"Root locus over g scaling (K_p, K_i, K_d) = g x ({p.Kp:g}, {p.Ki:g}, {p.Kd:g}) ({model})"
+    )
     fig.savefig(folder / "root_locus.png", dpi=110)
     fig = plot_k_sweep(report)
     fig.savefig(folder / "k_sweep.png", dpi=110)
     t, y, _ = step_input_response(p, model, duration=0.3)
     curves = [(t, y, "continuous")]
     ts, ys = step_response_sampled(p, model, sample_time, delay, duration=0.3)
-    if np.all(np.isfinite(ys)) and np.abs(ys).max() < 1e3:
-        curves.append((ts, ys, f"sampled T = {sample_time:g} s"))
+    curves.append((ts, ys, f"sampled T = {sample_time:g} s"))
     fig = plot_step(curves)
     fig.savefig(folder / "step_response.png", dpi=110)
     ks = np.geomspace(max(k_min, 1e-3), k_max, 80)
     gains = np.geomspace(0.1, 10000, 60)
     cont = stability_map(p, model, ks, "Kp", gains)
     samp = stability_map(p, model, ks, "Kp", gains, sample_time, delay)
-    fig = plot_stability_map(ks, "K_p [-]", gains, cont, samp, sample_time)
+    fig = plot_stability_map(ks, "K_p [-]", gains, cont, samp, sample_time, nominal=(p.k, p.Kp))
     fig.savefig(folder / "stability_map.png", dpi=110)
+    plt.close("all")
+
+
+# ---------------------------------------------------------------------------- the loop that runs
+def _loop_config(config_file, o):
+    from haptic_pin.simulation import SimulationConfig, load_config
+
+    given = [name for name in _LOOP_ONLY if o[name] is not None]
+    if given:
+        flags = ", ".join("--" + g.replace("_", "-") for g in given)
+        raise ConfigError(f"{flags}: options of the 1-dof paper/physical readings; the loop that runs takes its "
+                          "device and hand from --config")
+    config = load_config(config_file) if config_file else SimulationConfig()
+    changes = {"mode": "coupled"}
+    if config.control == "both":
+        changes["control"] = "closed"
+    env = config.environment
+    if o["k"] is not None:
+        changes["environment"] = {"stiffness": [o["k"], o["k"]] + list(env.stiffness[2:])}
+    if o["b"] is not None:
+        changes.setdefault("environment", {})["damping"] = [o["b"], o["b"]] + list(env.damping[2:])
+    gains = {name: o[name] for name in ("kp", "ki", "kd") if o[name] is not None}
+    if gains:
+        changes["controller"] = gains
+    if o["delay"] is not None:
+        changes["device"] = {"delay": o["delay"]}
+    if o["sample_time"] is not None:
+        changes["rate"] = 1.0 / o["sample_time"]
+    if not config.device.zero_order_hold:
+        changes.setdefault("device", {})["zero_order_hold"] = True
+    return config.replace(changes)
+
+
+def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
+    from haptic_pin.stability import predictive
+    from haptic_pin.stability.reduced import reduced_loop
+
+    config = _loop_config(config_file, o)
+    k_range = (0.0 if o["k_min"] is None else o["k_min"], 2e4 if o["k_max"] is None else o["k_max"])
+    folder = result_folder(out, force, "stability") if files else None
+    prediction = predictive.predict(config, None, pose, k_range)
+    point = prediction.operating_point
+    reduced = reduced_loop(config, None, point.pose)
+    b = float(config.environment.damping[0])
+    k_red = reduced.k_max_sampled(b=b, k_hi=k_range[1])
+    g = config.controller
+    law = "open-loop law (Eq. 9)" if config.control == "open" else (
+        f"PI(D) law (Eq. 12: K_p = {g.kp:g}, K_i = {g.ki:g} 1/s, K_d = {g.kd:g} s)")
+    data = {
+        "loop_that_runs": prediction.to_dict(),
+        "law": law,
+        "rate": config.rate,
+        "delay": config.device.delay,
+        "reduced": {"assumes": READINGS["reduced"], "axis": list(reduced.axis), "mass": reduced.M_a,
+                    "model_mass": reduced.M_hat, "k_max_sampled": k_red},
+        "figures": None if folder is None else str(folder),
+    }
+    if model == "reduced":
+        p0, p1 = reduced.characteristic_polynomial(b)
+        from haptic_pin.stability import routh
+
+        k_conf = prediction.k_configured
+        r = routh(p0 + k_conf * p1)
+        data["reduced"].update(characteristic_polynomial=(p0 + k_conf * p1), routh_array=r.array,
+                               sign_changes=r.sign_changes, continuous_stable=r.stable)
+    lines = []
+    if o["why"]:
+        data["why"] = predictive.limiting_factors(config, None, point.pose, k_range)
+    if o["convergence"]:
+        data["convergence"] = predictive.substep_convergence(config, None, point.pose, k_range)
+    z = m = None
+    if o["zwidth"]:
+        z = predictive.zwidth(config, None, point.pose, (0.0, o["b_max"]), k_range, points=20)
+        data["zwidth"] = z.to_dict()
+    if o["workspace"]:
+        m = predictive.stiffness_map(config, None, o["grid"], o["grid"], k_range=k_range)
+        data["workspace"] = {"x": m.xs, "y": m.ys, "k_max": m.k_max, "minimum": m.minimum}
+    if folder is not None:
+        _loop_figures(folder, prediction, reduced, b, k_range, z, m)
+    if as_json:
+        click.echo(to_json(data))
+        return
+    fmt = lambda v: "none in range" if v is None else f"{v:.5g} N/m"  # noqa: E731
+    pose_text = ", ".join(f"{x:.4g}" for x in point.pose)
+    lines += [
+        f"the loop that runs: coupled mode, {law}, {config.rate:g} Hz, delay {config.device.delay}",
+        f"pose [x, y, rx, ry, rz] = [{pose_text}] ({point.source}), the hand holding still",
+        "small-signal model: " + "; ".join(prediction.linearised.assumptions),
+        f"k = {prediction.k_configured:g} N/m (configured): {'stable' if prediction.stable else 'UNSTABLE'}, "
+        f"spectral radius {prediction.spectral_radius:.6f}",
+    ]
+    if prediction.k_max_sampled is None:
+        lines.append(f"k_max sampled: stable to the top of the range ({k_range[1]:g} N/m)")
+    elif prediction.k_max_sampled <= k_range[0]:
+        mode = prediction.unstable_mode
+        lines.append(f"k_max sampled: UNSTABLE at every k from {k_range[0]:g} N/m "
+                     f"({mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, |z| = {mode['abs_z']:.6g})")
+    else:
+        mode = prediction.unstable_mode
+        lines.append(f"k_max sampled: {prediction.k_max_sampled:.5g} N/m (x and y stiffness; searched "
+                     f"{k_range[0]:g}-{k_range[1]:g} N/m)")
+        lines.append(f"  just above: a {mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, "
+                     f"|z| = {mode['abs_z']:.7g} per sample")
+    lines.append(f"1-dof reduction along the path normal ({READINGS['reduced']}): k_max {fmt(k_red)}")
+    if model == "reduced":
+        red = data["reduced"]
+        lines.append("  continuous-time Routh array at the configured k:")
+        for i, row in enumerate(red["routh_array"]):
+            lines.append(f"    s^{len(red['routh_array']) - 1 - i}: " + "  ".join(f"{x:12.6g}" for x in row))
+        lines.append(f"  continuous time: {'stable' if red['continuous_stable'] else 'UNSTABLE'} "
+                     f"({red['sign_changes']} sign changes)")
+    if o["why"]:
+        lines.append("what limits k_max (each element made ideal in turn):")
+        lines += [f"  {row['element']:42s} {fmt(row['k_max_sampled'])}" for row in data["why"]]
+    if o["convergence"]:
+        lines.append("integrator convergence:")
+        lines += [f"  {row['integrator']:42s} {fmt(row['k_max_sampled'])}" for row in data["convergence"]]
+    if z is not None:
+        lines.append(f"Z-width: k_max {fmt(_none(z.k_max_sampled[0]))} at b = 0 to {fmt(_none(z.k_max_sampled[-1]))} "
+                     f"at b = {z.b[-1]:g} N s/m; passive only below {max(0.0, z.k_max_passive[0]):.3g} N/m")
+    if m is not None:
+        lines.append(f"workspace ({len(m.xs)} x {len(m.ys)} poses): the stiffest wall stable everywhere "
+                     f"{m.minimum:.5g} N/m")
+    lines.append("(the paper's readings: haptic stability --model paper|physical; they leave out this law's "
+                 "feed-forward, filters and the hand's mass)")
+    if folder is not None:
+        lines.append(f"files in {folder}/")
+    click.echo("\n".join(lines))
+
+
+def _none(x):
+    return None if not np.isfinite(x) else float(x)
+
+
+def _loop_figures(folder, prediction, reduced, b, k_range, z, m):
+    import matplotlib.pyplot as plt
+
+    from haptic_pin.stability.plots import plot_loop_sweep, plot_stiffness_map, plot_zwidth
+
+    folder.mkdir(parents=True, exist_ok=True)
+    ks = np.linspace(k_range[0], k_range[1], 400)
+    fig = plot_loop_sweep(ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled,
+                          prediction.k_configured)
+    fig.savefig(folder / "loop_k_sweep.png", dpi=110)
+    if z is not None:
+        fig = plot_zwidth(z, b)
+        fig.savefig(folder / "zwidth.png", dpi=110)
+        rows = np.column_stack((z.b, z.k_max_sampled, z.k_max_continuous, z.k_max_passive))
+        np.savetxt(folder / "zwidth.csv", rows, delimiter=",", comments="",
+                   header="b [N s/m],k_max_sampled [N/m],k_max_continuous [N/m],k_max_passive [N/m]")
+        (folder / "zwidth.json").write_text(to_json(z.to_dict()))
+    if m is not None:
+        fig = plot_stiffness_map(m)
+        fig.savefig(folder / "stiffness_map.png", dpi=110)
+        np.savez(folder / "stiffness_map.npz", x=m.xs, y=m.ys, k_max=m.k_max, frequency=m.frequency, axis=m.axis)
     plt.close("all")

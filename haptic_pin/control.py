@@ -86,9 +86,14 @@ def force_loop_poles(kp: float, ki: float, kd: float, period: float, sensor_band
     alpha = 0.0 if not np.isfinite(sensor_bandwidth) else float(np.exp(-2.0 * np.pi * sensor_bandwidth * period))
     # 1 + z^-1 * (1 - alpha) z / (z - alpha) * C(z) = 0, multiplied by z (z - 1) (z - alpha):
     #   z (z - 1)(z - alpha) + (1 - alpha) [kp z (z - 1) + ki T z^2 + kd/T (z - 1)^2] = 0
-    z_z1_za = np.polymul(np.polymul([1.0, 0.0], [1.0, -1.0]), [1.0, -alpha])
-    controller = kp * np.array([1.0, -1.0, 0.0]) + ki * period * np.array([1.0, 0.0, 0.0])
-    controller = controller + (kd / period) * np.array([1.0, -2.0, 1.0])
+    # (without the integral every term has the factor z - 1: divided out, or it is a spurious root)
+    if ki:
+        z_z1_za = np.polymul(np.polymul([1.0, 0.0], [1.0, -1.0]), [1.0, -alpha])
+        controller = kp * np.array([1.0, -1.0, 0.0]) + ki * period * np.array([1.0, 0.0, 0.0])
+        controller = controller + (kd / period) * np.array([1.0, -2.0, 1.0])
+    else:
+        z_z1_za = np.polymul([1.0, 0.0], [1.0, -alpha])
+        controller = kp * np.array([1.0, 0.0]) + (kd / period) * np.array([1.0, -1.0])
     return np.roots(np.polyadd(z_z1_za, (1.0 - alpha) * controller))
 
 

@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from haptic_pin.cli.main import main
@@ -44,11 +46,54 @@ def test_json_has_the_named_keys():
 
 def test_bad_input_one_line():
     for args, code in (
-        (["--device-mass", "-1"], 1),
-        (["--sample-time", "-0.001"], 1),
+        (["--device-mass", "-1"], 2),
+        (["--sample-time", "-0.001"], 2),
+        (["--k-max", "inf"], 2),
+        (["--k-min", "nan"], 2),
+        (["--kp", "nan"], 2),
+        (["--pose", "0,0.16,0,0"], 2),
+        (["--pose", "0,nan,0,0,0"], 2),
+        (["--pose", "0.5,0.16,0,0,0"], 1),
+        (["--config", "/nonexistent.toml"], 1),
+        (["--config", "/dev/null", "--device-mass", "0.3"], 1),
+        (["--device-mass", "1e-9"], 1),
         (["--k-min", "10", "--k-max", "1"], 2),
         (["--kp", "abc"], 2),
     ):
         result = CliRunner().invoke(main, ["stability", "--no-plots", *args])
         assert result.exit_code == code, (args, result.output)
         assert "Traceback" not in result.output
+
+
+def test_verdicts_agree_on_one_screen():
+    """K_i = 0 and a huge virtual mass: no spurious root decides the continuous verdict, and a
+    zero k_max comes with the stable range beside it (issue: contradictory lines)."""
+    out = CliRunner().invoke(main, ["stability", "--no-plots", "--ki", "0", "--kp", "20"]).output
+    assert "k = 331 N/m: continuous stable" in out and "k_max continuous: unbounded" in out
+    out = CliRunner().invoke(main, ["stability", "--no-plots", "--virtual-mass", "1000"]).output
+    assert "continuous time: stable for k from" in out and "k_max = 0: unstable just above k = 0" in out
+    result = CliRunner().invoke(main, ["stability", "--no-plots", "--sample-time", "0.05"])
+    assert result.exit_code == 0 and "k_max sampled (T = 0.05 s" in result.output
+
+
+def test_loop_that_runs_json_and_files(tmp_path):
+    result = CliRunner().invoke(main, ["stability", "--config", "/dev/null", "--json"])
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.output)
+    run = data["loop_that_runs"]
+    assert run["stable"] is True and 300 < run["k_max_sampled"] < 600
+    assert data["reduced"]["k_max_sampled"] == pytest.approx(run["k_max_sampled"], rel=0.01)
+    assert run["unstable_mode"]["frequency"] > 0 and data["figures"] is None
+    out = tmp_path / "z"
+    result = CliRunner().invoke(main, ["stability", "--zwidth", "--out", str(out), "--k-max", "6000"])
+    assert result.exit_code == 0, result.output
+    assert {p.name for p in out.iterdir()} == {"loop_k_sweep.png", "zwidth.png", "zwidth.csv", "zwidth.json"}
+    rows = np.loadtxt(out / "zwidth.csv", delimiter=",", skiprows=1)
+    assert np.all(np.diff(rows[:, 1]) > 0)  # damping widens the stable range here
+
+
+def test_a_failing_zwidth_writes_nothing(tmp_path):
+    out = tmp_path / "nothing"
+    result = CliRunner().invoke(main, ["stability", "--zwidth", "--pose", "0.5,0.16,0,0,0", "--out", str(out)])
+    assert result.exit_code == 1 and "outside the workspace" in result.output
+    assert not out.exists()

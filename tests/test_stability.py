@@ -216,3 +216,19 @@ def test_bad_parameters_raise():
         k_margin_sampled(TABLE_1, "physical", sample_time=-1e-3)
     with pytest.raises(ConfigError):
         closed_loop(TABLE_1, "nonsense")
+
+
+def test_no_integral_no_spurious_roots():
+    """K_i = 0: the continuous characteristic polynomial has no root at s = 0, and the replay
+    force loop's no root at z = 1 (both were artefacts of writing the integral's factor)."""
+    from haptic_pin.control import force_loop_poles
+    from haptic_pin.stability import characteristic_polynomial
+
+    for model in ("paper", "physical"):
+        char = characteristic_polynomial(TABLE_1.with_(Ki=0.0, Kp=20.0), model)
+        assert abs(char[-1]) > 1e-6 * np.abs(char).max()
+    for bandwidth in (np.inf, 300.0):
+        poles = force_loop_poles(0.5, 0.0, 0.0, 1e-3, bandwidth)
+        assert np.all(np.abs(poles - 1.0) > 1e-3) and np.all(np.abs(poles) < 1.0)
+        with_integral = force_loop_poles(0.5, 1e-9, 0.0, 1e-3, bandwidth)  # tends to the same + a pole near 1
+        assert np.min(np.abs(with_integral - 1.0)) < 1e-6

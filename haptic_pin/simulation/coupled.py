@@ -60,10 +60,8 @@ class Hand:
 
     def gyroscopic(self, v_task: np.ndarray) -> np.ndarray:
         """g_h = [0, 0, omega x (I_h omega)] [N m], shape (5,), omega = v_task[2:] (tool frame)."""
-        omega = v_task[2:]
-        out = np.zeros(5)
-        out[2:] = np.cross(omega, self.mass[2:] * omega)
-        return out
+        (wx, wy, wz), (ix, iy, iz) = v_task[2:].tolist(), self.mass[2:].tolist()
+        return np.array([0.0, 0.0, (iz - iy) * wy * wz, (ix - iz) * wz * wx, (iy - ix) * wx * wy])
 
 
 @dataclass(frozen=True)

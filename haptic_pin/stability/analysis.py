@@ -46,6 +46,36 @@ class StabilityReport:
     """bool, shape (points,)."""
     spectral_radius_sweep: np.ndarray
     """Sampled loop's spectral radius over the sweep, shape (points,)."""
+    interval_continuous: tuple | None = None
+    """(k_low, k_high) [N/m]: the stable range of k around p.k in continuous time (k_high None:
+    unbounded; None: unstable at p.k)."""
+    interval_sampled: tuple | None = None
+    """The same for the sampled loop (searched over 1e-3 .. 1e8 N/m)."""
+
+
+def _interval(stable, k: float, lo: float = 1e-3, hi: float = 1e8, points: int = 800):
+    """The range of k around ``k`` where ``stable(ks)`` (vectorised) holds, refined by bisection."""
+    if not stable(np.array([k]))[0]:
+        return None
+    ks = np.unique(np.concatenate((np.geomspace(lo, hi, points), [k])))
+    ok = stable(ks)
+    i = int(np.searchsorted(ks, k))
+    j = i
+    while j > 0 and ok[j - 1]:
+        j -= 1
+    m = i
+    while m < len(ks) - 1 and ok[m + 1]:
+        m += 1
+
+    def refine(a, b):  # a stable, b unstable
+        for _ in range(80):
+            mid = 0.5 * (a + b)
+            a, b = (mid, b) if stable(np.array([mid]))[0] else (a, mid)
+        return float(a)
+
+    low = 0.0 if j == 0 else refine(ks[j], ks[j - 1])
+    high = None if m == len(ks) - 1 else refine(ks[m], ks[m + 1])
+    return low, high
 
 
 def analyse(
@@ -88,6 +118,8 @@ def analyse(
         k_values=ks,
         stable_continuous_sweep=stable_over_k(p, model, ks),
         spectral_radius_sweep=spectral_radius(p, model, ks, sample_time, delay),
+        interval_continuous=_interval(lambda k: stable_over_k(p, model, k), p.k),
+        interval_sampled=_interval(lambda k: spectral_radius(p, model, k, sample_time, delay) < 1.0, p.k),
     )
 
 

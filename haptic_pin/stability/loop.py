@@ -124,17 +124,22 @@ def _solve(matrix, rhs, index: int) -> tuple[np.ndarray, np.ndarray]:
     return _det(replaced), _det(matrix)
 
 
-def _equations(p: LoopParameters, model: str, source: str):
+def _equations(p: LoopParameters, model: str, source: str, integral: bool | None = None):
     """The block diagram as (A, rhs, output index): signals w = [X, F_in, F_sen].
 
     source: 'hand' (input x_h, the paper's Eq. 18 input) or 'force' (an extra desired-force
     reference F_ref added to F_des, for the step response of Fig. 14).
+    integral: write the controller's row multiplied by s (it has an integral); default p.Ki != 0.
     """
-    s = np.array([0.0, 1.0])
     zero, one = np.zeros(1), np.ones(1)
     env = np.array([p.k, p.b, p.m])  # E(s) = m s^2 + b s + k
-    n_c = np.array([p.Ki, p.Kp, p.Kd])  # s C(s)
-    s_plus_nc = P.polyadd(s, n_c)  # s (1 + C)
+    if p.Ki if integral is None else integral:  # the controller's row times s: s F_in + s C F_sen = s (1 + C) F_des
+        s = np.array([0.0, 1.0])
+        n_c = np.array([p.Ki, p.Kp, p.Kd])  # s C(s)
+    else:  # no integrator: the row as it is (multiplying by s would add a spurious root at 0)
+        s = one
+        n_c = np.array([p.Kp, p.Kd])  # C(s)
+    s_plus_nc = P.polyadd(s, n_c)  # s (1 + C), or 1 + C
     if model == "paper":
         plant = np.array([p.k, p.b - p.B, p.m - p.M])  # P(s) of Eq. 16
         matrix = [
@@ -195,9 +200,10 @@ def characteristic_polynomial(p: LoopParameters = TABLE_1, model: str = "paper")
     return _normalised(np.ones(1), raw_characteristic(p, model))[1]
 
 
-def raw_characteristic(p: LoopParameters, model: str) -> np.ndarray:
-    """det A(s) as derived, LOWEST power first, no sign normalisation."""
-    matrix, _, _ = _equations(p, model, "hand")
+def raw_characteristic(p: LoopParameters, model: str, integral: bool | None = None) -> np.ndarray:
+    """det A(s) as derived, LOWEST power first, no sign normalisation (``integral``: as
+    :func:`_equations`; a family over a gain scale keeps one form)."""
+    matrix, _, _ = _equations(p, model, "hand", integral)
     return _det(matrix)
 
 

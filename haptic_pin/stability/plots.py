@@ -9,7 +9,16 @@ import numpy as np
 from .analysis import PAPER_STIFFNESSES, StabilityReport
 from .rootlocus import RootLocus
 
-__all__ = ["plot_k_sweep", "plot_root_locus", "plot_stability_map", "plot_step"]
+__all__ = [
+    "COMMERCIAL_PRESETS",
+    "plot_k_sweep",
+    "plot_loop_sweep",
+    "plot_root_locus",
+    "plot_stability_map",
+    "plot_step",
+    "plot_stiffness_map",
+    "plot_zwidth",
+]
 
 
 def plot_root_locus(locus: RootLocus, title: str = "Root locus"):
@@ -67,11 +76,24 @@ def plot_k_sweep(report: StabilityReport):
     return fig
 
 
-def plot_step(curves: list[tuple[np.ndarray, np.ndarray, str]]):
-    """Sensed force for a unit step of the desired force (Fig. 14); curves: (t [s], F [-], label)."""
+def plot_step(curves: list[tuple[np.ndarray, np.ndarray, str]], clip: float = 5.0):
+    """Sensed force for a unit step of the desired force (Fig. 14); curves: (t [s], F [-], label).
+
+    A curve that leaves +-``clip`` (a diverging sampled loop) is drawn up to there and marked
+    "diverges" rather than dropped; the axes show the part that matters (+-clip at most)."""
     fig, ax = plt.subplots(figsize=(7, 4))
+    top = 0.0
     for t, y, label in curves:
+        y = np.asarray(y, dtype=float)
+        bad = ~np.isfinite(y) | (np.abs(y) > clip)
+        if bad.any():
+            stop = int(np.argmax(bad))
+            label = f"{label}: diverges (|F| > {clip:g} at t = {t[stop]:.3g} s)"
+            t, y = t[: stop + 1], np.clip(np.nan_to_num(y[: stop + 1], nan=clip), -clip, clip)
+        top = max(top, float(np.abs(y).max()) if len(y) else 0.0)
         ax.plot(t, y, label=label, drawstyle="steps-post" if "sampled" in label else "default")
+    ax.axhline(1.0, color="0.5", lw=0.8, ls=":")
+    ax.set_ylim(-min(clip, 1.1 * top) if top > 0 else -1, min(clip, 1.1 * top) if top > 0 else 1)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("F_sen / F_ref step [-]")
     ax.set_title("Response to a step of the desired force")
@@ -80,15 +102,97 @@ def plot_step(curves: list[tuple[np.ndarray, np.ndarray, str]]):
     return fig
 
 
-def plot_stability_map(ks, name: str, values, continuous: np.ndarray, sampled: np.ndarray, sample_time: float):
-    """Stable regions over (k, second parameter), continuous and sampled, side by side."""
+def plot_stability_map(ks, name: str, values, continuous: np.ndarray, sampled: np.ndarray, sample_time: float,
+                       nominal: tuple | None = None):
+    """Stable regions over (k, second parameter), continuous and sampled, side by side, in a
+    colour-blind-safe two-tone map (blue stable, orange unstable); ``nominal`` = (k, value)
+    marks the analysed point (e.g. Table 1)."""
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    cmap = ListedColormap(["#e69f00", "#0072b2"])  # Okabe-Ito orange / blue
     fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
     for ax, grid, title in ((axes[0], continuous, "continuous"), (axes[1], sampled, f"sampled T = {sample_time:g} s")):
-        ax.pcolormesh(ks, values, grid.astype(float), cmap="RdYlGn", vmin=0, vmax=1, shading="auto")
+        ax.pcolormesh(ks, values, grid.astype(float), cmap=cmap, vmin=0, vmax=1, shading="auto")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("virtual stiffness k [N/m]")
-        ax.set_title(f"{title}: green = stable")
+        ax.set_title(title)
+        if nominal is not None:
+            ax.plot(*nominal, marker="*", ms=12, color="k", mfc="w", ls="none", label="analysed point")
     axes[0].set_ylabel(name)
+    handles = [Patch(color="#0072b2", label="stable"), Patch(color="#e69f00", label="unstable")]
+    if nominal is not None:
+        handles.append(axes[0].get_legend_handles_labels()[0][0])
+    axes[1].legend(handles=handles, fontsize=8, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+COMMERCIAL_PRESETS = (("PHANTOM family", 400.0, 1000.0), ("Falcon", 3000.0, 3000.0), ("omega.x", 5000.0, 5000.0))
+"""Stiffest walls commercial devices' presets render at 1 kHz [N/m] (name, low, high)."""
+
+
+def plot_zwidth(z, b_configured: float | None = None, paper=((331.0, "soft tissue"), (2483.0, "bone"))):
+    """The Z-width (stable k against virtual damping b): the loop that runs (sampled), the 1-dof
+    reduction in continuous time, the passivity bound; the paper's tissues at the configured b
+    and the commercial presets as stiffness bands."""
+    fig, ax = plt.subplots(figsize=(7, 5))
+    top = float(z.ks[-1])
+    samp = np.where(np.isnan(z.k_max_sampled), top, z.k_max_sampled)
+    ax.fill_between(z.b, 0, samp, color="#0072b2", alpha=0.25, label="stable: the loop that runs (sampled)")
+    ax.plot(z.b, samp, color="#0072b2", lw=2)
+    cont = np.where(np.isnan(z.k_max_continuous), top, z.k_max_continuous)
+    ax.plot(z.b, cont, color="#d55e00", ls="--", label="1-dof reduction, continuous time")
+    ax.plot(z.b, np.clip(z.k_max_passive, 0, None), color="k", ls=":",
+            label=f"passive: b_dev > kT/2 + |b| (b_dev = {z.device_damping:.3g} N s/m)")
+    for (name, lo, hi), color in zip(COMMERCIAL_PRESETS, ("#009e73", "#cc79a7", "#56b4e9")):
+        ax.axhspan(lo, max(hi, lo * 1.01), color=color, alpha=0.25, label=f"{name} preset ({lo:g}-{hi:g} N/m)"
+                   if lo != hi else f"{name} preset ({lo:g} N/m)")
+    if b_configured is not None:
+        for k, name in paper:
+            ax.plot(b_configured, k, marker="o", color="k", mfc="w", ls="none")
+            ax.annotate(f"paper: {name} {k:g} N/m", (b_configured, k), textcoords="offset points", xytext=(6, 4),
+                        fontsize=8)
+    ax.set_xlim(z.b[0], z.b[-1])
+    ax.set_ylim(0, top)
+    ax.set_xlabel("virtual damping b [N s/m]")
+    ax.set_ylabel("virtual stiffness k [N/m]")
+    ax.set_title(f"Z-width at T = {z.period:g} s (pose x = {z.pose[0]:.3f}, y = {z.pose[1]:.3f} m)")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def plot_stiffness_map(m, axes_names=("fx", "fy", "tx", "ty", "tz")):
+    """k_max over the planar workspace (the loop that runs), its minimum marked."""
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    mesh = ax.pcolormesh(m.xs, m.ys, m.k_max, cmap="viridis", shading="auto")
+    fig.colorbar(mesh, ax=ax, label="k_max [N/m]")
+    i, j = np.unravel_index(np.nanargmin(m.k_max), m.k_max.shape)
+    ax.plot(m.xs[j], m.ys[i], marker="v", color="w", mec="k", ms=10, ls="none",
+            label=f"minimum {m.minimum:.0f} N/m: renderable everywhere")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m] (world)")
+    ax.set_ylabel("y [m] (world)")
+    ax.set_title("Stiffest stable wall over the workspace")
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    return fig
+
+
+def plot_loop_sweep(ks, radius_five, radius_reduced, k_max, k_configured):
+    """Spectral radius over k of the five-dof map and of its 1-dof reduction."""
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(ks, radius_five, label="five-dof loop that runs", color="#0072b2")
+    ax.plot(ks, radius_reduced, label="1-dof reduction", color="#d55e00", ls="--")
+    ax.axhline(1.0, color="k", lw=0.8, ls=":")
+    if k_max is not None:
+        ax.axvline(k_max, color="#0072b2", lw=0.8, label=f"k_max = {k_max:.4g} N/m")
+    ax.axvline(k_configured, color="0.4", lw=0.8, ls="--", label=f"configured {k_configured:g} N/m")
+    ax.set_xlabel("translational stiffness k [N/m]")
+    ax.set_ylabel("spectral radius [-]")
+    ax.set_title("The loop that runs: stability over k")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     return fig

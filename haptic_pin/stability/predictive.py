@@ -53,6 +53,13 @@ __all__ = [
     "operating_point",
     "predict",
     "still_session",
+    "limiting_factors",
+    "substep_convergence",
+    "zwidth",
+    "ZWidth",
+    "stiffness_map",
+    "StiffnessMap",
+    "LinearisationError",
 ]
 
 AXES = ("fx", "fy", "tx", "ty", "tz")
@@ -444,14 +451,14 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         "encoder quantisation dropped (filters kept)",
         "Coulomb friction dropped (viscous kept): a lower bound of the device with it",
         "sensor noise dropped, drives unsaturated",
-        "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4/period)",
+        "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4/T)",
         "hand holding still at the pose",
     )
     lin = LinearisedLoop(A0, Ak, Ab, x_eq, loop.state_layout(), k0, b0, loop.period, assumptions)
     return lin, point
 
 
-def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 400) -> float | None:
+def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 120) -> float | None:
     """The lowest k in [k_lo, k_hi] with spectral radius >= 1 (grid, then bisection)."""
     ks = np.concatenate(([k_lo], np.geomspace(max(k_lo, 1.0), k_hi, points))) if k_hi > 1 else np.linspace(
         k_lo, k_hi, points)
@@ -533,3 +540,178 @@ def config_stability(config, mech=None, pose=None) -> dict:
     "stable": bool, "spectral_radius": float} (see :func:`predict`)."""
     p = predict(config, mech, pose)
     return {"k_max_sampled": p.k_max_sampled, "stable": p.stable, "spectral_radius": p.spectral_radius}
+
+
+# ---------------------------------------------------------------------------- what limits it
+_INF = float("inf")
+
+
+def limiting_factors(config, mech=None, pose=None, k_range=(0.0, 20000.0)) -> list[dict]:
+    """k_max [N/m] with each element of the loop made ideal in turn (those that are not already):
+    [{"element": str, "k_max_sampled": float | None}], the configured loop first. Each line is
+    one :func:`predict` (without refinement), about 0.3 s."""
+    d, e, sensor, hand = config.device, config.encoder, config.sensor, config.hand
+    candidates = [
+        ("as configured", {}, True),
+        ("no acceleration filter (raw difference)", {"encoder": {"acceleration_cutoff": _INF}},
+         np.isfinite(e.acceleration_cutoff) and any(e.counts_per_rev)),
+        ("no velocity filter (raw difference)", {"encoder": {"velocity_cutoff": _INF}},
+         np.isfinite(e.velocity_cutoff) and any(e.counts_per_rev)),
+        ("exact encoders (true q, v, a)", {"encoder": {"counts_per_rev": [0.0] * 5}}, any(e.counts_per_rev)),
+        ("no sensor filter", {"sensor": {"bandwidth": _INF}}, np.isfinite(sensor.bandwidth)),
+        ("links' masses as modelled", {"device": {"mass_scale": 1.0}}, d.mass_scale != 1.0),
+        ("drive gains as modelled", {"device": {"torque_constant_scale": 1.0, "amplifier_gain_scale": 1.0}},
+         d.torque_constant_scale != 1.0 or d.amplifier_gain_scale != 1.0),
+        ("no command delay", {"device": {"delay": 0}}, d.delay != 0),
+        ("hand's damping doubled (a firmer grip)", {"hand": {"damping": [2.0 * x for x in hand.damping]}}, True),
+    ]
+    out = []
+    for name, change, applies in candidates:
+        if applies:
+            k = predict(config.replace(change), mech, pose, k_range, refine=False).k_max_sampled
+            out.append({"element": name, "k_max_sampled": k})
+    return out
+
+
+def substep_convergence(config, mech=None, pose=None, k_range=(0.0, 20000.0)) -> list[dict]:
+    """k_max [N/m] with 1, 2 and 4 integrator steps per period and with the exact zero-order
+    hold of the linearised plant: [{"integrator": str, "k_max_sampled": float | None}]."""
+    out = []
+    for steps in (1, 2, 4):
+        k = predict(config, mech, pose, k_range, substeps=steps, refine=False).k_max_sampled
+        out.append({"integrator": f"{steps} RK4 step(s) per period", "k_max_sampled": k})
+    k = predict(config, mech, pose, k_range, exact_zoh=True, refine=False).k_max_sampled
+    out.append({"integrator": "exact ZOH of the linearised plant", "k_max_sampled": k})
+    return out
+
+
+# ---------------------------------------------------------------------------- Z-width
+@dataclass(frozen=True)
+class ZWidth:
+    """The stable region of the virtual environment's (k, b) at a pose (Colgate & Brown 1994).
+
+    Arrays over the virtual damping ``b`` [N s/m], shape (nb,): ``k_max_sampled`` (the loop that
+    runs: first unstable k [N/m], NaN when stable to ``k_range[1]``, 0 when unstable at k_range[0]),
+    ``k_max_continuous`` (the 1-dof reduction in continuous time, same conventions) and
+    ``k_max_passive`` = 2 (B_a - |b|) / T (Colgate & Schenkel's passivity bound b_device > kT/2 +
+    |b|, B_a the device's viscous damping along the axis; negative: no passive k). ``radius``:
+    spectral radius on the grid ``ks`` x ``b``, shape (nk, nb).
+    """
+
+    b: np.ndarray
+    ks: np.ndarray
+    radius: np.ndarray
+    k_max_sampled: np.ndarray
+    k_max_continuous: np.ndarray
+    k_max_passive: np.ndarray
+    device_damping: float
+    period: float
+    pose: np.ndarray
+
+    def to_dict(self) -> dict:
+        clean = lambda a: [None if not np.isfinite(x) else float(x) for x in a]  # noqa: E731
+        return {
+            "b": self.b.tolist(),
+            "k_max_sampled": clean(self.k_max_sampled),
+            "k_max_continuous": clean(self.k_max_continuous),
+            "k_max_passive": self.k_max_passive.tolist(),
+            "device_damping": self.device_damping,
+            "sample_time": self.period,
+            "pose": self.pose.tolist(),
+        }
+
+
+def zwidth(config, mech=None, pose=None, b_range=(0.0, 20.0), k_range=(0.0, 20000.0), points: int = 20) -> ZWidth:
+    """:class:`ZWidth` on ``points`` x ``points`` (b, k) values; one linearisation (A is affine
+    in k and b), then eigenvalues.
+
+    Raises:
+        LinearisationError, ConfigError.
+    """
+    from .reduced import reduced_loop
+
+    b_lo, b_hi = (float(x) for x in b_range)
+    k_lo, k_hi = (float(x) for x in k_range)
+    if not (np.isfinite([b_lo, b_hi, k_lo, k_hi]).all() and 0 <= b_lo < b_hi and 0 <= k_lo < k_hi):
+        raise ConfigError("Z-width ranges must be finite with 0 <= low < high", "zwidth")
+    lin, point = linearise(config, mech, pose)
+    bs = np.linspace(b_lo, b_hi, points)
+    ks = np.linspace(k_lo, k_hi, points)
+    kk, bb = np.meshgrid(ks, bs, indexing="ij")
+    radius = lin.radius(kk, bb)
+    k_samp = np.array([_nan_none(_first_unstable(lin, k_lo, k_hi, b=b)) for b in bs])
+    reduced = reduced_loop(config, mech, point.pose)
+    fine = np.linspace(k_lo, k_hi, 2001)
+    k_cont = []
+    for b in bs:
+        ok = reduced.continuous_stable(fine, b)
+        k_cont.append(np.nan if ok.all() else float(fine[int(np.argmin(ok))]))
+    passive = 2.0 * (reduced.B_a - np.abs(bs)) / lin.period
+    return ZWidth(bs, ks, radius, k_samp, np.array(k_cont), passive, reduced.B_a, lin.period, point.pose)
+
+
+def _nan_none(x):
+    return np.nan if x is None else x
+
+
+# ---------------------------------------------------------------------------- workspace map
+@dataclass(frozen=True)
+class StiffnessMap:
+    """k_max [N/m] over the planar workspace, shape (ny, nx) (NaN where the pose cannot be
+    analysed; k_range[1] where stable to the top), the unstable mode's frequency [Hz] and axis
+    index (into AXES; -1 when none) there; ``xs``, ``ys`` [m]."""
+
+    xs: np.ndarray
+    ys: np.ndarray
+    k_max: np.ndarray
+    frequency: np.ndarray
+    axis: np.ndarray
+    k_range: tuple
+
+    @property
+    def minimum(self) -> float:
+        """The stiffest wall renderable everywhere on the grid [N/m]."""
+        return float(np.nanmin(self.k_max))
+
+
+def stiffness_map(config, mech=None, nx: int = 10, ny: int = 10, margin: float = 0.0,
+                  k_range=(0.0, 20000.0), progress=None) -> StiffnessMap:
+    """k_max over the planar workspace grid of ``haptic model`` (the declared square, ``margin``
+    [m] wider): at each point the tool's X' along the path's direction there, and the tissue's
+    wall through the point (the path moved so that its closest point is the point: the same
+    normal, no static force).
+
+    Args:
+        progress: optional callable(1) after each pose.
+    """
+    from ..design import _declared_workspace
+    from ..mechanism import Mechanism
+
+    mech = mech or Mechanism.default()
+    (cx, cy), (sx, sy) = _declared_workspace(mech)
+    xs = np.linspace(cx - sx / 2 - margin, cx + sx / 2 + margin, nx)
+    ys = np.linspace(cy - sy / 2 - margin, cy + sy / 2 + margin, ny)
+    k_max, freq, axis = np.full((ny, nx), np.nan), np.full((ny, nx), np.nan), np.full((ny, nx), -1)
+    path = config.environment.path
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            nearest, s = path.closest(np.array([x, y]))
+            shift = np.array([x, y]) - nearest
+            moved = dataclasses.replace(
+                path, a=tuple(np.add(path.a, shift)), b=tuple(np.add(path.b, shift)), c=tuple(np.add(path.c, shift))
+            )
+            env = dataclasses.replace(config.environment, path=moved)
+            local = dataclasses.replace(config, environment=env)
+            pose = [x, y, 0.0, 0.0, float(path.tangent_angle(s))]
+            try:
+                p = predict(local, mech, pose, k_range, refine=False)
+            except (LinearisationError, LoopClosureError, WorkspaceError):
+                pass
+            else:
+                k_max[i, j] = k_range[1] if p.k_max_sampled is None else p.k_max_sampled
+                if p.unstable_mode is not None:
+                    freq[i, j] = p.unstable_mode["frequency"]
+                    axis[i, j] = AXES.index(p.unstable_mode["axis"]) if p.unstable_mode["axis"] else -1
+            if progress is not None:
+                progress(1)
+    return StiffnessMap(xs, ys, k_max, freq, axis, tuple(k_range))

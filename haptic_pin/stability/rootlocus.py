@@ -71,7 +71,9 @@ def _polys(p: LoopParameters, model: str, parameter: str):
         return affine_in_k(p, model)
     if parameter == "gain":  # p(g) = det with the gains scaled by g: affine in g
         return affine_polynomials(
-            lambda g: _highest_first(raw_characteristic(p.with_(Kp=g * p.Kp, Ki=g * p.Ki, Kd=g * p.Kd), model))
+            lambda g: _highest_first(
+                raw_characteristic(p.with_(Kp=g * p.Kp, Ki=g * p.Ki, Kd=g * p.Kd), model, integral=bool(p.Ki))
+            )
         )
     raise ValueError(f"parameter must be 'gain' or 'k', got {parameter!r}")
 

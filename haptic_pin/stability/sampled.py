@@ -156,8 +156,26 @@ def closed_loop_matrices(p: LoopParameters, model: str, ks, sample_time: float, 
 
 
 def spectral_radius(p: LoopParameters, model: str, ks, sample_time: float, delay: int = 0) -> np.ndarray:
-    """max |eigenvalue| of A_cl(k) for every k, shape (N,); the loop is stable where < 1."""
-    return np.abs(np.linalg.eigvals(closed_loop_matrices(p, model, ks, sample_time, delay))).max(axis=-1)
+    """max |eigenvalue| of A_cl(k) for every k, shape (N,); the loop is stable where < 1. Where
+    the plant's zero-order hold overflows (k so stiff that e^(A T) is not representable) the
+    radius is inf: unstable.
+
+    Raises:
+        ConfigError: the sampled loop cannot be evaluated (its zero-order hold overflows: plant
+            time constants far below the sample time, or non-finite parameters).
+    """
+    with np.errstate(all="ignore"):
+        A = closed_loop_matrices(p, model, ks, sample_time, delay)
+    finite = np.isfinite(A).all(axis=(1, 2))
+    if not finite.any():
+        raise ConfigError(
+            f"the sampled loop cannot be evaluated at T = {sample_time:g} s: the plant's zero-order hold "
+            "overflows (its time constants are far below T)",
+            key="sample_time",
+        )
+    radius = np.full(len(A), np.inf)  # a hold that overflows (a wall far too stiff for T): unstable
+    radius[finite] = np.abs(np.linalg.eigvals(A[finite])).max(axis=-1)
+    return radius
 
 
 def k_margin_sampled(
