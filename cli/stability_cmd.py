@@ -69,53 +69,110 @@ _help = {
 
 
 @click.command()
-@click.option("--config", "config_file", type=click.Path(dir_okay=False),
-              help="Analyse the loop that runs: the config of 'haptic simulate' (TOML/JSON), its device, "
-              "instruments, hand and law in coupled mode.")
-@click.option("--pose", callback=_pose, metavar="X,Y,RX,RY,RZ",
-              help="Operating pose [m, rad] of the loop that runs (default: the session's first sample "
-              "10 mm along the path).")
-@click.option("--model", type=click.Choice(["paper", "physical", "reduced"]), default=None,
-              help="1-dof reading: paper (Eq. 18), physical (Eq. 13 held by a hand), reduced (the loop that "
-              "runs along one axis; implies the default config without --config).  [default: paper]")
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False),
+    help="Analyse the loop that runs: the config of 'haptic simulate' (TOML/JSON), its device, "
+    "instruments, hand and law in coupled mode.",
+)
+@click.option(
+    "--pose",
+    callback=_pose,
+    metavar="X,Y,RX,RY,RZ",
+    help="Operating pose [m, rad] of the loop that runs (default: the session's first sample 10 mm along the path).",
+)
+@click.option(
+    "--model",
+    type=click.Choice(["paper", "physical", "reduced"]),
+    default=None,
+    help="1-dof reading: paper (Eq. 18), physical (Eq. 13 held by a hand), reduced (the loop that "
+    "runs along one axis; implies the default config without --config).  [default: paper]",
+)
 @click.option("--stiffness", "k", type=float, callback=_nonnegative, help=_help["stiffness"])
 @click.option("--virtual-damping", "b", type=float, callback=_nonnegative, help=_help["damping"])
-@click.option("--virtual-mass", "virtual_mass", type=float, callback=_nonnegative,
-              help="Virtual mass m [kg] (paper/physical).  [default: 0.5]")
-@click.option("--device-mass", "device_mass", type=float, callback=_positive,
-              help="Device mass M [kg] (paper/physical).  [default: 0.27]")
-@click.option("--device-damping", "device_damping", type=float, callback=_nonnegative,
-              help="Device viscous friction B [N s/m] (paper/physical).  [default: 0.2]")
-@click.option("--kp", type=float, callback=_finite, help="Proportional force gain K_p [-].  [default: 1000, or the config's]")
-@click.option("--ki", type=float, callback=_finite, help="Integral force gain K_i [1/s].  [default: 100, or the config's]")
-@click.option("--kd", type=float, callback=_finite, help="Derivative force gain K_d [s].  [default: 0, or the config's]")
-@click.option("--hand-stiffness", type=float, callback=_nonnegative,
-              help="Hand stiffness [N/m] (physical).  [default: 200]")
-@click.option("--hand-damping", type=float, callback=_nonnegative, help="Hand damping [N s/m] (physical).  [default: 2]")
-@click.option("--sample-time", type=float, callback=_positive,
-              help="Sampling period T [s] (with --config: 1 / rate).  [default: 0.001]")
+@click.option(
+    "--virtual-mass",
+    "virtual_mass",
+    type=float,
+    callback=_nonnegative,
+    help="Virtual mass m [kg] (paper/physical).  [default: 0.5]",
+)
+@click.option(
+    "--device-mass",
+    "device_mass",
+    type=float,
+    callback=_positive,
+    help="Device mass M [kg] (paper/physical).  [default: 0.27]",
+)
+@click.option(
+    "--device-damping",
+    "device_damping",
+    type=float,
+    callback=_nonnegative,
+    help="Device viscous friction B [N s/m] (paper/physical).  [default: 0.2]",
+)
+@click.option(
+    "--kp", type=float, callback=_finite, help="Proportional force gain K_p [-].  [default: 1000, or the config's]"
+)
+@click.option(
+    "--ki", type=float, callback=_finite, help="Integral force gain K_i [1/s].  [default: 100, or the config's]"
+)
+@click.option(
+    "--kd", type=float, callback=_finite, help="Derivative force gain K_d [s].  [default: 0, or the config's]"
+)
+@click.option(
+    "--hand-stiffness", type=float, callback=_nonnegative, help="Hand stiffness [N/m] (physical).  [default: 200]"
+)
+@click.option(
+    "--hand-damping", type=float, callback=_nonnegative, help="Hand damping [N s/m] (physical).  [default: 2]"
+)
+@click.option(
+    "--sample-time",
+    type=float,
+    callback=_positive,
+    help="Sampling period T [s] (with --config: 1 / rate).  [default: 0.001]",
+)
 @click.option("--delay", type=click.IntRange(0, 20), default=None, help="Command delay [samples].  [default: 0]")
-@click.option("--k-min", type=float, default=None, callback=_nonnegative,
-              help="Sweep start [N/m].  [default: 1; 0 with --config]")
-@click.option("--k-max", type=float, default=None, callback=_positive,
-              help="Sweep end, and the top of the k_max search with --config [N/m].  [default: 1e4; 2e4]")
+@click.option(
+    "--k-min", type=float, default=None, callback=_nonnegative, help="Sweep start [N/m].  [default: 1; 0 with --config]"
+)
+@click.option(
+    "--k-max",
+    type=float,
+    default=None,
+    callback=_positive,
+    help="Sweep end, and the top of the k_max search with --config [N/m].  [default: 1e4; 2e4]",
+)
 @click.option("--points", type=click.IntRange(2, 100000), default=400, show_default=True, help="Sweep points.")
 @click.option("--log/--linear", default=True, show_default=True, help="Log- or linearly spaced sweep.")
 @click.option("--why", is_flag=True, help="Loop that runs: k_max with each element made ideal in turn.")
-@click.option("--convergence", is_flag=True,
-              help="Loop that runs: k_max with 1, 2, 4 integrator steps and the exact ZOH of the linearised plant.")
+@click.option(
+    "--convergence",
+    is_flag=True,
+    help="Loop that runs: k_max with 1, 2, 4 integrator steps and the exact ZOH of the linearised plant.",
+)
 @click.option("--zwidth", is_flag=True, help="Loop that runs: the stable (k, b) region; writes zwidth.png/.csv/.json.")
-@click.option("--b-max", type=float, default=20.0, show_default=True, callback=_positive,
-              help="Z-width: top of the virtual damping range [N s/m].")
-@click.option("--workspace", is_flag=True,
-              help="Loop that runs: k_max over the planar workspace; writes stiffness_map.png/.npz.")
-@click.option("--grid", type=click.IntRange(2, 50), default=10, show_default=True,
-              help="--workspace: grid points per axis.")
+@click.option(
+    "--b-max",
+    type=float,
+    default=20.0,
+    show_default=True,
+    callback=_positive,
+    help="Z-width: top of the virtual damping range [N s/m].",
+)
+@click.option(
+    "--workspace", is_flag=True, help="Loop that runs: k_max over the planar workspace; writes stiffness_map.png/.npz."
+)
+@click.option(
+    "--grid", type=click.IntRange(2, 50), default=10, show_default=True, help="--workspace: grid points per axis."
+)
 @click.option("--out", type=click.Path(file_okay=False), help="Folder for the files (default: new, timestamped).")
 @click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
 @click.option("--no-plots", is_flag=True, help="Write no files.")
-@click.option("--json", "as_json", is_flag=True, help="Print the results as JSON (nothing else on stdout; files only "
-              "with --out).")
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print the results as JSON (nothing else on stdout; files only with --out)."
+)
 def stability(config_file, pose, model, out, force, no_plots, as_json, **opts):
     """Stability of the force loop: the paper's 1-dof readings (Eq. 13-18) or the loop that runs.
 
@@ -130,9 +187,12 @@ def stability(config_file, pose, model, out, force, no_plots, as_json, **opts):
     filters, the hand, the hold and delay): k_max of the translational stiffness, the unstable
     mode, and what limits it.
     """
-    loop_that_runs = config_file is not None or model == "reduced" or any(
-        opts[f] for f in ("why", "convergence", "zwidth", "workspace")
-    ) or pose is not None
+    loop_that_runs = (
+        config_file is not None
+        or model == "reduced"
+        or any(opts[f] for f in ("why", "convergence", "zwidth", "workspace"))
+        or pose is not None
+    )
     lo, hi = opts["k_min"], opts["k_max"]
     if lo is not None and hi is not None and lo >= hi:
         raise click.BadParameter(f"--k-min ({lo}) must be below --k-max ({hi})", param_hint="--k-min")
@@ -153,9 +213,16 @@ def _one_dof(model, out, force, files, as_json, o):
         raise click.BadParameter(f"--k-min ({k_min}) must be below --k-max ({k_max})", param_hint="--k-min")
     pick = lambda name, default: default if o[name] is None else o[name]  # noqa: E731
     p = LoopParameters(
-        M=pick("device_mass", _D.M), B=pick("device_damping", _D.B), m=pick("virtual_mass", _D.m),
-        b=pick("b", _D.b), k=pick("k", _D.k), Kp=pick("kp", _D.Kp), Ki=pick("ki", _D.Ki), Kd=pick("kd", _D.Kd),
-        k_hand=pick("hand_stiffness", _D.k_hand), b_hand=pick("hand_damping", _D.b_hand),
+        M=pick("device_mass", _D.M),
+        B=pick("device_damping", _D.B),
+        m=pick("virtual_mass", _D.m),
+        b=pick("b", _D.b),
+        k=pick("k", _D.k),
+        Kp=pick("kp", _D.Kp),
+        Ki=pick("ki", _D.Ki),
+        Kd=pick("kd", _D.Kd),
+        k_hand=pick("hand_stiffness", _D.k_hand),
+        b_hand=pick("hand_damping", _D.b_hand),
     )
     sample_time, delay = pick("sample_time", 1e-3), pick("delay", 0)
     report = analyse(p, model, sample_time, delay, (k_min, k_max), o["points"], o["log"])
@@ -258,8 +325,10 @@ def _loop_config(config_file, o):
     given = [name for name in _LOOP_ONLY if o[name] is not None]
     if given:
         flags = ", ".join("--" + g.replace("_", "-") for g in given)
-        raise ConfigError(f"{flags}: options of the 1-dof paper/physical readings; the loop that runs takes its "
-                          "device and hand from --config")
+        raise ConfigError(
+            f"{flags}: options of the 1-dof paper/physical readings; the loop that runs takes its "
+            "device and hand from --config"
+        )
     config = load_config(config_file) if config_file else SimulationConfig()
     changes = {"mode": "coupled"}
     if config.control == "both":
@@ -294,15 +363,23 @@ def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
     b = float(config.environment.damping[0])
     k_red = reduced.k_max_sampled(b=b, k_hi=k_range[1])
     g = config.controller
-    law = "open-loop law (Eq. 9)" if config.control == "open" else (
-        f"PI(D) law (Eq. 12: K_p = {g.kp:g}, K_i = {g.ki:g} 1/s, K_d = {g.kd:g} s)")
+    law = (
+        "open-loop law (Eq. 9)"
+        if config.control == "open"
+        else (f"PI(D) law (Eq. 12: K_p = {g.kp:g}, K_i = {g.ki:g} 1/s, K_d = {g.kd:g} s)")
+    )
     data = {
         "loop_that_runs": prediction.to_dict(),
         "law": law,
         "rate": config.rate,
         "delay": config.device.delay,
-        "reduced": {"assumes": READINGS["reduced"], "axis": list(reduced.axis), "mass": reduced.M_a,
-                    "model_mass": reduced.M_hat, "k_max_sampled": k_red},
+        "reduced": {
+            "assumes": READINGS["reduced"],
+            "axis": list(reduced.axis),
+            "mass": reduced.M_a,
+            "model_mass": reduced.M_hat,
+            "k_max_sampled": k_red,
+        },
         "figures": None if folder is None else str(folder),
     }
     if model == "reduced":
@@ -311,8 +388,12 @@ def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
 
         k_conf = prediction.k_configured
         r = routh(p0 + k_conf * p1)
-        data["reduced"].update(characteristic_polynomial=(p0 + k_conf * p1), routh_array=r.array,
-                               sign_changes=r.sign_changes, continuous_stable=r.stable)
+        data["reduced"].update(
+            characteristic_polynomial=(p0 + k_conf * p1),
+            routh_array=r.array,
+            sign_changes=r.sign_changes,
+            continuous_stable=r.stable,
+        )
     lines = []
     if o["why"]:
         data["why"] = predictive.limiting_factors(config, None, point.pose, k_range)
@@ -343,22 +424,31 @@ def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
         lines.append(f"k_max sampled: stable to the top of the range ({k_range[1]:g} N/m)")
     elif prediction.k_max_sampled <= k_range[0]:
         mode = prediction.unstable_mode
-        lines.append(f"k_max sampled: UNSTABLE at every k from {k_range[0]:g} N/m "
-                     f"({mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, |z| = {mode['abs_z']:.6g})")
+        lines.append(
+            f"k_max sampled: UNSTABLE at every k from {k_range[0]:g} N/m "
+            f"({mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, "
+            f"|z| = {mode['abs_z']:.6g})"
+        )
     else:
         mode = prediction.unstable_mode
-        lines.append(f"k_max sampled: {prediction.k_max_sampled:.5g} N/m (x and y stiffness; searched "
-                     f"{k_range[0]:g}-{k_range[1]:g} N/m)")
-        lines.append(f"  just above: a {mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, "
-                     f"|z| = {mode['abs_z']:.7g} per sample")
+        lines.append(
+            f"k_max sampled: {prediction.k_max_sampled:.5g} N/m (x and y stiffness; searched "
+            f"{k_range[0]:g}-{k_range[1]:g} N/m)"
+        )
+        lines.append(
+            f"  just above: a {mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, "
+            f"|z| = {mode['abs_z']:.7g} per sample"
+        )
     lines.append(f"1-dof reduction along the path normal ({READINGS['reduced']}): k_max {fmt(k_red)}")
     if model == "reduced":
         red = data["reduced"]
         lines.append("  continuous-time Routh array at the configured k:")
         for i, row in enumerate(red["routh_array"]):
             lines.append(f"    s^{len(red['routh_array']) - 1 - i}: " + "  ".join(f"{x:12.6g}" for x in row))
-        lines.append(f"  continuous time: {'stable' if red['continuous_stable'] else 'UNSTABLE'} "
-                     f"({red['sign_changes']} sign changes)")
+        lines.append(
+            f"  continuous time: {'stable' if red['continuous_stable'] else 'UNSTABLE'} "
+            f"({red['sign_changes']} sign changes)"
+        )
     if o["why"]:
         lines.append("what limits k_max (each element made ideal in turn):")
         lines += [f"  {row['element']:42s} {fmt(row['k_max_sampled'])}" for row in data["why"]]
@@ -366,13 +456,18 @@ def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
         lines.append("integrator convergence:")
         lines += [f"  {row['integrator']:42s} {fmt(row['k_max_sampled'])}" for row in data["convergence"]]
     if z is not None:
-        lines.append(f"Z-width: k_max {fmt(_none(z.k_max_sampled[0]))} at b = 0 to {fmt(_none(z.k_max_sampled[-1]))} "
-                     f"at b = {z.b[-1]:g} N s/m; passive only below {max(0.0, z.k_max_passive[0]):.3g} N/m")
+        lines.append(
+            f"Z-width: k_max {fmt(_none(z.k_max_sampled[0]))} at b = 0 to {fmt(_none(z.k_max_sampled[-1]))} "
+            f"at b = {z.b[-1]:g} N s/m; passive only below {max(0.0, z.k_max_passive[0]):.3g} N/m"
+        )
     if m is not None:
-        lines.append(f"workspace ({len(m.xs)} x {len(m.ys)} poses): the stiffest wall stable everywhere "
-                     f"{m.minimum:.5g} N/m")
-    lines.append("(the paper's readings: haptic stability --model paper|physical; they leave out this law's "
-                 "feed-forward, filters and the hand's mass)")
+        lines.append(
+            f"workspace ({len(m.xs)} x {len(m.ys)} poses): the stiffest wall stable everywhere {m.minimum:.5g} N/m"
+        )
+    lines.append(
+        "(the paper's readings: haptic stability --model paper|physical; they leave out this law's "
+        "feed-forward, filters and the hand's mass)"
+    )
     if folder is not None:
         lines.append(f"files in {folder}/")
     click.echo("\n".join(lines))
@@ -389,15 +484,21 @@ def _loop_figures(folder, prediction, reduced, b, k_range, z, m):
 
     folder.mkdir(parents=True, exist_ok=True)
     ks = np.linspace(k_range[0], k_range[1], 400)
-    fig = plot_loop_sweep(ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled,
-                          prediction.k_configured)
+    fig = plot_loop_sweep(
+        ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled, prediction.k_configured
+    )
     fig.savefig(folder / "loop_k_sweep.png", dpi=110)
     if z is not None:
         fig = plot_zwidth(z, b)
         fig.savefig(folder / "zwidth.png", dpi=110)
         rows = np.column_stack((z.b, z.k_max_sampled, z.k_max_continuous, z.k_max_passive))
-        np.savetxt(folder / "zwidth.csv", rows, delimiter=",", comments="",
-                   header="b [N s/m],k_max_sampled [N/m],k_max_continuous [N/m],k_max_passive [N/m]")
+        np.savetxt(
+            folder / "zwidth.csv",
+            rows,
+            delimiter=",",
+            comments="",
+            header="b [N s/m],k_max_sampled [N/m],k_max_continuous [N/m],k_max_passive [N/m]",
+        )
         (folder / "zwidth.json").write_text(to_json(z.to_dict()))
     if m is not None:
         fig = plot_stiffness_map(m)
