@@ -8,6 +8,9 @@
 * :mod:`.sampled` — ZOH, discrete PID and environment, n-sample delay; k_max(T, delay); the
   virtual wall's exact boundary.
 * :mod:`.analysis` — everything at once; :mod:`.plots` — the figures.
+* :mod:`.predictive` — the loop that ``haptic simulate`` runs (five dofs, the law with its
+  filters, the hand), linearised from the simulator's own step; :mod:`.reduced` — its 1-dof
+  reduction (these two import the simulator, and Pinocchio, when first used).
 
 What it says about the paper's claims (``haptic stability``; M = 0.27 kg, B = 0.2 N s/m, hand
 200 N/m and 2 N s/m): in continuous time, both readings are stable for every k > 0 with the
@@ -24,6 +27,29 @@ from .margins import KMargin, hurwitz_conditions, k_margin, stable_over_k
 from .rootlocus import RootLocus, root_locus
 from .routh import RouthResult, hurwitz_cubic, hurwitz_quartic, routh
 from .sampled import k_margin_sampled, spectral_radius, step_response_sampled, virtual_wall_k_max
+
+_LAZY = {  # the loop that runs needs the simulator (and Pinocchio): imported when asked for
+    "config_stability": "predictive",
+    "predict": "predictive",
+    "zwidth": "predictive",
+    "stiffness_map": "predictive",
+    "limiting_factors": "predictive",
+    "LinearisationError": "predictive",
+    "reduced_loop": "reduced",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))
+
 
 __all__ = [
     "PAPER_STIFFNESSES",
