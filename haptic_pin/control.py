@@ -32,6 +32,7 @@ bound (K_p = 1.5 stays stable there with the default hand).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -39,7 +40,17 @@ from . import dynamics
 from .environment import VirtualEnvironment
 from .kinematics import ChainState, ChainStates
 
-__all__ = ["ClosedLoopController", "OpenLoopController", "computed_torque", "force_loop_poles"]
+__all__ = [
+    "INERTIA",
+    "LAWS",
+    "ClosedLoopController",
+    "ForceLaw",
+    "OpenLoopController",
+    "PIDGains",
+    "computed_torque",
+    "force_loop_poles",
+    "make_law",
+]
 
 
 def computed_torque(mech, state: ChainState, a_ind: np.ndarray, wrench: np.ndarray) -> np.ndarray:
@@ -68,6 +79,33 @@ class PIDGains:
     """Clamp of K_i * integral(F_err), as a fraction of each axis' full scale [-]."""
     anti_windup: bool = True
     """Freeze the integral while any drive saturates."""
+    rotation_scale: float = 1.0
+    """K_p, K_i, K_d about the three rotation axes X', Y', Z' are these gains times this [-] (1: one
+    gain on every axis, as the paper)."""
+    inertia: str = "full"
+    """Inertia compensation, the M_m vdot of Eq. 5 (both laws): "full" (on the encoders'
+    filtered acceleration, the paper), "none" (gravity and Coriolis only: the user feels the
+    device's inertia, the force loop fights it)."""
+
+    def __post_init__(self):
+        from .exceptions import ConfigError
+
+        if self.inertia not in INERTIA:
+            raise ConfigError(f"controller.inertia must be one of {', '.join(INERTIA)}, got {self.inertia!r}",
+                              "controller.inertia")
+        for name in ("kp", "ki", "kd", "integral_limit", "rotation_scale"):
+            value = getattr(self, name)
+            if not np.isfinite(value):
+                raise ConfigError(f"controller.{name} must be finite, got {value}", f"controller.{name}")
+
+    def axis_gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(K_p, K_i, K_d) per task axis, shape (5,) each."""
+        scale = np.array([1.0, 1.0, self.rotation_scale, self.rotation_scale, self.rotation_scale])
+        return self.kp * scale, self.ki * scale, self.kd * scale
+
+
+INERTIA = ("full", "none")
+"""The inertia-compensation choices of :class:`PIDGains`."""
 
 
 def force_loop_poles(kp: float, ki: float, kd: float, period: float, sensor_bandwidth: float = np.inf) -> np.ndarray:
@@ -114,9 +152,13 @@ class OpenLoopController:
 
     closed = False
 
-    def __init__(self, mech, environment: VirtualEnvironment):
+    def __init__(self, mech, environment: VirtualEnvironment, gains: PIDGains | None = None, passivity=None):
         self.mech = mech
         self.environment = environment
+        self.gains = gains or PIDGains()
+        self.compensates_inertia = self.gains.inertia == "full"
+        self.passivity = passivity
+        """A :class:`~haptic_pin.passivity.PassivityLayer` on the rendered wrench, or None."""
 
     def desired_wrench(self, state: ChainState, v_ind: np.ndarray) -> np.ndarray:
         """F_des = F_r at the (estimated) tool pose and velocity, shape (5,)."""
@@ -130,7 +172,9 @@ class OpenLoopController:
         return self.environment.wrenches(states.position_tool_in_world, states.rotation_tool_to_world, velocity)
 
     def reset(self) -> None:
-        """Clear the controller's memory (integral, previous error)."""
+        """Clear the controller's memory (integral, previous error, the passivity observer)."""
+        if self.passivity is not None:
+            self.passivity.reset()
 
     def memory(self) -> dict:
         """The law's states that carry from tick to tick, {name: array}: none in open loop."""
@@ -164,7 +208,14 @@ class OpenLoopController:
         """
         f_des = self.desired_wrench(state, v_ind)
         wrench = self.force_command(f_des, f_sensor, saturated, period, f_des_of_reading)
-        return computed_torque(self.mech, state, a_ind, wrench), f_des
+        if self.passivity is not None:
+            wrench = self.passivity.apply(wrench, f_sensor, state.jacobian, state.q[self.mech.chain.idx_ind])
+        return computed_torque(self.mech, state, self.feed_forward_acceleration(a_ind), wrench), f_des
+
+    def feed_forward_acceleration(self, a_ind: np.ndarray) -> np.ndarray:
+        """The acceleration the computed torque compensates the inertia for: the estimate
+        (inertia "full") or zero ("none"), shape like a_ind."""
+        return a_ind if self.compensates_inertia else np.zeros_like(a_ind)
 
 
 class ClosedLoopController(OpenLoopController):
@@ -180,12 +231,13 @@ class ClosedLoopController(OpenLoopController):
     closed = True
 
     def __init__(self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray):
-        super().__init__(mech, environment)
-        self.gains = gains
+        super().__init__(mech, environment, gains)
         self.limit = gains.integral_limit * np.asarray(full_scale, dtype=float)
+        self._kp, self._ki, self._kd = gains.axis_gains()
         self.reset()
 
     def reset(self) -> None:
+        super().reset()
         self.integral = np.zeros(5)
         self.previous_error = None
 
@@ -211,10 +263,57 @@ class ClosedLoopController(OpenLoopController):
         g = self.gains
         error = (f_des if f_des_of_reading is None else f_des_of_reading) - f_sensor
         if not (g.anti_windup and saturated):
-            self.integral = np.minimum(np.maximum(self.integral + g.ki * period * error, -self.limit), self.limit)
-        f_in = f_des + g.kp * error + self.integral
+            self.integral = np.minimum(np.maximum(self.integral + self._ki * period * error, -self.limit), self.limit)
+        f_in = f_des + self._kp * error + self.integral
         if g.kd:
             previous = error if self.previous_error is None else self.previous_error
-            f_in = f_in + g.kd * (error - previous) / period
+            f_in = f_in + self._kd * (error - previous) / period
         self.previous_error = error
         return f_in
+
+
+class ForceLaw(Protocol):
+    """What every force law provides (the same object drives replay, coupled mode and a
+    real-time tick): ``mech`` (the controller's model), ``environment``, ``gains``,
+    ``passivity``, and the calls below."""
+
+    mech: object
+    closed: bool
+
+    def reset(self) -> None: ...
+
+    def memory(self) -> dict: ...
+
+    def set_memory(self, memory: dict) -> None: ...
+
+    def desired_wrench(self, state: ChainState, v_ind: np.ndarray) -> np.ndarray: ...
+
+    def force_command(self, f_des, f_sensor, saturated: bool, period: float, f_des_of_reading=None) -> np.ndarray: ...
+
+    def feed_forward_acceleration(self, a_ind: np.ndarray) -> np.ndarray: ...
+
+    def command(self, state, v_ind, a_ind, f_sensor, saturated: bool, period: float, f_des_of_reading=None): ...
+
+
+LAWS: dict[str, type] = {"open": OpenLoopController, "closed": ClosedLoopController}
+"""The force laws by name (``--control``, ``[controller]``): "open" (Eq. 9) and "closed" (PI(D),
+Eq. 12). A new law is a class with the :class:`ForceLaw` calls, registered here."""
+
+
+def make_law(name: str, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale=None, passivity=None):
+    """The law registered as ``name``, for the controller's model ``mech``.
+
+    Raises:
+        ConfigError: no law of that name (the message lists the known ones).
+    """
+    from .environment import FULL_SCALE
+    from .exceptions import ConfigError
+
+    if name not in LAWS:
+        raise ConfigError(f"unknown control law {name!r}; known: {', '.join(LAWS)}", "control")
+    cls = LAWS[name]
+    if cls is OpenLoopController:
+        return cls(mech, environment, gains, passivity)
+    law = cls(mech, environment, gains, FULL_SCALE if full_scale is None else full_scale)
+    law.passivity = passivity
+    return law

@@ -55,9 +55,10 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-from ..control import PIDGains
+from ..control import LAWS, PIDGains
 from ..environment import FULL_SCALE, VirtualEnvironment
 from ..exceptions import ConfigError
+from ..passivity import PassivityConfig
 
 __all__ = [
     "DeviceConfig",
@@ -67,6 +68,7 @@ __all__ = [
     "SessionConfig",
     "SimulationConfig",
     "load_config",
+    "laws_of",
 ]
 
 _FS = tuple(float(x) for x in FULL_SCALE)
@@ -155,7 +157,7 @@ class SimulationConfig:
     mode: str = "replay"
     """"replay": the hand imposes the recorded motion; "coupled": the hand is a mass-spring-damper."""
     control: str = "both"
-    """"open", "closed" or "both"."""
+    """A law of :data:`haptic_pin.control.LAWS` ("open": Eq. 9, "closed": Eq. 12), or "both"."""
     rate: float = 1000.0
     """Control rate [Hz]."""
     substeps: int = 1
@@ -172,12 +174,13 @@ class SimulationConfig:
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     controller: PIDGains = field(default_factory=PIDGains)
+    passivity: PassivityConfig = field(default_factory=PassivityConfig)
     hand: HandConfig = field(default_factory=HandConfig)
 
     def __post_init__(self):
         checks = [
             (self.mode in ("replay", "coupled"), "mode", "must be 'replay' or 'coupled'"),
-            (self.control in ("open", "closed", "both"), "control", "must be 'open', 'closed' or 'both'"),
+            (self.control in (*LAWS, "both"), "control", f"must be one of {', '.join((*LAWS, 'both'))}"),
             (np.isfinite(self.rate) and self.rate > 0, "rate", "must be > 0 Hz"),
             (int(self.substeps) == self.substeps and self.substeps >= 1, "substeps", "must be an integer >= 1"),
             (np.isfinite(self.session.duration) and self.session.duration > 0, "session.duration", "must be > 0 s"),
@@ -316,3 +319,8 @@ def load_config(path: str | Path) -> SimulationConfig:
     if isinstance(data, dict) and "parameters" in data:
         data = data["parameters"]
     return SimulationConfig.from_mapping(data)
+
+
+def laws_of(config: SimulationConfig) -> list[str]:
+    """The law names a config runs: "both" is open and closed loop."""
+    return ["open", "closed"] if config.control == "both" else [config.control]

@@ -34,12 +34,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import dynamics
-from ..control import ClosedLoopController, OpenLoopController
+from ..control import LAWS, OpenLoopController, make_law
 from ..environment import FULL_SCALE
 from ..exceptions import ConfigError, LoopClosureError
 from ..mechanism import Mechanism
+from ..passivity import PassivityLayer
 from ..session import JointTrajectory, Session, generate_session, load_session_csv
-from .config import SimulationConfig
+from .config import SimulationConfig, laws_of
 from .coupled import CoupledLoop, Hand, HandReference
 from .device import Drives, ForceSensor, JointEstimator
 from .metrics import AXES, force_error_metrics
@@ -138,13 +139,15 @@ class _Estimates:
         mech = controller.mech
         estimator = JointEstimator(config.encoder, plant.drives.ratio, 1.0 / config.rate)
         q_e, v_e, a_e = estimator.along(traj.q, traj.v, traj.a)
+        a_ff = controller.feed_forward_acceleration(a_e)  # what the law compensates the inertia for
         # the loops close near the true configurations, moved to first order: q + S (q_e - q)
         true = plant.states
         guess = true.q + np.einsum("kij,kj->ki", true.S, q_e - traj.q)
         states = mech.chain.states(q_e, v_e, guess, progress)
-        self.tau_model = dynamics.inverse_dynamics_along(mech.model, mech.data, states, a_e)  # (N, n_ind)
+        self.tau_model = dynamics.inverse_dynamics_along(mech.model, mech.data, states, a_ff)  # (N, n_ind)
         self.jac_t = np.ascontiguousarray(states.jacobian.transpose(0, 2, 1))  # (N, n_ind, 5)
         self.f_des = controller.desired_wrenches(states, v_e)  # (N, 5)
+        self.jacobian, self.q_ind = states.jacobian, q_e  # (for a passivity layer) (N, 5, n_ind), (N, n_ind)
 
 
 def simulate(
@@ -189,23 +192,21 @@ def simulate(
     # the controller's estimates of it (replay), or the hand's reference (coupled)
     if config.mode == "replay":
         plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
-        estimates = _Estimates(OpenLoopController(mech.clone(), env), config, plant, traj, progress)
+        estimates = _Estimates(OpenLoopController(mech.clone(), env, config.controller), config, plant, traj, progress)
     else:
         reference = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
-    laws = {"open": ["open_loop"], "closed": ["closed_loop"], "both": ["open_loop", "closed_loop"]}[config.control]
-    seeds = np.random.SeedSequence(config.seed).spawn(2)
+    seeds = dict(zip(LAWS, np.random.SeedSequence(config.seed).spawn(len(LAWS))))  # one stream per law
     loops = {}
-    for name, seed in zip(("open_loop", "closed_loop"), seeds):
-        if name not in laws:
-            continue
+    for law in laws_of(config):
+        name = result_name(law)
         t0 = _time.perf_counter()
-        ctrl_mech = mech.clone()  # the model given, with its own warm starts
-        if name == "open_loop":
-            controller = OpenLoopController(ctrl_mech, env)
-        else:
-            controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE)
-        rng = np.random.default_rng(seed)
+        passivity = None
+        if config.passivity.mode != "off":
+            passivity = PassivityLayer(config.passivity, 1.0 / config.rate)
+        # the model given, with its own warm starts
+        controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE, passivity)
+        rng = np.random.default_rng(seeds[law])
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:
@@ -213,6 +214,11 @@ def simulate(
         loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
         wall[name] = _time.perf_counter() - t0
     return SimulationResult(config, session, traj, loops, wall)
+
+
+def result_name(law: str) -> str:
+    """The name a law's results go by: "open_loop", "closed_loop" for the paper's two laws."""
+    return {"open": "open_loop", "closed": "closed_loop"}.get(law, law)
 
 
 def make_session(config: SimulationConfig) -> Session:
@@ -257,6 +263,7 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     jac_inv_t, taken = plant.jac_inv_t, plant.tau_taken
     tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
     force_command = controller.force_command
+    layer = controller.passivity
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet); without
     # the hold, the first tick's reading (the previous sample's) is of that command too
@@ -267,10 +274,12 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
-            tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ force_command(f_des[k], reading, sat, period))
+            f_in = force_command(f_des[k], reading, sat, period)
         else:  # the reading is the previous sample's: compare it with that sample's F_des
             f_in = force_command(f_des[k], reading, sat, period, f_des[k - 1] if k else f_des[0])
-            tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
+        if layer is not None:
+            f_in = layer.apply(f_in, reading, estimates.jacobian[k], estimates.q_ind[k])
+        tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
         if pending:
             pending.append(tau_applied)
             tau_applied = pending.pop(0)

@@ -190,7 +190,8 @@ def _analysis_config(config):
 
 def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     """A :class:`CoupledLoop` of the small-signal config with translational (k, b)."""
-    from ..control import ClosedLoopController, OpenLoopController
+    from ..control import make_law
+    from ..simulation.config import laws_of
     from ..simulation.coupled import CoupledLoop, Hand
     from ..simulation.device import Drives, ForceSensor, JointEstimator
 
@@ -198,11 +199,8 @@ def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     stiffness = (k, k) + tuple(env.stiffness[2:])
     damping = (b, b) + tuple(env.damping[2:])
     env = dataclasses.replace(env, stiffness=stiffness, damping=damping)
-    ctrl_mech = mech.clone()
-    if config.control == "open":
-        controller = OpenLoopController(ctrl_mech, env)
-    else:
-        controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE)
+    law = laws_of(config)[-1]  # "both": the closed loop
+    controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE)  # (no passivity layer)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     period = 1.0 / config.rate
     drives = Drives(mech.actuators, config.device)
@@ -450,7 +448,7 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     assumptions = (
         "encoder quantisation dropped (filters kept)",
         "Coulomb friction dropped (viscous kept): a lower bound of the device with it",
-        "sensor noise dropped, drives unsaturated",
+        "sensor noise dropped, drives unsaturated, no passivity layer (nonlinear; the simulation shows it)",
         "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4/T)",
         "hand holding still at the pose",
     )
