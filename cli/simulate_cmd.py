@@ -7,6 +7,7 @@ import sys
 import click
 
 from haptic_pin import ConfigError
+from haptic_pin.control import LAWS
 from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import (
     AXES,
@@ -31,7 +32,7 @@ def _positive(ctx, param, value):
 @click.command()
 @click.option(
     "--control",
-    type=click.Choice(["open", "closed", "both"]),
+    type=click.Choice([*LAWS, "both"]),
     default=None,
     help="Control law: open loop (Eq. 9), closed-loop PI(D) (Eq. 12), or both.  [default: both]",
 )
@@ -129,6 +130,11 @@ def simulate_cmd(
     mech = load_mechanism(urdf, loops)
     if mech.n_ind != 5:
         raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
+    from haptic_pin.stability.predictive import stability_warning
+
+    warning = stability_warning(config, mech)
+    if warning:
+        click.echo(f"Warning: {warning}; running it anyway", err=True)
     total = progress_total(config)
     # a progress bar (on stderr) for runs longer than about a second
     show = total > 3000 and sys.stderr.isatty()

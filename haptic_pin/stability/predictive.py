@@ -60,6 +60,7 @@ __all__ = [
     "stiffness_map",
     "StiffnessMap",
     "LinearisationError",
+    "stability_warning",
 ]
 
 AXES = ("fx", "fy", "tx", "ty", "tz")
@@ -566,7 +567,10 @@ def limiting_factors(config, mech=None, pose=None, k_range=(0.0, 20000.0)) -> li
     out = []
     for name, change, applies in candidates:
         if applies:
-            k = predict(config.replace(change), mech, pose, k_range, refine=False).k_max_sampled
+            try:
+                k = predict(config.replace(change), mech, pose, k_range, refine=False).k_max_sampled
+            except LinearisationError:
+                k = 0.0  # no equilibrium: the loop drifts or diverges
             out.append({"element": name, "k_max_sampled": k})
     return out
 
@@ -713,3 +717,37 @@ def stiffness_map(config, mech=None, nx: int = 10, ny: int = 10, margin: float =
             if progress is not None:
                 progress(1)
     return StiffnessMap(xs, ys, k_max, freq, axis, tuple(k_range))
+
+
+# ---------------------------------------------------------------------------- before a run
+def stability_warning(config, mech=None) -> str | None:
+    """A one-line warning when the configured loop is unstable by its own analysis, else None:
+    replay, the imposed-motion force loop's sampled poles (:func:`haptic_pin.control.force_loop_poles`,
+    Jury: K_p < 1 without filters); coupled, the loop that runs (:func:`predict`). Instability
+    is a valid thing to simulate: the caller warns and runs."""
+    from ..control import force_loop_poles
+    from ..simulation.config import laws_of
+
+    if "closed" not in laws_of(config):
+        if config.mode == "replay":
+            return None
+    if config.mode == "replay":
+        kp, ki, kd = config.controller.axis_gains()
+        worst = max(
+            float(np.abs(force_loop_poles(p, i, d, 1.0 / config.rate, config.sensor.bandwidth)).max())
+            for p, i, d in {(float(a), float(b), float(c)) for a, b, c in zip(kp, ki, kd)}
+        )
+        if worst >= 1.0:
+            return (f"the replay force loop is unstable with these gains (sampled pole |z| = {worst:.4g} >= 1; "
+                    "with the hand imposing the motion K_p must stay below 1)")
+        return None
+    try:
+        p = predict(config, mech, refine=False)
+    except (LinearisationError, ConfigError) as exc:
+        return f"the loop that runs could not be analysed: {exc}"
+    if p.stable:
+        return None
+    k = "every k" if not p.k_max_sampled else f"k above {p.k_max_sampled:.5g} N/m"
+    mode = p.unstable_mode
+    return (f"the loop that runs is unstable at k = {p.k_configured:g} N/m (unstable for {k}: a "
+            f"{mode['frequency']:.3g} Hz mode, |z| = {mode['abs_z']:.5g})")

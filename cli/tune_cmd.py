@@ -1,0 +1,134 @@
+"""``haptic tune``: gains and filters for a target stiffness, from the loop that runs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+from haptic_pin import ConfigError
+
+from ._common import to_json
+
+
+def _target(ctx, param, value):
+    if not (np.isfinite(value) and value > 0):
+        raise click.BadParameter(f"must be a finite stiffness > 0 N/m, got {value}")
+    return value
+
+
+@click.command()
+@click.option(
+    "--target",
+    type=float,
+    required=True,
+    callback=_target,
+    help="The wall to render [N/m] (x and y stiffness), e.g. 2483 (the paper's bone) or 331.",
+)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False),
+    help="Base config (TOML/JSON as for 'haptic simulate'): its device, instruments, hand and rate are kept.",
+)
+@click.option("--delay", type=click.IntRange(0, 20), default=None, help="Command delay [samples] to tune for.")
+@click.option(
+    "--margin", type=float, default=1.25, show_default=True, help="Stability margin: k_max >= margin x target."
+)
+@click.option(
+    "--robust",
+    is_flag=True,
+    help="The margin must hold for device mass +-20 %, friction x0-2, the hand's stiffness and damping /4-x2.",
+)
+@click.option("--allow-damping", is_flag=True, help="Search the virtual tissue damping b too (it changes the tissue).")
+@click.option(
+    "--duration",
+    type=click.FloatRange(0.5, 60.0),
+    default=3.0,
+    show_default=True,
+    help="Length of the ranking simulations [s].",
+)
+@click.option(
+    "--out",
+    "out_file",
+    type=click.Path(dir_okay=False),
+    help="The tuned config TOML (default: tuned-<target>.toml here).",
+)
+@click.option("--force", is_flag=True, help="Overwrite --out.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (the TOML is written only with --out).")
+def tune(target, config_file, delay, margin, robust, allow_damping, duration, out_file, force, as_json):
+    """Search the force law's gains and filters for a target stiffness.
+
+    The loop that runs (coupled mode: the five-dof device with its imperfections, the hand, the
+    law with its filters, the hold and the delay) is analysed for each candidate law — K_p, K_i,
+    the rotational gain scale, the inertia compensation (the paper's M_m vdot on the filtered
+    acceleration, or none), the velocity and acceleration filters, and with --allow-damping the
+    tissue's damping — keeping those stable at margin x target; the best are simulated (a replay
+    and a coupled run of the default session) and ranked by the force error. Writes a TOML that
+    'haptic simulate --config' takes, with the margin and the errors in its header.
+    """
+    from haptic_pin.simulation import SimulationConfig, load_config
+    from haptic_pin.tuning import describe, error_summary
+    from haptic_pin.tuning import tune as run_tune
+
+    config = load_config(config_file) if config_file else SimulationConfig()
+    if delay is not None:
+        config = config.replace({"device": {"delay": delay}})
+    if not config.device.zero_order_hold:
+        config = config.replace({"device": {"zero_order_hold": True}})
+    path = Path(out_file) if out_file else (None if as_json else Path(f"tuned-{target:g}.toml"))
+    if path is not None and path.exists() and not force:
+        raise ConfigError(f"{path} exists; use --force to overwrite it")
+    if path is not None and not path.parent.exists():
+        raise ConfigError(f"the folder of {path} does not exist")
+    say = (lambda message: click.echo(f"  {message}", err=True)) if not as_json else None
+    result = run_tune(config, target, margin, robust, allow_damping, duration=duration, progress=say)
+    best = result.candidate
+    header = [
+        f"haptic tune --target {target:g} --margin {margin:g}"
+        + (" --robust" if robust else "")
+        + (" --allow-damping" if allow_damping else "")
+        + (f" --delay {config.device.delay}" if delay else ""),
+        f"law: {describe(best)}",
+        "k_max (loop that runs): "
+        + ("above the search range" if best["k_max_sampled"] is None else f"{best['k_max_sampled']:.5g} N/m")
+        + f" >= {margin:g} x {target:g} N/m",
+        f"force errors at {target:g} N/m: {error_summary(best)}",
+    ]
+    if robust:
+        header.append(f"robust worst case: {best['worst_k_max']:.5g} N/m ({best['worst_case']})")
+    if path is not None:
+        import tomli_w
+
+        body = tomli_w.dumps(_toml_ready(result.config.to_dict()))
+        tmp = path.with_name(f".{path.name}.partial")
+        tmp.write_text("".join(f"# {line}\n" for line in header) + body)
+        tmp.replace(path)
+    if as_json:
+        click.echo(
+            to_json(
+                {
+                    "target": target,
+                    "margin": margin,
+                    "candidate": best,
+                    "ranked": result.ranked,
+                    "evaluated": result.evaluated,
+                    "config": result.config.to_dict(),
+                    "file": None if path is None else str(path),
+                }
+            )
+        )
+        return
+    click.echo("\n".join(header))
+    click.echo(f"{result.evaluated} analyses, {len(result.ranked)} simulated; written to {path}")
+    click.echo(f"run it: haptic simulate --config {path} --mode coupled --control closed")
+
+
+def _toml_ready(obj):
+    """None (a generated session) and inf are not TOML values: leave None out, keep inf."""
+    if isinstance(obj, dict):
+        return {k: _toml_ready(v) for k, v in obj.items() if v is not None}
+    if isinstance(obj, list):
+        return [_toml_ready(v) for v in obj]
+    return obj
