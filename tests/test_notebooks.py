@@ -11,8 +11,10 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_the_three_notebooks_exist():
-    assert [p.name for p in NOTEBOOKS] == ["01_mechanism.ipynb", "02_force_control.ipynb", "03_stability.ipynb"]
+def test_the_notebooks_exist_numbered_in_order():
+    names = [p.name for p in NOTEBOOKS]
+    assert names[:4] == ["01_mechanism.ipynb", "02_force_control.ipynb", "03_stability.ipynb", "04_design.ipynb"]
+    assert [int(n[:2]) for n in names] == list(range(1, len(names) + 1))
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

@@ -46,7 +46,8 @@ def test_the_map_two_ways(mech):
     loop, _ = P._build_loop(small, mech, 331.0, 0.4, None)
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
-    x = P._equilibrium(loop, point, reference)
+    x, found = P._equilibrium(loop, point, reference)
+    assert found
     composed = P._jacobian(loop, x, reference)
     h = P._steps(loop, x)
     whole = np.empty_like(composed)

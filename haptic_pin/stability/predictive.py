@@ -363,33 +363,55 @@ def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     if "estimator_q" in parts:
         parts["estimator_q"] = point.q_ind.copy()
     parts["reading"] = loop.controller.desired_wrench(st, zero) + np.asarray(loop.sensor.bias)
+    if loop.delay:  # the commands in the delay line: the one the tick computes there
+        loop.set_state_vector(np.concatenate(list(parts.values())))
+        tau = loop.tick()
+        for i in range(loop.delay):
+            parts[f"pending_{i}"] = tau.copy()
     return np.concatenate(list(parts.values()))
 
 
-def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 40) -> np.ndarray:
-    """The equilibrium x = step(x) by chord-Newton iterations (the Jacobian refreshed once, when
-    the first guess's transient is gone)."""
+def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60):
+    """The equilibrium x = step(x) by chord-Newton iterations (the Jacobian refreshed whenever
+    an iteration does not halve the residual; a step halved while it leaves the workspace), and
+    whether it was found (False: a loop that runs away from every start, returned at rest at the
+    pose)."""
     x = _initial_state(loop, point)
     A = _jacobian(loop, x, reference)
     eye = np.eye(len(x))
-    refreshed = False
     r = _period(loop, x, reference) - x
-    first = np.abs(r).max()
+    refreshes = 0
     for _ in range(iterations):
         if np.all(np.abs(r) <= 1e-12 * np.maximum(1.0, np.abs(x))):
             break
-        if not refreshed and np.abs(r).max() < 1e-3 * first:
-            A, refreshed = _jacobian(loop, x, reference), True
         dx, *_ = np.linalg.lstsq(A - eye, -r, rcond=None)
-        x = x + dx
-        r = _period(loop, x, reference) - x
+        scale, norm = 1.0, np.abs(r).max()
+        for _ in range(12):
+            try:
+                trial = x + scale * dx
+                r_trial = _period(loop, trial, reference) - trial
+            except (LoopClosureError, np.linalg.LinAlgError):
+                r_trial = None
+            if r_trial is not None and np.all(np.isfinite(r_trial)) and np.abs(r_trial).max() < 10.0 * norm:
+                break
+            scale *= 0.5
+        if r_trial is None:
+            break  # every step leaves the workspace
+        x, r = trial, r_trial
+        if np.abs(r).max() > 0.5 * norm and refreshes < 8:  # slow or growing: a fresh Jacobian
+            A, refreshes = _jacobian(loop, x, reference), refreshes + 1
     if not np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
+        # a loop so unstable that no equilibrium is found: linearised at rest at the pose, the
+        # verdict is certain only when |z| is far above 1
+        start = _initial_state(loop, point)
+        if np.abs(np.linalg.eigvals(_jacobian(loop, start, reference))).max() > 1.05:
+            return start, False
         raise LinearisationError(
             f"no equilibrium of the loop near pose {np.round(point.pose, 4).tolist()} "
             f"(residual {np.abs(r).max():.3g} after {iterations} iterations): the loop drifts or diverges",
             point.pose,
         )
-    return x
+    return x, True
 
 
 def _check_drives(loop, x, point) -> None:
@@ -430,8 +452,9 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
     try:
-        x_eq = _equilibrium(loop, point, reference)
-        _check_drives(loop, x_eq, point)
+        x_eq, at_equilibrium = _equilibrium(loop, point, reference)
+        if at_equilibrium:
+            _check_drives(loop, x_eq, point)
         loop.set_state_vector(x_eq)
         tau = loop.tick()
         plant = _plant_jacobian_exact if exact_zoh else _plant_jacobian
@@ -451,7 +474,8 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         "Coulomb friction dropped (viscous kept): a lower bound of the device with it",
         "sensor noise dropped, drives unsaturated, no passivity layer (nonlinear; the simulation shows it)",
         "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4/T)",
-        "hand holding still at the pose",
+        "hand holding still at the pose" if at_equilibrium else
+        "no equilibrium (the loop runs away): linearised at rest at the pose, |z| far above 1",
     )
     lin = LinearisedLoop(A0, Ak, Ab, x_eq, loop.state_layout(), k0, b0, loop.period, assumptions)
     return lin, point
