@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import json
-
-import numpy as np
-
 from haptic_pin import Mechanism
+from haptic_pin._json import to_json
+
+__all__ = ["load_mechanism", "to_json"]
 
 
 def load_mechanism(urdf: str | None, loops: str | None) -> Mechanism:
@@ -14,28 +13,3 @@ def load_mechanism(urdf: str | None, loops: str | None) -> Mechanism:
     if urdf is None and loops is None:
         return Mechanism.default()
     return Mechanism.from_urdf(urdf, loops=loops)
-
-
-def _plain(value):
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
-
-
-def to_json(data) -> str:
-    """JSON text of nested dicts/lists of numbers and numpy arrays (inf and NaN become null)."""
-
-    def clean(obj):
-        if isinstance(obj, dict):
-            return {k: clean(v) for k, v in obj.items()}
-        if isinstance(obj, (list, tuple)):
-            return [clean(v) for v in obj]
-        if isinstance(obj, np.ndarray):
-            return clean(obj.tolist())
-        if isinstance(obj, (float, np.floating)) and not np.isfinite(obj):
-            return None
-        return obj
-
-    return json.dumps(clean(data), indent=2, default=_plain)

@@ -1,30 +1,18 @@
-"""Result folders: a new folder per run, never overwriting a non-empty one without --force."""
+"""Result folders: one run per folder, checked before the run, written whole or not at all."""
 
 from __future__ import annotations
 
-import datetime
-from pathlib import Path
-
-from haptic_pin import ConfigError
+from haptic_pin.resultdir import ResultFolder
 
 
-def result_folder(out: str | None, force: bool, prefix: str) -> Path:
-    """The folder to write into: ``out``, or a new timestamped folder under ./haptic-results/.
+def result_folder(out: str | None, force: bool, prefix: str, patterns: tuple[str, ...] = ()) -> ResultFolder:
+    """The opened folder to write into: ``out``, or a new timestamped folder under
+    ./haptic-results/ (see :class:`haptic_pin.resultdir.ResultFolder`).
 
     Raises:
-        ConfigError: ``out`` exists, is not empty and ``force`` is not set.
+        ConfigError: ``out`` is a file, or is not empty and ``force`` is not set.
+        OutputError: ``out`` (or its parent) cannot be written.
     """
     if out is None:
-        stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-        folder = Path("haptic-results") / f"{prefix}-{stamp}"
-        n = 1
-        while folder.exists():
-            n += 1
-            folder = Path("haptic-results") / f"{prefix}-{stamp}-{n}"
-    else:
-        folder = Path(out)
-        if folder.exists() and not folder.is_dir():
-            raise ConfigError(f"--out {folder} exists and is not a folder")
-        if folder.is_dir() and any(folder.iterdir()) and not force:
-            raise ConfigError(f"--out {folder} is not empty; use --force to write into it")
-    return folder
+        return ResultFolder.timestamped(prefix, patterns=patterns).open()
+    return ResultFolder(out, force, patterns).open()

@@ -1,39 +1,113 @@
 """The ``haptic`` command: a thin click layer over the haptic_pin library.
 
-Every HapticError (and a few OS errors) becomes a one-line ``Error: ...`` and exit code 1; usage
-errors exit with 2 (click's convention). No physics lives here.
+Errors are reported here, in one place, as one line ``Error: ...`` on stderr without a
+traceback: every HapticError and OS error (exit code 1) and click's usage errors (exit code 2).
+A :class:`~haptic_pin.exceptions.HapticWarning` the library issues is one line ``Warning: ...``
+on stderr. No physics lives here.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import warnings
 
 import click
 
 from haptic_pin import HapticError
+from haptic_pin.exceptions import HapticWarning
+
+EXIT_CODES = {
+    0: "success",
+    1: "an error: bad input, an unreadable or malformed file, a pose out of reach, a result folder "
+    "that cannot be written",
+    2: "a usage error: unknown option or command, an option value of the wrong kind",
+    3: "a simulation that diverged (results written, metrics NaN)",
+}
+"""The exit codes of ``haptic`` (also in ``haptic --help``)."""
+
+
+class _UsageError(click.ClickException):
+    """A click usage error shown as one line (exit code 2)."""
+
+    exit_code = 2
+
+
+def _one_line(exc: click.UsageError) -> _UsageError:
+    hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
+    return _UsageError(" ".join(exc.format_message().split()) + hint)
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    if issubclass(category, HapticWarning):
+        click.echo(f"Warning: {message}", err=True)
+    else:
+        _default_show(message, category, filename, lineno, file, line)
+
+
+_default_show = warnings.showwarning
 
 
 class HapticGroup(click.Group):
-    """A click group that reports library errors as one line, without a traceback."""
+    """A click group that reports library errors and usage errors as one line, without a
+    traceback, prints the library's warnings as one line, and lists each command with the
+    first paragraph of its help."""
+
+    def make_context(self, info_name, args, parent=None, **extra):
+        try:
+            return super().make_context(info_name, args, parent=parent, **extra)
+        except click.UsageError as exc:
+            raise _one_line(exc) from None
 
     def invoke(self, ctx):
-        try:
-            return super().invoke(ctx)
-        except HapticError as exc:
-            raise click.ClickException(str(exc)) from None
-        except OSError as exc:
-            raise click.ClickException(f"{exc.strerror}: {exc.filename}") from None
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", HapticWarning)
+            warnings.showwarning = _show_warning
+            try:
+                return super().invoke(ctx)
+            except click.UsageError as exc:
+                raise _one_line(exc) from None
+            except HapticError as exc:
+                raise click.ClickException(" ".join(str(exc).split())) from None
+            except OSError as exc:
+                where = exc.filename if exc.filename is not None else "(no file named)"
+                raise click.ClickException(f"{exc.strerror or exc}: {where}") from None
+            except MemoryError:
+                raise click.ClickException("out of memory: shorten --duration or lower --rate") from None
+
+    def format_commands(self, ctx, formatter):
+        rows = []
+        for name in self.list_commands(ctx):
+            cmd = self.get_command(ctx, name)
+            if cmd is None or cmd.hidden:
+                continue
+            text = cmd.short_help or (cmd.help or "").split("\n\n")[0]
+            rows.append((name, " ".join(text.split())))
+        if rows:
+            with formatter.section("Commands"):
+                formatter.write_dl(rows)
 
 
-@click.group(cls=HapticGroup, context_settings={"help_option_names": ["-h", "--help"]})
+_EPILOG = "Exit codes: " + "; ".join(f"{code} {meaning}" for code, meaning in EXIT_CODES.items()) + "."
+
+
+@click.group(
+    cls=HapticGroup,
+    invoke_without_command=True,
+    epilog=_EPILOG,
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
 @click.version_option(package_name="haptic-pin")
-def main():
+@click.pass_context
+def main(ctx):
     """Design and verify force-control laws of closed-chain haptic mechanisms.
 
     The built-in device is the five-dof haptic mechanism of Vlachos & Papadopoulos: a planar
     five-bar linkage carrying a spherical wrist and an endoscope. Units are SI throughout.
+    Errors are one line on stderr ("Error: ..."), warnings too ("Warning: ...").
     """
+    if ctx.invoked_subcommand is None:
+        click.echo(ctx.get_help())
 
 
 def _register():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import math
 import sys
 
 import click
@@ -10,22 +12,31 @@ from haptic_pin import ConfigError
 from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import (
     AXES,
+    PATTERNS,
     SimulationConfig,
     load_config,
+    make_session,
     progress_total,
     simulate,
     summary_json,
     write_results,
 )
+from haptic_pin.simulation.metrics import steady_window_start
 
 from ._common import load_mechanism
 from ._output import result_folder
 
 
 def _positive(ctx, param, value):
-    if value is not None and not value > 0:
-        raise click.BadParameter(f"must be > 0, got {value}")
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise click.BadParameter(f"must be > 0 and finite, got {value}")
     return value
+
+
+class DivergedRun(click.ClickException):
+    """A coupled run that left the workspace or blew up: exit code 3 (results still written)."""
+
+    exit_code = 3
 
 
 @click.command()
@@ -64,7 +75,9 @@ def _positive(ctx, param, value):
     help="F/T sensor noise std on the force axes [N]; the torque axes get the same fraction of "
     "their full scale.  [default: 0.018]",
 )
-@click.option("--seed", type=int, help="Seed of the generated session and the sensor noise.  [default: 0]")
+@click.option(
+    "--seed", type=click.IntRange(min=0), help="Seed of the generated session and the sensor noise.  [default: 0]"
+)
 @click.option("--rate", type=float, callback=_positive, help="Control rate [Hz].  [default: 1000]")
 @click.option("--out", type=click.Path(file_okay=False), help="Result folder (default: new, timestamped).")
 @click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
@@ -125,25 +138,34 @@ def simulate_cmd(
         fraction = sensor_noise / FULL_SCALE[0]  # the same fraction of every axis' full scale
         overrides["sensor"] = {"noise": [fraction * fs for fs in FULL_SCALE.tolist()]}
     config = config.replace(overrides)
-    folder = None if (as_json and out is None) else result_folder(out, force, "simulate")
     mech = load_mechanism(urdf, loops)
     if mech.n_ind != 5:
         raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
-    total = progress_total(config)
-    # a progress bar (on stderr) for runs longer than about a second
-    show = total > 3000 and sys.stderr.isatty()
-    if show:
-        with click.progressbar(length=total, label="simulating", file=sys.stderr, show_eta=True) as bar:
-            result = simulate(config, mech, progress=bar.update)
-    else:
-        result = simulate(config, mech)
-    written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=not no_plots)
+    # the destination is checked (and its staging folder made) before the run is computed
+    folder = None if (as_json and out is None) else result_folder(out, force, "simulate", PATTERNS)
+    with folder if folder is not None else contextlib.nullcontext():
+        session = make_session(config)
+        total = progress_total(config, session)
+        # a progress bar (on stderr) for runs longer than about a second
+        show = total > 3000 and sys.stderr.isatty()
+        if show:
+            with click.progressbar(length=total, label="simulating", file=sys.stderr, show_eta=True) as bar:
+                result = simulate(config, mech, session, progress=bar.update)
+        else:
+            result = simulate(config, mech, session)
+        written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=not no_plots)
     if as_json:
         click.echo(summary_json(result))
-        return
-    _table(result)
-    if folder is not None:
-        click.echo(f"{len(written)} files in {folder}/")
+    else:
+        _table(result)
+        if folder is not None:
+            click.echo(f"{len(written)} files in {folder.path}/")
+    diverged = [f"{name} at t = {loop.diverged_at:.3f} s" for name, loop in result.loops.items() if loop.diverged_at]
+    if diverged:
+        raise DivergedRun(
+            f"the {result.config.mode} run diverged ({', '.join(diverged)}: the device left the workspace or its "
+            "joint limits); metrics over the run are NaN"
+        )
 
 
 def _table(result) -> None:
@@ -152,7 +174,9 @@ def _table(result) -> None:
         f"{c.mode} mode, {result.session.duration:g} s session ({result.session.source}) at {c.rate:g} Hz, "
         f"K_p = {c.controller.kp:g}, K_i = {c.controller.ki:g} 1/s, K_d = {c.controller.kd:g} s"
     )
-    click.echo(f"force error F_T - F_des per axis (steady window t >= {c.steady_start:g} s); % of full scale")
+    start = steady_window_start(result.time, c.steady_start)
+    window = f"t >= {start:g} s" if start > 0 else f"the whole run: it is shorter than {1:g} s"
+    click.echo(f"force error F_T - F_des per axis (steady window {window}); % of full scale")
     header = f"{'':12}{'axis':>5}{'rms':>12}{'max |e|':>12}{'steady mean':>13}{'% FS':>9}{'noise':>11}"
     click.echo(header)
     for name, loop in result.loops.items():
@@ -165,4 +189,7 @@ def _table(result) -> None:
             )
         if loop.diverged_at is not None:
             click.echo(f"{'':12}diverged at t = {loop.diverged_at:.3f} s (left the workspace)")
+        saturated = float(loop.saturated.mean())
+        if saturated > 0:
+            click.echo(f"{'':12}drives saturated (current limit) {100 * saturated:.1f} % of the time")
     click.echo("wall time: " + ", ".join(f"{k} {v:.2f} s" for k, v in result.wall_time.items()))

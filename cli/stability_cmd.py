@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import click
 import numpy as np
 
@@ -19,6 +21,7 @@ from ._common import to_json
 from ._output import result_folder
 
 _D = TABLE_1
+_FIGURES = ("root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png")
 
 
 @click.command()
@@ -90,8 +93,13 @@ def stability(
     if k_min >= k_max:
         raise click.BadParameter(f"--k-min ({k_min}) must be below --k-max ({k_max})", param_hint="--k-min")
     p = LoopParameters(M=M, B=B, m=m, b=b, k=k, Kp=kp, Ki=ki, Kd=kd, k_hand=hand_stiffness, b_hand=hand_damping)
-    report = analyse(p, model, sample_time, delay, (k_min, k_max), points, log)
-    folder = None if no_plots else result_folder(out, force, "stability")
+    # files only with --out under --json (as simulate); the folder is checked before computing
+    folder = None if no_plots or (as_json and out is None) else result_folder(out, force, "stability", _FIGURES)
+    with folder if folder is not None else contextlib.nullcontext():
+        report = analyse(p, model, sample_time, delay, (k_min, k_max), points, log)
+        if folder is not None:
+            with folder.writing() as staging:  # a Ctrl-C or a failure leaves nothing half-written
+                _figures(staging, p, model, report, sample_time, delay, k_min, k_max)
     data = {
         "model": model,
         "numerator": report.numerator,
@@ -107,10 +115,8 @@ def stability(
         "delay": delay,
         "paper_claims": {f"{k_:g}": v for k_, v in report.claims.items()},
         "parameters": report.parameters,
-        "figures": None if folder is None else str(folder),
+        "figures": None if folder is None else str(folder.path),
     }
-    if folder is not None:
-        _figures(folder, p, model, report, sample_time, delay, k_min, k_max)
     if as_json:
         click.echo(to_json(data))
         return
@@ -136,7 +142,7 @@ def stability(
         f"{'above 1e8 N/m' if report.k_max_sampled is None else fmt(report.k_max_sampled)}"
     )
     if folder is not None:
-        click.echo(f"figures in {folder}/")
+        click.echo(f"figures in {folder.path}/")
 
 
 def _figures(folder, p, model, report, sample_time, delay, k_min, k_max):
@@ -144,7 +150,6 @@ def _figures(folder, p, model, report, sample_time, delay, k_min, k_max):
 
     from haptic_pin.stability.plots import plot_k_sweep, plot_root_locus, plot_stability_map, plot_step
 
-    folder.mkdir(parents=True, exist_ok=True)
     fig = plot_root_locus(root_locus(p, model, "gain"), f"Root locus over a controller gain scale ({model})")
     fig.savefig(folder / "root_locus.png", dpi=110)
     fig = plot_k_sweep(report)

@@ -8,6 +8,8 @@ The command-line front end turns any ``HapticError`` into a one-line message and
 
 from __future__ import annotations
 
+from numpy.linalg import LinAlgError  # (a ValueError: callers catching either keep working)
+
 
 class HapticError(Exception):
     """Base class of every haptic-pin error."""
@@ -97,3 +99,38 @@ class SessionError(HapticError, ValueError):
         super().__init__(where + message)
         self.path = path
         self.line = line
+
+
+class OutputError(HapticError, OSError):
+    """Results cannot be written where the user asked (read-only, full disk, ...).
+
+    Attributes:
+        path: the destination as the user gave it (never a hidden staging path).
+    """
+
+    def __init__(self, message: str, path: str | None = None):
+        super().__init__(message)
+        self.path = path
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else ""
+
+
+class SingularityError(HapticError, LinAlgError):
+    """A matrix the computation needs is singular at the given configuration (e.g. the task
+    Jacobian at a serial singularity: the tool cannot move in every task direction).
+
+    Attributes:
+        q: the tree configuration at fault [rad, m], shape (nq,), or None.
+        position: the tool point in world [m], shape (3,), or None.
+    """
+
+    def __init__(self, message: str, q=None, position=None):
+        super().__init__(message)
+        self.q = q
+        self.position = position
+
+
+class HapticWarning(UserWarning):
+    """A run that will go ahead but whose inputs are suspect (an unstable gain, a rate below
+    what the filters need, a session cut short). The command line prints it as one line."""

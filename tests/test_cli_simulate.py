@@ -58,7 +58,8 @@ def test_json_only_on_stdout_and_options_apply():
 
 def test_sensor_noise_and_rate_options():
     result = run("--duration", "0.8", "--control", "open", "--sensor-noise", "0.045", "--rate", "500", "--json")
-    data = json.loads(result.output)
+    data = json.loads(result.stdout)
+    assert "Warning: the control rate 500 Hz is below what the law needs" in result.stderr
     assert data["parameters"]["sensor"]["noise"][0] == pytest.approx(0.045)
     assert data["parameters"]["sensor"]["noise"][4] == pytest.approx(0.0001)
     assert data["parameters"]["rate"] == 500 and data["session"]["samples"] == 401

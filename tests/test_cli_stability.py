@@ -12,7 +12,8 @@ def test_default_run_writes_figures(tmp_path):
     result = CliRunner().invoke(main, ["stability", "--out", str(out), "--points", "50"])
     assert result.exit_code == 0, result.output
     assert "k_max continuous: unbounded" in result.output
-    assert {p.name for p in out.iterdir()} == {
+    assert (out / ".haptic-manifest.json").is_file()
+    assert {p.name for p in out.iterdir() if not p.name.startswith(".")} == {
         "root_locus.png",
         "k_sweep.png",
         "step_response.png",

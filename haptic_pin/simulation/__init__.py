@@ -10,16 +10,19 @@ from .config import (
     SimulationConfig,
     load_config,
 )
-from .metrics import AXES, force_error_metrics
-from .output import summary_json, write_results
+from .metrics import AXES, AxisMetrics, MetricsTable, force_error_metrics
+from .output import PATTERNS, summary_json, write_results
 from .runner import LoopResult, SimulationResult, make_session, progress_total, simulate
 
 __all__ = [
     "AXES",
+    "PATTERNS",
+    "AxisMetrics",
     "DeviceConfig",
     "EncoderConfig",
     "HandConfig",
     "LoopResult",
+    "MetricsTable",
     "SensorConfig",
     "SessionConfig",
     "SimulationConfig",

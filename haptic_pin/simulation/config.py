@@ -74,8 +74,9 @@ _FS = tuple(float(x) for x in FULL_SCALE)
 class SessionConfig:
     """The user motion: generated (seeded) or read from ``file`` (CSV, see haptic_pin.session)."""
 
-    duration: float = 10.0
-    """[s] of generated session (a file is cut to it when shorter than the file; None = all)."""
+    duration: float | None = None
+    """[s] of the session: None runs a file whole and generates 10 s; a file longer than a
+    given duration is cut to it (with a :class:`~haptic_pin.exceptions.HapticWarning`)."""
     file: str | None = None
     """CSV session file; None generates one."""
     wander: float = 0.008
@@ -92,9 +93,12 @@ class DeviceConfig:
 
     mass_scale: float = 1.10
     coulomb_friction: tuple[float, ...] = (1.5e-3, 1.5e-3, 1e-4, 1e-4, 1e-4)
-    """Coulomb friction at each motor shaft [N m] (joint side: times the ratio)."""
+    """Coulomb friction at each motor shaft [N m] (joint side: times the ratio), one value per
+    independent joint in their order, or a table keyed by joint name ({motor_left = 1.5e-3, ...},
+    checked against the mechanism's joints)."""
     viscous_friction: tuple[float, ...] = (2e-6, 2e-6, 2e-7, 2e-7, 2e-7)
-    """Viscous friction at each motor shaft [N m s/rad] (joint side: times ratio^2)."""
+    """Viscous friction at each motor shaft [N m s/rad] (joint side: times ratio^2); a list or a
+    table by joint name, as ``coulomb_friction``."""
     friction_velocity: float = 1e-3
     """Joint speed over which Coulomb friction reaches 76 % (tanh smoothing) [rad/s]."""
     torque_constant_scale: float = 0.95
@@ -108,7 +112,8 @@ class EncoderConfig:
     """Joint measurement: quantised angles and filtered-difference velocity/acceleration."""
 
     counts_per_rev: tuple[float, ...] = (2000.0, 2000.0, 4096.0, 4096.0, 4096.0)
-    """Counts per motor revolution; 0 gives the controller the exact q, v, a."""
+    """Counts per motor revolution; 0 gives the controller the exact q, v, a. A list in the
+    order of the independent joints or a table keyed by joint name."""
     velocity_cutoff: float = 50.0
     """[Hz]."""
     acceleration_cutoff: float = 10.0
@@ -157,8 +162,10 @@ class SimulationConfig:
     """Physics steps per control period in coupled mode."""
     seed: int = 0
     """Seeds the generated session and the sensor noise."""
-    steady_start: float = 1.0
-    """Start of the steady-state window of the metrics [s] (the window runs to the end)."""
+    steady_start: float | None = None
+    """Start of the steady-state window of the metrics [s] (the window runs to the end); None:
+    1 s, or the whole run for a session shorter than that. A given value must lie inside the
+    session."""
     session: SessionConfig = field(default_factory=SessionConfig)
     environment: VirtualEnvironment = field(default_factory=VirtualEnvironment)
     device: DeviceConfig = field(default_factory=DeviceConfig)
@@ -168,24 +175,91 @@ class SimulationConfig:
     hand: HandConfig = field(default_factory=HandConfig)
 
     def __post_init__(self):
+        sc, dev, enc, sen, ctl = self.session, self.device, self.encoder, self.sensor, self.controller
         checks = [
             (self.mode in ("replay", "coupled"), "mode", "must be 'replay' or 'coupled'"),
             (self.control in ("open", "closed", "both"), "control", "must be 'open', 'closed' or 'both'"),
-            (np.isfinite(self.rate) and self.rate > 0, "rate", "must be > 0 Hz"),
-            (int(self.substeps) == self.substeps and self.substeps >= 1, "substeps", "must be an integer >= 1"),
-            (np.isfinite(self.session.duration) and self.session.duration > 0, "session.duration", "must be > 0 s"),
-            (self.steady_start >= 0, "steady_start", "must be >= 0 s"),
+            (_finite(self.rate) and self.rate > 0, "rate", f"must be a finite number > 0 Hz, got {self.rate}"),
+            (
+                _finite(self.substeps) and int(self.substeps) == self.substeps and self.substeps >= 1,
+                "substeps",
+                "must be an integer >= 1",
+            ),
+            (
+                _finite(self.seed) and int(self.seed) == self.seed and self.seed >= 0,
+                "seed",
+                f"must be an integer >= 0, got {self.seed}",
+            ),
+            (
+                sc.duration is None or (_finite(sc.duration) and sc.duration > 0),
+                "session.duration",
+                f"must be a finite number > 0 s, got {sc.duration}",
+            ),
+            (
+                self.steady_start is None or (_finite(self.steady_start) and self.steady_start >= 0),
+                "steady_start",
+                f"must be a finite number >= 0 s, got {self.steady_start}",
+            ),
         ]
+        if self.steady_start is not None and self.duration is not None and self.steady_start > self.duration:
+            end = f"({self.steady_start:g} s) is after the session's end ({self.duration:g} s)"
+            checks.append((False, "steady_start", end))
+        for name in ("wander", "roll", "tilt"):
+            value = getattr(sc, name)
+            message = f"must be a finite number >= 0, got {value}"
+            checks.append((_finite(value) and value >= 0, f"session.{name}", message))
+        for name in ("mass_scale", "torque_constant_scale", "amplifier_gain_scale", "friction_velocity"):
+            value = getattr(dev, name)
+            checks.append((_finite(value) and value > 0, f"device.{name}", f"must be a finite number > 0, got {value}"))
+        for key, value in (
+            ("encoder.velocity_cutoff", enc.velocity_cutoff),
+            ("encoder.acceleration_cutoff", enc.acceleration_cutoff),
+            ("sensor.bandwidth", sen.bandwidth),
+            ("controller.integral_limit", ctl.integral_limit),
+        ):  # inf allowed: no filter, no clamp
+            checks.append((value > 0 and not np.isnan(value), key, f"must be > 0 (inf for none), got {value}"))
+        for name in ("kp", "ki", "kd"):
+            value = getattr(ctl, name)
+            checks.append((_finite(value), f"controller.{name}", f"must be a finite number, got {value}"))
         for ok, key, message in checks:
             if not ok:
                 raise ConfigError(f"{key} {message}", key)
         for name in ("coulomb_friction", "viscous_friction"):
-            _check_five(getattr(self.device, name), f"device.{name}", nonnegative=True)
-        _check_five(self.encoder.counts_per_rev, "encoder.counts_per_rev", nonnegative=True)
-        _check_five(self.sensor.noise, "sensor.noise", nonnegative=True)
-        _check_five(self.sensor.bias, "sensor.bias")
+            _check_joint_values(getattr(dev, name), f"device.{name}")
+        _check_joint_values(enc.counts_per_rev, "encoder.counts_per_rev")
+        _check_five(sen.noise, "sensor.noise", nonnegative=True)
+        _check_five(sen.bias, "sensor.bias")
         for name in ("mass", "stiffness", "damping"):
             _check_five(getattr(self.hand, name), f"hand.{name}", nonnegative=True)
+
+    @property
+    def duration(self) -> float | None:
+        """The session length [s] this config asks for: ``session.duration``, 10 s for a
+        generated session, None for a whole file (known once it is read)."""
+        if self.session.duration is not None:
+            return float(self.session.duration)
+        return None if self.session.file is not None else 10.0
+
+    def for_joints(self, joints) -> SimulationConfig:
+        """This config with the per-joint parameters (friction, encoder counts) as tuples in the
+        order of ``joints`` (the mechanism's independent joints).
+
+        Raises:
+            ConfigError: a table by joint name that misses a joint or names another, or a list
+                whose length is not the number of joints.
+        """
+        joints = tuple(joints)
+        dev, enc = self.device, self.encoder
+        values = {
+            "coulomb_friction": _by_joint(dev.coulomb_friction, joints, "device.coulomb_friction"),
+            "viscous_friction": _by_joint(dev.viscous_friction, joints, "device.viscous_friction"),
+        }
+        counts = _by_joint(enc.counts_per_rev, joints, "encoder.counts_per_rev")
+        return dataclasses.replace(
+            self,
+            device=dataclasses.replace(dev, **values),
+            encoder=dataclasses.replace(enc, counts_per_rev=counts),
+        )
 
     @classmethod
     def ideal(cls, **overrides) -> SimulationConfig:
@@ -221,6 +295,40 @@ class SimulationConfig:
     def replace(self, overrides: dict) -> SimulationConfig:
         """A copy with nested ``overrides`` applied ({"sensor": {"noise": [...]}, "rate": 500})."""
         return _replace(self, overrides, "")
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float, np.floating, np.integer)) and bool(np.isfinite(value))
+
+
+def _check_joint_values(value, key: str) -> None:
+    """A per-joint parameter: finite values >= 0, as a list or a table {joint name: value}."""
+    if isinstance(value, dict):
+        array = np.array([v for v in value.values()], dtype=float)
+        if not value or not np.all(np.isfinite(array)) or np.any(array < 0):
+            raise ConfigError(f"{key} must map joint names to finite values >= 0", key)
+        return
+    array = np.asarray(value, dtype=float)
+    if array.ndim != 1 or len(array) == 0 or not np.all(np.isfinite(array)) or np.any(array < 0):
+        raise ConfigError(f"{key} must be finite values >= 0, one per independent joint", key)
+
+
+def _by_joint(value, joints: tuple[str, ...], key: str) -> tuple[float, ...]:
+    """Per-joint values in the order of ``joints`` (see :meth:`SimulationConfig.for_joints`)."""
+    if isinstance(value, dict):
+        unknown = sorted(set(value) - set(joints))
+        missing = [j for j in joints if j not in value]
+        if unknown or missing:
+            problem = f"names {unknown}, not independent joints" if unknown else f"misses joints {missing}"
+            raise ConfigError(f"{key} {problem} (the mechanism's: {', '.join(joints)})", key)
+        return tuple(float(value[j]) for j in joints)
+    if len(value) != len(joints):
+        raise ConfigError(
+            f"{key} has {len(value)} values for {len(joints)} independent joints ({', '.join(joints)}); "
+            "give one per joint, or a table by joint name",
+            key,
+        )
+    return tuple(float(v) for v in value)
 
 
 def _check_five(value, key: str, nonnegative: bool = False) -> None:
@@ -261,12 +369,27 @@ def _replace(instance, overrides: dict, prefix: str):
         raise ConfigError(f"{prefix.rstrip('.') or 'config'}: {exc}", prefix.rstrip(".")) from None
 
 
+_PER_JOINT = ("coulomb_friction", "viscous_friction", "counts_per_rev")
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 def _coerce(value, current, hint, key: str):
     """Check and convert one parameter value against its default's kind."""
     if isinstance(current, bool) or hint is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{key} must be true or false, got {value!r}", key)
         return value
+    if key.rsplit(".", 1)[-1] in _PER_JOINT:
+        if isinstance(value, dict) and all(_number(v) for v in value.values()):
+            return {str(k): float(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple)) and value and all(_number(v) for v in value):
+            return tuple(float(v) for v in value)
+        raise ConfigError(
+            f"{key} must be a list of numbers (one per independent joint) or a table {{joint name = number}}", key
+        )
     if isinstance(current, tuple):
         if not isinstance(value, (list, tuple)) or len(value) != len(current):
             raise ConfigError(f"{key} must be a list of {len(current)} numbers", key)
@@ -279,7 +402,7 @@ def _coerce(value, current, hint, key: str):
             raise ConfigError(f"{key} must be a string, got {value!r}", key)
         return value
     if isinstance(current, int) and not isinstance(current, bool) and hint is int:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value:
+        if not _number(value) or not _finite(value) or int(value) != value:
             raise ConfigError(f"{key} must be an integer, got {value!r}", key)
         return int(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -296,9 +419,11 @@ def load_config(path: str | Path) -> SimulationConfig:
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")
     except OSError as exc:
         raise ConfigError(f"cannot read config {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"cannot read config {path}: not UTF-8 text (byte {exc.start})") from None
     try:
         data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:

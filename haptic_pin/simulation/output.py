@@ -1,42 +1,28 @@
 """Writing a run's results: time series (CSV, NPZ), ``summary.json`` and the figures.
 
-Everything is first written into a hidden temporary folder next to the target and moved in at
-the end, so a failure leaves nothing half-written.
+Everything is first written into a hidden staging folder and moved in at the end, so a failure
+leaves nothing half-written, and a folder holds one run (see :mod:`haptic_pin.resultdir`).
 """
 
 from __future__ import annotations
 
-import json
-import math
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .._json import to_json
+from ..resultdir import ResultFolder
 from .metrics import AXES
 
-__all__ = ["summary_json", "write_results"]
+__all__ = ["PATTERNS", "summary_json", "write_results"]
 
-
-def _clean(obj):
-    """JSON-ready copy: numpy to Python, NaN and inf to null."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
+PATTERNS = ("summary.json", "timeseries.npz", "timeseries_*.csv", "fig0*.png", "fig1*.png")
+"""Glob patterns of the files :func:`write_results` writes (to clean a folder of an older run)."""
 
 
 def summary_json(result) -> str:
     """``result.summary()`` as JSON text (NaN and inf as null)."""
-    return json.dumps(_clean(result.summary()), indent=2)
+    return to_json(result.summary())
 
 
 def _loop_table(result, loop, joints) -> tuple[list[str], np.ndarray]:
@@ -61,7 +47,7 @@ def _loop_table(result, loop, joints) -> tuple[list[str], np.ndarray]:
     return columns, data
 
 
-def write_results(result, folder: str | Path, joints, plots: bool = True) -> list[Path]:
+def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool = True) -> list[Path]:
     """Write the time series, summary and figures of ``result`` into ``folder`` (created).
 
     Files: ``summary.json``; ``timeseries.npz`` (every array); ``timeseries_<loop>.csv`` per
@@ -70,16 +56,20 @@ def write_results(result, folder: str | Path, joints, plots: bool = True) -> lis
 
     Args:
         result: a :class:`~haptic_pin.simulation.SimulationResult`.
-        folder: target folder (may exist; files of the same names are replaced).
+        folder: target folder, or a :class:`~haptic_pin.resultdir.ResultFolder` opened before the
+            run (a path may exist: the files of an earlier run there are replaced, other files
+            are kept).
         joints: names of the independent joints (CSV headers, Fig. 6).
 
     Returns:
         the paths written.
+
+    Raises:
+        OutputError: the folder cannot be written (names ``folder``).
     """
-    folder = Path(folder)
-    folder.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
-    try:
+    if not isinstance(folder, ResultFolder):
+        folder = ResultFolder(folder, force=True, patterns=PATTERNS)
+    with folder.writing() as staging:
         (staging / "summary.json").write_text(summary_json(result) + "\n")
         arrays = {
             "time": result.time,
@@ -96,15 +86,7 @@ def write_results(result, folder: str | Path, joints, plots: bool = True) -> lis
         np.savez_compressed(staging / "timeseries.npz", **arrays)
         if plots:
             _figures(result, staging, joints)
-        folder.mkdir(exist_ok=True)
-        written = []
-        for item in sorted(staging.iterdir()):
-            target = folder / item.name
-            item.replace(target)
-            written.append(target)
-        return written
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+    return folder.written
 
 
 def _figures(result, folder: Path, joints) -> None:

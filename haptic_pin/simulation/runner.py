@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,12 +43,13 @@ from scipy.linalg.lapack import dgesv
 from .. import dynamics
 from ..control import ClosedLoopController, OpenLoopController
 from ..environment import FULL_SCALE
-from ..exceptions import LoopClosureError
+from ..exceptions import HapticWarning, LoopClosureError
 from ..mechanism import Mechanism
 from ..session import JointTrajectory, Session, generate_session, load_session_csv
+from .checks import check_memory, warn_run
 from .config import SimulationConfig
 from .device import Drives, ForceSensor, JointEstimator
-from .metrics import AXES, force_error_metrics
+from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
 
 __all__ = ["LoopResult", "SimulationResult", "simulate"]
 
@@ -79,6 +81,15 @@ class LoopResult:
         """F_T - F_des, shape (N, 5)."""
         return self.f_user - self.f_des
 
+    @property
+    def table(self) -> MetricsTable:
+        """:attr:`metrics` as a table: one :class:`~.metrics.AxisMetrics` row per axis."""
+        return MetricsTable.from_dict(self.metrics)
+
+    def __repr__(self) -> str:
+        diverged = "" if self.diverged_at is None else f", diverged at {self.diverged_at:g} s"
+        return f"LoopResult({self.name!r}, {len(self.f_user)} samples{diverged})"
+
 
 @dataclass(frozen=True)
 class SimulationResult:
@@ -95,6 +106,13 @@ class SimulationResult:
     @property
     def time(self) -> np.ndarray:
         return self.trajectory.time
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (
+            f"SimulationResult({c.mode}, {self.session.duration:g} s at {c.rate:g} Hz, "
+            f"loops={list(self.loops)}, session={self.session.source!r})"
+        )
 
     def summary(self) -> dict:
         """Metrics per loop, the parameters (enough to repeat the run) and run facts."""
@@ -179,6 +197,9 @@ def simulate(
     started = _time.perf_counter()
     mech = mech or Mechanism.default()
     session = session or make_session(config)
+    config = config.for_joints(mech.independent_joints)  # per-joint tables by name, checked
+    steady_window_start(session.time, config.steady_start)  # (raises before computing)
+    warn_run(config)
     if abs(session.rate - config.rate) > 1e-9 * config.rate:
         session = session.resampled(config.rate)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
@@ -215,22 +236,38 @@ def simulate(
 
 
 def make_session(config: SimulationConfig) -> Session:
-    """The session a config asks for: its CSV file (cut to ``duration``) or a generated one."""
+    """The session a config asks for: its CSV file (whole, or cut to a given ``duration`` with a
+    :class:`~haptic_pin.exceptions.HapticWarning`) or a generated one.
+
+    Raises:
+        SessionError: the file is unreadable or malformed.
+        ConfigError: the run would not fit in memory (:func:`~.checks.check_memory`).
+    """
     sc = config.session
     if sc.file is not None:
         session = load_session_csv(sc.file)
-        if session.duration > sc.duration:
+        check_memory(min(session.duration, config.duration or np.inf), config.rate)
+        if sc.duration is not None and session.duration > sc.duration:
+            warnings.warn(
+                f"the session file {sc.file} lasts {session.duration:g} s; only its first {sc.duration:g} s are run "
+                "(session.duration)",
+                HapticWarning,
+                stacklevel=2,
+            )
             keep = session.time <= sc.duration + 1e-12
             session = Session(session.time[keep], session.pose[keep], session.source)
         return session
+    check_memory(config.duration, config.rate)
     return generate_session(
-        sc.duration, config.rate, config.seed, config.environment.path, wander=sc.wander, roll=sc.roll, tilt=sc.tilt
+        config.duration, config.rate, config.seed, config.environment.path, wander=sc.wander, roll=sc.roll, tilt=sc.tilt
     )
 
 
-def progress_total(config: SimulationConfig) -> int:
-    """Samples a :func:`simulate` call reports to ``progress`` (for a progress bar's length)."""
-    n = int(np.floor(config.session.duration * config.rate + 1e-9)) + 1
+def progress_total(config: SimulationConfig, session: Session | None = None) -> int:
+    """Samples a :func:`simulate` call reports to ``progress`` (for a progress bar's length);
+    a whole session file's length needs the ``session``."""
+    duration = session.duration if session is not None else config.duration or 0.0
+    n = int(np.floor(duration * config.rate + 1e-9)) + 1
     loops = 2 if config.control == "both" else 1
     return n * (1 + 2 * (config.mode == "replay") + loops)
 

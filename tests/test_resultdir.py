@@ -1,0 +1,238 @@
+"""Result folders (haptic_pin.resultdir) and the commands writing them: checked before the run,
+staged where a rename works (mount points, read-only parents), one run per folder, nothing left
+behind on failure, stale staging folders of killed runs removed, errors naming the user's path."""
+
+import contextlib
+import errno
+import json
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from haptic_pin.cli.main import main
+from haptic_pin.exceptions import ConfigError, OutputError
+from haptic_pin.resultdir import MANIFEST, ResultFolder
+from haptic_pin.session import generate_session
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, list(args))
+
+
+def visible(folder):
+    return {p.name for p in folder.iterdir() if not p.name.startswith(".")}
+
+
+def hidden(folder):
+    return {p.name for p in folder.iterdir() if p.name.startswith(".")}
+
+
+@contextlib.contextmanager
+def read_only(folder):
+    """``folder`` made read-only for this process (root: the immutable attribute), or skip."""
+    if os.geteuid() == 0:
+        if shutil.which("chattr") is None or subprocess.run(["chattr", "+i", str(folder)]).returncode:
+            pytest.skip("cannot make a folder read-only as root here")
+        try:
+            yield
+        finally:
+            subprocess.run(["chattr", "-i", str(folder)])
+    else:
+        folder.chmod(0o555)
+        try:
+            yield
+        finally:
+            folder.chmod(0o755)
+
+
+def dead_pid():
+    process = subprocess.Popen(["true"])
+    process.wait()
+    return process.pid
+
+
+# --- the library class ------------------------------------------------------------------------
+
+
+def test_new_folder_appears_whole_with_a_manifest(tmp_path):
+    folder = ResultFolder(tmp_path / "a" / "b" / "run").open()
+    assert not (tmp_path / "a" / "b" / "run").exists()  # staged beside it until committed
+    with folder.writing() as staging:
+        (staging / "one.txt").write_text("1")
+    assert visible(tmp_path / "a" / "b" / "run") == {"one.txt"}
+    assert json.loads((tmp_path / "a" / "b" / "run" / MANIFEST).read_text()) == {"files": ["one.txt"]}
+    assert hidden(tmp_path / "a" / "b") == set()  # no staging folder left
+
+
+def test_failure_leaves_nothing_not_even_the_parents_it_made(tmp_path):
+    folder = ResultFolder(tmp_path / "a" / "b" / "run").open()
+    with pytest.raises(KeyboardInterrupt), folder.writing() as staging:
+        (staging / "one.txt").write_text("1")
+        raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_space_names_the_users_path_not_the_staging_folder(tmp_path):
+    folder = ResultFolder(tmp_path / "run").open()
+    with pytest.raises(OutputError) as info, folder.writing():
+        raise OSError(errno.ENOSPC, "No space left on device")  # (no file name, as numpy's writers)
+    assert str(info.value) == f"cannot write the results into {tmp_path / 'run'}: No space left on device"
+    assert info.value.path == str(tmp_path / "run") and isinstance(info.value, OSError)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_force_replaces_the_toolkits_files_only(tmp_path):
+    out = tmp_path / "run"
+    with ResultFolder(out).open().writing() as staging:
+        for name in ("a.png", "b.png", "summary.json"):
+            (staging / name).write_text("old")
+    (out / "my_notes.txt").write_text("mine")
+    with pytest.raises(ConfigError, match="not empty; use --force"):
+        ResultFolder(out).open()
+    with ResultFolder(out, force=True).open().writing() as staging:
+        (staging / "summary.json").write_text("new")
+    assert visible(out) == {"summary.json", "my_notes.txt"}
+    assert (out / "summary.json").read_text() == "new" and (out / "my_notes.txt").read_text() == "mine"
+
+
+def test_folder_without_manifest_is_cleaned_by_pattern(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "fig08_open_loop_errors.png").write_text("old run")
+    (out / "photo.jpg").write_text("mine")
+    with ResultFolder(out, force=True, patterns=("fig0*.png",)).open().writing() as staging:
+        (staging / "summary.json").write_text("new")
+    assert visible(out) == {"summary.json", "photo.jpg"}
+
+
+def test_stale_staging_of_a_killed_run_is_removed(tmp_path):
+    stale = tmp_path / f".haptic-stage-{dead_pid()}-x1"
+    stale.mkdir()
+    (stale / "timeseries.npz").write_bytes(b"0" * 1000)
+    alive = tmp_path / f".haptic-stage-{os.getppid()}-x2"  # a live writer's: kept
+    alive.mkdir()
+    with ResultFolder(tmp_path / "run").open().writing() as staging:
+        (staging / "x").write_text("1")
+    assert not stale.exists() and alive.exists()
+
+
+def test_a_file_is_not_a_folder(tmp_path):
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(ConfigError, match="exists and is not a folder"):
+        ResultFolder(tmp_path / "f").open()
+    with pytest.raises(OutputError, match="is not a folder"):
+        ResultFolder(tmp_path / "f" / "run").open()
+
+
+def test_writable_folder_under_a_read_only_parent(tmp_path):
+    out = tmp_path / "parent" / "out"
+    out.mkdir(parents=True)
+    with read_only(tmp_path / "parent"):
+        with ResultFolder(out).open().writing() as staging:  # staged inside the folder
+            (staging / "one.txt").write_text("1")
+        assert visible(out) == {"one.txt"} and hidden(out) == {MANIFEST}
+        with pytest.raises(OutputError) as info:  # a new folder there cannot be made: said before computing
+            ResultFolder(tmp_path / "parent" / "new").open()
+        assert str(tmp_path / "parent" / "new") in str(info.value)
+
+
+# --- through the commands -----------------------------------------------------------------------
+
+
+def write_session(path, duration, seed=9):
+    session = generate_session(duration, 1000.0, seed=seed)
+    np.savetxt(path, np.column_stack((session.time, session.pose)), delimiter=",", header="t,x,y,rx,ry,rz", comments="")
+    return path
+
+
+def test_session_file_runs_whole_unless_duration_is_given(tmp_path):
+    path = write_session(tmp_path / "s.csv", 1.2)
+    whole = invoke("simulate", "--session", str(path), "--control", "open", "--json")
+    assert whole.exit_code == 0, whole.output
+    assert json.loads(whole.stdout)["session"]["samples"] == 1201 and "Warning" not in whole.stderr
+    cut = invoke("simulate", "--session", str(path), "--control", "open", "--duration", "0.7", "--json")
+    assert cut.exit_code == 0 and json.loads(cut.stdout)["session"]["samples"] == 701
+    assert f"Warning: the session file {path} lasts 1.2 s; only its first 0.7 s are run" in cut.stderr
+
+
+def test_force_over_an_earlier_run_leaves_one_run(tmp_path):
+    out = tmp_path / "run"
+    assert invoke("simulate", "--duration", "0.6", "--out", str(out)).exit_code == 0
+    assert {"fig08_open_loop_errors.png", "timeseries_open_loop.csv"} <= visible(out)
+    (out / "notes.md").write_text("mine")
+    again = invoke("simulate", "--duration", "0.6", "--control", "closed", "--no-plots", "--out", str(out), "--force")
+    assert again.exit_code == 0, again.output
+    assert visible(out) == {"summary.json", "timeseries.npz", "timeseries_closed_loop.csv", "notes.md"}
+    assert "open_loop" not in json.loads((out / "summary.json").read_text())
+
+
+def test_unwritable_destination_is_refused_before_computing(tmp_path, monkeypatch):
+    import haptic_pin.cli.simulate_cmd as cmd
+
+    monkeypatch.setattr(cmd, "simulate", lambda *a, **k: pytest.fail("computed before checking --out"))
+    parent = tmp_path / "locked"
+    parent.mkdir()
+    with read_only(parent):
+        result = invoke("simulate", "--duration", "0.6", "--out", str(parent / "new"))
+    assert result.exit_code == 1 and result.output.count("\n") == 1
+    assert f"Error: cannot create {parent / 'new'}" in result.output and ".haptic-stage" not in result.output
+    assert list(parent.iterdir()) == []
+
+
+def test_no_space_through_the_command(tmp_path, monkeypatch):
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savez_compressed", full)
+    out = tmp_path / "run"
+    result = invoke("simulate", "--duration", "0.6", "--no-plots", "--out", str(out))
+    assert result.exit_code == 1
+    assert result.output == f"Error: cannot write the results into {out}: No space left on device\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_run_leaves_no_folder(tmp_path):
+    out = tmp_path / "deep" / "run"
+    result = invoke("simulate", "--duration", "0.6", "--kp", "nan", "--out", str(out))
+    assert result.exit_code == 1 and list(tmp_path.iterdir()) == []
+
+
+def test_stability_is_staged_ctrl_c_leaves_nothing(tmp_path, monkeypatch):
+    import haptic_pin.stability.plots as plots
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(plots, "plot_step", interrupted)  # after root_locus.png and k_sweep.png
+    out = tmp_path / "st"
+    result = invoke("stability", "--points", "20", "--out", str(out))
+    assert result.exit_code == 1 and "Aborted" in result.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_stability_json_writes_files_only_with_out(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = invoke("stability", "--points", "20", "--json")
+    assert result.exit_code == 0 and json.loads(result.stdout)["figures"] is None
+    assert list(tmp_path.iterdir()) == []
+    result = invoke("stability", "--points", "20", "--json", "--out", "st")
+    assert result.exit_code == 0 and json.loads(result.stdout)["figures"] == "st"
+    assert visible(tmp_path / "st") == {"root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png"}
+
+
+def test_mount_point_as_destination(tmp_path):
+    """--out on a mount point: the staging folder is inside it, so no rename crosses devices."""
+    point = tmp_path / "mnt"
+    point.mkdir()
+    if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "none", str(point)]).returncode:
+        pytest.skip("needs root and tmpfs to mount a file system")
+    try:
+        result = invoke("stability", "--points", "20", "--out", str(point), "--force")
+        assert result.exit_code == 0, result.output
+        assert "root_locus.png" in visible(point) and hidden(point) == {MANIFEST}
+    finally:
+        subprocess.run(["umount", str(point)])
