@@ -160,7 +160,9 @@ def simulate_cmd(
         _table(result)
         if folder is not None:
             click.echo(f"{len(written)} files in {folder.path}/")
-    diverged = [f"{name} at t = {loop.diverged_at:.3f} s" for name, loop in result.loops.items() if loop.diverged_at]
+    diverged = [
+        f"{name} at t = {loop.diverged_at:.3f} s" for name, loop in result.loops.items() if loop.diverged_at is not None
+    ]
     if diverged:
         raise DivergedRun(
             f"the {result.config.mode} run diverged ({', '.join(diverged)}: the device left the workspace or its "

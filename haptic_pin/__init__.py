@@ -24,12 +24,13 @@ _LAZY = {
     "euler_zyx": "kinematics",
     "rotation_zyx": "kinematics",
     "Mechanism": "mechanism",
-    "N_TASK": "mechanism",
-    "TASK_AXES": "mechanism",
+    "N_TASK": "taskspace",
+    "TASK_AXES": "taskspace",
     "Actuator": "model",
     "MechanismSpec": "model",
     "load_spec": "model",
-    "FULL_SCALE": "environment",
+    "FULL_SCALE": "taskspace",
+    "WRENCH_AXES": "taskspace",
     "UrethraPath": "environment",
     "VirtualEnvironment": "environment",
     "Session": "session",
@@ -51,6 +52,11 @@ __all__ = [
 ]
 
 __version__ = "0.1.0"
+
+
+def __dir__():
+    """The module's names, the lazily imported ones included (for tab completion and dir())."""
+    return sorted(set(globals()) | set(__all__))
 
 
 def __getattr__(name):

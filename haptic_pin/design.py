@@ -14,11 +14,13 @@ import numpy as np
 
 from .exceptions import HapticError, ModelError
 from .mechanism import N_TASK, Mechanism
+from .taskspace import FULL_SCALE
 
 __all__ = ["PEAK_WRENCH", "PlanarMap", "WorkspaceReport", "planar_map", "singularity_map", "workspace_report"]
 
-PEAK_WRENCH = np.array([4.5, 4.5, 0.150, 0.150, 0.010])
-"""The paper's measured peak loads (Sec. 2): [f_x, f_y] [N], [tau_x', tau_y', tau_z'] [N m]."""
+PEAK_WRENCH = FULL_SCALE
+"""The paper's measured peak loads (Sec. 2), the loads the checks ask for: the full scale
+(:data:`haptic_pin.environment.FULL_SCALE`, the same array)."""
 
 
 @dataclass(frozen=True)
@@ -82,10 +84,10 @@ def workspace_report(mech: Mechanism, points: int = 5, peak_wrench=PEAK_WRENCH) 
         n += 1
         try:
             q_ind = mech.inverse_kinematics(pose)
-        except HapticError:
+            _, _, _, J = mech.task_dynamics(q_ind, np.zeros(N_TASK))
+        except HapticError:  # out of reach, outside the limits, or singular (SingularityError)
             unreachable += 1
             continue
-        _, _, _, J = mech.task_dynamics(q_ind, np.zeros(N_TASK))
         cond = max(cond, float(np.linalg.cond(J)))
         cond_planar = max(cond_planar, float(np.linalg.cond(J[:2, :2])))
         use = np.maximum(use, _torque_use(mech, q_ind, J, peak_wrench, peak))

@@ -22,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
+from .exceptions import SingularityError
 from .kinematics import ChainState, ChainStates, JointState
 
 __all__ = ["inverse_dynamics", "inverse_dynamics_along", "joint_space_terms", "mass_and_bias", "task_space_terms"]
@@ -77,6 +78,9 @@ def task_space_terms(model: pin.Model, data: pin.Data, state: ChainState):
     the reduction to independent coordinates and the map to task space into one product:
     M_m = Y M Y^T, G_m = Y g, V_m = Y h - G_m - M_m Jdot v.
 
+    Raises:
+        SingularityError: J is singular there (a serial singularity); carries q and the tool point.
+
     Returns:
         M_m: shape (n_task, n_task) [kg, kg m, kg m^2 blocks].
         V_m: shape (n_task,) [N, N m].
@@ -89,7 +93,13 @@ def task_space_terms(model: pin.Model, data: pin.Data, state: ChainState):
     # J^-T from LAPACK directly (~1 us; numpy.linalg ~4 us)
     _, _, jac_inv_t, info = dgesv(state.jacobian.T, eye)
     if info != 0:
-        raise np.linalg.LinAlgError("the task Jacobian is singular: the tool cannot move in every task direction")
+        position = np.asarray(state.position_tool_in_world, dtype=float).copy()
+        raise SingularityError(
+            f"the task Jacobian is singular at q = {np.round(state.q, 4).tolist()} (tool at "
+            f"{np.round(position, 4).tolist()} m): the tool cannot move in every task direction",
+            q=np.array(state.q, dtype=float),
+            position=position,
+        )
     y = jac_inv_t @ state.S.T
     M_m = y @ pin.crba(model, data, state.q) @ y.T
     G_m = y @ pin.computeGeneralizedGravity(model, data, state.q)

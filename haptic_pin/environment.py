@@ -33,11 +33,10 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-__all__ = ["FULL_SCALE", "UrethraPath", "VirtualEnvironment"]
+from .exceptions import ConfigError
+from .taskspace import FULL_SCALE
 
-FULL_SCALE = np.array([4.5, 4.5, 0.150, 0.150, 0.010])
-"""Full scale per task axis (the paper's measured peak loads): 4.5 N along x and y; 150 mN m
-about X' and Y'; 10 mN m about Z'. Every percentage in haptic-pin is of these."""
+__all__ = ["FULL_SCALE", "UrethraPath", "VirtualEnvironment"]
 
 
 @dataclass(frozen=True)
@@ -60,12 +59,14 @@ class UrethraPath:
     def __post_init__(self):
         points = np.array([self.a, self.b, self.c], dtype=float)
         if points.shape != (3, 2) or not np.all(np.isfinite(points)):
-            raise ValueError("path points a, b, c must be finite (x, y) pairs [m]")
+            raise ConfigError("path points a, b, c must be finite (x, y) pairs [m]", "environment.path")
         lengths = np.linalg.norm(np.diff(points, axis=0), axis=1)
         if np.any(lengths < 1e-6):
-            raise ValueError("path points must be distinct")
+            raise ConfigError("path points must be distinct", "environment.path")
         if not self.corner_radius >= 0.0 or self._cut() >= 0.999 * lengths.min():
-            raise ValueError("corner_radius must be >= 0 and its arc must fit on both segments")
+            raise ConfigError(
+                "corner_radius must be >= 0 and its arc must fit on both segments", "environment.path.corner_radius"
+            )
 
     @property
     def points(self) -> np.ndarray:
@@ -229,7 +230,7 @@ class VirtualEnvironment:
         for name in ("stiffness", "damping"):
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != (5,) or not np.all(np.isfinite(value)) or np.any(value < 0):
-                raise ValueError(f"environment {name} must be five finite values >= 0")
+                raise ConfigError(f"environment.{name} must be five finite values >= 0", f"environment.{name}")
 
     @cached_property
     def _gains(self) -> tuple[np.ndarray, np.ndarray]:

@@ -37,12 +37,9 @@ from .model import (
     load_spec,
     parse_urdf,
 )
+from .taskspace import N_TASK, TASK_AXES
 
 __all__ = ["Mechanism", "N_TASK", "TASK_AXES"]
-
-TASK_AXES = ("x", "y", "rx", "ry", "rz")
-"""The paper's five task directions: translation along world x, y; rotation about X', Y', Z'."""
-N_TASK = 5
 
 
 class Mechanism:
@@ -198,8 +195,19 @@ class Mechanism:
 
     def state(self, q_ind, v_ind, jacobian_dot_v: bool = True) -> ChainState:
         """Kinematics of one state (q_ind [rad], v_ind [rad/s], shapes (n_ind,)), computed once
-        (``jacobian_dot_v=False`` skips Jdot v_ind)."""
-        return self.chain.state(self._q_ind(q_ind), self._v_ind(v_ind), jacobian_dot_v)
+        (``jacobian_dot_v=False`` skips Jdot v_ind). Its arrays are read-only (a cache to read:
+        copy one to change it)."""
+        state = self.chain.state(self._q_ind(q_ind), self._v_ind(v_ind), jacobian_dot_v)
+        for array in state:
+            if array is not None:
+                array.setflags(write=False)
+        return state
+
+    def __repr__(self) -> str:
+        return (
+            f"Mechanism({Path(self.urdf_path).name!r}, {self.n_ind} independent joints "
+            f"{list(self.independent_joints)}, {len(self.loop_links)} loop(s), tool frame {self.tool_frame!r})"
+        )
 
     def tool_pose(self, q_ind) -> tuple[np.ndarray, np.ndarray]:
         """Tool point in world [m], shape (3,), and rotation tool -> world, shape (3, 3)."""

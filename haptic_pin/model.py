@@ -56,6 +56,7 @@ __all__ = [
     "PointLoop",
     "build_loops",
     "build_model",
+    "check_urdf_physics",
     "default_spec_path",
     "load_spec",
     "parse_urdf",
@@ -163,6 +164,8 @@ def load_spec(path: str | Path) -> MechanismSpec:
         raise ModelError(f"cannot read loop-closure file {path}: {exc.strerror}", path) from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{path} is not valid TOML: {exc}", path) from None
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"{path} is not UTF-8 text (byte {exc.start}): not a loop-closure file", path) from None
     unknown = set(raw) - _SIDECAR_KEYS
     if unknown:
         raise ModelError(f"{path}: unknown keys {sorted(unknown)}", path)
@@ -241,6 +244,77 @@ def parse_urdf(urdf_path: str | Path) -> pin.Model:
     return model
 
 
+def check_urdf_physics(urdf_path: str | Path) -> None:
+    """Check what Pinocchio's URDF parser lets through: every link's mass finite and >= 0 (a
+    mass urdfdom cannot read, such as "nan", is dropped by it and would read as 0 kg), its
+    inertia finite, symmetric positive semi-definite and a rigid body's (each principal moment
+    at most the sum of the two others), and every moving joint's axis finite and non-zero.
+
+    Raises:
+        ModelError: naming the link or joint and the file.
+    """
+    import xml.etree.ElementTree as ElementTree
+
+    urdf_path = str(urdf_path)
+    try:
+        root = ElementTree.parse(urdf_path).getroot()
+    except (ElementTree.ParseError, OSError):
+        return  # (Pinocchio's parser, run first, reports what is wrong with the file itself)
+
+    def number(element, attribute, what):
+        text = element.get(attribute, "0")
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not np.isfinite(value):
+            raise ModelError(f"{urdf_path}: {what} {attribute}={text!r} is not a finite number", urdf_path)
+        return value
+
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        name = link.get("name", "?")
+        mass = inertial.find("mass")
+        if mass is not None:
+            m = number(mass, "value", f"link '{name}': mass")
+            if m < 0:
+                raise ModelError(f"{urdf_path}: link '{name}' has a negative mass ({m:g} kg)", urdf_path)
+        inertia = inertial.find("inertia")
+        if inertia is not None:
+            i = {k: number(inertia, k, f"link '{name}': inertia") for k in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")}
+            matrix = np.array(
+                [[i["ixx"], i["ixy"], i["ixz"]], [i["ixy"], i["iyy"], i["iyz"]], [i["ixz"], i["iyz"], i["izz"]]]
+            )
+            moments = np.linalg.eigvalsh(matrix)
+            tol = 1e-9 * max(float(np.abs(moments).max()), 1e-300)
+            if moments[0] < -tol or moments[2] > moments[0] + moments[1] + tol:
+                raise ModelError(
+                    f"{urdf_path}: link '{name}' has an inertia that is not a rigid body's (principal moments "
+                    f"{', '.join(f'{x:.3g}' for x in moments)} kg m^2: each must be >= 0 and at most the sum of the "
+                    "two others)",
+                    urdf_path,
+                )
+    for joint in root.iter("joint"):
+        if joint.get("type") not in ("revolute", "continuous", "prismatic"):
+            continue
+        axis = joint.find("axis")
+        if axis is None:
+            continue  # (the URDF default, 1 0 0)
+        text = axis.get("xyz", "1 0 0")
+        try:
+            xyz = np.array([float(x) for x in text.split()])
+        except ValueError:
+            xyz = np.full(3, np.nan)
+        if xyz.shape != (3,) or not np.all(np.isfinite(xyz)) or np.linalg.norm(xyz) < 1e-12:
+            raise ModelError(
+                f"{urdf_path}: joint '{joint.get('name', '?')}' has axis xyz={text!r}: an axis must be three finite "
+                "numbers, not all zero",
+                urdf_path,
+            )
+
+
 def build_model(urdf_path: str | Path, spec: MechanismSpec) -> pin.Model:
     """Parse the URDF tree into a ``pinocchio.Model`` and apply the sidecar's gravity and armature.
 
@@ -252,6 +326,7 @@ def build_model(urdf_path: str | Path, spec: MechanismSpec) -> pin.Model:
     """
     urdf_path = str(urdf_path)
     model = parse_urdf(urdf_path)
+    check_urdf_physics(urdf_path)
     for joint_id in range(1, model.njoints):
         joint = model.joints[joint_id]
         if joint.nq != 1 or joint.nv != 1:

@@ -23,10 +23,19 @@ from scipy.interpolate import CubicSpline
 
 from .environment import UrethraPath
 from .exceptions import LoopClosureError, SessionError, WorkspaceError
+from .taskspace import TASK_AXES
 
-__all__ = ["CSV_COLUMNS", "JointTrajectory", "Session", "generate_session", "load_session_csv"]
+__all__ = ["CSV_COLUMNS", "MIN_FILE_RATE", "JointTrajectory", "Session", "generate_session", "load_session_csv"]
 
-CSV_COLUMNS = ("t", "x", "y", "rx", "ry", "rz")
+MIN_GENERATED_DURATION = 0.1
+"""Shortest generated session [s] (its insertion A -> B -> C then takes that long)."""
+
+MIN_FILE_RATE = 10.0
+"""Lowest mean sample rate [Hz] of a session file: a hand motion needs it to be followed by a
+cubic spline (and a file whose t is in milliseconds is then caught)."""
+
+CSV_COLUMNS = ("t", *TASK_AXES)
+"""Header of a session file: time, then the task coordinates of :data:`haptic_pin.taskspace.TASK_AXES`."""
 
 
 @dataclass(frozen=True)
@@ -161,10 +170,11 @@ def generate_session(
     second so the session starts at rest on the path.
 
     Args:
-        duration: [s] (> 0.5). rate: sample rate [Hz]. seed: random seed (same seed, same session).
+        duration: [s] (>= :data:`MIN_GENERATED_DURATION`). rate: sample rate [Hz].
+        seed: random seed (same seed, same session).
     """
-    if not duration > 0.5 or not np.isfinite(duration):
-        raise SessionError(f"session duration must be > 0.5 s, got {duration}")
+    if not duration >= MIN_GENERATED_DURATION or not np.isfinite(duration):
+        raise SessionError(f"a generated session must last {MIN_GENERATED_DURATION:g} s or more, got {duration} s")
     if not rate > 0 or not np.isfinite(rate):
         raise SessionError(f"session rate must be > 0 Hz, got {rate}")
     path = path or UrethraPath()
@@ -201,11 +211,12 @@ def load_session_csv(path: str | Path) -> Session:
 
     Raises:
         SessionError: the file cannot be read, has the wrong columns, non-numbers, non-finite
-            values, fewer than 4 samples or non-increasing time.
+            values, fewer than 4 samples, non-increasing time, or samples further apart than
+            1 / :data:`MIN_FILE_RATE` on average (t in ms rather than s).
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")  # (an Excel "UTF-8 CSV" starts with a BOM)
     except (OSError, UnicodeDecodeError) as exc:
         raise SessionError(f"cannot read the session file ({exc.__class__.__name__}: {exc})", str(path)) from None
     lines = [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip() and not line.startswith("#")]
@@ -237,6 +248,13 @@ def load_session_csv(path: str | Path) -> Session:
         raise SessionError(f"time must increase strictly (row {k + 1} of the data)", str(path))
     time = data[:, 0] - data[0, 0]
     pose = data[:, 1:]
+    step = time[-1] / (len(time) - 1)
+    if step > 1.0 / MIN_FILE_RATE:
+        raise SessionError(
+            f"the samples are {step:g} apart on average in t ({1.0 / step:.3g} per second): t must be in seconds "
+            f"and a recorded hand motion sampled at {MIN_FILE_RATE:g} Hz or more (is t in milliseconds?)",
+            str(path),
+        )
     # uniform rate from the mean step, via a spline if the file is not uniform
     rate = (len(time) - 1) / time[-1]
     uniform = np.arange(len(time)) / rate

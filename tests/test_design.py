@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 # the paper's peak loads: 4.5 N along x and y; 150 mN m about x' and y'; 10 mN m about z'
-PEAK_WRENCH = np.array([4.5, 4.5, 0.150, 0.150, 0.010])
+from haptic_pin.design import PEAK_WRENCH  # (the full scale: haptic_pin.taskspace.FULL_SCALE)
+
 COND_J_BOUND = 30.0  # cond(J) of the 5x5 task Jacobian (m/rad and rad/rad entries)
 COND_FIVEBAR_BOUND = 1.5  # the planar five-bar's 2x2 block [m/rad], dimensionally uniform
 

@@ -119,9 +119,10 @@ def test_task_jacobian_and_its_derivative_by_finite_differences(mech, random_sta
 
 
 def test_state_arrays_are_owned_by_the_caller(mech):
-    """Editing one state's arrays must not leak into the chain's caches or the next state."""
+    """Editing one state's arrays must not leak into the chain's caches or the next state (the
+    chain's own states; Mechanism.state's are read-only, tests/test_api_hardening.py)."""
     v_ind = np.array([0.3, -0.2, 0.1, 0.4, -0.5])
-    first = mech.state(mech.home, v_ind)
+    first = mech.chain.state(mech.home, v_ind)
     reference = [np.array(a, copy=True) for a in first]
     for array in first:
         array[...] = np.nan

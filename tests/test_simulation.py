@@ -2,11 +2,14 @@
 imperfections (task-space dynamics of both models), the closed loop's linear recursion, the
 paper's claims on a short default session, seeds, and the coupled mode."""
 
+import warnings
+
 import numpy as np
 import pytest
 
 from haptic_pin import Mechanism
 from haptic_pin.environment import FULL_SCALE
+from haptic_pin.exceptions import HapticWarning
 from haptic_pin.simulation import SimulationConfig, force_error_metrics, simulate
 from haptic_pin.simulation.metrics import AXES
 
@@ -79,7 +82,11 @@ def test_closed_loop_follows_the_sampled_loop_recursion(mech, kp, ki):
         {"session": {"duration": 0.6}, "device": {"mass_scale": 1.1, "zero_order_hold": True}}
     )
     config = config.replace({"controller": {"kp": kp, "ki": ki, "integral_limit": 1e9}})
-    result = simulate(config)
+    with warnings.catch_warnings(record=True) as caught:  # the run warns iff Jury says unstable
+        warnings.simplefilter("always")
+        result = simulate(config)
+    jury = [w for w in caught if issubclass(w.category, HapticWarning) and "unstable (Jury" in str(w.message)]
+    assert len(jury) == (kp >= 1.0)
     traj = result.trajectory
     e_open, e_closed = result.loops["open_loop"].error, result.loops["closed_loop"].error
     jac = [mech.state(q, v).jacobian for q, v in zip(traj.q, traj.v)]

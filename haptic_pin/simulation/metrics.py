@@ -20,13 +20,13 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ..environment import FULL_SCALE
 from ..exceptions import ConfigError
+from ..taskspace import FULL_SCALE, WRENCH_AXES
 
 __all__ = ["AXES", "AxisMetrics", "MetricsTable", "force_error_metrics", "steady_window_start"]
 
-AXES = ("fx", "fy", "tx", "ty", "tz")
-"""Names of the five wrench axes, the order of every wrench array."""
+AXES = WRENCH_AXES
+"""Names of the five wrench axes, the order of every wrench array (:data:`haptic_pin.taskspace.WRENCH_AXES`)."""
 
 
 def _moving_average(x: np.ndarray, n: int) -> np.ndarray:

@@ -12,6 +12,7 @@ import numpy as np
 
 from .._json import to_json
 from ..resultdir import ResultFolder
+from ..session import CSV_COLUMNS
 from .metrics import AXES
 
 __all__ = ["PATTERNS", "summary_json", "write_results"]
@@ -26,7 +27,7 @@ def summary_json(result) -> str:
 
 
 def _loop_table(result, loop, joints) -> tuple[list[str], np.ndarray]:
-    columns = ["t", "x", "y", "rx", "ry", "rz"]
+    columns = list(CSV_COLUMNS)
     columns += [f"q_{j}" for j in joints]
     for prefix in ("f_des", "f_user", "f_sensor", "error"):
         columns += [f"{prefix}_{a}" for a in AXES]

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.polynomial import Polynomial
 
-from .loop import TABLE_1, LoopParameters, _highest_first, raw_characteristic
+from ..exceptions import ConfigError
+from .loop import TABLE_1, LoopParameters, _det, _highest_first, raw_characteristic
 from .routh import routh
 
 __all__ = [
@@ -36,13 +37,16 @@ def affine_polynomials(at) -> tuple[np.ndarray, np.ndarray]:
     ``at(x)`` returns a characteristic polynomial (highest power first) that is affine in x; the
     affinity is checked at x = 2 and the sign fixed once so that the leading coefficient is
     positive.
+
+    Raises:
+        ConfigError: ``at`` is not affine in x.
     """
     c0, c1, c2 = at(0.0), at(1.0), at(2.0)
     n = max(len(c0), len(c1), len(c2))
     c0, c1, c2 = (np.pad(c, (n - len(c), 0)) for c in (c0, c1, c2))
     p1 = c1 - c0
     if not np.allclose(c2, c0 + 2 * p1, rtol=1e-9, atol=1e-9 * np.abs(c2).max()):
-        raise AssertionError("characteristic polynomial is not affine in the parameter")
+        raise ConfigError("the characteristic polynomial is not affine in the parameter", key="parameter")
     if c1[0] < 0:
         c0, p1 = -c0, -p1
     return c0, p1
@@ -71,18 +75,6 @@ def bisect_boundary(stable, lo: float, hi: float, rel: float = 1e-15, max_steps:
     return lo, hi
 
 
-def _det_poly(matrix: list[list[Polynomial]]) -> Polynomial:
-    n = len(matrix)
-    if n == 1:
-        return matrix[0][0]
-    total = Polynomial([0.0])
-    for j in range(n):
-        minor = [row[:j] + row[j + 1 :] for row in matrix[1:]]
-        term = matrix[0][j] * _det_poly(minor)
-        total = total + term if j % 2 == 0 else total - term
-    return total
-
-
 def hurwitz_conditions(p0: np.ndarray, p1: np.ndarray) -> list[tuple[str, Polynomial]]:
     """The Hurwitz conditions of p0 + k p1 as polynomials in k (each must be > 0 for stability).
 
@@ -90,17 +82,17 @@ def hurwitz_conditions(p0: np.ndarray, p1: np.ndarray) -> list[tuple[str, Polyno
         [(name, polynomial in k)]: 'a_i' for each coefficient of s^i, 'Delta_j' for the Hurwitz
         determinants j = 2 .. n - 1 (leading coefficient a_n assumed positive).
     """
-    coeffs = [Polynomial([c0, c1]) for c0, c1 in zip(p0, p1)]  # a_n .. a_0 as polynomials in k
+    coeffs = [np.array([c0, c1]) for c0, c1 in zip(p0, p1)]  # a_n .. a_0 in k, lowest power first
     n = len(coeffs) - 1
-    conditions = [(f"a_{n - i}", c) for i, c in enumerate(coeffs)]
+    conditions = [(f"a_{n - i}", Polynomial(c)) for i, c in enumerate(coeffs)]
 
     def a(i):  # coefficient of s^(n - i), zero outside the range
-        return coeffs[i] if 0 <= i <= n else Polynomial([0.0])
+        return coeffs[i] if 0 <= i <= n else np.zeros(1)
 
     for j in range(2, n):
         # Hurwitz matrix H[r][c] = a_{2c - r + 1} in the a_n-first indexing
         minor = [[a(2 * col - row + 1) for col in range(j)] for row in range(j)]
-        conditions.append((f"Delta_{j}", _det_poly(minor)))
+        conditions.append((f"Delta_{j}", Polynomial(_det(minor))))
     return conditions
 
 

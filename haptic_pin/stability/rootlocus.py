@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..exceptions import ConfigError
 from .loop import TABLE_1, LoopParameters, _highest_first, raw_characteristic
 from .margins import affine_in_k, affine_polynomials, bisect_boundary
 from .routh import routh
@@ -26,7 +27,7 @@ def batched_roots(p0: np.ndarray, p1: np.ndarray, gains: np.ndarray) -> np.ndarr
     coeffs = p0[None, :] + gains[:, None] * p1[None, :]
     lead = coeffs[:, 0]
     if np.any(lead == 0):
-        raise ValueError("the leading coefficient vanishes for some gains; the degree drops")
+        raise ConfigError("the leading coefficient vanishes for some gains; the degree drops", key="gains")
     n = coeffs.shape[1] - 1
     companion = np.zeros((len(gains), n, n))
     companion[:, 0, :] = -coeffs[:, 1:] / lead[:, None]
@@ -73,7 +74,7 @@ def _polys(p: LoopParameters, model: str, parameter: str):
         return affine_polynomials(
             lambda g: _highest_first(raw_characteristic(p.with_(Kp=g * p.Kp, Ki=g * p.Ki, Kd=g * p.Kd), model))
         )
-    raise ValueError(f"parameter must be 'gain' or 'k', got {parameter!r}")
+    raise ConfigError(f"parameter must be 'gain' or 'k', got {parameter!r}", key="parameter")
 
 
 def root_locus(

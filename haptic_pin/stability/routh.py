@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..exceptions import InputError
+
 __all__ = ["RouthResult", "hurwitz_cubic", "hurwitz_quartic", "routh"]
 
 
@@ -38,10 +40,10 @@ class RouthResult:
 def _trim(coeffs) -> np.ndarray:
     c = np.atleast_1d(np.asarray(coeffs, dtype=float))
     if not np.all(np.isfinite(c)):
-        raise ValueError("polynomial coefficients must be finite")
+        raise InputError("polynomial coefficients must be finite", "coeffs")
     nonzero = np.flatnonzero(c)
     if len(nonzero) == 0:
-        raise ValueError("the zero polynomial has no Routh array")
+        raise InputError("the zero polynomial has no Routh array", "coeffs")
     return c[nonzero[0] :]
 
 
