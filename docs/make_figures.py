@@ -3,11 +3,14 @@
     python docs/make_figures.py
 
 Runs ``haptic simulate`` and ``haptic stability`` with their defaults into docs/figures/ and
-prints their output (the README quotes it).
+prints their output (the README quotes it). What changes from run to run on the same code (the
+wall times in summary.json, the result folders' manifests) is kept out of the committed files,
+so regenerating leaves the tree clean.
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -27,6 +30,12 @@ def main() -> None:
         npz.unlink()
     for csv in (HERE / "figures").rglob("*.csv"):
         csv.unlink()
+    for manifest in (HERE / "figures").rglob(".haptic-manifest.json"):
+        manifest.unlink()
+    for summary in (HERE / "figures").rglob("summary.json"):  # timings vary: not committed
+        data = json.loads(summary.read_text())
+        data.pop("wall_time", None)
+        summary.write_text(json.dumps(data, indent=2) + "\n")
 
 
 if __name__ == "__main__":

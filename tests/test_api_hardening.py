@@ -187,3 +187,19 @@ def test_metrics_table_has_the_same_json(mech):
     assert table.to_dict() == loop.metrics
     assert table["ty"].rms == loop.metrics["ty"]["rms"]
     np.testing.assert_array_equal(table.column("max_abs"), [loop.metrics[a]["max_abs"] for a in loop.metrics])
+
+
+def test_force_error_figures_explain_the_dotted_lines(mech):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from haptic_pin.simulation import SimulationConfig, simulate
+    from haptic_pin.simulation.plots import plot_force_errors
+    from haptic_pin.taskspace import FULL_SCALE
+
+    result = simulate(SimulationConfig().replace({"control": "open", "session": {"duration": 0.2}}), mech)
+    fig = plot_force_errors(result.loops["open_loop"], result.time, "8")
+    first = fig.axes[0]
+    assert [t.get_text() for t in first.get_legend().get_texts()] == ["±5 % of full scale"]
+    dotted = [line for line in first.get_lines() if line.get_linestyle() == ":"]
+    assert sorted(line.get_ydata()[0] for line in dotted) == pytest.approx([-0.05 * FULL_SCALE[0], 0.05 * FULL_SCALE[0]])

@@ -49,13 +49,18 @@ def plot_actuator_angles(result, joint_names):
     return fig
 
 
-def _per_axis(time, series, title, ylabel_suffix="", bands=None):
+def _per_axis(time, series, title, ylabel_suffix="", bands=None, band_label=None):
+    """Five stacked plots, one per axis; ``bands``: horizontal dotted lines per axis, explained
+    by ``band_label`` in a legend on the first plot."""
     fig, axes = plt.subplots(5, 1, figsize=(7, 8), sharex=True)
     for j, ax in enumerate(axes):
         ax.plot(time, _SCALE[j] * series[:, j], lw=0.8)
         if bands is not None:
-            for b in bands:
-                ax.axhline(_SCALE[j] * b[j], color="0.5", lw=0.6, ls=":")
+            for i, b in enumerate(bands):
+                label = band_label if (j == 0 and i == 0) else None
+                ax.axhline(_SCALE[j] * b[j], color="0.5", lw=0.6, ls=":", label=label)
+            if j == 0 and band_label:
+                ax.legend(fontsize=7, loc="upper right")
         ax.set_ylabel(f"{ylabel_suffix}{_LABELS[j]}", fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
@@ -68,7 +73,11 @@ def plot_desired_forces(result):
     """Fig. 7: the wrench the virtual environment asks for along the session (full scale dotted)."""
     loop = next(iter(result.loops.values()))
     return _per_axis(
-        result.time, loop.f_des, "Desired forces and torques F_r (Fig. 7)", bands=(FULL_SCALE, -FULL_SCALE)
+        result.time,
+        loop.f_des,
+        "Desired forces and torques F_r (Fig. 7)",
+        bands=(FULL_SCALE, -FULL_SCALE),
+        band_label="±full scale",
     )
 
 
@@ -78,7 +87,8 @@ def plot_force_errors(loop, time, figure: str):
     title = f"{loop.name.replace('_', ' ')} force errors (Fig. {figure}); steady mean " + ", ".join(
         f"{a} {m[a]['steady_mean_percent_fs']:+.1f}%" for a in AXES[:2]
     )
-    return _per_axis(time, loop.error, title, "error ", bands=(0.05 * FULL_SCALE, -0.05 * FULL_SCALE))
+    bands = (0.05 * FULL_SCALE, -0.05 * FULL_SCALE)
+    return _per_axis(time, loop.error, title, "error ", bands=bands, band_label="±5 % of full scale")
 
 
 FIGURES = {
