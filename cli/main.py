@@ -39,13 +39,9 @@ def _one_line(exc: click.UsageError) -> _UsageError:
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    if issubclass(category, HapticWarning):
-        click.echo(f"Warning: {message}", err=True)
-    else:
-        _default_show(message, category, filename, lineno, file, line)
-
-
-_default_show = warnings.showwarning
+    """Every warning as one line on stderr (a numerical one names its kind)."""
+    kind = "" if issubclass(category, HapticWarning) else f" ({category.__name__})"
+    click.echo(f"Warning: {' '.join(str(message).split())}{kind}", err=True)
 
 
 class HapticGroup(click.Group):

@@ -161,7 +161,13 @@ def load_spec(path: str | Path) -> MechanismSpec:
         with open(path, "rb") as stream:
             raw = tomllib.load(stream)
     except OSError as exc:
-        raise ModelError(f"cannot read loop-closure file {path}: {exc.strerror}", path) from None
+        hint = ""
+        if Path(path).parts[:1] == ("examples",) and not Path(path).exists():
+            hint = (
+                " (examples/ is a folder of the source repository, not installed with the package: run from the "
+                "repository's root or give the full path)"
+            )
+        raise ModelError(f"cannot read loop-closure file {path}: {exc.strerror}{hint}", path) from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{path} is not valid TOML: {exc}", path) from None
     except UnicodeDecodeError as exc:

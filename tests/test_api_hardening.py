@@ -202,4 +202,14 @@ def test_force_error_figures_explain_the_dotted_lines(mech):
     first = fig.axes[0]
     assert [t.get_text() for t in first.get_legend().get_texts()] == ["±5 % of full scale"]
     dotted = [line for line in first.get_lines() if line.get_linestyle() == ":"]
-    assert sorted(line.get_ydata()[0] for line in dotted) == pytest.approx([-0.05 * FULL_SCALE[0], 0.05 * FULL_SCALE[0]])
+    assert sorted(line.get_ydata()[0] for line in dotted) == pytest.approx(
+        [-0.05 * FULL_SCALE[0], 0.05 * FULL_SCALE[0]]
+    )
+
+
+def test_the_example_outside_the_repository_root_says_where_it_is(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(main, ["model", "--loops", "examples/fivebar_planar/fivebar_planar.toml"])
+    assert result.exit_code == 1 and "not installed with the package: run from the repository's root" in result.stderr
+    monkeypatch.chdir(EXAMPLE.parents[1])  # from the root it works
+    assert CliRunner().invoke(main, ["model", "--loops", "examples/fivebar_planar/fivebar_planar.toml"]).exit_code == 0

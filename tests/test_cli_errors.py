@@ -100,6 +100,7 @@ def test_rate_below_what_the_law_needs_warns():
         ("[device]\nmass_scale = nan\n", "device.mass_scale must be a finite number > 0"),
         ("steady_start = 50\n", "steady_start (50 s) is after the session's end (10 s)"),
         ("seed = -1\n", "seed must be an integer >= 0"),
+        ("substeps = 1000000\n", "substeps must be an integer from 1 to 1000"),
         ("[device]\ncoulomb_friction = {motor_left = 1e-3}\n", "device.coulomb_friction misses joints"),
         ("[encoder]\ncounts_per_rev = {motor_lft = 1}\n", "encoder.counts_per_rev names ['motor_lft']"),
         ("[device]\nviscous_friction = [1e-6, 1e-6]\n", "has 2 values for 5 independent joints"),

@@ -159,7 +159,7 @@ class SimulationConfig:
     rate: float = 1000.0
     """Control rate [Hz]."""
     substeps: int = 4
-    """Physics steps per control period in coupled mode."""
+    """Physics steps per control period in coupled mode (1 to 1000)."""
     seed: int = 0
     """Seeds the generated session and the sensor noise."""
     steady_start: float | None = None
@@ -181,9 +181,9 @@ class SimulationConfig:
             (self.control in ("open", "closed", "both"), "control", "must be 'open', 'closed' or 'both'"),
             (_finite(self.rate) and self.rate > 0, "rate", f"must be a finite number > 0 Hz, got {self.rate}"),
             (
-                _finite(self.substeps) and int(self.substeps) == self.substeps and self.substeps >= 1,
+                _finite(self.substeps) and int(self.substeps) == self.substeps and 1 <= self.substeps <= 1000,
                 "substeps",
-                "must be an integer >= 1",
+                "must be an integer from 1 to 1000",
             ),
             (
                 _finite(self.seed) and int(self.seed) == self.seed and self.seed >= 0,
