@@ -263,3 +263,10 @@ def test_usage_errors_are_one_line(args):
 def test_coupled_and_replay_errors_name_the_users_session_path(tmp_path):
     missing = tmp_path / "missing.csv"
     one_error_line(invoke("simulate", "--session", str(missing)), 1, str(missing))
+
+
+def test_rate_of_1_hz_says_it_is_below_what_the_law_needs():
+    result = invoke("simulate", "--rate", "1", "--duration", "10", "--no-plots", "--json")
+    assert result.exit_code == 0, result.output
+    assert "Warning: the control rate 1 Hz is below what the law needs" in result.stderr
+    assert "make the sampled force loop unstable (Jury" in result.stderr  # K_i T = 200: far outside

@@ -236,3 +236,24 @@ def test_mount_point_as_destination(tmp_path):
         assert "root_locus.png" in visible(point) and hidden(point) == {MANIFEST}
     finally:
         subprocess.run(["umount", str(point)])
+
+
+def test_a_run_killed_while_writing_is_cleaned_by_the_next(tmp_path):
+    """A process SIGKILLed half-way through writing leaves its staging folder; the next run
+    that opens a folder there removes it."""
+    import signal
+    import sys
+
+    script = (
+        "import os, signal, sys\n"
+        "from haptic_pin.resultdir import ResultFolder\n"
+        "folder = ResultFolder(sys.argv[1]).open()\n"
+        "(folder.staging / 'timeseries.npz').write_bytes(b'0' * 100000)\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n"
+    )
+    killed = subprocess.run([sys.executable, "-c", script, str(tmp_path / "run")])
+    assert killed.returncode == -signal.SIGKILL
+    (left,) = hidden(tmp_path)  # the killed run's staging folder, and nothing else
+    assert left.startswith(".haptic-stage-") and not (tmp_path / "run").exists()
+    result = invoke("stability", "--points", "20", "--out", str(tmp_path / "run"))
+    assert result.exit_code == 0 and hidden(tmp_path) == set()
