@@ -215,13 +215,19 @@ def test_stability_is_staged_ctrl_c_leaves_nothing(tmp_path, monkeypatch):
 
 
 def test_stability_json_writes_files_only_with_out(tmp_path, monkeypatch):
+    import haptic_pin.cli.stability_cmd as cmd
+
+    def figures(folder, *args):  # (the real figures: tests/test_cli_stability.py)
+        (folder / "root_locus.png").write_bytes(b"png")
+
+    monkeypatch.setattr(cmd, "_figures", figures)
     monkeypatch.chdir(tmp_path)
     result = invoke("stability", "--points", "20", "--json")
     assert result.exit_code == 0 and json.loads(result.stdout)["figures"] is None
     assert list(tmp_path.iterdir()) == []
     result = invoke("stability", "--points", "20", "--json", "--out", "st")
     assert result.exit_code == 0 and json.loads(result.stdout)["figures"] == "st"
-    assert visible(tmp_path / "st") == {"root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png"}
+    assert visible(tmp_path / "st") == {"root_locus.png"}
 
 
 def test_mount_point_as_destination(tmp_path):
@@ -231,9 +237,9 @@ def test_mount_point_as_destination(tmp_path):
     if os.geteuid() != 0 or subprocess.run(["mount", "-t", "tmpfs", "none", str(point)]).returncode:
         pytest.skip("needs root and tmpfs to mount a file system")
     try:
-        result = invoke("stability", "--points", "20", "--out", str(point), "--force")
+        result = invoke("simulate", "--duration", "0.2", "--no-plots", "--out", str(point), "--force")
         assert result.exit_code == 0, result.output
-        assert "root_locus.png" in visible(point) and hidden(point) == {MANIFEST}
+        assert "summary.json" in visible(point) and hidden(point) == {MANIFEST}
     finally:
         subprocess.run(["umount", str(point)])
 
@@ -255,5 +261,5 @@ def test_a_run_killed_while_writing_is_cleaned_by_the_next(tmp_path):
     assert killed.returncode == -signal.SIGKILL
     (left,) = hidden(tmp_path)  # the killed run's staging folder, and nothing else
     assert left.startswith(".haptic-stage-") and not (tmp_path / "run").exists()
-    result = invoke("stability", "--points", "20", "--out", str(tmp_path / "run"))
+    result = invoke("simulate", "--duration", "0.2", "--no-plots", "--out", str(tmp_path / "run"))
     assert result.exit_code == 0 and hidden(tmp_path) == set()
