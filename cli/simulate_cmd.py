@@ -53,7 +53,12 @@ class DivergedRun(click.ClickException):
     help="replay: the hand imposes the recorded motion (the paper's test); coupled: the hand is a "
     "mass-spring-damper and the device's dynamics are integrated.  [default: replay]",
 )
-@click.option("--duration", type=float, callback=_positive, help="Session length [s].  [default: 10]")
+@click.option(
+    "--duration",
+    type=float,
+    callback=_positive,
+    help="Session length [s]; cuts a --session file (with a warning).  [default: 10 s generated, a file whole]",
+)
 @click.option(
     "--session",
     "session_file",
@@ -133,8 +138,8 @@ def simulate_cmd(
     if gains:
         overrides["controller"] = gains
     if sensor_noise is not None:
-        if sensor_noise < 0:
-            raise click.BadParameter("must be >= 0", param_hint="--sensor-noise")
+        if not (math.isfinite(sensor_noise) and sensor_noise >= 0):
+            raise click.BadParameter(f"must be >= 0 and finite, got {sensor_noise}", param_hint="--sensor-noise")
         fraction = sensor_noise / FULL_SCALE[0]  # the same fraction of every axis' full scale
         overrides["sensor"] = {"noise": [fraction * fs for fs in FULL_SCALE.tolist()]}
     config = config.replace(overrides)

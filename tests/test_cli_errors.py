@@ -164,6 +164,11 @@ def test_infinite_duration_or_rate(option):
     one_error_line(invoke("simulate", option, "inf"), 2, option, "must be > 0 and finite, got inf")
 
 
+@pytest.mark.parametrize("value", ["nan", "inf", "-0.1"])
+def test_sensor_noise_must_be_finite_and_non_negative(value):
+    one_error_line(invoke("simulate", "--sensor-noise", value), 2, "--sensor-noise", "must be >= 0 and finite")
+
+
 def session_file(path, time, pose, encoding="utf-8"):
     rows = "\n".join(",".join(f"{x:.9g}" for x in (t, *p)) for t, p in zip(time, pose))
     path.write_text("t,x,y,rx,ry,rz\n" + rows + "\n", encoding=encoding)

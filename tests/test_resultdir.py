@@ -263,3 +263,10 @@ def test_a_run_killed_while_writing_is_cleaned_by_the_next(tmp_path):
     assert left.startswith(".haptic-stage-") and not (tmp_path / "run").exists()
     result = invoke("simulate", "--duration", "0.2", "--no-plots", "--out", str(tmp_path / "run"))
     assert result.exit_code == 0 and hidden(tmp_path) == set()
+
+
+def test_simulate_json_writes_files_only_with_out(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = invoke("simulate", "--duration", "0.2", "--control", "open", "--json")
+    assert result.exit_code == 0 and "open_loop" in json.loads(result.stdout)
+    assert list(tmp_path.iterdir()) == []  # not even ./haptic-results
