@@ -75,7 +75,7 @@ def check(result, folder=None):
     if folder is not None and result.exit_code not in (0, 3):
         # neither the folder nor the parent made for it, nor a staging folder
         root = os.path.dirname(os.path.dirname(folder))
-        assert sorted(os.listdir(root)) in ([], ["config.json"]), (os.listdir(root), result.output)
+        assert sorted(os.listdir(root)) in ([], ["config.json"], ["config.toml"]), (os.listdir(root), result.output)
 
 
 @settings(max_examples=20, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
@@ -83,7 +83,7 @@ def check(result, folder=None):
     options=st.dictionaries(st.sampled_from(sorted(SIMULATE_OPTIONS)), st.none(), max_size=4).flatmap(
         lambda keys: st.fixed_dictionaries({k: SIMULATE_OPTIONS[k] for k in keys})
     ),
-    document=st.one_of(st.none(), config_documents()),
+    document=st.one_of(st.none(), config_documents(), st.binary(max_size=40)),
     flags=st.sets(st.sampled_from(["--no-plots", "--json"])),
 )
 def test_simulate_survives_random_input(options, document, flags):
@@ -91,7 +91,12 @@ def test_simulate_survives_random_input(options, document, flags):
         args = ["simulate", "--duration", "0.2", "--no-plots", *sorted(flags)]
         for option, value in options.items():
             args += [option, value]
-        if document is not None:
+        if isinstance(document, bytes):  # a random file given as TOML
+            path = os.path.join(tmp, "config.toml")
+            with open(path, "wb") as stream:
+                stream.write(document)
+            args += ["--config", path]
+        elif document is not None:
             path = os.path.join(tmp, "config.json")
             with open(path, "w") as stream:
                 stream.write(json.dumps(document))  # (NaN and Infinity as JSON's extensions)
