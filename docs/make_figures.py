@@ -22,20 +22,22 @@ RUNS = [
 ]
 
 
+def tidy(folder: Path) -> None:
+    """Keep only what is the same from run to run: figures and summary.json without timings."""
+    for pattern in ("*.npz", "*.csv", ".haptic-manifest.json"):  # keep the repository light
+        for path in folder.rglob(pattern):
+            path.unlink()
+    for summary in folder.rglob("summary.json"):  # timings vary: not committed
+        data = json.loads(summary.read_text())
+        data.pop("wall_time", None)
+        summary.write_text(json.dumps(data, indent=2) + "\n")
+
+
 def main() -> None:
     for args in RUNS:
         print(f"$ haptic {' '.join(args)}", flush=True)
         subprocess.run([sys.executable, "-m", "haptic_pin.cli.main", *args], check=True)
-    for npz in (HERE / "figures").rglob("*.npz"):  # keep the repository light: figures only
-        npz.unlink()
-    for csv in (HERE / "figures").rglob("*.csv"):
-        csv.unlink()
-    for manifest in (HERE / "figures").rglob(".haptic-manifest.json"):
-        manifest.unlink()
-    for summary in (HERE / "figures").rglob("summary.json"):  # timings vary: not committed
-        data = json.loads(summary.read_text())
-        data.pop("wall_time", None)
-        summary.write_text(json.dumps(data, indent=2) + "\n")
+    tidy(HERE / "figures")
 
 
 if __name__ == "__main__":

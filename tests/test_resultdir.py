@@ -270,3 +270,22 @@ def test_simulate_json_writes_files_only_with_out(tmp_path, monkeypatch):
     result = invoke("simulate", "--duration", "0.2", "--control", "open", "--json")
     assert result.exit_code == 0 and "open_loop" in json.loads(result.stdout)
     assert list(tmp_path.iterdir()) == []  # not even ./haptic-results
+
+
+def test_make_figures_keeps_timings_and_manifests_out_of_the_tree(tmp_path):
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "docs" / "make_figures.py"
+    spec = importlib.util.spec_from_file_location("make_figures", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = tmp_path / "simulate"
+    assert invoke("simulate", "--duration", "0.2", "--no-plots", "--out", str(out)).exit_code == 0
+    module.tidy(tmp_path)
+    assert {p.name for p in out.iterdir()} == {"summary.json"}
+    first = (out / "summary.json").read_text()
+    assert "wall_time" not in json.loads(first)
+    assert invoke("simulate", "--duration", "0.2", "--no-plots", "--out", str(out), "--force").exit_code == 0
+    module.tidy(tmp_path)
+    assert (out / "summary.json").read_text() == first  # a second run changes nothing
