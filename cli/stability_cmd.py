@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+
 import click
 import numpy as np
 
@@ -27,6 +29,8 @@ READINGS = {
     "reduced": "the simulated law along the path's normal: task inertia, hand mass-spring-damper, feed-forward on "
     "the filtered acceleration, sensor filter, PI(D), hold, delay (1 dof of the loop that runs)",
 }
+_FIGURES = ("root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png")
+_LOOP_FILES = ("loop_k_sweep.png", "zwidth.png", "zwidth.csv", "zwidth.json", "stiffness_map.png", "stiffness_map.npz")
 _LOOP_ONLY = ("device_mass", "device_damping", "virtual_mass", "hand_stiffness", "hand_damping")
 
 
@@ -225,8 +229,13 @@ def _one_dof(model, out, force, files, as_json, o):
         b_hand=pick("hand_damping", _D.b_hand),
     )
     sample_time, delay = pick("sample_time", 1e-3), pick("delay", 0)
-    report = analyse(p, model, sample_time, delay, (k_min, k_max), o["points"], o["log"])
-    folder = result_folder(out, force, "stability") if files else None
+    # the folder is checked (and staged) before computing; a Ctrl-C or a failure leaves nothing
+    folder = result_folder(out, force, "stability", _FIGURES) if files else None
+    with folder if folder is not None else contextlib.nullcontext():
+        report = analyse(p, model, sample_time, delay, (k_min, k_max), o["points"], o["log"])
+        if folder is not None:
+            with folder.writing() as staging:
+                _figures(staging, p, model, report, sample_time, delay, k_min, k_max)
     data = {
         "model": model,
         "assumes": READINGS[model],
@@ -245,10 +254,8 @@ def _one_dof(model, out, force, files, as_json, o):
         "delay": delay,
         "paper_claims": {f"{k_:g}": v for k_, v in report.claims.items()},
         "parameters": report.parameters,
-        "figures": None if folder is None else str(folder),
+        "figures": None if folder is None else str(folder.path),
     }
-    if folder is not None:
-        _figures(folder, p, model, report, sample_time, delay, k_min, k_max)
     if as_json:
         click.echo(to_json(data))
         return
@@ -279,7 +286,7 @@ def _one_dof(model, out, force, files, as_json, o):
     if report.k_max_continuous == 0.0 or report.k_max_sampled == 0.0:
         click.echo("  (k_max = 0: unstable just above k = 0; a stable range above it is given on the lines above)")
     if folder is not None:
-        click.echo(f"figures in {folder}/")
+        click.echo(f"figures in {folder.path}/")
 
 
 def _range_text(interval, k, top=None):
@@ -295,7 +302,6 @@ def _figures(folder, p, model, report, sample_time, delay, k_min, k_max):
 
     from haptic_pin.stability.plots import plot_k_sweep, plot_root_locus, plot_stability_map, plot_step
 
-    folder.mkdir(parents=True, exist_ok=True)
     locus = root_locus(p, model, "gain")
     fig = plot_root_locus(
         locus, f"Root locus over g scaling (K_p, K_i, K_d) = g x ({p.Kp:g}, {p.Ki:g}, {p.Kd:g}) ({model})"
@@ -351,12 +357,17 @@ def _loop_config(config_file, o):
 
 
 def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
+    config = _loop_config(config_file, o)
+    k_range = (0.0 if o["k_min"] is None else o["k_min"], 2e4 if o["k_max"] is None else o["k_max"])
+    folder = result_folder(out, force, "stability", _LOOP_FILES) if files else None
+    with folder if folder is not None else contextlib.nullcontext():
+        _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o)
+
+
+def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
     from haptic_pin.stability import predictive
     from haptic_pin.stability.reduced import reduced_loop
 
-    config = _loop_config(config_file, o)
-    k_range = (0.0 if o["k_min"] is None else o["k_min"], 2e4 if o["k_max"] is None else o["k_max"])
-    folder = result_folder(out, force, "stability") if files else None
     prediction = predictive.predict(config, None, pose, k_range)
     point = prediction.operating_point
     reduced = reduced_loop(config, None, point.pose)
@@ -380,7 +391,7 @@ def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
             "model_mass": reduced.M_hat,
             "k_max_sampled": k_red,
         },
-        "figures": None if folder is None else str(folder),
+        "figures": None if folder is None else str(folder.path),
     }
     if model == "reduced":
         p0, p1 = reduced.characteristic_polynomial(b)
@@ -407,7 +418,8 @@ def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
         m = predictive.stiffness_map(config, None, o["grid"], o["grid"], k_range=k_range)
         data["workspace"] = {"x": m.xs, "y": m.ys, "k_max": m.k_max, "minimum": m.minimum}
     if folder is not None:
-        _loop_figures(folder, prediction, reduced, b, k_range, z, m)
+        with folder.writing() as staging:
+            _loop_figures(staging, prediction, reduced, b, k_range, z, m)
     if as_json:
         click.echo(to_json(data))
         return
@@ -469,7 +481,7 @@ def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
         "feed-forward, filters and the hand's mass)"
     )
     if folder is not None:
-        lines.append(f"files in {folder}/")
+        lines.append(f"files in {folder.path}/")
     click.echo("\n".join(lines))
 
 
@@ -482,7 +494,6 @@ def _loop_figures(folder, prediction, reduced, b, k_range, z, m):
 
     from haptic_pin.stability.plots import plot_loop_sweep, plot_stiffness_map, plot_zwidth
 
-    folder.mkdir(parents=True, exist_ok=True)
     ks = np.linspace(k_range[0], k_range[1], 400)
     fig = plot_loop_sweep(
         ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled, prediction.k_configured

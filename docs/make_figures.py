@@ -3,11 +3,14 @@
     python docs/make_figures.py
 
 Runs ``haptic simulate`` and ``haptic stability`` with their defaults into docs/figures/ and
-prints their output (the README quotes it).
+prints their output (the README quotes it). What changes from run to run on the same code (the
+wall times in summary.json, the result folders' manifests) is kept out of the committed files,
+so regenerating leaves the tree clean.
 """
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -19,14 +22,22 @@ RUNS = [
 ]
 
 
+def tidy(folder: Path) -> None:
+    """Keep only what is the same from run to run: figures and summary.json without timings."""
+    for pattern in ("*.npz", "*.csv", ".haptic-manifest.json"):  # keep the repository light
+        for path in folder.rglob(pattern):
+            path.unlink()
+    for summary in folder.rglob("summary.json"):  # timings vary: not committed
+        data = json.loads(summary.read_text())
+        data.pop("wall_time", None)
+        summary.write_text(json.dumps(data, indent=2) + "\n")
+
+
 def main() -> None:
     for args in RUNS:
         print(f"$ haptic {' '.join(args)}", flush=True)
         subprocess.run([sys.executable, "-m", "haptic_pin.cli.main", *args], check=True)
-    for npz in (HERE / "figures").rglob("*.npz"):  # keep the repository light: figures only
-        npz.unlink()
-    for csv in (HERE / "figures").rglob("*.csv"):
-        csv.unlink()
+    tidy(HERE / "figures")
 
 
 if __name__ == "__main__":
