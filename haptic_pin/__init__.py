@@ -10,7 +10,9 @@ from importlib import import_module
 
 from .exceptions import (
     ConfigError,
+    DataError,
     HapticError,
+    IdentificationError,
     InputError,
     LoopClosureError,
     ModelError,
@@ -41,7 +43,9 @@ _LAZY = {
 
 __all__ = [
     "ConfigError",
+    "DataError",
     "HapticError",
+    "IdentificationError",
     "InputError",
     "LoopClosureError",
     "ModelError",

@@ -97,3 +97,31 @@ class SessionError(HapticError, ValueError):
         super().__init__(where + message)
         self.path = path
         self.line = line
+
+
+class DataError(HapticError, ValueError):
+    """A recorded data file (a device log for identification) is unreadable or malformed.
+
+    Attributes:
+        path: the file at fault, or None.
+        line: the line number at fault (1-based), or None.
+    """
+
+    def __init__(self, message: str, path: str | None = None, line: int | None = None):
+        where = "" if path is None else f"{path}{'' if line is None else f':{line}'}: "
+        super().__init__(where + message)
+        self.path = path
+        self.line = line
+
+
+class IdentificationError(HapticError, ValueError):
+    """The data cannot identify the model (an excitation too short, too few harmonics, a joint
+    that does not move) or the fit failed.
+
+    Attributes:
+        parameters: names of the base parameters the data leave unidentified.
+    """
+
+    def __init__(self, message: str, parameters: tuple[str, ...] = ()):
+        super().__init__(message)
+        self.parameters = tuple(parameters)

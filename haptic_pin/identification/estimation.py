@@ -1,0 +1,431 @@
+"""Estimation: from recorded motion and torques to the base parameters, their uncertainty, a
+physically consistent set of standard parameters, and the drive gains.
+
+Pre-processing (:func:`preprocess`): the encoder angles and the commanded torques through the
+same zero-phase Butterworth low-pass (``scipy.signal.filtfilt``: "parallel filtering", so that
+both sides of tau = W theta see the same filter), velocities and accelerations from the filtered
+angles by Savitzky-Golay differentiation (``savgol_filter``), the filters' edges trimmed, samples
+near a current-limit hit dropped, then decimation (the signal is already low-passed, so taking
+every k-th sample does not alias). Ideal-sensor data (exact v, a recorded) skip the filters.
+
+Least squares (:func:`fit`): y = W_b theta_b with y = gain x tau_cmd stacked over samples and
+joints. Ordinary LS first; then weighted LS (Gautier & Poignet 2001), each joint's rows divided
+by the standard deviation of its OLS residual, sigma_j. The covariance of the estimate is
+sigma^2 (W^T W)^-1 on the weighted rows, and each base parameter's relative standard deviation
+is 100 sqrt(C_ii) / |theta_i| [%].
+
+Physical consistency: a set of standard parameters is consistent when each body's mass is
+positive and its 4x4 pseudo-inertia [[Sigma, h], [h^T, m]] (Sigma = tr(I)/2 1 - I, I at the body
+frame origin, h = m c) is positive definite (Wensing, Kim & Slotine 2017), and the armature and
+friction coefficients are >= 0. The base parameters fix only K theta; the plain fit is completed
+to standard parameters by the smallest change of the nominal (CAD) ones, relative to their scale,
+that matches it, and that completion is checked. When it fails (or always, on request) the
+consistent fit solves the same weighted least squares over standard parameters built from a
+log-Cholesky factor of each body's pseudo-inertia, J = U U^T with U upper triangular of positive
+(exponentiated) diagonal (Rucker & Wensing 2022), the others bounded below by 0, plus a weak prior
+pulling the unidentifiable directions to the nominal values (``scipy.optimize.least_squares``).
+
+Drive gains (:func:`drive_gains`): motion alone cannot separate a gain error from the inertial
+parameters — tau_true = G tau_cmd = W theta is solved as well by theta / G — so the gains come
+from the F/T sensor: at a clamped pose, for pushes p against the fixture,
+J^T (F_p - F_0) = G (tau_cmd,p - tau_cmd,0), in which gravity, the sensor's bias and the nominal
+model cancel; per joint a one-parameter least squares.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.optimize
+import scipy.signal
+
+from ..exceptions import IdentificationError
+from ._threads import single_blas_thread
+from .base import BaseParameters
+from .experiment import ExperimentData, FixtureData
+
+__all__ = [
+    "FitResult",
+    "ProcessedData",
+    "consistency_violations",
+    "drive_gains",
+    "fit",
+    "predict_torques",
+    "preprocess",
+]
+
+
+@dataclass(frozen=True)
+class ProcessedData:
+    """Filtered, differentiated, decimated samples, M of them."""
+
+    time: np.ndarray
+    """[s], shape (M,)."""
+    q: np.ndarray
+    """[rad], shape (M, n_ind)."""
+    v: np.ndarray
+    """[rad/s], shape (M, n_ind)."""
+    a: np.ndarray
+    """[rad/s^2], shape (M, n_ind)."""
+    tau: np.ndarray
+    """Commanded torques, filtered like q [N m], shape (M, n_ind)."""
+    coulomb: np.ndarray | None = None
+    """The Coulomb columns tanh(v / v_s) passed through the same zero-phase filter as the torques,
+    shape (M, n_ind) (None: computed from v). The friction torque steps at each reversal; the
+    filtered torque holds the filtered step, not the step of the filtered velocity."""
+
+
+def preprocess(
+    data: ExperimentData,
+    mech,
+    friction_velocity: float = 1e-3,
+    sign_velocity: float = 0.02,
+    cutoff: float = 8.0,
+    decimate: int = 10,
+    window: float = 0.025,
+    trim: float = 0.5,
+    saturation_fraction: float = 0.95,
+) -> ProcessedData:
+    """Filter, differentiate and decimate a recording (module docstring).
+
+    Args:
+        friction_velocity: v_s of the Coulomb model [rad/s].
+        sign_velocity: for filtered data, the Coulomb columns use tanh(v / max(v_s, this))
+            [rad/s]: the velocity estimated from quantised angles is uncertain by about this much,
+            and a sharper sign flickers where the joint dwells at rest (where the friction torque
+            is whatever the stiction holds, not +-c).
+        cutoff: Butterworth (4th order, zero phase) cut-off [Hz].
+        decimate: keep every ``decimate``-th sample.
+        window: Savitzky-Golay window [s] (polynomial order 4).
+        trim: seconds dropped at both ends (filter edges).
+        saturation_fraction: samples with |tau_cmd| above this fraction of a drive's peak joint
+            torque (or flagged saturated), and 20 ms around them, are dropped.
+
+    Raises:
+        IdentificationError: too few samples remain.
+    """
+    rate = data.rate
+    dt = 1.0 / rate
+    q, tau = np.asarray(data.q, float), np.asarray(data.tau, float)
+    if data.v is not None and data.a is not None:
+        v, a = np.asarray(data.v, float), np.asarray(data.a, float)
+        coulomb = None
+        keep = np.ones(len(q), dtype=bool)
+    else:
+        nyquist = 0.5 * rate
+        if cutoff >= nyquist:
+            raise IdentificationError(f"the filter cut-off {cutoff} Hz is above the data's Nyquist frequency")
+        b, a_coef = scipy.signal.butter(4, cutoff / nyquist)
+        if len(q) <= 3 * max(len(b), len(a_coef)) + 10:
+            raise IdentificationError(f"only {len(q)} samples: too short to filter")
+        q = scipy.signal.filtfilt(b, a_coef, q, axis=0)
+        tau = scipy.signal.filtfilt(b, a_coef, tau, axis=0)
+        n_win = max(7, int(round(window * rate)) | 1)
+        v = scipy.signal.savgol_filter(q, n_win, 4, deriv=1, delta=dt, axis=0)
+        a = scipy.signal.savgol_filter(q, n_win, 4, deriv=2, delta=dt, axis=0)
+        coulomb = scipy.signal.filtfilt(b, a_coef, np.tanh(v / max(friction_velocity, sign_velocity)), axis=0)
+        n_trim = int(round(trim * rate))
+        keep = np.zeros(len(q), dtype=bool)
+        keep[n_trim : len(q) - n_trim] = True
+    peak = np.array([act.peak_joint_torque for act in mech.actuators])
+    hit = np.any(np.abs(data.tau) >= saturation_fraction * peak, axis=1)
+    if data.saturated is not None:
+        hit |= data.saturated
+    if hit.any():
+        spread = int(round(0.02 * rate))
+        hit = np.convolve(hit.astype(float), np.ones(2 * spread + 1), mode="same") > 0
+        keep &= ~hit
+    index = np.flatnonzero(keep)[:: max(1, int(decimate))]
+    if len(index) < 20:
+        raise IdentificationError(f"only {len(index)} usable samples remain after filtering and trimming")
+    return ProcessedData(
+        data.time[index], q[index], v[index], a[index], tau[index], None if coulomb is None else coulomb[index]
+    )
+
+
+@dataclass(frozen=True)
+class FitResult:
+    """An identified model: base parameters with uncertainty, consistent standard parameters."""
+
+    base: BaseParameters
+    theta_base: np.ndarray
+    """Base parameters (WLS), shape (r,)."""
+    sigma_percent: np.ndarray
+    """Relative standard deviation of each base parameter [%], shape (r,)."""
+    theta_base_ols: np.ndarray
+    """The OLS estimate, shape (r,)."""
+    theta: np.ndarray
+    """Consistent standard parameters, shape (n_params,) (those the model is rebuilt from)."""
+    consistent_plain: bool
+    """Whether the plain (WLS) fit's completion was physically consistent."""
+    violations_plain: tuple[str, ...]
+    """What was wrong with it (empty if consistent)."""
+    gain: np.ndarray
+    """Drive gains used (true torque / commanded), shape (n_ind,)."""
+    cond: float
+    """cond of the column-scaled base regressor of the data [-]."""
+    joint_sigma: np.ndarray
+    """OLS residual std per joint [N m], shape (n_ind,)."""
+    samples: int
+
+    @property
+    def theta_base_consistent(self) -> np.ndarray:
+        """K theta of the consistent standard parameters, shape (r,)."""
+        return self.base.from_standard(self.theta)
+
+
+def _stack(base: BaseParameters, d: ProcessedData):
+    reg = base.regressor
+    W = reg.along(d.q, d.v, d.a)
+    if d.coulomb is not None:
+        n = reg.n_ind
+        diag = np.arange(n)
+        W[:, diag, reg.n_inertial + n + diag] = d.coulomb
+    return base.reduce(W)  # (M, n_ind, r)
+
+
+def predict_torques(base: BaseParameters, theta_base: np.ndarray, d: ProcessedData, gain=None) -> np.ndarray:
+    """Commanded torques predicted by a model, W_b theta_b / gain [N m], shape (M, n_ind)."""
+    tau = _stack(base, d) @ theta_base
+    return tau if gain is None else tau / np.asarray(gain)
+
+
+def _identifiability(base: BaseParameters, Wb: np.ndarray, tolerance: float = 1e-8):
+    """Raise IdentificationError naming the base parameters the stacked rows leave undetermined."""
+    norms = np.linalg.norm(Wb, axis=0)
+    names = base.names
+    dead = np.flatnonzero(norms <= 1e-12 * norms.max())
+    live = np.flatnonzero(norms > 1e-12 * norms.max())
+    _, R, perm = scipy.linalg.qr(Wb[:, live] / norms[live], mode="economic", pivoting=True)
+    diag = np.abs(np.diag(R))
+    weak = live[perm[np.flatnonzero(diag < tolerance * diag[0])]] if len(diag) else live
+    bad = sorted(set(dead.tolist()) | set(np.atleast_1d(weak).tolist()))
+    if len(live) < len(names):
+        bad = sorted(set(bad) | set(np.setdiff1d(np.arange(len(names)), live).tolist()))
+    if bad:
+        shown = [names[i].split(" ")[0] for i in bad]
+        raise IdentificationError(
+            f"the data cannot identify {len(bad)} base parameter(s): {', '.join(shown[:8])}"
+            f"{' ...' if len(shown) > 8 else ''} (motion too short, too few harmonics, or a joint that does not move)",
+            tuple(names[i] for i in bad),
+        )
+    s = np.linalg.svd(Wb / norms, compute_uv=False)
+    return float(s[0] / s[-1])
+
+
+# ---------------------------------------------------------------------- consistency
+def _pseudo_inertia(p: np.ndarray) -> np.ndarray:
+    """4x4 pseudo-inertia of 10 dynamic parameters (Pinocchio's order)."""
+    m, h = p[0], p[1:4]
+    inertia = np.array([[p[4], p[5], p[7]], [p[5], p[6], p[8]], [p[7], p[8], p[9]]])
+    sigma = 0.5 * np.trace(inertia) * np.eye(3) - inertia
+    out = np.empty((4, 4))
+    out[:3, :3], out[:3, 3], out[3, :3], out[3, 3] = sigma, h, h, m
+    return out
+
+
+def _dynamic_from_pseudo(J: np.ndarray) -> np.ndarray:
+    sigma, h, m = J[:3, :3], J[:3, 3], J[3, 3]
+    inertia = np.trace(sigma) * np.eye(3) - sigma
+    return np.array([m, *h, inertia[0, 0], inertia[0, 1], inertia[1, 1], inertia[0, 2], inertia[1, 2], inertia[2, 2]])
+
+
+def consistency_violations(reg, theta: np.ndarray, relative: float = 1e-9) -> tuple[str, ...]:
+    """What makes a standard parameter vector physically inconsistent (module docstring):
+    names of bodies with a non-positive mass or a pseudo-inertia not positive definite, and
+    negative armature or friction coefficients. Empty when consistent."""
+    out = []
+    for b, body in enumerate(reg.bodies):
+        p = theta[10 * b : 10 * b + 10]
+        J = _pseudo_inertia(p)
+        eig = np.linalg.eigvalsh(J)
+        if p[0] <= 0:
+            out.append(f"{body}: mass {p[0]:.3g} kg <= 0")
+        elif eig[0] <= relative * max(eig[-1], 1e-300):
+            out.append(f"{body}: pseudo-inertia not positive definite (smallest eigenvalue {eig[0]:.3g})")
+    for name, value in zip(reg.names[reg.n_inertial :], theta[reg.n_inertial :]):
+        if value < 0:
+            out.append(f"{name} = {value:.3g} < 0")
+    return tuple(out)
+
+
+def _scales(reg, theta0: np.ndarray) -> np.ndarray:
+    """A magnitude per standard parameter (for the completion and the prior)."""
+    floor = {"m": 1e-2, "mc": 1e-3}
+    out = np.empty(reg.n_params)
+    for i, name in enumerate(reg.names):
+        kind = name.split(".")[-1]
+        if i < reg.n_inertial:
+            f = floor["m"] if kind == "m" else floor["mc"] if kind.startswith("mc") else 1e-5
+        else:
+            f = {"armature": 1e-5, "coulomb": 1e-3, "viscous": 1e-5}[kind]
+        out[i] = max(abs(theta0[i]), f)
+    return out
+
+
+def _complete(base: BaseParameters, theta_b: np.ndarray, theta0: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """The standard parameters closest to theta0 (relative to ``scale``) with K theta = theta_b."""
+    K = base.K
+    D2 = scale**2
+    lhs = (K * D2) @ K.T
+    return theta0 + D2 * (K.T @ np.linalg.solve(lhs, theta_b - K @ theta0))
+
+
+def _log_cholesky(J: np.ndarray) -> np.ndarray:
+    """10 log-Cholesky parameters of a positive-definite pseudo-inertia J = U U^T, U upper."""
+    P = np.eye(4)[::-1]
+    U = P @ np.linalg.cholesky(P @ J @ P) @ P
+    alpha = np.log(U[3, 3])
+    Un = U / U[3, 3]
+    return np.array(
+        [alpha, *np.log(np.diag(Un)[:3]), Un[0, 1], Un[1, 2], Un[0, 2], Un[0, 3], Un[1, 3], Un[2, 3]]
+    )
+
+
+def _from_log_cholesky(x: np.ndarray) -> np.ndarray:
+    alpha, d1, d2, d3, s12, s23, s13, t1, t2, t3 = x
+    U = np.exp(alpha) * np.array(
+        [[np.exp(d1), s12, s13, t1], [0.0, np.exp(d2), s23, t2], [0.0, 0.0, np.exp(d3), t3], [0.0, 0.0, 0.0, 1.0]]
+    )
+    return _dynamic_from_pseudo(U @ U.T)
+
+
+def _consistent_fit(base, R, z, theta_start, theta0, scale, prior_weight):
+    """Weighted LS over log-Cholesky bodies (module docstring); returns standard parameters."""
+    reg = base.regressor
+    nb = len(reg.bodies)
+    K = base.K
+    x_bodies = []
+    for b in range(nb):
+        p = theta_start[10 * b : 10 * b + 10]
+        J = _pseudo_inertia(p)
+        w, V = np.linalg.eigh(J)
+        J = (V * np.maximum(w, 1e-6 * max(w[-1], 1e-12))) @ V.T  # nearest positive definite
+        x_bodies.append(_log_cholesky(J))
+    rest = np.maximum(theta_start[reg.n_inertial :], 0.0)
+    x0 = np.concatenate((np.concatenate(x_bodies), rest))
+    n_lc = 10 * nb
+    lower = np.concatenate((np.full(n_lc, -np.inf), np.zeros(len(rest))))
+
+    def theta_of(x):
+        return np.concatenate([_from_log_cholesky(x[10 * b : 10 * b + 10]) for b in range(nb)] + [x[n_lc:]])
+
+    A = np.vstack((R @ K, np.diag(prior_weight / scale)))  # the residual is A theta(x) - c
+    c = np.concatenate((z, prior_weight * theta0 / scale))
+
+    def residual(x):
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = A @ theta_of(x) - c
+        return np.where(np.isfinite(r), r, 1e30)
+
+    def jacobian(x):  # d theta / dx is block diagonal: 10 x 10 per body (central differences)
+        dtheta = np.zeros((len(x), len(x)))
+        dtheta[n_lc:, n_lc:] = np.eye(len(x) - n_lc)
+        h = 1e-7
+        for b in range(nb):
+            xb = x[10 * b : 10 * b + 10]
+            for j in range(10):
+                e = np.zeros(10)
+                e[j] = h
+                dtheta[10 * b : 10 * b + 10, 10 * b + j] = (
+                    _from_log_cholesky(xb + e) - _from_log_cholesky(xb - e)
+                ) / (2 * h)
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = A @ dtheta
+        return np.where(np.isfinite(out), out, 0.0)
+
+    x0 = np.maximum(x0, lower)
+    sol = scipy.optimize.least_squares(
+        residual, x0, jac=jacobian, bounds=(lower, np.inf), method="trf", x_scale="jac", max_nfev=300
+    )
+    return theta_of(sol.x)
+
+
+def fit(
+    base: BaseParameters,
+    data: ProcessedData,
+    theta_nominal: np.ndarray,
+    gain=None,
+    weighted: bool = True,
+    force_consistent: bool = False,
+    prior_weight: float = 1.0,
+) -> FitResult:
+    """Identify the base parameters from processed data (module docstring).
+
+    Args:
+        base: the base parameters of the mechanism's regressor.
+        data: from :func:`preprocess`.
+        theta_nominal: the nominal (CAD) standard parameters, shape (n_params,): the completion's
+            and the prior's reference for what the data cannot see.
+        gain: drive gains (true torque / commanded), shape (n_ind,); None: 1 (then the
+            parameters come out divided by the gain).
+        weighted: WLS after OLS.
+        force_consistent: run the consistent fit even when the plain one is consistent.
+        prior_weight: weight of the prior, in units of the nominal scale per standard deviation.
+
+    Raises:
+        IdentificationError: the data leave base parameters undetermined (names them).
+    """
+    with single_blas_thread():
+        return _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weight)
+
+
+def _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weight) -> FitResult:
+    reg = base.regressor
+    n = reg.n_ind
+    gain = np.ones(n) if gain is None else np.asarray(gain, dtype=float)
+    Wb = _stack(base, data)  # (M, n, r)
+    M = Wb.shape[0]
+    y = (data.tau * gain).reshape(-1)
+    W = Wb.reshape(-1, base.rank)
+    cond = _identifiability(base, W)
+    theta_ols, *_ = np.linalg.lstsq(W, y, rcond=None)
+    res = (y - W @ theta_ols).reshape(M, n)
+    dof = max(1, M - int(np.ceil(base.rank / n)))
+    joint_sigma = np.sqrt(np.sum(res**2, axis=0) / dof)
+    if weighted:
+        weights = np.tile(1.0 / np.maximum(joint_sigma, 1e-12 * max(joint_sigma.max(), 1e-300)), M)
+    else:
+        weights = np.ones(M * n)
+    Ww, yw = W * weights[:, None], y * weights
+    theta_b, *_ = np.linalg.lstsq(Ww, yw, rcond=None) if weighted else (theta_ols,)
+    rw = yw - Ww @ theta_b
+    s2 = float(rw @ rw) / max(1, len(yw) - base.rank)
+    Q, R = np.linalg.qr(Ww)
+    R_inv = scipy.linalg.solve_triangular(R, np.eye(base.rank))
+    cov = s2 * R_inv @ R_inv.T
+    sigma_pct = 100.0 * np.sqrt(np.diag(cov)) / np.maximum(np.abs(theta_b), 1e-300)
+    scale = _scales(reg, theta_nominal)
+    completed = _complete(base, theta_b, theta_nominal, scale)
+    violations = consistency_violations(reg, completed)
+    theta = completed
+    if violations or force_consistent:
+        theta = _consistent_fit(base, R, Q.T @ yw, completed, theta_nominal, scale, prior_weight * np.sqrt(s2))
+    return FitResult(
+        base, theta_b, sigma_pct, theta_ols, theta, not violations, violations, gain, cond, joint_sigma, M
+    )
+
+
+def drive_gains(fixture: FixtureData, mech) -> tuple[np.ndarray, np.ndarray]:
+    """Drive gains from fixture pushes (module docstring): per joint
+    G_i = sum_p d_i,p s_i,p / sum_p s_i,p^2 with s = tau_cmd,p - tau_cmd,0 and d = J^T (F_p - F_0).
+
+    Returns:
+        (gain [-], its standard deviation [-]), shapes (n_ind,).
+
+    Raises:
+        IdentificationError: a joint was not pushed.
+    """
+    jac = mech.state(fixture.q_ind, np.zeros(mech.n_ind), False).jacobian
+    s = fixture.tau[1:] - fixture.tau[0]
+    d = (fixture.wrench[1:] - fixture.wrench[0]) @ jac
+    ss = np.sum(s**2, axis=0)
+    if np.any(ss == 0):
+        raise IdentificationError("a joint was not pushed against the fixture: its drive gain is unknown")
+    gain = np.sum(d * s, axis=0) / ss
+    resid = d - s * gain
+    dof = max(1, len(s) - 1)
+    sigma = np.sqrt(np.sum(resid**2, axis=0) / dof / ss)
+    return gain, sigma

@@ -1,0 +1,296 @@
+"""Data for identification: the simulated device moved by its own motors, a static push against
+a fixture read by the F/T sensor, and a real device's log read from CSV.
+
+Excitation run (:func:`run_excitation`): the TRUE device (``mech.with_mass_scale``, the drives'
+friction, gain errors and current limit of :class:`~haptic_pin.simulation.config.DeviceConfig`)
+follows a joint trajectory under a joint-space tracking law on the controller's nominal model,
+computed torque plus PD on the encoder estimates,
+
+    tau_cmd = M_nom(q_e) (a_d + K_p (q_d - q_e) + K_d (v_d - v_e)) + h_nom(q_e, v_e)
+            = S^T rnea_nom(q_e, v_e, S a_cmd + Sdot v_e),
+
+with no hand on the tool. Its constrained dynamics are integrated as the coupled mode of
+:func:`haptic_pin.simulation.simulate` does (semi-implicit Euler, ``config.substeps`` per
+control period, the command held over the period, the friction's steep slope near zero speed
+taken implicitly, linearised): (M_ind + dt df/dv) a = tau_drive - f(v) - h_ind. Recorded at the
+control rate: the encoder angles and the commanded torques (what a real device logs), and, for a
+run with ideal encoders (``counts_per_rev`` all 0), also the true v and the true acceleration at
+the start of each period, a = M_ind^-1 (tau_drive - f(v) - h_ind) (what exact sensors would give).
+
+Fixture push (:func:`run_fixture_push`): the tool clamped to a rigid fixture (v = 0) at one pose;
+the controller commands a gravity-compensating torque plus a set of joint-torque steps, and the
+F/T sensor reads the wrench on the fixture, F = J^-T (tau_drive - g_true(q)), averaged over the
+hold. The drive gain follows from differences of pushes (see
+:func:`haptic_pin.identification.estimation.drive_gains`).
+
+CSV log (:func:`read_log_csv`): a header line naming the columns with their units in brackets,
+``t [s]``, ``q.<joint> [rad]`` (or ``[deg]``) and ``tau.<joint> [N m]`` (or ``[mN m]``) for
+every independent joint, then one row per control sample. Lines starting with ``#`` are comments.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg.lapack import dgesv
+
+from .. import dynamics
+from ..exceptions import DataError, LoopClosureError, WorkspaceError
+from ..simulation.config import SimulationConfig
+from ..simulation.device import Drives, ForceSensor, JointEstimator
+from .excitation import FourierTrajectory
+
+__all__ = [
+    "ExperimentData",
+    "FixtureData",
+    "read_log_csv",
+    "run_excitation",
+    "run_fixture_push",
+    "write_log_csv",
+]
+
+
+@dataclass(frozen=True)
+class ExperimentData:
+    """A recorded motion of the device at the control rate, N samples."""
+
+    time: np.ndarray
+    """[s], shape (N,), increasing."""
+    q: np.ndarray
+    """Encoder joint angles q_ind [rad], shape (N, n_ind)."""
+    tau: np.ndarray
+    """Commanded joint torques [N m], shape (N, n_ind) (the drives' demand; true torque = gain x this)."""
+    v: np.ndarray | None = None
+    """Exact v_ind [rad/s] (ideal-sensor runs only), shape (N, n_ind)."""
+    a: np.ndarray | None = None
+    """Exact a_ind [rad/s^2] (ideal-sensor runs only), shape (N, n_ind)."""
+    saturated: np.ndarray | None = None
+    """Whether a drive hit its current limit, shape (N,) (None: not known)."""
+    source: str = "simulated"
+
+    @property
+    def rate(self) -> float:
+        """Mean sample rate [Hz]."""
+        return (len(self.time) - 1) / float(self.time[-1] - self.time[0])
+
+
+@dataclass(frozen=True)
+class FixtureData:
+    """Static pushes against a fixture at one pose."""
+
+    q_ind: np.ndarray
+    """The clamped pose [rad], shape (n_ind,)."""
+    tau: np.ndarray
+    """Commanded joint torques of each push [N m], shape (P, n_ind)."""
+    wrench: np.ndarray
+    """Mean F/T reading of each push, task coordinates [N, N m], shape (P, 5)."""
+
+
+def _period_constants(config: SimulationConfig):
+    return 1.0 / config.rate, int(config.substeps)
+
+
+def run_excitation(
+    config: SimulationConfig,
+    mech,
+    trajectory: FourierTrajectory,
+    duration: float,
+    bandwidth: float = 15.0,
+    progress=None,
+) -> ExperimentData:
+    """Run ``trajectory`` for ``duration`` [s] on the simulated true device (module docstring).
+
+    Args:
+        config: the device, encoders, rate and substeps (``config.device``, ``.encoder``).
+        mech: the controller's nominal model; the true device is ``mech.with_mass_scale``.
+        bandwidth: of the PD tracking loop [Hz] (K_p = w^2, K_d = 2 w, critically damped).
+        progress: optional callable(n_samples_done_since_last_call).
+
+    Raises:
+        WorkspaceError: the device left its joint limits or the loops failed to close.
+    """
+    period, substeps = _period_constants(config)
+    dt = period / substeps
+    true_mech = mech.with_mass_scale(config.device.mass_scale)
+    ctrl = mech.clone()
+    drives = Drives(mech.actuators, config.device)
+    estimator = JointEstimator(config.encoder, drives.ratio, period)
+    exact = estimator.exact
+    w = 2.0 * math.pi * bandwidth
+    kp, kd = w * w, 2.0 * w
+    n = int(math.floor(duration * config.rate + 1e-9)) + 1
+    time = np.arange(n) * period
+    q_d, v_d, a_d = trajectory.evaluate(time)
+    n_ind = mech.n_ind
+    q_rec, tau_rec = np.empty((n, n_ind)), np.empty((n, n_ind))
+    v_rec, a_rec = (np.empty((n, n_ind)), np.empty((n, n_ind))) if exact else (None, None)
+    saturated = np.zeros(n, dtype=bool)
+    model, data = true_mech.model, true_mech.data
+    q, v = q_d[0].copy(), np.zeros(n_ind)
+    a = np.zeros(n_ind)
+    diagonal = np.diag_indices(n_ind)
+    for k in range(n):
+        try:
+            q_e, v_e, _ = estimator.update(q, v, a)
+            st_c = ctrl.chain.joint_state(q_e, v_e)
+            a_cmd = a_d[k] + kp * (q_d[k] - q_e) + kd * (v_d[k] - v_e)
+            tau_cmd = dynamics.inverse_dynamics(ctrl.model, ctrl.data, st_c, a_cmd)
+            tau_drive, sat = drives.apply(tau_cmd)
+            for j in range(substeps):
+                st = true_mech.chain.joint_state(q, v)
+                mass, h_ind = dynamics.mass_and_bias(model, data, st)
+                rhs = tau_drive - drives.friction(v) - h_ind
+                if j == 0:
+                    q_rec[k] = estimator.quantise(q) if not exact else q
+                    if exact:
+                        _, _, a_true, _ = dgesv(mass, rhs)
+                        v_rec[k], a_rec[k] = v, a_true
+                lhs = mass.copy()
+                lhs[diagonal] += dt * drives.friction_slope(v)
+                _, _, a, info = dgesv(lhs, rhs)
+                if info:
+                    raise LoopClosureError("singular mass matrix", float("nan"), 0)
+                v = v + dt * a
+                q = q + dt * v
+            if not np.all(np.isfinite(q)) or not mech.within_limits(q):
+                raise LoopClosureError("the device left its joint limits", float("nan"), 0)
+        except LoopClosureError as exc:
+            raise WorkspaceError(f"the excitation run failed at t = {time[k]:.3f} s: {exc}") from None
+        tau_rec[k], saturated[k] = tau_cmd, sat
+        if progress is not None and k % 500 == 499:
+            progress(500)
+    return ExperimentData(time, q_rec, tau_rec, v_rec, a_rec, saturated, "simulated")
+
+
+def run_fixture_push(
+    config: SimulationConfig, mech, q_ind=None, fraction: float = 0.3, hold: float = 0.5, seed: int = 0
+) -> FixtureData:
+    """Static pushes of the simulated true device against a fixture at ``q_ind`` (default home).
+
+    The controller commands its model's gravity torque plus 0 and +-``fraction`` of each drive's
+    peak joint torque on one joint at a time (2 n_ind + 1 pushes), each held ``hold`` [s]; the
+    F/T sensor (noise, bias, filter of ``config.sensor``) is read at the control rate and averaged
+    over the second half of each hold.
+    """
+    period = 1.0 / config.rate
+    q_ind = mech.home.copy() if q_ind is None else np.asarray(q_ind, dtype=float)
+    true_mech = mech.with_mass_scale(config.device.mass_scale)
+    drives = Drives(mech.actuators, config.device)
+    sensor = ForceSensor(config.sensor, period, np.random.default_rng(seed))
+    g_nom = mech.gravity(q_ind)
+    g_true = true_mech.gravity(q_ind)
+    jac = true_mech.state(q_ind, np.zeros(mech.n_ind), False).jacobian
+    peak = np.array([a.peak_joint_torque for a in mech.actuators])
+    steps = [np.zeros(mech.n_ind)]
+    for i in range(mech.n_ind):
+        for sign in (1.0, -1.0):
+            e = np.zeros(mech.n_ind)
+            e[i] = sign * fraction * peak[i]
+            steps.append(e)
+    n_hold = max(2, int(round(hold * config.rate)))
+    taus, wrenches = [], []
+    for step in steps:
+        tau_cmd = g_nom + step
+        tau_drive, _ = drives.apply(tau_cmd)
+        wrench = np.linalg.solve(jac.T, tau_drive - g_true)  # the static balance, friction 0 at rest
+        readings = np.array([sensor.read(wrench).copy() for _ in range(n_hold)])
+        taus.append(tau_cmd)
+        wrenches.append(readings[n_hold // 2 :].mean(axis=0))
+    return FixtureData(q_ind, np.array(taus), np.array(wrenches))
+
+
+# ---------------------------------------------------------------------- CSV logs
+_ANGLE_UNITS = {"rad": 1.0, "deg": math.pi / 180.0}
+_TORQUE_UNITS = {"N m": 1.0, "Nm": 1.0, "mN m": 1e-3, "mNm": 1e-3}
+
+
+def _split_header(name: str):
+    name = name.strip()
+    if "[" in name and name.endswith("]"):
+        base, unit = name[:-1].split("[", 1)
+        return base.strip(), unit.strip()
+    return name, None
+
+
+def write_log_csv(path: str | Path, data: ExperimentData, joints) -> None:
+    """Write a log in the format :func:`read_log_csv` reads (angles [rad], torques [N m])."""
+    header = ["t [s]"] + [f"q.{j} [rad]" for j in joints] + [f"tau.{j} [N m]" for j in joints]
+    with open(path, "w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(header)
+        for t, q, tau in zip(data.time, data.q, data.tau):
+            writer.writerow([repr(float(t))] + [repr(float(x)) for x in q] + [repr(float(x)) for x in tau])
+
+
+def read_log_csv(path: str | Path, mech) -> ExperimentData:
+    """A device log (module docstring) as :class:`ExperimentData` in SI units.
+
+    Raises:
+        DataError: the file cannot be read; a column is missing or has no or an unknown unit;
+            a value is not a finite number; time does not increase; an angle is outside its
+            joint's limits (each with the file and line).
+    """
+    path = str(path)
+    joints = mech.independent_joints
+    try:
+        with open(path, newline="") as stream:
+            lines = [(i + 1, line) for i, line in enumerate(stream) if line.strip() and not line.lstrip().startswith("#")]
+    except OSError as exc:
+        raise DataError(f"cannot read the log ({exc.strerror})", path) from None
+    except UnicodeDecodeError:
+        raise DataError("not a text file", path) from None
+    if not lines:
+        raise DataError("no header line", path)
+    header_line, header = lines[0][0], next(csv.reader([lines[0][1]]))
+    columns = {}
+    for index, raw in enumerate(header):
+        name, unit = _split_header(raw)
+        columns[name] = (index, unit)
+    wanted = ["t"] + [f"q.{j}" for j in joints] + [f"tau.{j}" for j in joints]
+    missing = [c for c in wanted if c not in columns]
+    if missing:
+        raise DataError(f"missing columns {', '.join(missing)} (need {', '.join(wanted)}, units in [])", path, header_line)
+    scales = []
+    for name in wanted:
+        unit = columns[name][1]
+        table = {"t": {"s": 1.0, "ms": 1e-3}}.get(name) or (_ANGLE_UNITS if name.startswith("q.") else _TORQUE_UNITS)
+        if unit not in table:
+            raise DataError(
+                f"column {name!r} needs a unit in brackets, one of {', '.join(table)} (got {unit!r})", path, header_line
+            )
+        scales.append(table[unit])
+    idx = [columns[name][0] for name in wanted]
+    rows, numbers = [], []
+    for line_no, text in lines[1:]:
+        fields = next(csv.reader([text]))
+        try:
+            values = [float(fields[i]) for i in idx]
+        except (IndexError, ValueError):
+            raise DataError(f"expected {len(header)} numbers, got {text.strip()[:60]!r}", path, line_no) from None
+        if not all(math.isfinite(x) for x in values):
+            raise DataError("a value is NaN or infinite", path, line_no)
+        rows.append(values)
+        numbers.append(line_no)
+    if len(rows) < 10:
+        raise DataError(f"only {len(rows)} samples (need >= 10)", path)
+    table = np.array(rows) * np.array(scales)
+    t = table[:, 0]
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if len(bad):
+        raise DataError("time does not increase", path, numbers[bad[0] + 1])
+    n = len(joints)
+    q, tau = table[:, 1 : 1 + n], table[:, 1 + n :]
+    outside = (q < mech.lower_limits) | (q > mech.upper_limits)
+    if outside.any():
+        k, i = np.argwhere(outside)[0]
+        raise DataError(
+            f"{joints[i]} = {q[k, i]:.4g} rad is outside its limits [{mech.lower_limits[i]:.4g}, "
+            f"{mech.upper_limits[i]:.4g}]",
+            path,
+            numbers[k],
+        )
+    return ExperimentData(t - t[0], q, tau, source=path)
