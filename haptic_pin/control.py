@@ -105,13 +105,17 @@ class OpenLoopController:
     Args:
         mech: the controller's model of the device (nominal masses, drives).
         environment: the virtual environment (Eq. 8).
+        torque_compensation: optional callable(tau_ind, v_ind) -> the torque demand [N m], applied
+            to the computed torque (e.g. identified friction and drive gains,
+            :class:`haptic_pin.identification.model.DriveCompensation`); None sends tau as is.
     """
 
     closed = False
 
-    def __init__(self, mech, environment: VirtualEnvironment):
+    def __init__(self, mech, environment: VirtualEnvironment, torque_compensation=None):
         self.mech = mech
         self.environment = environment
+        self.torque_compensation = torque_compensation
 
     def desired_wrench(self, state: ChainState, v_ind: np.ndarray) -> np.ndarray:
         """F_des = F_r at the (estimated) tool pose and velocity, shape (5,)."""
@@ -152,7 +156,10 @@ class OpenLoopController:
         """
         f_des = self.desired_wrench(state, v_ind)
         wrench = self.force_command(f_des, f_sensor, saturated, period, f_des_of_reading)
-        return computed_torque(self.mech, state, a_ind, wrench), f_des
+        tau = computed_torque(self.mech, state, a_ind, wrench)
+        if self.torque_compensation is not None:
+            tau = self.torque_compensation(tau, v_ind)
+        return tau, f_des
 
 
 class ClosedLoopController(OpenLoopController):
@@ -160,15 +167,17 @@ class ClosedLoopController(OpenLoopController):
     tau = J^T (M_m vdot + V_m + G_m + F_in).
 
     Args:
-        mech, environment: as :class:`OpenLoopController`.
+        mech, environment, torque_compensation: as :class:`OpenLoopController`.
         gains: :class:`PIDGains`.
         full_scale: per-axis full scale (for the integral clamp), shape (5,).
     """
 
     closed = True
 
-    def __init__(self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray):
-        super().__init__(mech, environment)
+    def __init__(
+        self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray, torque_compensation=None
+    ):
+        super().__init__(mech, environment, torque_compensation)
         self.gains = gains
         self.limit = gains.integral_limit * np.asarray(full_scale, dtype=float)
         self.reset()

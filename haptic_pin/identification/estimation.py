@@ -279,9 +279,7 @@ def _log_cholesky(J: np.ndarray) -> np.ndarray:
     U = P @ np.linalg.cholesky(P @ J @ P) @ P
     alpha = np.log(U[3, 3])
     Un = U / U[3, 3]
-    return np.array(
-        [alpha, *np.log(np.diag(Un)[:3]), Un[0, 1], Un[1, 2], Un[0, 2], Un[0, 3], Un[1, 3], Un[2, 3]]
-    )
+    return np.array([alpha, *np.log(np.diag(Un)[:3]), Un[0, 1], Un[1, 2], Un[0, 2], Un[0, 3], Un[1, 3], Un[2, 3]])
 
 
 def _from_log_cholesky(x: np.ndarray) -> np.ndarray:
@@ -329,9 +327,9 @@ def _consistent_fit(base, R, z, theta_start, theta0, scale, prior_weight):
             for j in range(10):
                 e = np.zeros(10)
                 e[j] = h
-                dtheta[10 * b : 10 * b + 10, 10 * b + j] = (
-                    _from_log_cholesky(xb + e) - _from_log_cholesky(xb - e)
-                ) / (2 * h)
+                dtheta[10 * b : 10 * b + 10, 10 * b + j] = (_from_log_cholesky(xb + e) - _from_log_cholesky(xb - e)) / (
+                    2 * h
+                )
         with np.errstate(over="ignore", invalid="ignore"):
             out = A @ dtheta
         return np.where(np.isfinite(out), out, 0.0)
@@ -403,9 +401,7 @@ def _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weig
     theta = completed
     if violations or force_consistent:
         theta = _consistent_fit(base, R, Q.T @ yw, completed, theta_nominal, scale, prior_weight * np.sqrt(s2))
-    return FitResult(
-        base, theta_b, sigma_pct, theta_ols, theta, not violations, violations, gain, cond, joint_sigma, M
-    )
+    return FitResult(base, theta_b, sigma_pct, theta_ols, theta, not violations, violations, gain, cond, joint_sigma, M)
 
 
 def drive_gains(fixture: FixtureData, mech) -> tuple[np.ndarray, np.ndarray]:

@@ -174,7 +174,9 @@ def random_excitation(
     centre = mech.home if q0 is None else np.asarray(q0, dtype=float)
     # coefficients in proportion to each joint's range, so that a long-range joint (the roll)
     # moves in proportion: the common scale is then set by the tightest constraint
-    span = np.where(np.isfinite(mech.upper_limits - mech.lower_limits), mech.upper_limits - mech.lower_limits, 2 * np.pi)
+    span = np.where(
+        np.isfinite(mech.upper_limits - mech.lower_limits), mech.upper_limits - mech.lower_limits, 2 * np.pi
+    )
     a_free, b_free = rng.normal(0.0, 1.0, (2, n, harmonics - 1)) * (0.5 * span)[:, None]
 
     def make(scale):
@@ -221,7 +223,16 @@ def design_excitation(
     """
     with single_blas_thread():
         return _design(
-            base, f0, harmonics, seed, n_check, margin, max_velocity, torque_fraction, det_fraction, max_evaluations,
+            base,
+            f0,
+            harmonics,
+            seed,
+            n_check,
+            margin,
+            max_velocity,
+            torque_fraction,
+            det_fraction,
+            max_evaluations,
             progress,
         )
 

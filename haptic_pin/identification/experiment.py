@@ -238,7 +238,9 @@ def read_log_csv(path: str | Path, mech) -> ExperimentData:
     joints = mech.independent_joints
     try:
         with open(path, newline="") as stream:
-            lines = [(i + 1, line) for i, line in enumerate(stream) if line.strip() and not line.lstrip().startswith("#")]
+            lines = [
+                (i + 1, line) for i, line in enumerate(stream) if line.strip() and not line.lstrip().startswith("#")
+            ]
     except OSError as exc:
         raise DataError(f"cannot read the log ({exc.strerror})", path) from None
     except UnicodeDecodeError:
@@ -253,7 +255,9 @@ def read_log_csv(path: str | Path, mech) -> ExperimentData:
     wanted = ["t"] + [f"q.{j}" for j in joints] + [f"tau.{j}" for j in joints]
     missing = [c for c in wanted if c not in columns]
     if missing:
-        raise DataError(f"missing columns {', '.join(missing)} (need {', '.join(wanted)}, units in [])", path, header_line)
+        raise DataError(
+            f"missing columns {', '.join(missing)} (need {', '.join(wanted)}, units in [])", path, header_line
+        )
     scales = []
     for name in wanted:
         unit = columns[name][1]

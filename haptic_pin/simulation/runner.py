@@ -150,6 +150,7 @@ class _Estimates:
         self.tau_model = dynamics.inverse_dynamics_along(mech.model, mech.data, states, a_e)  # (N, n_ind)
         self.jac_t = np.ascontiguousarray(states.jacobian.transpose(0, 2, 1))  # (N, n_ind, 5)
         self.f_des = controller.desired_wrenches(states, v_e)  # (N, 5)
+        self.v = v_e  # (N, n_ind), for a torque compensation
 
 
 def simulate(
@@ -157,6 +158,8 @@ def simulate(
     mech: Mechanism | None = None,
     session: Session | None = None,
     progress=None,
+    controller_mech: Mechanism | None = None,
+    torque_compensation=None,
 ) -> SimulationResult:
     """Run the configured force-control simulation.
 
@@ -167,6 +170,11 @@ def simulate(
         session: the user motion (default: from ``config.session``, generated or read from CSV).
         progress: optional callable(n_samples_done_since_last_call) for a progress bar; the
             total is :func:`progress_total`.
+        controller_mech: the controller's model when it is not ``mech`` (e.g. an identified
+            one); the simulated device stays ``mech`` with the mass scale.
+        torque_compensation: optional callable(tau_ind, v_ind) -> demand, affine in tau with a
+            ``gain`` attribute (tau + f(v)) / gain (the identified drives,
+            :class:`~haptic_pin.identification.model.DriveCompensation`), applied to the laws' torques.
 
     Returns:
         :class:`SimulationResult`.
@@ -186,9 +194,13 @@ def simulate(
     env = config.environment
     plant = estimates = reference = None  # what the laws share: the device along the motion and
     # the controller's estimates of it (replay), or the hand's reference (coupled)
+    ctrl_model = controller_mech or mech
     if config.mode == "replay":
         plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
-        estimates = _Estimates(OpenLoopController(mech.clone(), env), config, plant, traj, progress)
+        estimates = _Estimates(OpenLoopController(ctrl_model.clone(), env), config, plant, traj, progress)
+        if torque_compensation is not None:  # (tau + f(v_e)) / gain, on the precomputed terms
+            estimates.tau_model = torque_compensation(estimates.tau_model, estimates.v)
+            estimates.jac_t = estimates.jac_t / np.asarray(torque_compensation.gain)[:, None]
     else:
         reference = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
@@ -199,11 +211,11 @@ def simulate(
         if name not in laws:
             continue
         t0 = _time.perf_counter()
-        ctrl_mech = mech.clone()  # the model given, with its own warm starts
+        ctrl_mech = ctrl_model.clone()  # the model given, with its own warm starts
         if name == "open_loop":
-            controller = OpenLoopController(ctrl_mech, env)
+            controller = OpenLoopController(ctrl_mech, env, torque_compensation)
         else:
-            controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE)
+            controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE, torque_compensation)
         rng = np.random.default_rng(seed)
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)

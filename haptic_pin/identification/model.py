@@ -1,0 +1,207 @@
+"""The identified model: written to a folder, read back, and turned into what a controller uses.
+
+``model.json`` holds, in SI units: the mechanism's files (URDF and loop-closure sidecar, so the
+tree and loops are rebuilt from them), the standard parameters by name (10 per body in
+Pinocchio's order, then armature, Coulomb and viscous friction per independent joint, all at the
+joint), the base parameters with their relative standard deviations, the drive gains (true torque
+per commanded torque) and the friction velocity v_s. :meth:`IdentifiedModel.mechanism` rebuilds a
+:class:`~haptic_pin.mechanism.Mechanism` with the identified inertias and armature (its URDF and
+sidecar unchanged: what the CAD model got wrong is in the parameters), and
+:meth:`IdentifiedModel.compensation` the drive model a control law applies to its torque demand.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import ModelError
+
+__all__ = ["FORMAT", "DriveCompensation", "IdentifiedModel", "load_identified_model"]
+
+FORMAT = "haptic-pin identified model 1"
+
+
+@dataclass(frozen=True)
+class DriveCompensation:
+    """The identified drives as a controller uses them: the demand that makes the drives deliver
+    tau to the mechanism, through its friction and the drives' gain error,
+
+        tau_demand = (tau + c tanh(v / v_c) + b v) / G     [N m], per independent joint,
+
+    with v the controller's velocity estimate and v_c the identified model's v_s unless widened
+    (``sign_velocity`` of :meth:`IdentifiedModel.compensation`): a sharp sign turns encoder
+    noise at rest into torque chatter, a wide one under-compensates slow motion; on the default
+    session the identified v_s (1 mrad/s) gave the smallest open-loop force error.
+    """
+
+    gain: np.ndarray
+    """G: true joint torque per commanded one [-], shape (n_ind,)."""
+    coulomb: np.ndarray
+    """c [N m], shape (n_ind,)."""
+    viscous: np.ndarray
+    """b [N m s/rad], shape (n_ind,)."""
+    velocity: float
+    """v_c [rad/s]."""
+
+    def friction(self, v_ind: np.ndarray) -> np.ndarray:
+        """c tanh(v / v_c) + b v [N m], the shape of v_ind ((n_ind,) or (N, n_ind))."""
+        return self.coulomb * np.tanh(v_ind / self.velocity) + self.viscous * v_ind
+
+    def __call__(self, tau_ind: np.ndarray, v_ind: np.ndarray) -> np.ndarray:
+        """The demand for joint torques tau_ind at velocities v_ind (shapes (n_ind,) or (N, n_ind))."""
+        return (tau_ind + self.friction(v_ind)) / self.gain
+
+
+@dataclass(frozen=True)
+class IdentifiedModel:
+    """What identification found (module docstring)."""
+
+    names: tuple[str, ...]
+    theta: np.ndarray
+    """Standard parameters, shape (n_params,)."""
+    joints: tuple[str, ...]
+    gain: np.ndarray
+    """Drive gains [-], shape (n_ind,)."""
+    gain_sigma: np.ndarray
+    """Their standard deviations [-], shape (n_ind,)."""
+    friction_velocity: float
+    base_names: tuple[str, ...] = ()
+    theta_base: np.ndarray | None = None
+    sigma_percent: np.ndarray | None = None
+    urdf: str | None = None
+    loops: str | None = None
+    info: dict | None = None
+
+    def _values(self, kind: str) -> np.ndarray:
+        index = {n: i for i, n in enumerate(self.names)}
+        return np.array([self.theta[index[f"{j}.{kind}"]] for j in self.joints])
+
+    @property
+    def coulomb(self) -> np.ndarray:
+        """Coulomb friction per independent joint, at the joint [N m]."""
+        return self._values("coulomb")
+
+    @property
+    def viscous(self) -> np.ndarray:
+        """Viscous friction per independent joint, at the joint [N m s/rad]."""
+        return self._values("viscous")
+
+    @property
+    def armature(self) -> np.ndarray:
+        """Armature per independent joint [kg m^2]."""
+        return self._values("armature")
+
+    def mechanism(self, mech=None):
+        """A :class:`Mechanism` with the identified inertias and armature.
+
+        Args:
+            mech: the mechanism of the same files to start from (default: rebuilt from ``urdf``
+                and ``loops``).
+
+        Raises:
+            ModelError: the parameters do not match the mechanism's bodies and joints.
+        """
+        from ..mechanism import Mechanism
+
+        if mech is None:
+            mech = Mechanism.from_urdf(self.urdf, loops=self.loops)
+        out = mech.clone()
+        model = out.model
+        if tuple(out.independent_joints) != self.joints:
+            raise ModelError(f"the identified model is of joints {self.joints}, not {out.independent_joints}")
+        index = {n: i for i, n in enumerate(self.names)}
+        from .regressor import INERTIAL_NAMES
+
+        for i in range(1, model.njoints):
+            body = model.names[i]
+            try:
+                params = np.array([self.theta[index[f"{body}.{p}"]] for p in INERTIAL_NAMES])
+            except KeyError:
+                raise ModelError(f"the identified model has no parameters for body {body!r}") from None
+            model.inertias[i] = pin.Inertia.FromDynamicParameters(params)
+        model.armature[out.chain.idx_ind] = self.armature
+        return out
+
+    def compensation(self, sign_velocity: float = 0.0) -> DriveCompensation:
+        """The identified drives for a control law (:class:`DriveCompensation`), its Coulomb
+        velocity max(v_s, ``sign_velocity``) [rad/s]."""
+        return DriveCompensation(
+            self.gain.copy(), self.coulomb, self.viscous, max(self.friction_velocity, sign_velocity)
+        )
+
+    def to_dict(self) -> dict:
+        out = {
+            "format": FORMAT,
+            "units": "SI: kg, m, s, rad, N m; inertial parameters about each body's joint frame origin",
+            "urdf": self.urdf,
+            "loops": self.loops,
+            "independent_joints": list(self.joints),
+            "friction_velocity": self.friction_velocity,
+            "drive_gain": self.gain.tolist(),
+            "drive_gain_sigma": self.gain_sigma.tolist(),
+            "parameters": {n: float(v) for n, v in zip(self.names, self.theta)},
+        }
+        if self.theta_base is not None:
+            out["base_parameters"] = [
+                {"name": n, "value": float(v), "sigma_percent": float(s)}
+                for n, v, s in zip(self.base_names, self.theta_base, self.sigma_percent)
+            ]
+        if self.info:
+            out["info"] = self.info
+        return out
+
+    def write(self, folder: str | Path) -> Path:
+        """Write ``model.json`` into ``folder`` (created); returns its path."""
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / "model.json"
+        path.write_text(json.dumps(self.to_dict(), indent=2))
+        return path
+
+
+def load_identified_model(folder: str | Path) -> IdentifiedModel:
+    """Read ``model.json`` from a folder written by :meth:`IdentifiedModel.write` (or the file).
+
+    Raises:
+        ModelError: missing, unreadable or not an identified model.
+    """
+    path = Path(folder)
+    if path.is_dir():
+        path = path / "model.json"
+    try:
+        raw = json.loads(path.read_text())
+    except OSError as exc:
+        raise ModelError(f"cannot read the identified model {path}: {exc.strerror}", str(path)) from None
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path} is not JSON: {exc}", str(path)) from None
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        raise ModelError(f"{path} is not a haptic-pin identified model (format {FORMAT!r})", str(path))
+    try:
+        params = raw["parameters"]
+        base = raw.get("base_parameters") or []
+        n = len(raw["independent_joints"])
+        gain = np.asarray(raw["drive_gain"], dtype=float)
+        model = IdentifiedModel(
+            names=tuple(params),
+            theta=np.array([float(v) for v in params.values()]),
+            joints=tuple(raw["independent_joints"]),
+            gain=gain,
+            gain_sigma=np.asarray(raw.get("drive_gain_sigma", [0.0] * n), dtype=float),
+            friction_velocity=float(raw["friction_velocity"]),
+            base_names=tuple(b["name"] for b in base),
+            theta_base=np.array([b["value"] for b in base]) if base else None,
+            sigma_percent=np.array([b["sigma_percent"] for b in base]) if base else None,
+            urdf=raw.get("urdf"),
+            loops=raw.get("loops"),
+            info=raw.get("info"),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelError(f"{path}: malformed identified model ({exc})", str(path)) from None
+    if gain.shape != (n,) or not np.all(np.isfinite(gain)) or np.any(gain <= 0):
+        raise ModelError(f"{path}: drive_gain must be {n} positive numbers", str(path))
+    return model
