@@ -77,6 +77,13 @@ def _positive(ctx, param, value):
 )
 @click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (five task dofs).")
 @click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
+@click.option(
+    "--model",
+    "model_dir",
+    type=click.Path(),
+    help="An identified model (folder of 'haptic identify'): the controller's model and its friction and "
+    "drive-gain compensation; the simulated device stays the configured one.",
+)
 def simulate_cmd(
     control,
     mode,
@@ -95,6 +102,7 @@ def simulate_cmd(
     as_json,
     urdf,
     loops,
+    model_dir,
 ):
     """Force control of the haptic device against a testing session (Figs. 5-10).
 
@@ -129,14 +137,20 @@ def simulate_cmd(
     mech = load_mechanism(urdf, loops)
     if mech.n_ind != 5:
         raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
+    extra = {}
+    if model_dir is not None:
+        from haptic_pin.identification.model import load_identified_model
+
+        identified = load_identified_model(model_dir)
+        extra = {"controller_mech": identified.mechanism(mech), "torque_compensation": identified.compensation()}
     total = progress_total(config)
     # a progress bar (on stderr) for runs longer than about a second
     show = total > 3000 and sys.stderr.isatty()
     if show:
         with click.progressbar(length=total, label="simulating", file=sys.stderr, show_eta=True) as bar:
-            result = simulate(config, mech, progress=bar.update)
+            result = simulate(config, mech, progress=bar.update, **extra)
     else:
-        result = simulate(config, mech)
+        result = simulate(config, mech, **extra)
     written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=not no_plots)
     if as_json:
         click.echo(summary_json(result))

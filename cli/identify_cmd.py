@@ -1,0 +1,116 @@
+"""``haptic identify``: identify the device's dynamics from its own motion."""
+
+from __future__ import annotations
+
+import click
+
+from haptic_pin import ConfigError
+from haptic_pin.simulation import SimulationConfig, load_config
+
+from ._common import load_mechanism
+from ._output import result_folder
+
+
+def _positive(ctx, param, value):
+    if value is not None and not value > 0:
+        raise click.BadParameter(f"must be > 0, got {value}")
+    return value
+
+
+@click.command()
+@click.option(
+    "--data",
+    "data_file",
+    type=click.Path(dir_okay=False),
+    help="A real device's log (CSV: 't [s]', 'q.<joint> [rad]', 'tau.<joint> [N m]' per independent joint) "
+    "instead of the simulated excitation; its last 30 %% validates.",
+)
+@click.option(
+    "--config",
+    "config_file",
+    type=click.Path(dir_okay=False),
+    help="TOML or JSON parameters of the simulated device (as for 'haptic simulate').",
+)
+@click.option("--duration", type=float, default=15.0, show_default=True, callback=_positive, help="Excitation [s].")
+@click.option(
+    "--validation-duration", type=float, default=10.0, show_default=True, callback=_positive, help="Validation run [s]."
+)
+@click.option("--harmonics", type=int, default=4, show_default=True, help="Fourier harmonics per joint (>= 2).")
+@click.option("--period", type=float, default=5.0, show_default=True, callback=_positive, help="Excitation period [s].")
+@click.option("--evaluations", type=int, default=600, show_default=True, help="Budget of the excitation optimiser.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seeds the excitation and the sensor noise.")
+@click.option("--out", type=click.Path(file_okay=False), help="Result folder (default: new, timestamped).")
+@click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
+@click.option("--no-plots", is_flag=True, help="Write no figures.")
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print report.json on stdout; files are then written only with --out."
+)
+@click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism.")
+@click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
+def identify_cmd(
+    data_file,
+    config_file,
+    duration,
+    validation_duration,
+    harmonics,
+    period,
+    evaluations,
+    seed,
+    out,
+    force,
+    no_plots,
+    as_json,
+    urdf,
+    loops,
+):
+    """Identify the device's dynamics from its own motion: base parameters, friction, drive gains.
+
+    Designs a Fourier excitation optimised for the condition number of the closed chain's base
+    regressor, runs it on the simulated device (every imperfection of the config: heavier links,
+    friction, drive-gain errors, quantised encoders, current limit) with a joint-space tracking
+    law, pushes against a fixture to read the drive gains with the F/T sensor, fits (weighted
+    least squares, physically consistent), and validates on a second trajectory. Writes
+    model.json (use it with 'haptic simulate --model DIR'), report.txt/.json, the recorded log
+    excitation.csv and the figures. Nothing is written when a step fails.
+    """
+    from haptic_pin.identification.experiment import read_log_csv
+    from haptic_pin.identification.pipeline import identify
+    from haptic_pin.identification.report import report_table, summary_json, write_identification
+
+    if harmonics < 2:
+        raise click.BadParameter(
+            "must be >= 2 (the first harmonic is fixed by the start at rest)", param_hint="--harmonics"
+        )
+    if evaluations < 1:
+        raise click.BadParameter("must be >= 1", param_hint="--evaluations")
+    config = load_config(config_file) if config_file else SimulationConfig()
+    config = config.replace({"seed": seed})
+    folder = None if (as_json and out is None) else result_folder(out, force, "identify")
+    mech = load_mechanism(urdf, loops)
+    if mech.n_ind != 5 and data_file is None:
+        raise ConfigError(f"the simulated device needs five task dofs; this mechanism has {mech.n_ind}")
+    data = read_log_csv(data_file, mech) if data_file else None
+
+    def progress(message):
+        click.echo(f"identify: {message}", err=True)
+
+    result = identify(
+        config,
+        mech,
+        data=data,
+        duration=duration,
+        validation_duration=validation_duration,
+        harmonics=harmonics,
+        f0=1.0 / period,
+        seed=seed,
+        max_evaluations=evaluations,
+        progress=progress,
+    )
+    written = [] if folder is None else write_identification(result, folder, plots=not no_plots)
+    if as_json:
+        click.echo(summary_json(result))
+        return
+    click.echo(report_table(result))
+    click.echo("wall time: " + ", ".join(f"{k} {v:.1f} s" for k, v in result.wall_time.items()))
+    if folder is not None:
+        click.echo(f"{len(written)} files in {folder}/")

@@ -1,0 +1,100 @@
+"""Writing an identification: the model file, the report (table, JSON), the recorded log and
+the figures, staged in a hidden folder and moved in at the end (a failure writes nothing)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .experiment import write_log_csv
+
+__all__ = ["report_table", "write_identification"]
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        obj = obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def summary_json(result) -> str:
+    """``result.summary()`` as JSON text."""
+    return json.dumps(_clean(result.summary()), indent=2)
+
+
+def report_table(result) -> str:
+    """The report as text: parameter table with %sigma, cond, gains, validation error per joint."""
+    f, m = result.fit, result.model
+    lines = []
+    if result.design is not None:
+        d = result.design
+        lines.append(
+            f"excitation: cond(W_b, unit columns) {d.cond_before:.4g} -> {d.cond_after:.4g} "
+            f"({d.evaluations} evaluations)"
+        )
+    lines.append(
+        f"data: {f.samples} samples fitted, cond {f.cond:.4g}; {f.base.rank} base parameters "
+        f"(rank tolerance {f.base.tolerance:g}); plain fit "
+        + (
+            "physically consistent"
+            if f.consistent_plain
+            else f"inconsistent ({len(f.violations_plain)} issues): consistent log-Cholesky fit used"
+        )
+    )
+    lines.append("")
+    lines.append(f"{'base parameter':<60}{'WLS':>13}{'%sigma':>9}{'consistent':>13}")
+    for name, value, sigma, cons in zip(f.base.names, f.theta_base, f.sigma_percent, f.theta_base_consistent):
+        shown = name if len(name) <= 58 else name[:55] + "..."
+        lines.append(f"{shown:<60}{value:>13.5g}{sigma:>8.2f}%{cons:>13.5g}")
+    lines.append("")
+    lines.append(f"{'joint':<14}{'drive gain':>12}{'sigma':>10}{'validation rel. RMS':>22}")
+    for j, g, s, e in zip(m.joints, m.gain, m.gain_sigma, result.validation_error):
+        lines.append(f"{j:<14}{g:>12.5f}{s:>10.2g}{100 * e:>21.2f}%")
+    return "\n".join(lines)
+
+
+def write_identification(result, folder: str | Path, plots: bool = True) -> list[Path]:
+    """Write ``model.json``, ``report.json``, ``report.txt``, ``excitation.csv`` (the recorded
+    log, in the format ``--data`` reads) and the figures into ``folder`` (created).
+
+    Returns:
+        the paths written.
+    """
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
+    joints = result.model.joints
+    try:
+        result.model.write(staging)
+        (staging / "report.json").write_text(summary_json(result) + "\n")
+        (staging / "report.txt").write_text(report_table(result) + "\n")
+        write_log_csv(staging / "excitation.csv", result.data, joints)
+        if plots:
+            import matplotlib.pyplot as plt
+
+            from .plots import plot_excitation, plot_validation
+
+            plot_validation(result, joints).savefig(staging / "validation_torques.png", dpi=110)
+            plot_excitation(result, joints).savefig(staging / "excitation.png", dpi=110)
+            plt.close("all")
+        folder.mkdir(exist_ok=True)
+        written = []
+        for item in sorted(staging.iterdir()):
+            target = folder / item.name
+            item.replace(target)
+            written.append(target)
+        return written
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
