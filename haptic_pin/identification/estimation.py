@@ -22,8 +22,9 @@ to standard parameters by the smallest change of the nominal (CAD) ones, relativ
 that matches it, and that completion is checked. When it fails (or always, on request) the
 consistent fit solves the same weighted least squares over standard parameters built from a
 log-Cholesky factor of each body's pseudo-inertia, J = U U^T with U upper triangular of positive
-(exponentiated) diagonal (Rucker & Wensing 2022), the others bounded below by 0, plus a weak prior
-pulling the unidentifiable directions to the nominal values (``scipy.optimize.least_squares``).
+(exponentiated) diagonal (Rucker & Wensing 2022), the others exponentials (> 0), plus a weak prior
+on those coordinates pulling the unidentifiable directions to the nominal (CAD) bodies
+(``scipy.optimize.least_squares``, Levenberg-Marquardt).
 
 Drive gains (:func:`drive_gains`): motion alone cannot separate a gain error from the inertial
 parameters — tau_true = G tau_cmd = W theta is solved as well by theta / G — so the gains come
@@ -291,52 +292,53 @@ def _from_log_cholesky(x: np.ndarray) -> np.ndarray:
 
 
 def _consistent_fit(base, R, z, theta_start, theta0, scale, prior_weight):
-    """Weighted LS over log-Cholesky bodies (module docstring); returns standard parameters."""
+    """Weighted LS over log-Cholesky bodies, the armature and friction as exponentials (> 0), by
+    Levenberg-Marquardt from the plain fit's completion made positive definite (module
+    docstring); returns standard parameters."""
     reg = base.regressor
-    nb = len(reg.bodies)
-    K = base.K
+    nb, n_lc = len(reg.bodies), reg.n_inertial
     x_bodies = []
     for b in range(nb):
-        p = theta_start[10 * b : 10 * b + 10]
-        J = _pseudo_inertia(p)
-        w, V = np.linalg.eigh(J)
+        w, V = np.linalg.eigh(_pseudo_inertia(theta_start[10 * b : 10 * b + 10]))
         J = (V * np.maximum(w, 1e-6 * max(w[-1], 1e-12))) @ V.T  # nearest positive definite
         x_bodies.append(_log_cholesky(J))
-    rest = np.maximum(theta_start[reg.n_inertial :], 0.0)
-    x0 = np.concatenate((np.concatenate(x_bodies), rest))
-    n_lc = 10 * nb
-    lower = np.concatenate((np.full(n_lc, -np.inf), np.zeros(len(rest))))
+    rest = theta_start[n_lc:]
+    floor = 1e-6 * scale[n_lc:]
+    x0 = np.concatenate((np.concatenate(x_bodies), np.log(np.maximum(rest, floor))))
+    # the prior, in these coordinates: the nominal bodies' log-Cholesky factors (interior points:
+    # a prior on theta would pull the unidentified directions onto the cone's boundary, where
+    # the logarithms run off to -inf and the iteration stalls)
+    x_prior = np.concatenate(
+        [_log_cholesky(_pseudo_inertia(theta0[10 * b : 10 * b + 10])) for b in range(nb)]
+        + [np.log(np.maximum(theta0[n_lc:], scale[n_lc:]))]
+    )
+    A = R @ base.K  # the data residual is A theta(x) - z
 
     def theta_of(x):
-        return np.concatenate([_from_log_cholesky(x[10 * b : 10 * b + 10]) for b in range(nb)] + [x[n_lc:]])
-
-    A = np.vstack((R @ K, np.diag(prior_weight / scale)))  # the residual is A theta(x) - c
-    c = np.concatenate((z, prior_weight * theta0 / scale))
+        return np.concatenate([_from_log_cholesky(x[10 * b : 10 * b + 10]) for b in range(nb)] + [np.exp(x[n_lc:])])
 
     def residual(x):
         with np.errstate(over="ignore", invalid="ignore"):
-            r = A @ theta_of(x) - c
-        return np.where(np.isfinite(r), r, 1e30)
+            r = np.concatenate((A @ theta_of(x) - z, prior_weight * (x - x_prior)))
+        return np.where(np.isfinite(r), r, 1e300)
 
-    def jacobian(x):  # d theta / dx is block diagonal: 10 x 10 per body (central differences)
+    def jacobian(x):  # d theta / dx: 10 x 10 blocks per body (central differences), exp for the rest
         dtheta = np.zeros((len(x), len(x)))
-        dtheta[n_lc:, n_lc:] = np.eye(len(x) - n_lc)
+        dtheta[n_lc:, n_lc:] = np.diag(np.exp(x[n_lc:]))
         h = 1e-7
         for b in range(nb):
             xb = x[10 * b : 10 * b + 10]
             for j in range(10):
                 e = np.zeros(10)
                 e[j] = h
-                dtheta[10 * b : 10 * b + 10, 10 * b + j] = (_from_log_cholesky(xb + e) - _from_log_cholesky(xb - e)) / (
-                    2 * h
-                )
+                block = _from_log_cholesky(xb + e) - _from_log_cholesky(xb - e)
+                dtheta[10 * b : 10 * b + 10, 10 * b + j] = block / (2 * h)
         with np.errstate(over="ignore", invalid="ignore"):
-            out = A @ dtheta
+            out = np.vstack((A @ dtheta, prior_weight * np.eye(len(x))))
         return np.where(np.isfinite(out), out, 0.0)
 
-    x0 = np.maximum(x0, lower)
     sol = scipy.optimize.least_squares(
-        residual, x0, jac=jacobian, bounds=(lower, np.inf), method="trf", x_scale="jac", max_nfev=300
+        residual, x0, jac=jacobian, method="lm", ftol=1e-14, xtol=1e-14, gtol=1e-14, max_nfev=400
     )
     return theta_of(sol.x)
 
@@ -348,7 +350,7 @@ def fit(
     gain=None,
     weighted: bool = True,
     force_consistent: bool = False,
-    prior_weight: float = 1.0,
+    prior_weight: float = 0.1,
 ) -> FitResult:
     """Identify the base parameters from processed data (module docstring).
 
@@ -361,7 +363,8 @@ def fit(
             parameters come out divided by the gain).
         weighted: WLS after OLS.
         force_consistent: run the consistent fit even when the plain one is consistent.
-        prior_weight: weight of the prior, in units of the nominal scale per standard deviation.
+        prior_weight: weight of the prior on the log-Cholesky coordinates (order 1 each), per
+            standard deviation of the weighted residual.
 
     Raises:
         IdentificationError: the data leave base parameters undetermined (names them).
@@ -383,8 +386,9 @@ def _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weig
     res = (y - W @ theta_ols).reshape(M, n)
     dof = max(1, M - int(np.ceil(base.rank / n)))
     joint_sigma = np.sqrt(np.sum(res**2, axis=0) / dof)
-    if weighted:
-        weights = np.tile(1.0 / np.maximum(joint_sigma, 1e-12 * max(joint_sigma.max(), 1e-300)), M)
+    if weighted:  # (sigma floored at 1e-9 of each joint's rms torque: noise-free data stay well scaled)
+        floor = 1e-9 * np.sqrt(np.mean((data.tau * gain) ** 2, axis=0)) + 1e-300
+        weights = np.tile(1.0 / np.maximum(joint_sigma, floor), M)
     else:
         weights = np.ones(M * n)
     Ww, yw = W * weights[:, None], y * weights

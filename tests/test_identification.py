@@ -1,0 +1,277 @@
+"""Identification: the closed-chain regressor against inverse dynamics and finite differences in
+the parameters, base parameters against the full model, excitation derivatives, the fit on
+noise-free data of the simulated true device, drive gains, consistency, CSV logs, and the
+identified model used by the controller."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from haptic_pin import DataError, IdentificationError
+from haptic_pin.identification import (
+    ClosedChainRegressor,
+    FourierTrajectory,
+    ProcessedData,
+    base_parameters,
+    consistency_violations,
+    design_excitation,
+    drive_gains,
+    fit,
+    predict_torques,
+    preprocess,
+    random_excitation,
+    random_states,
+    read_log_csv,
+    run_excitation,
+    run_fixture_push,
+    write_log_csv,
+)
+from haptic_pin.identification.estimation import _from_log_cholesky, _log_cholesky, _pseudo_inertia
+from haptic_pin.identification.model import IdentifiedModel, load_identified_model
+from haptic_pin.simulation import SimulationConfig, simulate
+from haptic_pin.simulation.device import Drives
+
+V_S = SimulationConfig().device.friction_velocity
+EXACT = 1e-10  # [-] relative to the torques' scale: the regressor is an identity, not a fit
+
+
+@pytest.fixture(scope="module")
+def reg(mech):
+    return ClosedChainRegressor(mech, V_S)
+
+
+@pytest.fixture(scope="module")
+def base(reg):
+    return base_parameters(reg)
+
+
+@pytest.fixture(scope="module")
+def states(mech):
+    return random_states(mech, 15, seed=3)
+
+
+def _friction(v, coulomb, viscous):
+    return coulomb * np.tanh(v / V_S) + viscous * v
+
+
+def test_regressor_is_inverse_dynamics_plus_friction(mech, reg, states):
+    """W theta = S^T rnea(q, S v, S a + Sdot v) (Mechanism.inverse_dynamics, armature included)
+    plus the Drives' friction model, at random closed states."""
+    drives = Drives(mech.actuators, SimulationConfig().device)
+    theta = reg.parameters(mech, drives.coulomb, drives.viscous)
+    W = reg.along(*states)
+    for k, (q, v, a) in enumerate(zip(*states)):
+        expected = mech.inverse_dynamics(q, v, a) + drives.friction(v)
+        scale = np.abs(expected).max()
+        assert np.abs(W[k] @ theta - expected).max() < EXACT * scale
+        assert np.abs(reg.at(q, v, a) - W[k]).max() < 1e-12 * np.abs(W[k]).max()
+
+
+def test_regressor_columns_are_parameter_derivatives(mech, reg, states):
+    """Each column is d tau / d theta_j, by central differences of inverse dynamics with the
+    model's inertias rebuilt from perturbed parameters (pin.Inertia.FromDynamicParameters), its
+    armature and the friction changed: checks the meaning and order of every parameter."""
+    h = 1e-4  # [parameter units]; tau is linear in theta, so the differences are exact to rounding
+    coulomb, viscous = np.full(5, 0.01), np.full(5, 1e-3)
+    theta0 = reg.parameters(mech, coulomb, viscous)
+    q, v, a = (x[0] for x in states)
+    W = reg.at(q, v, a)
+    work = mech.clone()
+
+    def torque(theta):
+        for i in range(1, work.model.njoints):
+            work.model.inertias[i] = pin.Inertia.FromDynamicParameters(theta[10 * (i - 1) : 10 * i])
+        n0 = reg.n_inertial
+        work.model.armature[work.chain.idx_ind] = theta[n0 : n0 + 5]
+        return work.inverse_dynamics(q, v, a) + _friction(v, theta[n0 + 5 : n0 + 10], theta[n0 + 10 :])
+
+    for j in range(reg.n_params):
+        e = np.zeros(reg.n_params)
+        e[j] = h
+        column = (torque(theta0 + e) - torque(theta0 - e)) / (2 * h)
+        assert np.allclose(column, W[:, j], rtol=1e-6, atol=1e-7 * np.abs(W).max()), reg.names[j]
+
+
+def test_base_parameters_predict_the_full_model(mech, reg, base):
+    """W theta = W_b (K theta) at states not used to find the base, for random parameters; the rank
+    gap is many orders wide; the unidentifiable parameters have zero columns."""
+    assert base.rank == 40  # 28 inertial + 2 separable armatures + 10 friction (the paper's device)
+    assert base.diagonal[base.rank - 1] > 1e6 * base.tolerance and base.diagonal[base.rank] < base.tolerance
+    q, v, a = random_states(mech, 20, seed=11)
+    W = reg.along(q, v, a)
+    theta = np.random.default_rng(0).normal(size=reg.n_params)
+    assert np.abs(base.reduce(W) @ base.from_standard(theta) - W @ theta).max() < 1e-10 * np.abs(W @ theta).max()
+    names = list(reg.names)
+    for name in base.unidentifiable:
+        assert np.abs(W[:, :, names.index(name)]).max() < 1e-12
+
+
+def test_fourier_trajectory_derivatives_and_start_at_rest():
+    rng = np.random.default_rng(1)
+    traj = FourierTrajectory.from_free(0.3, rng.normal(size=3), rng.normal(size=(3, 4)), rng.normal(size=(3, 4)))
+    t = np.linspace(0.0, 4.0, 9)
+    h = 1e-5  # [s]
+    q, v, a = traj.evaluate(t)
+    qp, vp, _ = traj.evaluate(t + h)
+    qm, vm, _ = traj.evaluate(t - h)
+    assert np.allclose((qp - qm) / (2 * h), v, atol=1e-7)
+    assert np.allclose((vp - vm) / (2 * h), a, atol=1e-6)
+    _, v0, a0 = traj.evaluate([0.0])
+    assert np.abs(v0).max() < 1e-12 and np.abs(a0).max() < 1e-12
+    q_period, _, _ = traj.evaluate([traj.period])
+    assert np.allclose(q_period, q[:1], atol=1e-12)
+
+
+def test_design_lowers_cond_and_stays_feasible(base):
+    design = design_excitation(base, max_evaluations=60)
+    assert design.cond_after <= design.cond_before
+    from haptic_pin.identification.excitation import _Checker
+
+    checker = _Checker(base, 100, 0.1, 3.0, 0.5, 0.3)
+    viol, cond = checker.evaluate(design.trajectory)
+    assert viol == 0.0 and cond == pytest.approx(design.cond_after, rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def ideal_config():
+    """The default device (heavier links, friction, gain errors, current limit) with ideal
+    encoders and an ideal F/T sensor."""
+    return SimulationConfig().replace({"encoder": {"counts_per_rev": [0] * 5}, "sensor": {"noise": [0] * 5}})
+
+
+def test_drive_gains_from_the_fixture_push(mech, ideal_config):
+    """The static push recovers the drives' true gain K_T' K_amp' / (K_T K_amp), exactly with an
+    ideal sensor and to 2e-3 with the default noisy, biased one."""
+    true_gain = Drives(mech.actuators, ideal_config.device)._demand_gain
+    gain, _ = drive_gains(run_fixture_push(ideal_config, mech), mech)
+    assert np.abs(gain - true_gain).max() < 1e-9
+    gain, sigma = drive_gains(run_fixture_push(SimulationConfig(), mech), mech)
+    assert np.abs(gain - true_gain).max() < 2e-3 and np.all(sigma < 2e-3)
+
+
+def test_noise_free_data_give_the_true_base_parameters(mech, reg, base, ideal_config):
+    """The whole chain on the simulated true device with ideal sensors: run (own integrator,
+    tracking law), gains from the fixture, WLS: base parameters within 1e-6 of K theta_true."""
+    traj = random_excitation(base, seed=2)
+    data = run_excitation(ideal_config, mech, traj, 5.0)
+    gain, _ = drive_gains(run_fixture_push(ideal_config, mech), mech)
+    result = fit(base, preprocess(data, mech, V_S, decimate=5), reg.parameters(mech), gain)
+    true = mech.with_mass_scale(ideal_config.device.mass_scale)
+    drives = Drives(mech.actuators, ideal_config.device)
+    expected = base.from_standard(reg.parameters(true, drives.coulomb, drives.viscous))
+    error = np.abs(result.theta_base - expected)
+    assert np.all(error <= 1e-6 * np.abs(expected) + 1e-12), np.max(error / (np.abs(expected) + 1e-12))
+    # the consistent standard parameters reproduce the same torques
+    assert not consistency_violations(reg, result.theta)
+    assert np.abs(result.theta_base_consistent - expected).max() < 1e-6 * np.abs(expected).max()
+
+
+def _exact_data(mech, traj, t, theta, reg):
+    q, v, a = traj.evaluate(t)
+    tau = reg.along(q, v, a) @ theta
+    return ProcessedData(t, q, v, a, tau)
+
+
+def test_a_joint_that_does_not_move_is_named(mech, reg, base):
+    traj = random_excitation(base, seed=4)
+    still = FourierTrajectory(traj.f0, traj.q0, traj.a.copy(), traj.b.copy())
+    still.a[4] = 0.0
+    still.b[4] = 0.0  # the roll stays at q0
+    data = _exact_data(mech, still, np.linspace(0, 5, 200), reg.parameters(mech), reg)
+    with pytest.raises(IdentificationError) as info:
+        fit(base, data, reg.parameters(mech))
+    assert any("wrist_roll" in p for p in info.value.parameters)
+
+
+def test_log_cholesky_round_trip_and_consistency(mech, reg):
+    theta = reg.parameters(mech)
+    assert not consistency_violations(reg, theta)
+    for b in range(len(reg.bodies)):
+        p = theta[10 * b : 10 * b + 10]
+        assert np.allclose(_from_log_cholesky(_log_cholesky(_pseudo_inertia(p))), p, rtol=1e-9, atol=1e-15)
+    bad = theta.copy()
+    bad[0] = -0.01  # a negative mass
+    bad[reg.n_inertial] = -1e-6  # a negative armature
+    problems = consistency_violations(reg, bad)
+    assert any("mass" in p for p in problems) and any("armature" in p for p in problems)
+
+
+def test_inconsistent_fit_is_made_consistent(mech, reg, base):
+    """Noisy torques on an excitation that barely moves the wrist: the plain completion violates
+    consistency; the log-Cholesky fit is consistent and fits the data nearly as well."""
+    traj = random_excitation(base, seed=5)
+    theta = reg.parameters(mech)
+    data = _exact_data(mech, traj, np.linspace(0, 5, 300), theta, reg)
+    rng = np.random.default_rng(0)
+    noisy = ProcessedData(data.time, data.q, data.v, data.a, data.tau + rng.normal(0, 5e-3, data.tau.shape))
+    result = fit(base, noisy, theta * 0.5, force_consistent=True)
+    assert not consistency_violations(reg, result.theta)
+    plain = predict_torques(base, result.theta_base, noisy)
+    consistent = predict_torques(base, result.theta_base_consistent, noisy)
+    rms = lambda x: np.sqrt(np.mean((x - noisy.tau) ** 2))  # noqa: E731
+    assert rms(consistent) < 1.5 * rms(plain)
+
+
+def test_log_csv_round_trip_and_bad_files(mech, tmp_path, base):
+    traj = random_excitation(base, seed=6)
+    t = np.arange(50) / 1000.0
+    q, _, _ = traj.evaluate(t)
+    from haptic_pin.identification import ExperimentData
+
+    data = ExperimentData(t, q, np.sin(t)[:, None] * np.ones(5))
+    path = tmp_path / "log.csv"
+    write_log_csv(path, data, mech.independent_joints)
+    back = read_log_csv(path, mech)
+    assert np.array_equal(back.q, q) and np.array_equal(back.tau, data.tau)
+    lines = path.read_text().splitlines()
+
+    def bad(name, text):
+        p = tmp_path / name
+        p.write_text("\n".join(text) + "\n")
+        with pytest.raises(DataError) as info:
+            read_log_csv(p, mech)
+        return info.value
+
+    assert bad("missing.csv", [lines[0].replace("tau.wrist_roll", "x")] + lines[1:]).line == 1
+    fields = lines[5].split(",")
+    fields[3] = "nan"
+    assert bad("nan.csv", lines[:5] + [",".join(fields)] + lines[6:]).line == 6
+    swapped = lines[:8] + [lines[9], lines[8]] + lines[10:]
+    err = bad("time.csv", swapped)
+    assert err.line == 10 and "time" in str(err)
+    fields = lines[20].split(",")
+    fields[1] = "10.0"
+    err = bad("limits.csv", lines[:20] + [",".join(fields)] + lines[21:])
+    assert err.line == 21 and "motor_left" in str(err) and str(tmp_path / "limits.csv") in str(err)
+    assert bad("units.csv", [lines[0].replace("[rad]", "[furlong]", 1)] + lines[1:]).line == 1
+
+
+def test_controller_with_the_true_model_closes_the_open_loop_gap(mech, reg, tmp_path):
+    """The hooks of simulate: the controller given the TRUE device's inertias, friction and drive
+    gains (through a model file) removes the open-loop bias the nominal model leaves; with a
+    neutral compensation and the nominal model the run is the plain one, bit for bit."""
+    config = SimulationConfig().replace({"control": "open", "session": {"duration": 3.0}})
+    true = mech.with_mass_scale(config.device.mass_scale)
+    drives = Drives(mech.actuators, config.device)
+    model = IdentifiedModel(
+        reg.names,
+        reg.parameters(true, drives.coulomb, drives.viscous),
+        tuple(mech.independent_joints),
+        drives._demand_gain.copy(),
+        np.zeros(5),
+        V_S,
+        urdf=mech.urdf_path,
+        loops=mech.spec.path,
+    )
+    model.write(tmp_path)
+    loaded = load_identified_model(tmp_path)
+    plain = simulate(config, mech).loops["open_loop"]
+    neutral = IdentifiedModel(
+        reg.names, reg.parameters(mech), model.joints, np.ones(5), np.zeros(5), V_S
+    ).compensation()
+    same = simulate(config, mech, controller_mech=mech, torque_compensation=neutral).loops["open_loop"]
+    assert np.array_equal(same.f_user, plain.f_user)
+    best = simulate(config, mech, controller_mech=loaded.mechanism(), torque_compensation=loaded.compensation())
+    best = best.loops["open_loop"]
+    for axis in ("fx", "fy"):
+        assert abs(best.metrics[axis]["steady_mean"]) < 0.02 < abs(plain.metrics[axis]["steady_mean"])
