@@ -1,0 +1,92 @@
+"""``haptic identify``: the files, the report, --data logs, --json, bad input as one-line errors
+with nothing written, and ``haptic simulate --model``."""
+
+import json
+
+import pytest
+from click.testing import CliRunner
+
+from haptic_pin.cli.main import main
+from haptic_pin.identification.model import load_identified_model
+
+
+def run(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ident") / "run"
+    result = run("identify", "--duration", "5", "--validation-duration", "5", "--evaluations", "30", "--out", str(out))
+    assert result.exit_code == 0, result.output
+    return out, result.stdout
+
+
+def test_writes_the_model_and_the_report(folder):
+    out, text = folder
+    names = {p.name for p in out.iterdir()}
+    assert {"model.json", "report.json", "report.txt", "excitation.csv", "validation_torques.png"} <= names
+    assert "validation rel. RMS" in text and "%sigma" in text and "cond" in text
+    report = json.loads((out / "report.json").read_text())
+    assert report["rank"] == 40 and len(report["base_parameters"]) == 40
+    assert report["excitation"]["cond_after"] <= report["excitation"]["cond_before"]
+    model = load_identified_model(out)
+    assert model.mechanism().model.nv == 7
+    for gain in report["drive_gain"].values():  # the default device's 0.95 x 1.02
+        assert gain == pytest.approx(0.969, abs=3e-3)
+
+
+def test_simulate_with_the_identified_model(folder):
+    out, _ = folder
+    result = run("simulate", "--model", str(out), "--duration", "1", "--control", "open", "--json")
+    assert result.exit_code == 0, result.output
+    assert "open_loop" in json.loads(result.stdout)
+
+
+def test_identify_from_a_device_log(folder, tmp_path):
+    out, _ = folder
+    result = run("identify", "--data", str(out / "excitation.csv"), "--json")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["source"].endswith("excitation.csv") and "excitation" not in report
+    assert not any(tmp_path.iterdir())
+
+
+def test_bad_log_is_one_line_and_writes_nothing(folder, tmp_path):
+    out, _ = folder
+    lines = (out / "excitation.csv").read_text().splitlines()
+    fields = lines[100].split(",")
+    fields[2] = "nan"
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(lines[:100] + [",".join(fields)] + lines[101:]) + "\n")
+    target = tmp_path / "out"
+    result = run("identify", "--data", str(bad), "--out", str(target))
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines()[-1] == f"Error: {bad}:101: a value is NaN or infinite"
+    assert "Traceback" not in result.output and not target.exists()
+
+
+def test_a_joint_that_does_not_move_is_named(folder, tmp_path):
+    out, _ = folder
+    lines = (out / "excitation.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    roll = header.index("q.wrist_roll [rad]")
+    still = [lines[0]]
+    for line in lines[1:]:
+        fields = line.split(",")
+        fields[roll] = "0.0"
+        still.append(",".join(fields))
+    log = tmp_path / "still.csv"
+    log.write_text("\n".join(still) + "\n")
+    result = run("identify", "--data", str(log), "--out", str(tmp_path / "out"))
+    assert result.exit_code == 1
+    message = result.output.strip().splitlines()[-1]
+    assert message.startswith("Error: the data cannot identify") and "wrist_roll" in message
+    assert not (tmp_path / "out").exists()
+
+
+def test_options_are_checked(folder):
+    out, _ = folder
+    assert run("identify", "--harmonics", "1").exit_code == 2
+    result = run("identify", "--out", str(out))
+    assert result.exit_code == 1 and "not empty" in result.output
