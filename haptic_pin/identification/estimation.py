@@ -82,8 +82,8 @@ def preprocess(
     data: ExperimentData,
     mech,
     friction_velocity: float = 1e-3,
-    sign_velocity: float = 0.02,
-    cutoff: float = 8.0,
+    sign_velocity: float = 0.003,
+    cutoff: float = 4.0,
     decimate: int = 10,
     window: float = 0.025,
     trim: float = 0.5,
@@ -94,10 +94,13 @@ def preprocess(
     Args:
         friction_velocity: v_s of the Coulomb model [rad/s].
         sign_velocity: for filtered data, the Coulomb columns use tanh(v / max(v_s, this))
-            [rad/s]: the velocity estimated from quantised angles is uncertain by about this much,
-            and a sharper sign flickers where the joint dwells at rest (where the friction torque
-            is whatever the stiction holds, not +-c).
-        cutoff: Butterworth (4th order, zero phase) cut-off [Hz].
+            [rad/s]: a sign sharper than the filtered velocity's uncertainty flickers where the
+            joint dwells at rest (where the friction torque is whatever stiction holds, not +-c);
+            a wider one misses the step at a clean reversal.
+        cutoff: Butterworth (4th order, zero phase) cut-off [Hz]; about 5 times the excitation's
+            highest harmonic (0.8 Hz by default) keeps the motion and drops the quantisation noise
+            (on the default device, 2 to 6 Hz change the roll's validation error between 5 and
+            28 %, the other joints' little).
         decimate: keep every ``decimate``-th sample.
         window: Savitzky-Golay window [s] (polynomial order 4).
         trim: seconds dropped at both ends (filter edges).

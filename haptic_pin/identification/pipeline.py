@@ -151,9 +151,11 @@ def identify(
         gain, gain_sigma = np.ones(mech.n_ind), np.zeros(mech.n_ind)
     say("fitting")
     t2 = _time.perf_counter()
-    processed = preprocess(fit_raw, mech, v_s)
+    # the filter's cut-off: 5 x the highest harmonic of the excitation (4 Hz for a log)
+    cutoff = 5.0 * harmonics * f0 if design is not None else 4.0
+    processed = preprocess(fit_raw, mech, v_s, cutoff=cutoff)
     result = fit(base, processed, reg.parameters(mech), gain)
-    validation = preprocess(validation_raw, mech, v_s)
+    validation = preprocess(validation_raw, mech, v_s, cutoff=cutoff)
     predicted = predict_torques(base, result.theta_base_consistent, validation, gain)
     error = relative_rms(predicted, validation.tau)
     wall["fit"] = _time.perf_counter() - t2
