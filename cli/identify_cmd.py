@@ -9,12 +9,7 @@ from haptic_pin.simulation import SimulationConfig, load_config
 
 from ._common import load_mechanism
 from ._output import result_folder
-
-
-def _positive(ctx, param, value):
-    if value is not None and not value > 0:
-        raise click.BadParameter(f"must be > 0, got {value}")
-    return value
+from .simulate_cmd import _positive
 
 
 @click.command()

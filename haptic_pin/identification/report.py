@@ -3,35 +3,14 @@ the figures, staged in a hidden folder and moved in at the end (a failure writes
 
 from __future__ import annotations
 
-import json
 import shutil
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
+from ..simulation.output import summary_json
 from .experiment import write_log_csv
 
-__all__ = ["report_table", "write_identification"]
-
-
-def _clean(obj):
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        obj = obj.item()
-    if isinstance(obj, float) and not np.isfinite(obj):
-        return None
-    return obj
-
-
-def summary_json(result) -> str:
-    """``result.summary()`` as JSON text."""
-    return json.dumps(_clean(result.summary()), indent=2)
+__all__ = ["report_table", "summary_json", "write_identification"]
 
 
 def report_table(result) -> str:
