@@ -18,7 +18,7 @@ from .simulate_cmd import _positive
     "data_file",
     type=click.Path(dir_okay=False),
     help="A real device's log (CSV: 't [s]', 'q.<joint> [rad]', 'tau.<joint> [N m]' per independent joint) "
-    "instead of the simulated excitation; its last 30 %% validates.",
+    "instead of the simulated excitation; its last 30 % validates.",
 )
 @click.option(
     "--config",

@@ -82,7 +82,7 @@ def _positive(ctx, param, value):
     "model_dir",
     type=click.Path(),
     help="An identified model (folder of 'haptic identify'): the controller's model and its friction and "
-    "drive-gain compensation; the simulated device stays the configured one.",
+    "drive-gain compensation (no Coulomb term in coupled mode); the simulated device stays the configured one.",
 )
 def simulate_cmd(
     control,
@@ -142,7 +142,11 @@ def simulate_cmd(
         from haptic_pin.identification.model import load_identified_model
 
         identified = load_identified_model(model_dir)
-        extra = {"controller_mech": identified.mechanism(mech), "torque_compensation": identified.compensation()}
+        coulomb = config.mode == "replay"  # (in coupled mode a lagged Coulomb term feeds a limit cycle)
+        if not coulomb:
+            click.echo("note: coupled mode: the identified Coulomb friction is not compensated", err=True)
+        compensation = identified.compensation(coulomb=coulomb)
+        extra = {"controller_mech": identified.mechanism(mech), "torque_compensation": compensation}
     total = progress_total(config)
     # a progress bar (on stderr) for runs longer than about a second
     show = total > 3000 and sys.stderr.isatty()

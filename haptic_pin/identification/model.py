@@ -127,11 +127,22 @@ class IdentifiedModel:
         model.armature[out.chain.idx_ind] = self.armature
         return out
 
-    def compensation(self, sign_velocity: float = 0.0) -> DriveCompensation:
+    def compensation(self, sign_velocity: float = 0.0, coulomb: bool = True) -> DriveCompensation:
         """The identified drives for a control law (:class:`DriveCompensation`), its Coulomb
-        velocity max(v_s, ``sign_velocity``) [rad/s]."""
+        velocity max(v_s, ``sign_velocity``) [rad/s].
+
+        ``coulomb=False`` leaves the Coulomb term out. When the device moves under the law (the
+        coupled mode, a real hand), a Coulomb term computed from the filtered, quantised velocity
+        estimate lags the true velocity and feeds the hand-device resonance: on the default
+        device even the TRUE friction, compensated so, turns the 3 s coupled open loop into a
+        limit cycle (force RMS 1.7 / 4.7 N against 0.2 / 0.3 N without it; half of it is
+        stable). In replay the hand imposes the motion and the full compensation is right.
+        """
         return DriveCompensation(
-            self.gain.copy(), self.coulomb, self.viscous, max(self.friction_velocity, sign_velocity)
+            self.gain.copy(),
+            self.coulomb if coulomb else np.zeros(len(self.joints)),
+            self.viscous,
+            max(self.friction_velocity, sign_velocity),
         )
 
     def to_dict(self) -> dict:
