@@ -212,10 +212,9 @@ def test_inconsistent_fit_is_made_consistent(mech, reg, base):
     assert rms(consistent) < 1.5 * rms(plain)
 
 
-def test_log_csv_round_trip_and_bad_files(mech, tmp_path, base):
-    traj = random_excitation(base, seed=6)
+def test_log_csv_round_trip_and_bad_files(mech, tmp_path):
     t = np.arange(50) / 1000.0
-    q, _, _ = traj.evaluate(t)
+    q = mech.home + 0.01 * np.sin(2 * np.pi * t)[:, None]
     from haptic_pin.identification import ExperimentData
 
     data = ExperimentData(t, q, np.sin(t)[:, None] * np.ones(5))
