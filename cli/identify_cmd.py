@@ -21,6 +21,14 @@ from .simulate_cmd import _positive
     "instead of the simulated excitation; its last 30 % validates.",
 )
 @click.option(
+    "--fixture",
+    "fixture_file",
+    type=click.Path(dir_okay=False),
+    help="With --data: the device's pushes against a fixture (CSV: 'q.<joint> [rad]', 'tau.<joint> [N m]', "
+    "'fx [N]', 'fy [N]', 'tx [N m]', 'ty [N m]', 'tz [N m]'; first row the reference) for the drive gains; "
+    "without it the gains are taken as 1.",
+)
+@click.option(
     "--config",
     "config_file",
     type=click.Path(dir_okay=False),
@@ -44,6 +52,7 @@ from .simulate_cmd import _positive
 @click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
 def identify_cmd(
     data_file,
+    fixture_file,
     config_file,
     duration,
     validation_duration,
@@ -68,7 +77,7 @@ def identify_cmd(
     model.json (use it with 'haptic simulate --model DIR'), report.txt/.json, the recorded log
     excitation.csv and the figures. Nothing is written when a step fails.
     """
-    from haptic_pin.identification.experiment import read_log_csv
+    from haptic_pin.identification.experiment import read_fixture_csv, read_log_csv
     from haptic_pin.identification.pipeline import identify
     from haptic_pin.identification.report import report_table, summary_json, write_identification
 
@@ -84,7 +93,10 @@ def identify_cmd(
     mech = load_mechanism(urdf, loops)
     if mech.n_ind != 5 and data_file is None:
         raise ConfigError(f"the simulated device needs five task dofs; this mechanism has {mech.n_ind}")
+    if fixture_file and not data_file:
+        raise click.UsageError("--fixture goes with --data (the simulated device is pushed by itself)")
     data = read_log_csv(data_file, mech) if data_file else None
+    fixture = read_fixture_csv(fixture_file, mech) if fixture_file else None
 
     def progress(message):
         click.echo(f"identify: {message}", err=True)
@@ -93,6 +105,7 @@ def identify_cmd(
         config,
         mech,
         data=data,
+        fixture=fixture,
         duration=duration,
         validation_duration=validation_duration,
         harmonics=harmonics,

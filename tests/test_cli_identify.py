@@ -25,7 +25,14 @@ def folder(tmp_path_factory):
 def test_writes_the_model_and_the_report(folder):
     out, text = folder
     names = {p.name for p in out.iterdir()}
-    assert {"model.json", "report.json", "report.txt", "excitation.csv", "validation_torques.png"} <= names
+    assert {
+        "model.json",
+        "report.json",
+        "report.txt",
+        "excitation.csv",
+        "fixture.csv",
+        "validation_torques.png",
+    } <= names
     assert "validation rel. RMS" in text and "%sigma" in text and "cond" in text
     report = json.loads((out / "report.json").read_text())
     assert report["rank"] == 40 and len(report["base_parameters"]) == 40
@@ -49,7 +56,13 @@ def test_identify_from_a_device_log(folder, tmp_path):
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
     assert report["source"].endswith("excitation.csv") and "excitation" not in report
+    assert set(report["drive_gain"].values()) == {1.0}  # no fixture data: gains taken as 1
     assert not any(tmp_path.iterdir())
+    result = run("identify", "--data", str(out / "excitation.csv"), "--fixture", str(out / "fixture.csv"), "--json")
+    assert result.exit_code == 0, result.output
+    simulated = json.loads((out / "report.json").read_text())["drive_gain"]
+    assert json.loads(result.stdout)["drive_gain"] == pytest.approx(simulated, rel=1e-12)
+    assert run("identify", "--fixture", str(out / "fixture.csv")).exit_code == 2
 
 
 def test_bad_log_is_one_line_and_writes_nothing(folder, tmp_path):

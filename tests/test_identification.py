@@ -274,3 +274,22 @@ def test_controller_with_the_true_model_closes_the_open_loop_gap(mech, reg, tmp_
     best = best.loops["open_loop"]
     for axis in ("fx", "fy"):
         assert abs(best.metrics[axis]["steady_mean"]) < 0.02 < abs(plain.metrics[axis]["steady_mean"])
+
+
+def test_fixture_csv_round_trip_and_a_moved_pose(mech, tmp_path):
+    from haptic_pin.identification import read_fixture_csv, write_fixture_csv
+
+    pushes = run_fixture_push(SimulationConfig(), mech)
+    path = tmp_path / "fixture.csv"
+    write_fixture_csv(path, pushes, mech.independent_joints)
+    back = read_fixture_csv(path, mech)
+    assert np.array_equal(back.tau, pushes.tau) and np.array_equal(back.wrench, pushes.wrench)
+    assert np.array_equal(drive_gains(back, mech)[0], drive_gains(pushes, mech)[0])
+    lines = path.read_text().splitlines()
+    fields = lines[3].split(",")
+    fields[0] = repr(float(fields[0]) + 0.01)
+    moved = tmp_path / "moved.csv"
+    moved.write_text("\n".join(lines[:3] + [",".join(fields)] + lines[4:]) + "\n")
+    with pytest.raises(DataError) as info:
+        read_fixture_csv(moved, mech)
+    assert info.value.line == 4 and "pose" in str(info.value)

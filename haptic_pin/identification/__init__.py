@@ -8,7 +8,16 @@ estimation (filtering, WLS, physical consistency, drive gains) -> model (export 
 from .base import BaseParameters, base_parameters, random_states
 from .estimation import FitResult, ProcessedData, consistency_violations, drive_gains, fit, predict_torques, preprocess
 from .excitation import ExcitationDesign, FourierTrajectory, design_excitation, excitation_cond, random_excitation
-from .experiment import ExperimentData, FixtureData, read_log_csv, run_excitation, run_fixture_push, write_log_csv
+from .experiment import (
+    ExperimentData,
+    FixtureData,
+    read_fixture_csv,
+    read_log_csv,
+    run_excitation,
+    run_fixture_push,
+    write_fixture_csv,
+    write_log_csv,
+)
 from .regressor import INERTIAL_NAMES, ClosedChainRegressor
 
 __all__ = [
@@ -31,8 +40,10 @@ __all__ = [
     "preprocess",
     "random_excitation",
     "random_states",
+    "read_fixture_csv",
     "read_log_csv",
     "run_excitation",
     "run_fixture_push",
+    "write_fixture_csv",
     "write_log_csv",
 ]

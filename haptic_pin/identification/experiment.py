@@ -26,6 +26,8 @@ hold. The drive gain follows from differences of pushes (see
 CSV log (:func:`read_log_csv`): a header line naming the columns with their units in brackets,
 ``t [s]``, ``q.<joint> [rad]`` (or ``[deg]``) and ``tau.<joint> [N m]`` (or ``[mN m]``) for
 every independent joint, then one row per control sample. Lines starting with ``#`` are comments.
+Fixture pushes of a real device (:func:`read_fixture_csv`): one row per push, the clamped pose, the
+commanded torques and the mean F/T reading.
 """
 
 from __future__ import annotations
@@ -47,9 +49,11 @@ from .excitation import FourierTrajectory
 __all__ = [
     "ExperimentData",
     "FixtureData",
+    "read_fixture_csv",
     "read_log_csv",
     "run_excitation",
     "run_fixture_push",
+    "write_fixture_csv",
     "write_log_csv",
 ]
 
@@ -226,23 +230,16 @@ def write_log_csv(path: str | Path, data: ExperimentData, joints) -> None:
             writer.writerow([repr(float(t))] + [repr(float(x)) for x in q] + [repr(float(x)) for x in tau])
 
 
-def read_log_csv(path: str | Path, mech) -> ExperimentData:
-    """A device log (module docstring) as :class:`ExperimentData` in SI units.
-
-    Raises:
-        DataError: the file cannot be read; a column is missing or has no or an unknown unit;
-            a value is not a finite number; time does not increase; an angle is outside its
-            joint's limits (each with the file and line).
-    """
-    path = str(path)
-    joints = mech.independent_joints
+def _read_table(path: str, wanted: list[str], units: dict[str, dict[str, float]], min_rows: int):
+    """Columns ``wanted`` of a CSV file with units in brackets, in SI: (array (rows, len(wanted)),
+    file line number of each row). ``units[name]`` maps the accepted units to SI factors."""
     try:
         with open(path, newline="") as stream:
             lines = [
                 (i + 1, line) for i, line in enumerate(stream) if line.strip() and not line.lstrip().startswith("#")
             ]
     except OSError as exc:
-        raise DataError(f"cannot read the log ({exc.strerror})", path) from None
+        raise DataError(f"cannot read the file ({exc.strerror})", path) from None
     except UnicodeDecodeError:
         raise DataError("not a text file", path) from None
     if not lines:
@@ -252,7 +249,6 @@ def read_log_csv(path: str | Path, mech) -> ExperimentData:
     for index, raw in enumerate(header):
         name, unit = _split_header(raw)
         columns[name] = (index, unit)
-    wanted = ["t"] + [f"q.{j}" for j in joints] + [f"tau.{j}" for j in joints]
     missing = [c for c in wanted if c not in columns]
     if missing:
         raise DataError(
@@ -260,8 +256,7 @@ def read_log_csv(path: str | Path, mech) -> ExperimentData:
         )
     scales = []
     for name in wanted:
-        unit = columns[name][1]
-        table = {"t": {"s": 1.0, "ms": 1e-3}}.get(name) or (_ANGLE_UNITS if name.startswith("q.") else _TORQUE_UNITS)
+        unit, table = columns[name][1], units[name]
         if unit not in table:
             raise DataError(
                 f"column {name!r} needs a unit in brackets, one of {', '.join(table)} (got {unit!r})", path, header_line
@@ -279,15 +274,13 @@ def read_log_csv(path: str | Path, mech) -> ExperimentData:
             raise DataError("a value is NaN or infinite", path, line_no)
         rows.append(values)
         numbers.append(line_no)
-    if len(rows) < 10:
-        raise DataError(f"only {len(rows)} samples (need >= 10)", path)
-    table = np.array(rows) * np.array(scales)
-    t = table[:, 0]
-    bad = np.flatnonzero(np.diff(t) <= 0)
-    if len(bad):
-        raise DataError("time does not increase", path, numbers[bad[0] + 1])
-    n = len(joints)
-    q, tau = table[:, 1 : 1 + n], table[:, 1 + n :]
+    if len(rows) < min_rows:
+        raise DataError(f"only {len(rows)} rows (need >= {min_rows})", path)
+    return np.array(rows) * np.array(scales), numbers
+
+
+def _check_limits(q: np.ndarray, mech, path: str, numbers) -> None:
+    joints = mech.independent_joints
     outside = (q < mech.lower_limits) | (q > mech.upper_limits)
     if outside.any():
         k, i = np.argwhere(outside)[0]
@@ -297,4 +290,68 @@ def read_log_csv(path: str | Path, mech) -> ExperimentData:
             path,
             numbers[k],
         )
+
+
+def read_log_csv(path: str | Path, mech) -> ExperimentData:
+    """A device log (module docstring) as :class:`ExperimentData` in SI units.
+
+    Raises:
+        DataError: the file cannot be read; a column is missing or has no or an unknown unit;
+            a value is not a finite number; time does not increase; an angle is outside its
+            joint's limits (each with the file and line).
+    """
+    path = str(path)
+    joints = mech.independent_joints
+    wanted = ["t"] + [f"q.{j}" for j in joints] + [f"tau.{j}" for j in joints]
+    units = {"t": {"s": 1.0, "ms": 1e-3}}
+    units.update({f"q.{j}": _ANGLE_UNITS for j in joints})
+    units.update({f"tau.{j}": _TORQUE_UNITS for j in joints})
+    table, numbers = _read_table(path, wanted, units, 10)
+    t = table[:, 0]
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if len(bad):
+        raise DataError("time does not increase", path, numbers[bad[0] + 1])
+    n = len(joints)
+    q, tau = table[:, 1 : 1 + n], table[:, 1 + n :]
+    _check_limits(q, mech, path, numbers)
     return ExperimentData(t - t[0], q, tau, source=path)
+
+
+_WRENCH_COLUMNS = ("fx", "fy", "tx", "ty", "tz")
+_FORCE_UNITS = {"N": 1.0, "mN": 1e-3}
+
+
+def write_fixture_csv(path: str | Path, fixture: FixtureData, joints) -> None:
+    """Write fixture pushes in the format :func:`read_fixture_csv` reads."""
+    header = [f"q.{j} [rad]" for j in joints] + [f"tau.{j} [N m]" for j in joints]
+    header += ["fx [N]", "fy [N]", "tx [N m]", "ty [N m]", "tz [N m]"]
+    with open(path, "w", newline="") as stream:
+        writer = csv.writer(stream)
+        writer.writerow(header)
+        for tau, wrench in zip(fixture.tau, fixture.wrench):
+            writer.writerow([repr(float(x)) for x in (*fixture.q_ind, *tau, *wrench)])
+
+
+def read_fixture_csv(path: str | Path, mech) -> FixtureData:
+    """Fixture pushes of a real device: one row per push, the clamped pose ``q.<joint>`` (the same
+    on every row), the commanded torques ``tau.<joint>`` and the mean F/T reading in task
+    coordinates ``fx, fy`` [N] (world) and ``tx, ty, tz`` [N m] (tool frame); the first row is
+    the reference push (see :func:`haptic_pin.identification.estimation.drive_gains`).
+
+    Raises:
+        DataError: as :func:`read_log_csv`; or the pose differs between rows.
+    """
+    path = str(path)
+    joints = mech.independent_joints
+    wanted = [f"q.{j}" for j in joints] + [f"tau.{j}" for j in joints] + list(_WRENCH_COLUMNS)
+    units = {f"q.{j}": _ANGLE_UNITS for j in joints}
+    units.update({f"tau.{j}": _TORQUE_UNITS for j in joints})
+    units.update({c: (_FORCE_UNITS if c.startswith("f") else _TORQUE_UNITS) for c in _WRENCH_COLUMNS})
+    table, numbers = _read_table(path, wanted, units, 2)
+    n = len(joints)
+    q = table[:, :n]
+    _check_limits(q, mech, path, numbers)
+    moved = np.flatnonzero(np.any(np.abs(q - q[0]) > 1e-9, axis=1))
+    if len(moved):
+        raise DataError("the clamped pose differs from the first row's", path, numbers[moved[0]])
+    return FixtureData(q[0].copy(), table[:, n : 2 * n], table[:, 2 * n :])

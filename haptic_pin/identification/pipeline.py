@@ -47,6 +47,8 @@ class IdentificationResult:
     validation_error: np.ndarray
     """Relative RMS torque error per joint on the validation data [-], shape (n_ind,)."""
     wall_time: dict
+    fixture: FixtureData | None = None
+    """The fixture pushes the drive gains came from (None: gains taken as 1)."""
 
     def summary(self) -> dict:
         f, m = self.fit, self.model
@@ -175,4 +177,4 @@ def identify(
         loops=None if spec_path is None else str(spec_path),
         info={"source": data.source, "validation_relative_rms": error.tolist(), "cond_data": result.cond},
     )
-    return IdentificationResult(model, result, design, data, validation, predicted, error, wall)
+    return IdentificationResult(model, result, design, data, validation, predicted, error, wall, fixture)

@@ -8,7 +8,7 @@ import tempfile
 from pathlib import Path
 
 from ..simulation.output import summary_json
-from .experiment import write_log_csv
+from .experiment import write_fixture_csv, write_log_csv
 
 __all__ = ["report_table", "summary_json", "write_identification"]
 
@@ -46,7 +46,8 @@ def report_table(result) -> str:
 
 def write_identification(result, folder: str | Path, plots: bool = True) -> list[Path]:
     """Write ``model.json``, ``report.json``, ``report.txt``, ``excitation.csv`` (the recorded
-    log, in the format ``--data`` reads) and the figures into ``folder`` (created).
+    log, in the format ``--data`` reads), ``fixture.csv`` (the pushes, as ``--fixture`` reads)
+    and the figures into ``folder`` (created).
 
     Returns:
         the paths written.
@@ -60,6 +61,8 @@ def write_identification(result, folder: str | Path, plots: bool = True) -> list
         (staging / "report.json").write_text(summary_json(result) + "\n")
         (staging / "report.txt").write_text(report_table(result) + "\n")
         write_log_csv(staging / "excitation.csv", result.data, joints)
+        if result.fixture is not None:
+            write_fixture_csv(staging / "fixture.csv", result.fixture, joints)
         if plots:
             import matplotlib.pyplot as plt
 
