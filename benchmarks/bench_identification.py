@@ -5,7 +5,8 @@ python benchmarks/bench_identification.py
 1. noise-free data (default device, ideal encoders and F/T sensor): base parameters against the
    true device's, max relative error (|error| / |true|, over parameters with |true| > 1e-9) and
    max absolute error of the others;
-2. default device: validation torque error per motor, relative RMS (`identify` defaults);
+2. default device: validation torque error per motor, relative RMS (`identify` defaults), and
+   the range over that and two more validation trajectories;
 3. open-loop force error, default session, replay: CAD model against the identified model
    (with its friction and drive-gain compensation);
 4. `identify` end to end (design, runs, fit; the CLI adds start-up and writing).
@@ -24,11 +25,13 @@ from haptic_pin.identification import (
     design_excitation,
     drive_gains,
     fit,
+    predict_torques,
     preprocess,
+    random_excitation,
     run_excitation,
     run_fixture_push,
 )
-from haptic_pin.identification.pipeline import identify
+from haptic_pin.identification.pipeline import identify, relative_rms
 from haptic_pin.simulation import SimulationConfig, simulate
 from haptic_pin.simulation.device import Drives
 
@@ -60,6 +63,17 @@ def main():
     wall = time.perf_counter() - t0
     for joint, error in zip(mech.independent_joints, out.validation_error):
         rows.append((f"validation torque error, {joint}", f"{100 * error:.2f} %", "<= 5 %"))
+    # the same model on two more validation trajectories (seeds 2 and 3): how much the number
+    # depends on the trajectory
+    errors = [out.validation_error]
+    for seed in (2, 3):
+        raw = run_excitation(SimulationConfig(), mech, random_excitation(out.fit.base, seed=seed), 10.0)
+        d = preprocess(raw, mech, ideal.device.friction_velocity)
+        predicted = predict_torques(out.fit.base, out.fit.theta_base_consistent, d, out.model.gain)
+        errors.append(relative_rms(predicted, d.tau))
+    low, high = np.min(errors, axis=0), np.max(errors, axis=0)
+    for joint, lo, hi in zip(mech.independent_joints, low, high):
+        rows.append((f"  over 3 validation trajectories, {joint}", f"{100 * lo:.2f} - {100 * hi:.2f} %", "<= 5 %"))
     rows.append(
         (
             "excitation cond (unit columns) before -> after",
