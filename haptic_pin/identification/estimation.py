@@ -206,8 +206,6 @@ def _identifiability(base: BaseParameters, Wb: np.ndarray, tolerance: float = 1e
     diag = np.abs(np.diag(R))
     weak = live[perm[np.flatnonzero(diag < tolerance * diag[0])]] if len(diag) else live
     bad = sorted(set(dead.tolist()) | set(np.atleast_1d(weak).tolist()))
-    if len(live) < len(names):
-        bad = sorted(set(bad) | set(np.setdiff1d(np.arange(len(names)), live).tolist()))
     if bad:
         shown = [names[i].split(" ")[0] for i in bad]
         raise IdentificationError(

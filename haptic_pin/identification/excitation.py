@@ -93,8 +93,7 @@ class ExcitationDesign:
     cond_after: float
     """The same of the optimised trajectory [-]."""
     evaluations: int
-    feasible: bool
-    """Whether the optimised trajectory meets every constraint."""
+    """Trajectory evaluations spent (every one checks the constraints; the best feasible is kept)."""
 
 
 class _Checker:
@@ -271,4 +270,4 @@ def _design(
     except _Done:
         pass
     result = unpack(best["x"])
-    return ExcitationDesign(replace(result), float(cond0), float(best["cond"]), best["n"], True)
+    return ExcitationDesign(replace(result), float(cond0), float(best["cond"]), best["n"])
