@@ -103,3 +103,16 @@ def test_options_are_checked(folder):
     assert run("identify", "--harmonics", "1").exit_code == 2
     result = run("identify", "--out", str(out))
     assert result.exit_code == 1 and "not empty" in result.output
+
+
+def test_too_short_an_excitation_is_named(tmp_path):
+    """1.2 s of a 5 s excitation: the fit would be noise (cond ~5e8); the base parameters the
+    data leave undetermined are named and nothing is written."""
+    target = tmp_path / "out"
+    result = run(
+        "identify", "--duration", "1.2", "--validation-duration", "2", "--evaluations", "5", "--out", str(target)
+    )
+    assert result.exit_code == 1
+    message = result.output.strip().splitlines()[-1]
+    assert message.startswith("Error: the data cannot identify") and "motion too short" in message
+    assert not target.exists()

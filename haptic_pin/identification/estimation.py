@@ -196,8 +196,16 @@ def predict_torques(base: BaseParameters, theta_base: np.ndarray, d: ProcessedDa
     return tau if gain is None else tau / np.asarray(gain)
 
 
-def _identifiability(base: BaseParameters, Wb: np.ndarray, tolerance: float = 1e-8):
-    """Raise IdentificationError naming the base parameters the stacked rows leave undetermined."""
+IDENTIFIABLE = 1e-4
+"""A base parameter is taken as determined by the data when its pivot in the QR decomposition of
+the data's base regressor (columns scaled to unit norm) is at least this fraction of the first,
+|R_ii| >= 1e-4 |R_00|; below, the data leave it to the noise (cond of the scaled regressor above
+~1e4; the designed excitations give ~1e2)."""
+
+
+def _identifiability(base: BaseParameters, Wb: np.ndarray, tolerance: float = IDENTIFIABLE):
+    """Raise IdentificationError naming the base parameters the stacked rows leave undetermined
+    (see :data:`IDENTIFIABLE`); returns cond of the scaled regressor."""
     norms = np.linalg.norm(Wb, axis=0)
     names = base.names
     dead = np.flatnonzero(norms <= 1e-12 * norms.max())
