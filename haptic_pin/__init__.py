@@ -10,7 +10,9 @@ from importlib import import_module
 
 from .exceptions import (
     ConfigError,
+    DataError,
     HapticError,
+    IdentificationError,
     InputError,
     LoopClosureError,
     ModelError,
@@ -42,7 +44,9 @@ _LAZY = {
 
 __all__ = [
     "ConfigError",
+    "DataError",
     "HapticError",
+    "IdentificationError",
     "InputError",
     "LoopClosureError",
     "ModelError",

@@ -147,17 +147,25 @@ class OpenLoopController:
     Args:
         mech: the controller's model of the device (nominal masses, drives).
         environment: the virtual environment (Eq. 8).
+        torque_compensation: optional callable(tau_ind, v_ind) -> the torque demand [N m], applied
+            to the computed torque (e.g. identified friction and drive gains,
+            :class:`haptic_pin.identification.model.DriveCompensation`); None sends tau as is.
     """
 
     closed = False
 
-    def __init__(self, mech, environment: VirtualEnvironment, gains: PIDGains | None = None, passivity=None):
+    def __init__(
+        self, mech, environment: VirtualEnvironment, gains: PIDGains | None = None, passivity=None,
+        torque_compensation=None,
+    ):
         self.mech = mech
         self.environment = environment
         self.gains = gains or PIDGains()
         self.compensates_inertia = self.gains.inertia == "full"
         self.passivity = passivity
         """A :class:`~haptic_pin.passivity.PassivityLayer` on the rendered wrench, or None."""
+        self.torque_compensation = torque_compensation
+        """Optional callable(tau_ind, v_ind) -> drive demand (e.g. identified friction and gains)."""
 
     def desired_wrench(self, state: ChainState, v_ind: np.ndarray) -> np.ndarray:
         """F_des = F_r at the (estimated) tool pose and velocity, shape (5,)."""
@@ -209,7 +217,10 @@ class OpenLoopController:
         wrench = self.force_command(f_des, f_sensor, saturated, period, f_des_of_reading)
         if self.passivity is not None:
             wrench = self.passivity.apply(wrench, f_sensor, state.jacobian, state.q[self.mech.chain.idx_ind])
-        return computed_torque(self.mech, state, self.feed_forward_acceleration(a_ind), wrench), f_des
+        tau = computed_torque(self.mech, state, self.feed_forward_acceleration(a_ind), wrench)
+        if self.torque_compensation is not None:
+            tau = self.torque_compensation(tau, v_ind)
+        return tau, f_des
 
     def feed_forward_acceleration(self, a_ind: np.ndarray) -> np.ndarray:
         """The acceleration the computed torque compensates the inertia for: the estimate
@@ -222,15 +233,17 @@ class ClosedLoopController(OpenLoopController):
     tau = J^T (M_m vdot + V_m + G_m + F_in).
 
     Args:
-        mech, environment: as :class:`OpenLoopController`.
+        mech, environment, torque_compensation: as :class:`OpenLoopController`.
         gains: :class:`PIDGains`.
         full_scale: per-axis full scale (for the integral clamp), shape (5,).
     """
 
     closed = True
 
-    def __init__(self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray):
-        super().__init__(mech, environment, gains)
+    def __init__(
+        self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray, torque_compensation=None
+    ):
+        super().__init__(mech, environment, gains, torque_compensation=torque_compensation)
         self.limit = gains.integral_limit * np.asarray(full_scale, dtype=float)
         self._kp, self._ki, self._kd = gains.axis_gains()
         self.reset()
@@ -299,7 +312,8 @@ LAWS: dict[str, type] = {"open": OpenLoopController, "closed": ClosedLoopControl
 Eq. 12). A new law is a class with the :class:`ForceLaw` calls, registered here."""
 
 
-def make_law(name: str, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale=None, passivity=None):
+def make_law(name: str, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale=None, passivity=None,
+             torque_compensation=None):
     """The law registered as ``name``, for the controller's model ``mech``.
 
     Raises:
@@ -312,7 +326,7 @@ def make_law(name: str, mech, environment: VirtualEnvironment, gains: PIDGains, 
         raise ConfigError(f"unknown control law {name!r}; known: {', '.join(LAWS)}", "control")
     cls = LAWS[name]
     if cls is OpenLoopController:
-        return cls(mech, environment, gains, passivity)
-    law = cls(mech, environment, gains, FULL_SCALE if full_scale is None else full_scale)
+        return cls(mech, environment, gains, passivity, torque_compensation)
+    law = cls(mech, environment, gains, FULL_SCALE if full_scale is None else full_scale, torque_compensation)
     law.passivity = passivity
     return law

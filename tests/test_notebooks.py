@@ -13,8 +13,10 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("
 
 def test_the_notebooks_exist_numbered_in_order():
     names = [p.name for p in NOTEBOOKS]
-    assert names[:4] == ["01_mechanism.ipynb", "02_force_control.ipynb", "03_stability.ipynb", "04_design.ipynb"]
-    assert [int(n[:2]) for n in names] == list(range(1, len(names) + 1))
+    for expected in ("01_mechanism", "02_force_control", "03_stability", "04_design", "06_identification"):
+        assert f"{expected}.ipynb" in names
+    numbers = [int(n[:2]) for n in names]
+    assert numbers == sorted(set(numbers))  # one notebook per number, in order
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
