@@ -26,8 +26,8 @@ READINGS = {
     "paper": "the paper's reading of Fig. 12 (gives Eq. 18): the plant 1/P, no acceleration feed-forward, "
     "no filters, no hand",
     "physical": "Eq. 13's device held by a massless hand (spring-damper), ideal sensor; no feed-forward, no filters",
-    "reduced": "the simulated law along the path's normal: task inertia, hand mass-spring-damper, feed-forward on "
-    "the filtered acceleration, sensor filter, PI(D), hold, delay (1 dof of the loop that runs)",
+    "reduced": "the simulated law along the path's normal: task inertia, hand mass-spring-damper, the law's "
+    "feed-forward with its filter, sensor filter, PI(D), hold, delay (1 dof of the loop that runs)",
 }
 _FIGURES = ("root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png")
 _LOOP_FILES = ("loop_k_sweep.png", "zwidth.png", "zwidth.csv", "zwidth.json", "stiffness_map.png", "stiffness_map.npz")
@@ -451,7 +451,7 @@ def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
             f"  just above: a {mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, "
             f"|z| = {mode['abs_z']:.7g} per sample"
         )
-    lines.append(f"1-dof reduction along the path normal ({READINGS['reduced']}): k_max {fmt(k_red)}")
+    lines.append(f"1-dof reduction along the path's normal (--model reduced): k_max {fmt(k_red)}")
     if model == "reduced":
         red = data["reduced"]
         lines.append("  continuous-time Routh array at the configured k:")

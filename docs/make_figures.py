@@ -19,12 +19,16 @@ HERE = Path(__file__).resolve().parent
 RUNS = [
     ["simulate", "--out", str(HERE / "figures" / "simulate"), "--force"],
     ["stability", "--model", "physical", "--kp", "20", "--out", str(HERE / "figures" / "stability"), "--force"],
+    ["stability", "--config", "/dev/null", "--zwidth", "--k-max", "8000", "--out", str(HERE / "figures" / "loop"),
+     "--force"],
+    ["stability", "--config", str(HERE / "bone.toml"), "--zwidth", "--k-max", "8000", "--out",
+     str(HERE / "figures" / "loop-tuned"), "--force"],
 ]
 
 
 def tidy(folder: Path) -> None:
     """Keep only what is the same from run to run: figures and summary.json without timings."""
-    for pattern in ("*.npz", "*.csv", ".haptic-manifest.json"):  # keep the repository light
+    for pattern in ("*.npz", "*.csv", "*.json.tmp", ".haptic-manifest.json"):  # keep the repository light
         for path in folder.rglob(pattern):
             path.unlink()
     for summary in folder.rglob("summary.json"):  # timings vary: not committed

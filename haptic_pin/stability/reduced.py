@@ -267,4 +267,5 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
         alpha_a=None if exact else alpha(config.encoder.acceleration_cutoff),
         alpha_s=0.0 if not np.isfinite(config.sensor.bandwidth) else alpha(config.sensor.bandwidth),
         period=T, delay=int(getattr(config.device, "delay", 0)), axis=tuple(e[:2]),
+        feed_forward=g.inertia == "full",
     )
