@@ -122,7 +122,7 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
         return
     click.echo("\n".join(header))
     click.echo(f"{result.evaluated} analyses, {len(result.ranked)} simulated; written to {path}")
-    click.echo(f"run it: haptic simulate --config {path} --mode coupled --control closed")
+    click.echo(f"run it (coupled mode, closed loop): haptic simulate --config {path}")
 
 
 def _toml_ready(obj):
