@@ -30,7 +30,10 @@ READINGS = {
     "feed-forward with its filter, sensor filter, PI(D), hold, delay (1 dof of the loop that runs)",
 }
 _FIGURES = ("root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png")
-_LOOP_FILES = ("loop_k_sweep.png", "zwidth.png", "zwidth.csv", "zwidth.json", "stiffness_map.png", "stiffness_map.npz")
+_LOOP_FILES = (
+    "loop_k_sweep.png", "root_locus_reduced.png", "zwidth.png", "zwidth.csv", "zwidth.json", "stiffness_map.png",
+    "stiffness_map.npz",
+)
 _LOOP_ONLY = ("device_mass", "device_damping", "virtual_mass", "hand_stiffness", "hand_damping")
 
 
@@ -419,7 +422,7 @@ def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
         data["workspace"] = {"x": m.xs, "y": m.ys, "k_max": m.k_max, "minimum": m.minimum}
     if folder is not None:
         with folder.writing() as staging:
-            _loop_figures(staging, prediction, reduced, b, k_range, z, m)
+            _loop_figures(staging, prediction, reduced, b, k_range, z, m, model == "reduced")
     if as_json:
         click.echo(to_json(data))
         return
@@ -489,7 +492,7 @@ def _none(x):
     return None if not np.isfinite(x) else float(x)
 
 
-def _loop_figures(folder, prediction, reduced, b, k_range, z, m):
+def _loop_figures(folder, prediction, reduced, b, k_range, z, m, locus=False):
     import matplotlib.pyplot as plt
 
     from haptic_pin.stability.plots import plot_loop_sweep, plot_stiffness_map, plot_zwidth
@@ -499,6 +502,23 @@ def _loop_figures(folder, prediction, reduced, b, k_range, z, m):
         ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled, prediction.k_configured
     )
     fig.savefig(folder / "loop_k_sweep.png", dpi=110)
+    if locus:  # the 1-dof reduction's continuous closed-loop poles over k
+        from haptic_pin.stability.plots import plot_root_locus
+        from haptic_pin.stability.rootlocus import RootLocus, _match_branches, batched_roots
+
+        p0, p1 = reduced.characteristic_polynomial(b)
+        values = np.geomspace(1.0, k_range[1], 300)
+        loci = _match_branches(batched_roots(p0, p1, values))
+        stable = np.all(loci.real < 0, axis=1)
+        changes = np.nonzero(np.diff(stable.astype(int)))[0] + 1
+        crossings = [(float(values[i]), "enters" if not stable[i] else "leaves") for i in changes]
+        crossing = None if stable.all() else float(values[int(np.argmin(stable))])
+        crossing_poles = None if crossing is None else loci[int(np.argmin(stable))]
+        fig = plot_root_locus(
+            RootLocus("k", values, loci, crossing, crossing_poles, crossings),
+            "Root locus over k [N/m]: the 1-dof reduction, continuous time",
+        )
+        fig.savefig(folder / "root_locus_reduced.png", dpi=110)
     if z is not None:
         fig = plot_zwidth(z, b)
         fig.savefig(folder / "zwidth.png", dpi=110)

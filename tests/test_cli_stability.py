@@ -100,3 +100,11 @@ def test_a_failing_zwidth_writes_nothing(tmp_path):
     result = CliRunner().invoke(main, ["stability", "--zwidth", "--pose", "0.5,0.16,0,0,0", "--out", str(out)])
     assert result.exit_code == 1 and "outside the workspace" in result.output
     assert not out.exists()
+
+
+def test_reduced_reading_prints_its_routh_array_and_draws_its_root_locus(tmp_path):
+    out = tmp_path / "r"
+    result = CliRunner().invoke(main, ["stability", "--model", "reduced", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert "continuous-time Routh array at the configured k:" in result.output and "s^0:" in result.output
+    assert (out / "root_locus_reduced.png").exists()
