@@ -31,7 +31,12 @@ READINGS = {
 }
 _FIGURES = ("root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png")
 _LOOP_FILES = (
-    "loop_k_sweep.png", "root_locus_reduced.png", "zwidth.png", "zwidth.csv", "zwidth.json", "stiffness_map.png",
+    "loop_k_sweep.png",
+    "root_locus_reduced.png",
+    "zwidth.png",
+    "zwidth.csv",
+    "zwidth.json",
+    "stiffness_map.png",
     "stiffness_map.npz",
 )
 _LOOP_ONLY = ("device_mass", "device_damping", "virtual_mass", "hand_stiffness", "hand_damping")
@@ -158,6 +163,13 @@ _help = {
     "--convergence",
     is_flag=True,
     help="Loop that runs: k_max with 1, 2, 4 integrator steps and the exact ZOH of the linearised plant.",
+)
+@click.option(
+    "--amplitude",
+    type=float,
+    callback=_positive,
+    help="Loop that runs: k_max with the device's Coulomb friction for an oscillation of this swing at the tool [m] "
+    "(describing function).",
 )
 @click.option("--zwidth", is_flag=True, help="Loop that runs: the stable (k, b) region; writes zwidth.png/.csv/.json.")
 @click.option(
@@ -413,6 +425,8 @@ def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
         data["why"] = predictive.limiting_factors(config, None, point.pose, k_range)
     if o["convergence"]:
         data["convergence"] = predictive.substep_convergence(config, None, point.pose, k_range)
+    if o["amplitude"] is not None:
+        data["coulomb"] = predictive.predict_with_coulomb(config, o["amplitude"], None, point.pose, k_range)
     z = m = None
     if o["zwidth"]:
         z = predictive.zwidth(config, None, point.pose, (0.0, o["b_max"]), k_range, points=20)
@@ -463,6 +477,11 @@ def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
         lines.append(
             f"  continuous time: {'stable' if red['continuous_stable'] else 'UNSTABLE'} "
             f"({red['sign_changes']} sign changes)"
+        )
+    if o["amplitude"] is not None:
+        lines.append(
+            f"with the Coulomb friction, a {1e3 * o['amplitude']:g} mm swing at the tool (describing function): "
+            f"k_max {fmt(data['coulomb']['k_max_sampled'])} (larger swings: lower, down to the line above)"
         )
     if o["why"]:
         lines.append("what limits k_max (each element made ideal in turn):")

@@ -86,13 +86,14 @@ def test_prediction_confirmed_default_device_without_coulomb_friction(mech):
     assert _growth(NO_COULOMB, mech, prediction, 1.1, duration=3.0) > 1.5  # |z| - 1 ~ 5e-4 per sample
 
 
-def test_with_coulomb_friction_the_prediction_is_a_lower_bound(mech):
+def test_with_coulomb_friction_the_small_signal_prediction_is_a_lower_bound(mech):
     """The default device's Coulomb friction damps small oscillations: stable at 0.9 and 1.1
-    k_max (the simulated boundary lies higher; notebook 03 measures it)."""
+    k_max of the friction-free small-signal loop (the describing function below says how much
+    higher the boundary lies for a given amplitude)."""
     prediction = P.predict(DEFAULT, mech)
     assert prediction.k_max_sampled == pytest.approx(P.predict(NO_COULOMB, mech).k_max_sampled, rel=1e-9)
-    assert _growth(DEFAULT, mech, prediction, 0.9) < 0.7
-    assert _growth(DEFAULT, mech, prediction, 1.1) < 1.0
+    for factor in (0.9, 1.1):  # neither grows (the late part is the noise floor of the sensor and encoders)
+        assert _growth(DEFAULT, mech, prediction, factor) < 1.0
 
 
 def test_a_proportional_gain_of_20_is_unstable_at_every_stiffness(mech):
@@ -142,3 +143,24 @@ def test_the_1dof_reduction_agrees_with_the_five_dof_prediction(mech):
         assert reduced.k_max_sampled(b=config.environment.damping[0]) == pytest.approx(
             prediction.k_max_sampled, rel=0.01
         )
+
+
+def test_coulomb_describing_function_limits():
+    """c tanh(v / v_s): the equivalent damping is c / v_s for V << v_s and 4 c / (pi V) for V >> v_s."""
+    c, vs = np.array([0.02, 0.001]), 1e-3
+    assert np.allclose(P.coulomb_equivalent_damping(c, vs, np.full(2, 1e-7)), c / vs, rtol=1e-6)
+    assert np.allclose(P.coulomb_equivalent_damping(c, vs, np.full(2, 10.0)), 4 * c / (np.pi * 10.0), rtol=1e-4)
+
+
+def test_with_coulomb_friction_the_describing_function_predicts_the_simulation(mech):
+    """The default device with its Coulomb friction: k_max depends on the oscillation's amplitude
+    (larger swings see less friction damping) and tends to the friction-free k_max; started on
+    the mode at that amplitude, the nonlinear loop (quantised encoders, noise, current limit,
+    Coulomb friction) decays at 0.9 k_max(A) and grows at 1.1 k_max(A)."""
+    free = P.predict(DEFAULT, mech).k_max_sampled
+    ks = [P.predict_with_coulomb(DEFAULT, a, mech)["k_max_sampled"] for a in (1e-3, 1e-2)]
+    assert ks[0] > ks[1] > free and ks[1] == pytest.approx(free, rel=0.1)
+    for factor, grows in ((0.9, False), (1.1, True)):
+        _, swing = P.mode_response(DEFAULT, factor * ks[0], 1e-3, 2.0, mech)
+        ratio = np.nanmax(np.abs(swing[-300:])) / np.nanmax(np.abs(swing[:300]))
+        assert (ratio > 2.0) if grows else (ratio < 0.5), (factor, ratio)

@@ -12,8 +12,8 @@ motion of device + hand, in the independent coordinates, are
 
 One control period (:meth:`CoupledLoop.step`) is: the tick (encoders and the last sensor reading
 in, the law's torque out, through the drives: saturated, true gains) and ``substeps`` physics
-steps with that torque held (zero-order hold): RK4 on the smooth dynamics, the Coulomb
-friction's steep slope near zero speed as an implicit kick (:meth:`CoupledLoop.physics`). The
+steps with that torque held (zero-order hold): RK4 on the dynamics without friction, the
+friction (its Coulomb slope is steep near zero speed) as an implicit kick (:meth:`CoupledLoop.physics`). The
 instruments sample at the period's end: the sensor reads the wrench there, exact encoders pass
 the acceleration there. :class:`CoupledLoop` keeps every state of this loop explicit
 (:meth:`~CoupledLoop.state_vector`), so the stability analysis linearises exactly the map that
@@ -188,10 +188,10 @@ class CoupledLoop:
         self._cached = (q, v, terms)
         return terms
 
-    def acceleration(self, q, v, tau_applied, reference: HandReference, t: float, coulomb: bool = True):
+    def acceleration(self, q, v, tau_applied, reference: HandReference, t: float, friction: bool = True):
         """The continuous-time dynamics at time t [s] into the period: (a [rad/s^2] shape
         (n_ind,), F_T [N, N m] shape (5,), the true chain state, the mass M_ind + J^T M_h J).
-        ``coulomb`` False leaves the Coulomb friction out (the integrator treats it apart)."""
+        ``friction`` False leaves the drives' friction out (the integrator treats it apart)."""
         hand, drives = self.hand, self.drives
         st, mass, h_ind = self._terms(q, v)
         jac, jdv = st.jacobian, st.jacobian_dot_v
@@ -203,8 +203,9 @@ class CoupledLoop:
         x_err = np.concatenate((p_ref - st.position_tool_in_world[:2], pin.log3(st.rotation_tool_to_world.T @ r_ref)))
         f_spring = hand.spring(x_err, v_ref - v_task)
         gyro = hand.gyroscopic(v_task)
-        friction = drives.friction(v) if coulomb else drives.viscous_friction(v)
-        rhs = tau_applied - friction - h_ind + jac.T @ (f_spring - hand.mass * jdv - gyro)
+        rhs = tau_applied - h_ind + jac.T @ (f_spring - hand.mass * jdv - gyro)
+        if friction:
+            rhs = rhs - drives.friction(v)
         lhs = mass + (jac.T * hand.mass) @ jac  # the hand's mass on the tool: J^T M_h J
         _, _, a, info = dgesv(lhs, rhs)
         if info:
@@ -233,11 +234,11 @@ class CoupledLoop:
         (q, v) on, and samples the acceleration a and the wrench F_T at the period's end (the
         sensor reads F_T).
 
-        Each of the ``substeps`` steps is a classic RK4 step of the smooth dynamics (everything
-        but Coulomb friction; fourth order, so the result does not depend on the step), then the
-        Coulomb friction over the step as an implicit (linearised) kick,
-        (M + dt c'(v)) dv = -dt c(v): its slope c / v_s near zero speed is too steep for an
-        explicit scheme (Lie splitting, first order in the friction alone).
+        Each of the ``substeps`` steps is a classic RK4 step of the dynamics without the drives'
+        friction (fourth order, so the result does not depend on the step), then the friction
+        over the step as an implicit (linearised) kick, (M + dt f'(v)) dv = -dt f(v): the Coulomb
+        slope c / v_s near zero speed is far too steep for an explicit scheme, and so is a large
+        viscous friction on a light joint (Lie splitting, first order in the friction alone).
 
         Returns:
             (F_T at the period's start [N, N m] (5,), F_des there (5,) or None).
@@ -249,14 +250,14 @@ class CoupledLoop:
             f_des = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, st.jacobian @ v)
 
         def smooth(q_, v_, t_):
-            return self.acceleration(q_, v_, tau_applied, reference, t_, coulomb=False)[0]
+            return self.acceleration(q_, v_, tau_applied, reference, t_, friction=False)[0]
 
         for j in range(self.substeps):
             q, v = rk4_step(smooth, q, v, dt, j * dt)
-            if drives.has_coulomb:
-                mass = self.acceleration(q, v, tau_applied, reference, (j + 1) * dt, coulomb=False)[3]
-                mass[self._diagonal] += dt * drives.coulomb_slope(v)
-                _, _, dv, info = dgesv(mass, -dt * drives.coulomb_friction(v))
+            if drives.has_friction:
+                mass = self.acceleration(q, v, tau_applied, reference, (j + 1) * dt, friction=False)[3]
+                mass[self._diagonal] += dt * drives.friction_slope(v)
+                _, _, dv, info = dgesv(mass, -dt * drives.friction(v))
                 if info:
                     raise np.linalg.LinAlgError("singular mass matrix")
                 v = v + dv

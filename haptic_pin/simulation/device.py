@@ -46,7 +46,7 @@ class Drives:
         self._demand_gain = self.torque_per_amp * self.amplifier_gain / self.nominal_gain
         self._inverse_velocity = 1.0 / self.friction_velocity
         self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous))
-        self.has_coulomb = bool(np.any(self.coulomb))
+        self.has_friction = self._has_friction
 
     def apply(self, tau_ind: np.ndarray) -> tuple[np.ndarray, bool]:
         """The real drives' joint torques [N m] for the controller's demand tau_ind [N m], shape

@@ -61,6 +61,9 @@ __all__ = [
     "StiffnessMap",
     "LinearisationError",
     "stability_warning",
+    "coulomb_equivalent_damping",
+    "predict_with_coulomb",
+    "mode_response",
 ]
 
 AXES = ("fx", "fy", "tx", "ty", "tz")
@@ -770,3 +773,129 @@ def stability_warning(config, mech=None) -> str | None:
     mode = p.unstable_mode
     return (f"the loop that runs is unstable at k = {p.k_configured:g} N/m (unstable for {k}: a "
             f"{mode['frequency']:.3g} Hz mode, |z| = {mode['abs_z']:.5g})")
+
+
+# ---------------------------------------------------------------------------- Coulomb friction
+def coulomb_equivalent_damping(coulomb: np.ndarray, friction_velocity: float, velocity_amplitude: np.ndarray):
+    """Describing function of the simulator's Coulomb friction c tanh(v / v_s) for a sinusoidal
+    joint velocity of amplitude V: the equivalent viscous damping [N m s/rad], shape like V,
+
+        N(V) = (1 / (pi V)) int_0^2pi c tanh(V sin(theta) / v_s) sin(theta) d(theta),
+
+    c / v_s for V << v_s, 4 c / (pi V) for V >> v_s (64-point Gauss-Legendre on [0, pi])."""
+    nodes, weights = np.polynomial.legendre.leggauss(64)
+    theta = 0.5 * np.pi * (nodes + 1.0)
+    c = np.asarray(coulomb, dtype=float)[..., None]
+    V = np.maximum(np.asarray(velocity_amplitude, dtype=float), 1e-300)[..., None]
+    integrand = c * np.tanh(V * np.sin(theta) / friction_velocity) * np.sin(theta)
+    return (2.0 / (np.pi * V[..., 0])) * (0.5 * np.pi * integrand @ weights)
+
+
+def predict_with_coulomb(config, amplitude: float, mech=None, pose=None, k_range=(0.0, 20000.0),
+                         iterations: int = 10) -> dict:
+    """k_max [N/m] of the loop that runs with its Coulomb friction, for an oscillation of
+    ``amplitude`` [m] of the tool along the path's normal (describing-function analysis).
+
+    The small-signal loop has no Coulomb friction (:func:`predict`); here each joint's Coulomb
+    friction is replaced by its describing function at the joint velocity amplitude that the
+    least stable mode at k_max has when the tool swings by ``amplitude`` — an equivalent viscous
+    damping, added to the device's — and k_max is found again, until it settles. An oscillation of
+    that amplitude decays below this k_max and grows above it (and then grows on: larger
+    amplitudes see less friction damping); smaller ones are damped more.
+
+    Returns:
+        {"k_max_sampled", "equivalent_damping" (per joint [N m s/rad], (n_ind,)), "amplitude",
+        "iterations", "mode", "pose"}; k_max None: stable to the top of the range.
+    """
+    from ..mechanism import Mechanism
+    from ..simulation.device import Drives
+
+    if not (np.isfinite(amplitude) and amplitude > 0):
+        raise ConfigError(f"the oscillation amplitude must be a finite number > 0 m, got {amplitude}", "amplitude")
+    mech = mech or Mechanism.default()
+    drives = Drives(mech.actuators, config.device)
+    base_viscous = np.asarray(config.device.viscous_friction, dtype=float)
+    b_eq = np.zeros(mech.n_ind)
+    k_max, point, mode, done = None, None, None, 0
+    for done in range(1, iterations + 1):
+        viscous = base_viscous + b_eq / drives.ratio**2  # (the config's viscous friction is at the motor shaft)
+        cfg = config.replace({"device": {"viscous_friction": viscous.tolist()}})
+        p = predict(cfg, mech, pose if point is None else point.pose, k_range, refine=False)
+        point = p.operating_point
+        k_new = p.k_max_sampled
+        if k_new is None or k_new <= k_range[0]:
+            k_max, mode = k_new, p.unstable_mode
+            break
+        shape = _mode_shape(p.linearised, k_new * (1 + 1e-6), mech, point, config)
+        velocity = amplitude * np.abs(shape)
+        b_new = coulomb_equivalent_damping(drives.coulomb, drives.friction_velocity, velocity)
+        converged = k_max is not None and abs(k_new - k_max) <= 1e-3 * k_max
+        k_max, mode, b_eq = k_new, p.unstable_mode, 0.5 * (b_eq + b_new) if done > 1 else b_new
+        if converged:
+            break
+    return {"k_max_sampled": k_max, "equivalent_damping": b_eq, "amplitude": amplitude, "iterations": done,
+            "mode": mode, "pose": point.pose}
+
+
+def _mode_shape(lin: LinearisedLoop, k: float, mech, point: OperatingPoint, config) -> np.ndarray:
+    """The least stable mode's joint velocity amplitudes per metre of tool swing along the path's
+    normal [rad/s per m], shape (n_ind,)."""
+    w, vec = np.linalg.eig(lin.matrix(k))
+    v = vec[:, int(np.argmax(np.abs(w)))]
+    n = mech.n_ind
+    jac = mech.state(point.q_ind, np.zeros(n)).jacobian
+    path = config.environment.path
+    _, s = path.closest(point.pose[:2])
+    normal = path.normal_at(s)
+    swing = abs(normal @ (jac[:2] @ v[:n]))
+    return v[n : 2 * n] / max(swing, 1e-300)
+
+
+def mode_response(config, k: float, amplitude: float, duration: float = 2.0, mech=None, pose=None, seed: int = 0):
+    """The nonlinear check of :func:`predict_with_coulomb`: the simulated coupled loop with every
+    imperfection of ``config`` (Coulomb friction, quantised encoders, sensor noise, current limit)
+    at the translational stiffness ``k`` [N/m], started at the equilibrium plus the least stable
+    mode of the small-signal loop scaled to a tool swing of ``amplitude`` [m] along the path's
+    normal, the hand holding still.
+
+    Returns:
+        (time [s] shape (N,), the tool's swing along the normal from the equilibrium [m] shape (N,)),
+        NaN after the run left the workspace.
+    """
+    from ..mechanism import Mechanism
+    from ..simulation.coupled import HandReference
+    from ..simulation.device import ForceSensor, JointEstimator
+
+    mech = mech or Mechanism.default()
+    stiffness = [k, k] + list(config.environment.stiffness[2:])
+    cfg = config.replace({"environment": {"stiffness": stiffness}})
+    lin, point = linearise(cfg, mech, pose)
+    w, vec = np.linalg.eig(lin.A0)
+    v = vec[:, int(np.argmax(np.abs(w)))]
+    n = mech.n_ind
+    jac = mech.state(point.q_ind, np.zeros(n)).jacobian
+    path = cfg.environment.path
+    _, s = path.closest(point.pose[:2])
+    normal = path.normal_at(s)
+    row = normal @ jac[:2]
+    v = v * (amplitude / abs(row @ v[:n]))  # a swing of ``amplitude`` at the tool
+    v = v * np.exp(-1j * np.angle(row @ v[:n]))  # starting at its extreme: a real displacement
+    loop, _ = _build_loop(cfg.replace({"sensor": {}}), mech, k, float(cfg.environment.damping[0]), None)
+    loop.estimator = JointEstimator(cfg.encoder, loop.drives.ratio, loop.period)  # quantised, as simulated
+    loop.sensor = ForceSensor(cfg.sensor, loop.period, np.random.default_rng(seed))  # with its noise
+    from ..simulation.device import Drives
+
+    loop.drives = Drives(mech.actuators, cfg.device)  # Coulomb friction and the current limit
+    position, rotation = mech.tool_pose(point.q_ind)
+    reference = HandReference.still(position[:2].copy(), rotation.copy())
+    loop.set_state_vector(lin.x_eq + v.real)
+    steps = int(round(duration / loop.period))
+    swing = np.full(steps, np.nan)
+    q_eq = lin.x_eq[:n]
+    for i in range(steps):
+        swing[i] = row @ (loop.q - q_eq)
+        try:
+            loop.step(reference)
+        except (LoopClosureError, np.linalg.LinAlgError):
+            break
+    return np.arange(steps) * loop.period, swing
