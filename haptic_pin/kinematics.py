@@ -224,6 +224,40 @@ class ClosedChain:
         self._q_seed = self._q_warm.copy()
         self._q_home = None  # set by the owner once the home pose is known
 
+    backend = "python"
+    """Which implementation computes the closure and the states ("python": this module)."""
+
+    # ------------------------------------------------------------------ warm start
+    def warm_start(self) -> tuple[np.ndarray, np.ndarray]:
+        """The last closed configuration q, shape (nq,), and dq_pas/dq_ind there, shape
+        (n_pas, n_ind): the start of the next closure, moved to first order along the loop."""
+        return self._q_warm.copy(), self._s_pas.copy()
+
+    def set_home(self, q: np.ndarray) -> None:
+        """The closed home configuration q, shape (nq,): the second start of a closure that fails."""
+        self._q_home = np.array(q, dtype=np.float64)
+
+    def warm_state(self) -> tuple:
+        """Everything a closure starts from (warm start, its S_pas and -(J_c,pas)^-1, the assembly
+        mode, home), for :meth:`set_warm_state` (pickling)."""
+        home = None if self._q_home is None else self._q_home.copy()
+        return self._q_warm.copy(), self._s_pas.copy(), self._neg_jp_inv.copy(), float(self._mode_sign), home
+
+    def set_warm_state(self, warm: tuple) -> None:
+        """Restore what :meth:`warm_state` returned."""
+        q, s_pas, neg_inv, mode, home = warm
+        self._q_warm = np.array(q, dtype=np.float64)
+        self._q_warm_ind = self._q_warm[self.idx_ind]
+        self._s_pas = np.array(s_pas, dtype=np.float64).reshape(self._n_pas, self.n_ind)
+        self._neg_jp_inv = np.array(neg_inv, dtype=np.float64).reshape(self._n_pas, self._n_pas)
+        self._mode_sign = float(mode)
+        self._q_home = None if home is None else np.array(home, dtype=np.float64)
+
+    @property
+    def home_configuration(self) -> np.ndarray | None:
+        """The closed home configuration, shape (nq,) (None until the owner sets it)."""
+        return self._q_home
+
     # ------------------------------------------------------------------ loop closure
     def _update_constraints(self, q: np.ndarray) -> None:
         """Fill the residual (n_c,) [m] and J_c (n_c, nv) at q (also leaves oMi and the joint

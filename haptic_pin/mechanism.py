@@ -24,6 +24,7 @@ import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
 from . import dynamics
+from ._kernel_chain import KernelChain
 from ._validation import as_vector
 from .exceptions import LoopClosureError, ModelError, WorkspaceError
 from .kinematics import ChainState, ClosedChain, euler_zyx, rotation_zyx
@@ -38,7 +39,11 @@ from .model import (
     parse_urdf,
 )
 
-__all__ = ["Mechanism", "N_TASK", "TASK_AXES"]
+__all__ = ["BACKENDS", "Mechanism", "N_TASK", "TASK_AXES"]
+
+BACKENDS = ("kernel", "python")
+"""What computes the closure, the states and the dynamics: "kernel", the compiled
+``haptic_pin._kernel`` (the default), or "python", the numpy/Pinocchio-bindings reference."""
 
 TASK_AXES = ("x", "y", "rx", "ry", "rz")
 """The paper's five task directions: translation along world x, y; rotation about X', Y', Z'."""
@@ -61,9 +66,19 @@ class Mechanism:
         tool_frame: name of the task frame.
         home: q_ind of the home pose [rad]: the workspace centre with the tool axes along the world
             axes, or (no five-dof workspace declared) the middle of the joint ranges.
+        backend: "kernel" (compiled) or "python" (see :data:`BACKENDS`); every state and
+            dynamics call, and :func:`haptic_pin.dynamics` functions given this mechanism's
+            states, use it.
+
+    A Mechanism pickles (its file paths, model parameters and warm start travel; the
+    unpickled copy gives identical results). It holds mutable Pinocchio data and warm starts:
+    do not share one between threads, give each its own :meth:`clone`.
     """
 
-    def __init__(self, urdf_path: str | Path, spec: MechanismSpec):
+    def __init__(self, urdf_path: str | Path, spec: MechanismSpec, backend: str = "kernel"):
+        if backend not in BACKENDS:
+            raise ModelError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+        self.backend = backend
         self.urdf_path = str(urdf_path)
         self.spec = spec
         self.model = build_model(self.urdf_path, spec)
@@ -74,13 +89,17 @@ class Mechanism:
         self.tool_frame = tool
         self._tool_id = body_frame_id(self.model, tool, spec.path)
         self._tip_id = body_frame_id(self.model, spec.tip_frame, spec.path) if spec.tip_frame else self._tool_id
-        self.chain = ClosedChain(
+        chain_args = (
             self.model,
             build_loops(self.model, spec),
             self.independent_joints,
             self._tool_id,
             spec.passive_seed,
         )
+        if backend == "kernel":
+            self.chain = KernelChain(*chain_args, urdf_xml=Path(self.urdf_path).read_text())
+        else:
+            self.chain = ClosedChain(*chain_args)
         names = self.model.names
         by_v = {self.model.joints[i].idx_v: names[i] for i in range(1, self.model.njoints)}
         self.passive_joints = tuple(by_v[i] for i in self.chain.idx_pas)
@@ -94,16 +113,22 @@ class Mechanism:
         self.upper_limits = np.where(unset, np.inf, upper)
         """Upper limits of q_ind, shape (n_ind,)."""
         self.home = self._find_home()
-        self.chain._q_home = self.chain.close(self.home)
+        self.chain.set_home(self.chain.close(self.home))
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def default(cls) -> Mechanism:
-        """The paper's five-dof device: five-bar linkage plus spherical wrist (``urdf/``)."""
-        return cls.from_urdf(None, loops=default_spec_path())
+    def default(cls, backend: str = "kernel") -> Mechanism:
+        """The paper's five-dof device: five-bar linkage plus spherical wrist (``urdf/``).
+
+        Args:
+            backend: "kernel" or "python" (see :data:`BACKENDS`).
+        """
+        return cls.from_urdf(None, loops=default_spec_path(), backend=backend)
 
     @classmethod
-    def from_urdf(cls, urdf_path: str | Path | None, loops: str | Path | MechanismSpec | None = None) -> Mechanism:
+    def from_urdf(
+        cls, urdf_path: str | Path | None, loops: str | Path | MechanismSpec | None = None, backend: str = "kernel"
+    ) -> Mechanism:
         """Load a mechanism from a URDF and its loop-closure file.
 
         Args:
@@ -111,6 +136,7 @@ class Mechanism:
                 (relative to that file).
             loops: the loop-closure sidecar (TOML path) or a :class:`MechanismSpec`; None for a
                 plain tree, whose joints are then all independent.
+            backend: "kernel" (compiled, the default) or "python" (the reference).
 
         Raises:
             ModelError: a file is missing or malformed, or names do not match the URDF.
@@ -128,18 +154,39 @@ class Mechanism:
                 raise ModelError("the loop-closure file names no 'urdf' and none was given", spec.path)
             base = Path(spec.path).parent if spec.path else Path.cwd()
             urdf_path = base / spec.urdf
-        return cls(urdf_path, spec)
+        return cls(urdf_path, spec, backend)
 
-    def clone(self) -> Mechanism:
+    def clone(self, backend: str | None = None) -> Mechanism:
         """An independent copy: the same model (inertias, armature, gravity as they are now, not as
-        in the files) with its own Pinocchio data and warm starts."""
-        other = Mechanism(self.urdf_path, self.spec)
+        in the files) with its own Pinocchio data and warm starts.
+
+        Args:
+            backend: the copy's backend (default: this one's).
+        """
+        other = Mechanism(self.urdf_path, self.spec, backend or self.backend)
         model = other.model
         for i in range(1, model.njoints):
             model.inertias[i] = self.model.inertias[i].copy()
         model.armature = self.model.armature.copy()
         model.gravity = self.model.gravity.copy()
+        other.sync_backend()
         return other
+
+    def sync_backend(self) -> None:
+        """Copy the model's inertias, armature and gravity into the compiled kernel (needed only
+        after editing ``self.model`` in place; :meth:`clone` and :meth:`with_mass_scale` do it)."""
+        if isinstance(self.chain, KernelChain):
+            self.chain.sync()
+
+    def __reduce__(self):
+        """Pickle as the files and parameters that rebuild this mechanism, and its warm start."""
+        model = self.model
+        inertias = [
+            (float(model.inertias[i].mass), model.inertias[i].lever.copy(), model.inertias[i].inertia.copy())
+            for i in range(1, model.njoints)
+        ]
+        params = (inertias, model.armature.copy(), model.gravity.vector.copy())
+        return _rebuild, (self.urdf_path, self.spec, self.backend, params, self.chain.warm_state())
 
     def with_mass_scale(self, scale: float) -> Mechanism:
         """A copy whose link masses and rotational inertias are multiplied by ``scale`` (the
@@ -152,6 +199,7 @@ class Mechanism:
         for i in range(1, other.model.njoints):
             inertia = other.model.inertias[i]
             other.model.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever, scale * inertia.inertia)
+        other.sync_backend()
         return other
 
     def _last_link(self) -> str:
@@ -203,19 +251,25 @@ class Mechanism:
 
     def tool_pose(self, q_ind) -> tuple[np.ndarray, np.ndarray]:
         """Tool point in world [m], shape (3,), and rotation tool -> world, shape (3, 3)."""
-        self.chain.close(self._q_ind(q_ind))
+        self._place(q_ind)
         placement = pin.updateFramePlacement(self.model, self.chain.data, self._tool_id)
         return placement.translation.copy(), placement.rotation.copy()
 
     def tip_position(self, q_ind) -> np.ndarray:
         """Tool-tip frame origin in world [m], shape (3,)."""
-        self.chain.close(self._q_ind(q_ind))
+        self._place(q_ind)
         return pin.updateFramePlacement(self.model, self.chain.data, self._tip_id).translation.copy()
 
     def joint_positions_in_world(self, q_ind) -> np.ndarray:
         """Origins of every joint in world [m], shape (njoints - 1, 3), Pinocchio order (for drawing)."""
-        self.chain.close(self._q_ind(q_ind))
+        self._place(q_ind)
         return np.array([self.chain.data.oMi[i].translation for i in range(1, self.model.njoints)])
+
+    def _place(self, q_ind) -> None:
+        """Close the loops at q_ind and leave the joint placements in ``self.chain.data``."""
+        q = self.chain.close(self._q_ind(q_ind))
+        if isinstance(self.chain, KernelChain):  # the compiled closure keeps its own data
+            pin.forwardKinematics(self.model, self.chain.data, q)
 
     def task_coordinates(self, q_ind) -> np.ndarray:
         """Task pose [x, y, theta_x', theta_y', theta_z'] ([m], [rad]), shape (5,).
@@ -259,14 +313,14 @@ class Mechanism:
         self._require_task()
         x_task = as_vector(x_task, N_TASK, "x_task")
         chain = self.chain
-        start = chain._q_warm.copy()
+        start, s_pas = chain.warm_start()
         if q_ind_guess is not None:
             guess = self._q_ind(q_ind_guess)
-            start[chain.idx_pas] += chain._s_pas @ (guess - chain._q_warm_ind)  # first order along the loop
+            start[chain.idx_pas] += s_pas @ (guess - start[chain.idx_ind])  # first order along the loop
             start[chain.idx_ind] = guess
         starts = [start]
-        if chain._q_home is not None:
-            starts.append(chain._q_home)
+        if chain.home_configuration is not None:
+            starts.append(chain.home_configuration)
         for q_start in starts:
             q = self._solve_pose(x_task, q_start, tolerance, max_iterations)
             q_ind = q[chain.idx_ind]
@@ -342,13 +396,18 @@ class Mechanism:
         Args:
             q_ind [rad], v_ind [rad/s], a_ind [rad/s^2]: shapes (n_ind,).
         """
-        st = self.chain.joint_state(self._q_ind(q_ind), self._v_ind(v_ind))
-        return dynamics.inverse_dynamics(self.model, self.data, st, self._v_ind(a_ind, "a_ind"))
+        q_ind, v_ind, a_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(a_ind, "a_ind")
+        if isinstance(self.chain, KernelChain):  # one compiled call
+            return self.chain.inverse_dynamics_ind(q_ind, v_ind, a_ind)
+        st = self.chain.joint_state(q_ind, v_ind)
+        return dynamics.inverse_dynamics(self.model, self.data, st, a_ind)
 
     def forward_dynamics(self, q_ind, v_ind, tau_ind) -> np.ndarray:
         """Independent accelerations under torques tau_ind [N m], passive joints free [rad/s^2], shape (n_ind,)."""
-        st = self.chain.joint_state(self._q_ind(q_ind), self._v_ind(v_ind))
-        tau_ind = self._v_ind(tau_ind, "tau_ind")
+        q_ind, v_ind, tau_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(tau_ind, "tau_ind")
+        if isinstance(self.chain, KernelChain):  # one compiled call
+            return self.chain.forward_dynamics_ind(q_ind, v_ind, tau_ind)
+        st = self.chain.joint_state(q_ind, v_ind)
         M_ind, h_ind = dynamics.mass_and_bias(self.model, self.data, st)
         return np.linalg.solve(M_ind, tau_ind - h_ind)
 
@@ -363,6 +422,8 @@ class Mechanism:
             :data:`TASK_AXES` ([xdot, ydot] in world, angular velocity in the tool frame).
         """
         self._require_task()
+        if isinstance(self.chain, KernelChain):  # one compiled call
+            return self.chain.task_dynamics_ind(self._q_ind(q_ind), self._v_ind(v_ind))
         st = self.state(q_ind, v_ind)
         M_m, V_m, G_m = dynamics.task_space_terms(self.model, self.data, st)
         return M_m, V_m, G_m, st.jacobian
@@ -378,6 +439,19 @@ class Mechanism:
         """Gravitational potential energy [J] (zero at the world origin)."""
         q = self.full_configuration(q_ind)
         return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+
+def _rebuild(urdf_path, spec, backend, params, warm) -> Mechanism:
+    """Unpickle a :class:`Mechanism` (see ``Mechanism.__reduce__``)."""
+    mech = Mechanism(urdf_path, spec, backend)
+    inertias, armature, gravity = params
+    for i, (mass, lever, inertia) in enumerate(inertias, start=1):
+        mech.model.inertias[i] = pin.Inertia(mass, lever, inertia)
+    mech.model.armature = armature
+    mech.model.gravity = pin.Motion(gravity)
+    mech.sync_backend()
+    mech.chain.set_warm_state(warm)
+    return mech
 
 
 def _joint_names(urdf_path) -> list[str]:

@@ -181,8 +181,9 @@ def test_second_five_bar_example_through_the_same_loader():
 
 
 def test_every_subpackage_is_packaged():
-    """A non-editable install ships only the packages pyproject lists: every package folder of
-    the library must be there (the Quick start installs with 'pip install .')."""
+    """A non-editable install ships the folders pyproject maps (scikit-build-core copies each
+    mapped folder whole, subpackages and data included): the library, the CLI and the URDFs,
+    each a package (the Quick start installs with 'pip install .')."""
     from pathlib import Path
 
     try:
@@ -191,9 +192,8 @@ def test_every_subpackage_is_packaged():
         import tomli as tomllib
 
     root = Path(__file__).resolve().parent.parent
-    listed = set(tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
-    found = {
-        ".".join(("haptic_pin", *p.parent.relative_to(root / "haptic_pin").parts))
-        for p in (root / "haptic_pin").rglob("__init__.py")
-    }
-    assert found <= listed
+    packages = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["scikit-build"]["wheel"]["packages"]
+    assert packages == {"haptic_pin": "haptic_pin", "haptic_pin/cli": "cli", "haptic_pin/urdf": "urdf"}
+    for source in packages.values():
+        assert (root / source / "__init__.py").is_file(), source
+    assert list((root / "urdf").glob("*.urdf")) and list((root / "urdf").glob("*.toml"))

@@ -1,0 +1,349 @@
+"""The compiled backend: :class:`KernelChain`, a :class:`~haptic_pin.kinematics.ClosedChain` whose
+loop closure, state maps and dynamics run in C++ (``haptic_pin._kernel``, Pinocchio's C++ API).
+
+Structure as MuJoCo's ``rollout``: the Python methods here check nothing the public API has not
+checked already (the :class:`~haptic_pin.mechanism.Mechanism` methods validate shapes and
+finiteness), allocate the output arrays (C-contiguous float64) and make one compiled call that
+fills them. The compiled code checks array sizes only (so that it cannot crash) and reports a loop
+that cannot close with a status code; this module raises it as the same
+:class:`~haptic_pin.exceptions.LoopClosureError` (reason, residual, iterations) as the Python
+backend. A C++ exception never reaches the user as a bare ``RuntimeError``.
+
+The kernel builds its own Pinocchio model from the URDF text, with the inertias, armature and
+gravity copied from the Python ``pinocchio.Model`` (:meth:`KernelChain.sync`): the two models are
+the same as long as the Python one is not edited in place afterwards (``Mechanism.clone`` and
+``Mechanism.with_mass_scale`` re-sync; after editing ``mech.model`` by hand call
+``mech.sync_backend()``).
+
+Threads: a KernelChain holds its own Pinocchio data and warm start, which every call updates; the
+GIL is held during each compiled call, so concurrent calls do not crash, but their results then
+depend on the interleaving of the warm starts. Do not share one between threads: give each
+thread its own :meth:`~haptic_pin.mechanism.Mechanism.clone`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio  # noqa: F401  (loads the Pinocchio libraries the kernel links, when not beside it)
+
+from .exceptions import LoopClosureError, ModelError
+from .kinematics import ChainState, ChainStates, ClosedChain, JointState
+
+try:
+    from . import _kernel
+except ImportError as _exc:  # pragma: no cover - a build without the extension
+    _kernel = None
+    _IMPORT_ERROR = str(_exc)
+else:
+    _IMPORT_ERROR = ""
+
+__all__ = ["KernelChain", "available"]
+
+_EMPTY = np.empty(0)
+
+
+def available() -> bool:
+    """True when the compiled kernel was built and imports."""
+    return _kernel is not None
+
+
+class KernelChainState(ChainState):
+    """A :class:`ChainState` computed by a :class:`KernelChain`: the dynamics functions of
+    :mod:`haptic_pin.dynamics` then run in the same kernel (``_chain`` is the chain)."""
+
+    def __reduce__(self):  # pickles as a plain ChainState
+        return ChainState, tuple(self)
+
+
+class KernelJointState(JointState):
+    """A :class:`JointState` computed by a :class:`KernelChain` (see :class:`KernelChainState`)."""
+
+    def __reduce__(self):
+        return JointState, tuple(self)
+
+
+class KernelChainStates(ChainStates):
+    """:class:`ChainStates` computed by a :class:`KernelChain` (see :class:`KernelChainState`)."""
+
+    def __reduce__(self):
+        return ChainStates, tuple(self)
+
+
+class KernelChain(ClosedChain):
+    """:class:`ClosedChain` with the closure, :meth:`state`, :meth:`states`, :meth:`joint_state`
+    and the dynamics in C++. Same arguments as :class:`ClosedChain`, plus:
+
+    Args:
+        urdf_xml: the URDF text of the tree that ``model`` was parsed from.
+
+    The residual, J_c and the inverse kinematics' Newton stay in Python (they are not on a
+    per-tick path). Not to be shared between threads (see the module docstring).
+
+    Raises:
+        ModelError: the compiled kernel is not available, or rejects the model.
+    """
+
+    backend = "kernel"
+
+    def __init__(
+        self,
+        model,
+        loops,
+        independent_joints,
+        tool_frame,
+        passive_seed=None,
+        tolerance=1e-14,
+        max_iterations=30,
+        urdf_xml: str = "",
+    ):
+        if _kernel is None:
+            raise ModelError(
+                f"the compiled kernel haptic_pin._kernel is not available ({_IMPORT_ERROR}): "
+                "reinstall haptic-pin with a C++ compiler, or use backend='python'"
+            )
+        super().__init__(model, loops, independent_joints, tool_frame, passive_seed, tolerance, max_iterations)
+        self._urdf_xml = urdf_xml
+        self._kernel = None
+        self.sync()
+
+    # ------------------------------------------------------------------ the compiled object
+    def sync(self) -> None:
+        """(Re)build the compiled chain from the URDF text and the Python model's current
+        inertias, armature and gravity, keeping the warm start and the assembly mode."""
+        model = self.model
+        inertias = np.array(
+            [
+                np.concatenate(([model.inertias[i].mass], model.inertias[i].lever, model.inertias[i].inertia.ravel()))
+                for i in range(1, model.njoints)
+            ]
+        ).reshape(model.njoints - 1, 13)
+        loops = []
+        for loop in self.loops:
+            c = loop.constraint
+            loops.append(
+                (
+                    int(c.joint1_id),
+                    np.ascontiguousarray(c.joint1_placement.homogeneous),
+                    int(c.joint2_id),
+                    np.ascontiguousarray(c.joint2_placement.homogeneous),
+                    np.ascontiguousarray(loop.rows, dtype=np.float64),
+                )
+            )
+        warm = None if self._kernel is None else self._kernel.get_warm()
+        try:
+            kernel = _kernel.Chain(
+                self._urdf_xml,
+                np.ascontiguousarray(model.gravity.vector, dtype=np.float64),
+                np.ascontiguousarray(model.armature, dtype=np.float64),
+                np.ascontiguousarray(inertias),
+                loops,
+                [int(i) for i in self.idx_ind],
+                int(self.tool_frame),
+                np.ascontiguousarray(self._q_warm, dtype=np.float64),
+                float(self.tolerance),
+                int(self.max_iterations),
+            )
+        except (RuntimeError, ValueError) as exc:
+            raise ModelError(f"the compiled kernel rejects the model: {exc}") from None
+        if kernel.nv != model.nv or kernel.njoints != model.njoints or kernel.n_constraints != self.n_constraints:
+            raise ModelError("the compiled kernel parsed a different model from the URDF text")
+        self._kernel = kernel
+        if warm is not None:
+            self._set_warm(warm)
+        elif self._q_home is not None:
+            kernel.set_home(np.ascontiguousarray(self._q_home))
+
+    def _set_warm(self, warm) -> None:
+        q, s_pas, neg_inv, mode, has_home, home = warm
+        self._kernel.set_warm(
+            np.asarray(q, dtype=np.float64),
+            np.asarray(s_pas, dtype=np.float64),
+            np.asarray(neg_inv, dtype=np.float64),
+            float(mode),
+            bool(has_home),
+            np.asarray(home, dtype=np.float64),
+        )
+
+    def warm_state(self) -> tuple:
+        q, s_pas, neg_inv, mode, has_home, home = self._kernel.get_warm()
+        n_pas = self._n_pas
+        return (
+            np.array(q),
+            np.array(s_pas).reshape(n_pas, self.n_ind),
+            np.array(neg_inv).reshape(n_pas, n_pas),
+            float(mode),
+            np.array(home) if has_home else None,
+        )
+
+    def set_warm_state(self, warm: tuple) -> None:
+        q, s_pas, neg_inv, mode, home = warm
+        self._q_home = None if home is None else np.array(home, dtype=np.float64)
+        self._set_warm(
+            (
+                q,
+                np.ravel(s_pas),
+                np.ravel(neg_inv),
+                mode,
+                home is not None,
+                np.zeros(self.model.nv) if home is None else home,
+            )
+        )
+
+    def __getstate__(self):
+        raise TypeError("a KernelChain is pickled with its Mechanism (Mechanism.__reduce__)")
+
+    def _failure(self) -> LoopClosureError:
+        reason, residual, iterations = self._kernel.failure()
+        return LoopClosureError(reason, residual, iterations)
+
+    # ------------------------------------------------------------------ warm start
+    def warm_start(self) -> tuple[np.ndarray, np.ndarray]:
+        q, s_pas, _, _, _, _ = self._kernel.get_warm()
+        return np.array(q), np.array(s_pas).reshape(self._n_pas, self.n_ind)
+
+    def set_home(self, q: np.ndarray) -> None:
+        self._q_home = np.array(q, dtype=np.float64)
+        self._kernel.set_home(self._q_home)
+
+    @property
+    def mode_sign(self) -> float:
+        return float(self._kernel.get_warm()[3])
+
+    # ------------------------------------------------------------------ closure and states
+    def close(self, q_ind: np.ndarray, q_guess: np.ndarray | None = None) -> np.ndarray:
+        q = np.empty(self.model.nv)
+        if q_guess is None:
+            status = self._kernel.close(q_ind, q)
+        else:
+            status = self._kernel.close_guess(q_ind, np.ascontiguousarray(q_guess, dtype=np.float64), q)
+        if status:
+            raise self._failure()
+        return q
+
+    def adopt(self, q: np.ndarray) -> None:
+        if self._kernel.adopt(np.ascontiguousarray(q, dtype=np.float64)):
+            raise self._failure()
+
+    def joint_state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> JointState:
+        nv = self.model.nv
+        q, v, S, drift = np.empty(nv), np.empty(nv), np.empty((nv, self.n_ind)), np.empty(nv)
+        e = _EMPTY
+        if self._kernel.state(q_ind, v_ind, q, v, S, drift, e, e, e, e, False, False):
+            raise self._failure()
+        st = KernelJointState(q, v, S, drift)
+        st._chain = self
+        return st
+
+    def state(self, q_ind: np.ndarray, v_ind: np.ndarray, jacobian_dot_v: bool = True) -> ChainState:
+        nv, n = self.model.nv, self.n_ind
+        q, v, S, drift = np.empty(nv), np.empty(nv), np.empty((nv, n)), np.empty(nv)
+        jac, pos, rot = np.empty((5, n)), np.empty(3), np.empty((3, 3))
+        jdv = np.empty(5) if jacobian_dot_v else _EMPTY
+        if self._kernel.state(q_ind, v_ind, q, v, S, drift, jac, jdv, pos, rot, True, jacobian_dot_v):
+            raise self._failure()
+        st = KernelChainState(q, v, S, drift, jac, jdv if jacobian_dot_v else None, pos, rot)
+        st._chain = self
+        return st
+
+    def states(self, q_ind, v_ind, q_guess=None, progress=None) -> ChainStates:
+        q_ind = np.ascontiguousarray(q_ind, dtype=np.float64)
+        v_ind = np.ascontiguousarray(v_ind, dtype=np.float64)
+        n, nv, n_ind = len(q_ind), self.model.nv, self.n_ind
+        if q_ind.shape != (n, n_ind) or v_ind.shape != (n, n_ind):
+            raise ValueError(f"q_ind and v_ind must have shape (N, {n_ind})")
+        out = (
+            np.empty((n, nv)),
+            np.empty((n, nv)),
+            np.empty((n, nv, n_ind)),
+            np.empty((n, nv)),
+            np.empty((n, 5, n_ind)),
+            np.empty((n, 3)),
+            np.empty((n, 3, 3)),
+        )
+        guess = _EMPTY if q_guess is None else np.ascontiguousarray(q_guess, dtype=np.float64)
+        if self._kernel.states(q_ind, v_ind, guess, q_guess is not None, *out):
+            raise self._failure()
+        if progress is not None:
+            progress(n // 2)
+            progress(n - n // 2)
+        states = KernelChainStates(*out)
+        states._chain = self
+        return states
+
+    # ------------------------------------------------------------------ dynamics at a state
+    def mass_and_bias(self, state) -> tuple[np.ndarray, np.ndarray]:
+        """M_ind (n_ind, n_ind) and h_ind (n_ind,) at a state of this chain (see
+        :func:`haptic_pin.dynamics.mass_and_bias`)."""
+        M_ind, h_ind = np.empty((self.n_ind, self.n_ind)), np.empty(self.n_ind)
+        self._kernel.mass_and_bias(state.q, state.v, state.S, state.drift, M_ind, h_ind)
+        return M_ind, h_ind
+
+    def gravity_terms(self, state) -> np.ndarray:
+        """g_ind = S^T g(q) [N m], shape (n_ind,)."""
+        g = np.empty(self.n_ind)
+        self._kernel.gravity(state.q, state.S, g)
+        return g
+
+    def inverse_dynamics(self, state, a_ind: np.ndarray) -> np.ndarray:
+        """S^T rnea(q, v, S a_ind + drift) at one state [N m], shape (n_ind,)."""
+        tau = np.empty(self.n_ind)
+        self._kernel.inverse_dynamics(
+            state.q, state.v, state.S, state.drift, np.ascontiguousarray(a_ind, dtype=np.float64), tau, 1
+        )
+        return tau
+
+    def inverse_dynamics_along(self, states, a_ind: np.ndarray) -> np.ndarray:
+        """:meth:`inverse_dynamics` along N states [N m], shape (N, n_ind)."""
+        a_ind = np.ascontiguousarray(a_ind, dtype=np.float64)
+        n = len(states.q)
+        if a_ind.shape != (n, self.n_ind):
+            raise ValueError(f"a_ind must have shape ({n}, {self.n_ind}), got {a_ind.shape}")
+        tau = np.empty((n, self.n_ind))
+        self._kernel.inverse_dynamics(states.q, states.v, states.S, states.drift, a_ind, tau, n)
+        return tau
+
+    def task_space_terms(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """M_m, V_m, G_m at a state with Jdot v (see :func:`haptic_pin.dynamics.task_space_terms`)."""
+        M_m, V_m, G_m = np.empty((5, 5)), np.empty(5), np.empty(5)
+        status = self._kernel.task_terms(
+            state.q, state.v, state.S, state.drift, state.jacobian, state.jacobian_dot_v, M_m, V_m, G_m
+        )
+        if status:
+            raise np.linalg.LinAlgError("the task Jacobian is singular: the tool cannot move in every task direction")
+        return M_m, V_m, G_m
+
+    # ------------------------------------------------------------------ one call from the independent state
+    def inverse_dynamics_ind(self, q_ind, v_ind, a_ind) -> np.ndarray:
+        """Closure, S, drift and S^T rnea in one call (``Mechanism.inverse_dynamics``)."""
+        tau = np.empty(self.n_ind)
+        if self._kernel.inverse_dynamics_ind(q_ind, v_ind, a_ind, tau):
+            raise self._failure()
+        return tau
+
+    def forward_dynamics_ind(self, q_ind, v_ind, tau_ind) -> np.ndarray:
+        """Reduced forward dynamics M_ind^-1 (tau_ind - h_ind) in one call."""
+        a = np.empty(self.n_ind)
+        status = self._kernel.forward_dynamics_ind(q_ind, v_ind, tau_ind, a)
+        if status == 1:
+            raise self._failure()
+        if status:
+            raise np.linalg.LinAlgError("Singular matrix")
+        return a
+
+    def task_dynamics_ind(self, q_ind, v_ind):
+        """(M_m, V_m, G_m, J) in one call (``Mechanism.task_dynamics``)."""
+        M_m, V_m, G_m, jac = np.empty((5, 5)), np.empty(5), np.empty(5), np.empty((5, self.n_ind))
+        status = self._kernel.task_dynamics_ind(q_ind, v_ind, M_m, V_m, G_m, jac)
+        if status == 1:
+            raise self._failure()
+        if status:
+            raise np.linalg.LinAlgError("the task Jacobian is singular: the tool cannot move in every task direction")
+        return M_m, V_m, G_m, jac
+
+
+def kernel_of(model, state):
+    """The KernelChain that computed ``state``, when it belongs to ``model`` (else None)."""
+    chain = getattr(state, "_chain", None)
+    if chain is not None and chain.model is model:
+        return chain
+    return None

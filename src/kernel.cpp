@@ -1,0 +1,687 @@
+// haptic_pin._kernel: the closed-chain kinematics and dynamics of haptic_pin.kinematics /
+// haptic_pin.dynamics in C++ (Pinocchio), one state or a stack of N states.
+//
+// The Python wrapper (haptic_pin/_kernel_chain.py) checks every input and allocates every output
+// (C-contiguous float64 arrays); the functions here fill them. They check only what keeps them
+// from crashing (array sizes) and report a loop that cannot close as a status code with the
+// reason, residual and iteration count, which the wrapper raises as LoopClosureError.
+//
+// Arrays are row-major (numpy); Eigen matrices here are column-major, so every 2-D output is
+// written through a row-major Map.
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
+#include <pinocchio/constraints.hpp>
+#include <pinocchio/multibody/data.hpp>
+#include <pinocchio/multibody/model.hpp>
+#include <pinocchio/parsers/urdf.hpp>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+namespace nb = nanobind;
+namespace pin = pinocchio;
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using MapRow = Eigen::Map<RowMat>;
+using CMapRow = Eigen::Map<const RowMat>;
+using MapVec = Eigen::Map<VectorXd>;
+using CMapVec = Eigen::Map<const VectorXd>;
+
+using Arr = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+
+namespace {
+
+constexpr int N_TASK = 5;  // [xdot, ydot] in world, angular velocity in LOCAL
+
+void need(size_t got, size_t expected, const char *name) {
+  if (got != expected)
+    throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(expected) +
+                                " entries, got " + std::to_string(got));
+}
+
+struct Loop {
+  pin::PointAnchorConstraintModel model;
+  pin::PointAnchorConstraintData data;
+  MatrixXd rows_t;  // (r, 3): the independent rows of the residual
+  Eigen::Index offset;
+};
+
+// What went wrong in the last call that returned a non-zero status.
+struct Failure {
+  std::string reason;
+  double residual = 0.0;
+  int iterations = 0;
+};
+
+class Chain {
+ public:
+  Chain(const std::string &urdf_xml, CArr gravity, CArr armature, CArr inertias,
+        const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &loops, const std::vector<int> &idx_ind,
+        int tool_frame, CArr q_warm, double tolerance, int max_iterations)
+      : tol_(tolerance), max_it_(max_iterations) {
+    pin::urdf::buildModelFromXML(urdf_xml, model_);
+    nv_ = model_.nv;
+    need(gravity.size(), 6, "gravity");
+    need(armature.size(), size_t(nv_), "armature");
+    need(inertias.size(), size_t(13 * (model_.njoints - 1)), "inertias");
+    need(q_warm.size(), size_t(model_.nq), "q_warm");
+    if (model_.nq != model_.nv) throw std::invalid_argument("only one-dof joints are supported");
+    if (tool_frame < 0 || tool_frame >= int(model_.nframes)) throw std::invalid_argument("tool frame out of range");
+    const double *g = gravity.data();
+    model_.gravity = pin::Motion(Eigen::Vector3d(g[0], g[1], g[2]), Eigen::Vector3d(g[3], g[4], g[5]));
+    model_.armature = CMapVec(armature.data(), nv_);
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) {
+      const double *p = inertias.data() + 13 * (i - 1);  // mass, lever (3), inertia (3x3 row-major)
+      Eigen::Matrix3d rot = CMapRow(p + 4, 3, 3);
+      model_.inertias[i] = pin::Inertia(p[0], Eigen::Vector3d(p[1], p[2], p[3]), rot);
+    }
+    tool_ = pin::FrameIndex(tool_frame);
+    for (const auto &[j1, m1, j2, m2, rows] : loops) {
+      need(m1.size(), 16, "placement");
+      need(m2.size(), 16, "placement");
+      if (rows.ndim() != 2 || rows.shape(0) != 3) throw std::invalid_argument("loop rows must be (3, r)");
+      Eigen::Matrix4d h1 = CMapRow(m1.data(), 4, 4), h2 = CMapRow(m2.data(), 4, 4);
+      if (j1 < 0 || j1 >= int(model_.njoints) || j2 < 0 || j2 >= int(model_.njoints))
+        throw std::invalid_argument("loop joint out of range");
+      pin::PointAnchorConstraintModel cm(model_, pin::JointIndex(j1), pin::SE3(h1), pin::JointIndex(j2),
+                                         pin::SE3(h2));
+      Loop loop{cm, cm.createData(), CMapRow(rows.data(), 3, rows.shape(1)).transpose(), n_c_};
+      n_c_ += loop.rows_t.rows();
+      loops_.push_back(std::move(loop));
+    }
+    std::vector<bool> is_ind(nv_, false);
+    for (int i : idx_ind) {
+      if (i < 0 || i >= nv_ || is_ind[i]) throw std::invalid_argument("bad independent index");
+      is_ind[i] = true;
+    }
+    idx_ind_ = idx_ind;
+    for (int i = 0; i < nv_; ++i)
+      if (!is_ind[i]) idx_pas_.push_back(i);
+    n_ind_ = int(idx_ind_.size());
+    n_pas_ = int(idx_pas_.size());
+    if (n_pas_ != n_c_) throw std::invalid_argument("the loops' rows do not match the passive joints");
+    data_ = pin::Data(model_);
+    residual_ = VectorXd::Zero(n_c_);
+    jac_c_ = MatrixXd::Zero(n_c_, nv_);
+    jac_loop_ = MatrixXd::Zero(3, nv_);
+    q_warm_ = CMapVec(q_warm.data(), nv_);
+    q_seed_ = q_warm_;
+    q_warm_ind_ = take(q_warm_, idx_ind_);
+    s_pas_ = MatrixXd::Zero(n_pas_, n_ind_);
+    neg_jp_inv_ = MatrixXd::Zero(n_pas_, n_pas_);
+    jac_world_ = pin::Data::Matrix6x::Zero(6, nv_);
+    jac_local_ = pin::Data::Matrix6x::Zero(6, nv_);
+    zeros_ = VectorXd::Zero(nv_);
+  }
+
+  // ---------------------------------------------------------------- sizes and warm start
+  int nv() const { return nv_; }
+  int n_ind() const { return n_ind_; }
+  int n_constraints() const { return n_c_; }
+  int njoints() const { return int(model_.njoints); }
+  const Failure &failure() const { return failure_; }
+
+  std::tuple<VectorXd, MatrixXd, MatrixXd, double, bool, VectorXd> get_warm() const {
+    return {q_warm_, s_pas_, neg_jp_inv_, mode_sign_, has_home_, has_home_ ? q_home_ : VectorXd(VectorXd::Zero(nv_))};
+  }
+  void set_warm(CArr q, CArr s_pas, CArr neg_inv, double mode, bool has_home, CArr home) {
+    need(q.size(), nv_, "q");
+    need(s_pas.size(), size_t(n_pas_ * n_ind_), "s_pas");
+    need(neg_inv.size(), size_t(n_pas_ * n_pas_), "neg_inv");
+    need(home.size(), nv_, "home");
+    q_warm_ = CMapVec(q.data(), nv_);
+    q_warm_ind_ = take(q_warm_, idx_ind_);
+    s_pas_ = CMapRow(s_pas.data(), n_pas_, n_ind_);
+    neg_jp_inv_ = CMapRow(neg_inv.data(), n_pas_, n_pas_);
+    mode_sign_ = mode;
+    has_home_ = has_home;
+    if (has_home) q_home_ = CMapVec(home.data(), nv_);
+  }
+  void set_home(CArr q) {
+    need(q.size(), nv_, "q");
+    q_home_ = CMapVec(q.data(), nv_);
+    has_home_ = true;
+  }
+
+  // ---------------------------------------------------------------- loop closure
+  // status 0: closed; 1: failed (see failure()).
+  int close(CArr q_ind, Arr q_out) {
+    need(q_ind.size(), n_ind_, "q_ind");
+    need(q_out.size(), nv_, "q");
+    CMapVec qi(q_ind.data(), n_ind_);
+    VectorXd q;
+    if (!close_warm(qi, q)) return 1;
+    MapVec(q_out.data(), nv_) = q;
+    return 0;
+  }
+
+  // close(q_ind, q_guess): from the guess (an assembly-mode failure there is final), then home, seed.
+  int close_guess(CArr q_ind, CArr q_guess, Arr q_out) {
+    need(q_ind.size(), n_ind_, "q_ind");
+    need(q_guess.size(), nv_, "q_guess");
+    need(q_out.size(), nv_, "q");
+    VectorXd q, first = CMapVec(q_guess.data(), nv_);
+    if (!close_from(CMapVec(q_ind.data(), n_ind_), first, q, true)) return 1;
+    MapVec(q_out.data(), nv_) = q;
+    return 0;
+  }
+
+  // Take q (closed) as the last closure: check its mode, keep it as the warm start.
+  int adopt(CArr q_in) {
+    need(q_in.size(), nv_, "q");
+    VectorXd q = CMapVec(q_in.data(), nv_);
+    update_constraints(q);
+    if (n_c_) {
+      double det;
+      bool ok = neg_inv_det(det);
+      if (!accept(ok, det, residual_.norm(), 0)) return 1;
+    }
+    accept_warm(q);
+    return 0;
+  }
+
+  // ---------------------------------------------------------------- one state
+  // Close, then S, Sdot v_ind (and with want_task the tool pose, J and, with want_jdv, Jdot v).
+  int state(CArr q_ind, CArr v_ind, Arr q, Arr v, Arr S, Arr drift, Arr jac, Arr jdv, Arr pos, Arr rot,
+            bool want_task, bool want_jdv) {
+    need(q_ind.size(), n_ind_, "q_ind");
+    need(v_ind.size(), n_ind_, "v_ind");
+    need(q.size(), nv_, "q");
+    need(v.size(), nv_, "v");
+    need(S.size(), size_t(nv_ * n_ind_), "S");
+    need(drift.size(), nv_, "drift");
+    if (want_task) {
+      need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
+      need(pos.size(), 3, "position");
+      need(rot.size(), 9, "rotation");
+      if (want_jdv) need(jdv.size(), N_TASK, "jacobian_dot_v");
+    }
+    VectorXd qc;
+    if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc)) return 1;
+    fill_state(qc, CMapVec(v_ind.data(), n_ind_), q.data(), v.data(), S.data(), drift.data(),
+               want_task ? jac.data() : nullptr, want_task && want_jdv ? jdv.data() : nullptr,
+               want_task ? pos.data() : nullptr, want_task ? rot.data() : nullptr);
+    return 0;
+  }
+
+  // ---------------------------------------------------------------- N states
+  // Without a guess (use_guess false): sample after sample, warm-started. With one: each sample's
+  // Newton from its guess, then the mode check; the last sample becomes the warm start.
+  int states(CArr q_ind, CArr v_ind, CArr q_guess, bool use_guess, Arr q, Arr v, Arr S, Arr drift, Arr jac,
+             Arr pos, Arr rot) {
+    const size_t n = q_ind.ndim() ? q_ind.shape(0) : 0;
+    need(q_ind.size(), n * n_ind_, "q_ind");
+    need(v_ind.size(), n * n_ind_, "v_ind");
+    if (use_guess) need(q_guess.size(), n * nv_, "q_guess");
+    need(q.size(), n * nv_, "q");
+    need(v.size(), n * nv_, "v");
+    need(S.size(), n * nv_ * n_ind_, "S");
+    need(drift.size(), n * nv_, "drift");
+    need(jac.size(), n * N_TASK * n_ind_, "jacobian");
+    need(pos.size(), n * 3, "position");
+    need(rot.size(), n * 9, "rotation");
+    if (n == 0) return 0;
+    VectorXd qc;
+    const double mode_before = mode_sign_;
+    double mode_stack = mode_sign_;
+    for (size_t k = 0; k < n; ++k) {
+      CMapVec qi(q_ind.data() + k * n_ind_, n_ind_);
+      if (!use_guess) {
+        if (!close_warm(qi, qc)) {
+          failure_.reason += " at sample " + std::to_string(k);
+          return 1;
+        }
+      } else {
+        double det = 1.0;
+        int iters = 0;
+        if (!newton(qi, CMapVec(q_guess.data() + k * nv_, nv_), qc, det, iters, true)) {
+          if (failure_.reason.rfind("the loop cannot close", 0) == 0)
+            failure_.reason = "the loop cannot close at sample " + std::to_string(k) + ": out of reach or singular";
+          else
+            failure_.reason = "singular loop-closure Jacobian at sample " + std::to_string(k);
+          return 1;
+        }
+        if (n_pas_) {
+          if (mode_stack == 0.0) mode_stack = std::copysign(1.0, det);
+          const bool singular = std::abs(det) < 1e-12;
+          if (singular || std::copysign(1.0, det) != mode_stack) {
+            failure_ = {std::string("the loop closes ") +
+                            (singular ? "at a singular configuration" : "in the other assembly mode") + " at sample " +
+                            std::to_string(k),
+                        residual_.norm(), 0};
+            mode_sign_ = mode_before;
+            return 1;
+          }
+        }
+      }
+      fill_state(qc, CMapVec(v_ind.data() + k * n_ind_, n_ind_), q.data() + k * nv_, v.data() + k * nv_,
+                 S.data() + k * nv_ * n_ind_, drift.data() + k * nv_, jac.data() + k * N_TASK * n_ind_, nullptr,
+                 pos.data() + 3 * k, rot.data() + 9 * k);
+    }
+    if (use_guess) {  // the last sample becomes the warm start (and fixes the mode if unset)
+      VectorXd last = qc;
+      CMapVec qi(q_ind.data() + (n - 1) * n_ind_, n_ind_);
+      if (!close_from(qi, last, qc, true)) return 1;
+    }
+    return 0;
+  }
+
+  // ---------------------------------------------------------------- dynamics from a state
+  void mass_and_bias(CArr q, CArr v, CArr S, CArr drift, Arr M_ind, Arr h_ind) {
+    check_state(q, v, S, drift, 1);
+    need(M_ind.size(), size_t(n_ind_ * n_ind_), "M_ind");
+    need(h_ind.size(), n_ind_, "h_ind");
+    CMapVec qv(q.data(), nv_), vv(v.data(), nv_), dv(drift.data(), nv_);
+    CMapRow Sm(S.data(), nv_, n_ind_);
+    const MatrixXd &M = mass(qv);
+    MapRow(M_ind.data(), n_ind_, n_ind_).noalias() = Sm.transpose() * M * Sm;
+    MapVec(h_ind.data(), n_ind_).noalias() = Sm.transpose() * pin::rnea(model_, data_, qv, vv, dv);
+  }
+
+  void gravity_terms(CArr q, CArr S, Arr g_ind) {
+    need(q.size(), nv_, "q");
+    need(S.size(), size_t(nv_ * n_ind_), "S");
+    need(g_ind.size(), n_ind_, "g_ind");
+    CMapVec qv(q.data(), nv_);
+    MapVec(g_ind.data(), n_ind_).noalias() =
+        CMapRow(S.data(), nv_, n_ind_).transpose() * pin::computeGeneralizedGravity(model_, data_, qv);
+  }
+
+  // tau_ind = S^T rnea(q, v, S a_ind + drift) for N states (N = 1 for one state).
+  void inverse_dynamics(CArr q, CArr v, CArr S, CArr drift, CArr a_ind, Arr tau, size_t n) {
+    check_state(q, v, S, drift, n);
+    need(a_ind.size(), n * n_ind_, "a_ind");
+    need(tau.size(), n * n_ind_, "tau");
+    VectorXd a(nv_);
+    for (size_t k = 0; k < n; ++k) {
+      CMapRow Sm(S.data() + k * nv_ * n_ind_, nv_, n_ind_);
+      a.noalias() = Sm * CMapVec(a_ind.data() + k * n_ind_, n_ind_);
+      a += CMapVec(drift.data() + k * nv_, nv_);
+      MapVec(tau.data() + k * n_ind_, n_ind_).noalias() =
+          Sm.transpose() * pin::rnea(model_, data_, CMapVec(q.data() + k * nv_, nv_),
+                                     CMapVec(v.data() + k * nv_, nv_), a);
+    }
+  }
+
+  // M_m, V_m, G_m of Eq. 3-5 (status 2: singular task Jacobian).
+  int task_terms(CArr q, CArr v, CArr S, CArr drift, CArr jac, CArr jdv, Arr M_m, Arr V_m, Arr G_m) {
+    check_state(q, v, S, drift, 1);
+    need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
+    need(jdv.size(), N_TASK, "jacobian_dot_v");
+    need(M_m.size(), N_TASK * N_TASK, "M_m");
+    need(V_m.size(), N_TASK, "V_m");
+    need(G_m.size(), N_TASK, "G_m");
+    if (n_ind_ != N_TASK) throw std::invalid_argument("task terms need 5 independent joints");
+    return task_terms_raw(CMapVec(q.data(), nv_), CMapVec(v.data(), nv_), CMapRow(S.data(), nv_, n_ind_),
+                          CMapVec(drift.data(), nv_), CMapRow(jac.data(), N_TASK, n_ind_), CMapVec(jdv.data(), N_TASK),
+                          M_m.data(), V_m.data(), G_m.data());
+  }
+
+  // ---------------------------------------------------------------- one call from q_ind
+  // inverse dynamics with the loop closure: 0 ok, 1 closure failed.
+  int inverse_dynamics_ind(CArr q_ind, CArr v_ind, CArr a_ind, Arr tau) {
+    need(q_ind.size(), n_ind_, "q_ind");
+    need(v_ind.size(), n_ind_, "v_ind");
+    need(a_ind.size(), n_ind_, "a_ind");
+    need(tau.size(), n_ind_, "tau");
+    if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
+    VectorXd a = s_.topRows(nv_) * CMapVec(a_ind.data(), n_ind_) + drift_;
+    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, a);
+    return 0;
+  }
+
+  // reduced forward dynamics: a_ind = M_ind^-1 (tau_ind - h_ind): 0 ok, 1 closure, 3 singular M_ind.
+  int forward_dynamics_ind(CArr q_ind, CArr v_ind, CArr tau_ind, Arr a_out) {
+    need(q_ind.size(), n_ind_, "q_ind");
+    need(v_ind.size(), n_ind_, "v_ind");
+    need(tau_ind.size(), n_ind_, "tau_ind");
+    need(a_out.size(), n_ind_, "a_ind");
+    if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
+    VectorXd h = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, drift_);
+    MatrixXd M_ind = s_.transpose() * mass(qs_) * s_;
+    Eigen::PartialPivLU<MatrixXd> lu(M_ind);
+    if (!(std::abs(lu.determinant()) > 0.0)) return 3;
+    MapVec(a_out.data(), n_ind_) = lu.solve(CMapVec(tau_ind.data(), n_ind_) - h);
+    return 0;
+  }
+
+  // task_dynamics with the loop closure: 0 ok, 1 closure failed, 2 singular J.
+  int task_dynamics_ind(CArr q_ind, CArr v_ind, Arr M_m, Arr V_m, Arr G_m, Arr jac) {
+    need(q_ind.size(), n_ind_, "q_ind");
+    need(v_ind.size(), n_ind_, "v_ind");
+    need(M_m.size(), N_TASK * N_TASK, "M_m");
+    need(V_m.size(), N_TASK, "V_m");
+    need(G_m.size(), N_TASK, "G_m");
+    need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
+    if (n_ind_ != N_TASK) throw std::invalid_argument("task terms need 5 independent joints");
+    VectorXd qc;
+    if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc)) return 1;
+    VectorXd q(nv_), v(nv_), drift(nv_), jdv(N_TASK), pos(3);
+    RowMat S(nv_, n_ind_);
+    Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot;
+    fill_state(qc, CMapVec(v_ind.data(), n_ind_), q.data(), v.data(), S.data(), drift.data(), jac.data(), jdv.data(),
+               pos.data(), rot.data());
+    return task_terms_raw(q, v, S, drift, CMapRow(jac.data(), N_TASK, n_ind_), jdv, M_m.data(), V_m.data(),
+                          G_m.data());
+  }
+
+ private:
+  static VectorXd take(const VectorXd &x, const std::vector<int> &idx) {
+    VectorXd out(idx.size());
+    for (size_t i = 0; i < idx.size(); ++i) out[i] = x[idx[i]];
+    return out;
+  }
+
+  void check_state(const CArr &q, const CArr &v, const CArr &S, const CArr &drift, size_t n) const {
+    need(q.size(), n * nv_, "q");
+    need(v.size(), n * nv_, "v");
+    need(S.size(), n * nv_ * n_ind_, "S");
+    need(drift.size(), n * nv_, "drift");
+  }
+
+  const MatrixXd &mass(const Eigen::Ref<const VectorXd> &q) {
+    pin::crba(model_, data_, q);
+    data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
+    return data_.M;
+  }
+
+  template <typename Q, typename V, typename SM, typename D, typename JM, typename JD>
+  int task_terms_raw(const Q &q, const V &v, const SM &S, const D &drift, const JM &jac, const JD &jdv, double *M_m,
+                     double *V_m, double *G_m) {
+    Eigen::Matrix<double, N_TASK, N_TASK> jt = jac.transpose();
+    Eigen::PartialPivLU<Eigen::Matrix<double, N_TASK, N_TASK>> lu(jt);
+    if (!(std::abs(lu.determinant()) > 0.0)) return 2;
+    MatrixXd y = lu.solve(MatrixXd(S.transpose()));  // J^-T S^T, (5, nv)
+    Eigen::Map<Eigen::Matrix<double, N_TASK, N_TASK, Eigen::RowMajor>> Mm(M_m);
+    Eigen::Map<Eigen::Matrix<double, N_TASK, 1>> Vm(V_m), Gm(G_m);
+    const MatrixXd &M = mass(q);
+    Mm.noalias() = y * M * y.transpose();
+    Gm.noalias() = y * pin::computeGeneralizedGravity(model_, data_, q);
+    Vm.noalias() = y * pin::rnea(model_, data_, q, v, drift);
+    Vm -= Gm;
+    Vm.noalias() -= Mm * jdv;
+    return 0;
+  }
+
+  // Residual (n_c) and J_c (n_c, nv) at q; leaves oMi and the joint Jacobians in data_.
+  void update_constraints(const VectorXd &q) {
+    pin::computeJointJacobians(model_, data_, q);
+    for (auto &loop : loops_) {
+      loop.model.calc(model_, data_, loop.data);
+      jac_loop_.setZero();
+      loop.model.jacobian(model_, data_, loop.data, jac_loop_);
+      const Eigen::Index r = loop.rows_t.rows();
+      residual_.segment(loop.offset, r).noalias() = loop.rows_t * loop.data.constraint_position_error;
+      jac_c_.middleRows(loop.offset, r).noalias() = loop.rows_t * jac_loop_;
+    }
+  }
+
+  // -(J_c,pas)^-1 into neg_jp_inv_candidate_, its determinant; false when exactly singular.
+  bool neg_inv_det(double &det) {
+    MatrixXd block(n_pas_, n_pas_);
+    for (int j = 0; j < n_pas_; ++j) block.col(j) = jac_c_.col(idx_pas_[j]);
+    Eigen::PartialPivLU<MatrixXd> lu(block);
+    det = lu.determinant();
+    if (det == 0.0 || !std::isfinite(det)) return false;
+    neg_inv_candidate_ = -lu.inverse();
+    return true;
+  }
+
+  bool fail(const std::string &reason, double norm, int iterations) {
+    failure_ = {reason, norm, iterations};
+    return false;
+  }
+
+  // The assembly-mode and singularity check of a converged closure (ClosedChain._accept).
+  bool accept(bool invertible, double det, double norm, int iteration) {
+    if (!invertible || std::abs(det) < 1e-12) return fail("the loop closes at a singular configuration", norm, iteration);
+    if (mode_sign_ == 0.0)
+      mode_sign_ = std::copysign(1.0, det);
+    else if (std::copysign(1.0, det) != mode_sign_)
+      return fail("the loop closed in the other assembly mode", norm, iteration);
+    neg_jp_inv_ = neg_inv_candidate_;
+    return true;
+  }
+
+  void accept_warm(const VectorXd &q) {
+    q_warm_ = q;
+    q_warm_ind_ = take(q, idx_ind_);
+    if (n_pas_) {
+      MatrixXd jac_ind(n_c_, n_ind_);
+      for (int j = 0; j < n_ind_; ++j) jac_ind.col(j) = jac_c_.col(idx_ind_[j]);
+      s_pas_.noalias() = neg_jp_inv_ * jac_ind;
+    }
+  }
+
+  // Newton on the passive coordinates from start (ClosedChain._newton); with check_mode false
+  // the converged closure is not checked (the stack checks the mode itself).
+  bool newton(const Eigen::Ref<const VectorXd> &q_ind, const Eigen::Ref<const VectorXd> &start, VectorXd &q,
+              double &det, int &iterations, bool stack = false) {
+    q = start;
+    for (int i = 0; i < n_ind_; ++i) q[idx_ind_[i]] = q_ind[i];
+    if (n_c_ == 0) {
+      update_constraints(q);
+      return true;
+    }
+    double norm = INFINITY;
+    bool invertible = false;
+    det = 0.0;
+    int iteration = 0;
+    for (; iteration <= max_it_; ++iteration) {
+      update_constraints(q);
+      norm = residual_.norm();
+      invertible = neg_inv_det(det);
+      if (norm < tol_) break;
+      if (iteration == max_it_ || !std::isfinite(norm))
+        return fail("the loop cannot close: out of reach or singular", norm, iteration);
+      if (!invertible) return fail("singular loop-closure Jacobian", norm, iteration);
+      VectorXd step = neg_inv_candidate_ * residual_;
+      const double largest = step.norm();
+      if (!(largest < 0.5)) step *= 0.5 / largest;
+      for (int j = 0; j < n_pas_; ++j) q[idx_pas_[j]] += step[j];
+    }
+    iterations = iteration;
+    if (stack) {
+      if (!invertible) det = 0.0;
+      else neg_jp_inv_stack_ = neg_inv_candidate_;
+      return true;
+    }
+    return accept(invertible, det, norm, iteration);
+  }
+
+  // close(q_ind, q_guess) of ClosedChain: from the guess, then home, then the seed.
+  bool close_from(const Eigen::Ref<const VectorXd> &q_ind, const VectorXd &first, VectorXd &q, bool guessed) {
+    Failure first_error;
+    bool have_error = false;
+    const VectorXd *starts[3] = {&first, has_home_ ? &q_home_ : nullptr, &q_seed_};
+    for (int s = 0; s < 3; ++s) {
+      if (!starts[s]) continue;
+      double det;
+      int iterations;
+      if (newton(q_ind, *starts[s], q, det, iterations)) {
+        accept_warm(q);
+        return true;
+      }
+      if (!have_error) {
+        first_error = failure_;
+        have_error = true;
+      }
+      if (s == 0 && guessed && failure_.reason.find("assembly mode") != std::string::npos) return false;
+    }
+    failure_ = first_error;
+    return false;
+  }
+
+  // close(q_ind) of ClosedChain: warm start moved to first order along the loop.
+  bool close_warm(const Eigen::Ref<const VectorXd> &q_ind, VectorXd &q) {
+    VectorXd first = q_warm_;
+    if (n_pas_) {
+      VectorXd shift = s_pas_ * (q_ind - q_warm_ind_);
+      for (int j = 0; j < n_pas_; ++j) first[idx_pas_[j]] += shift[j];
+    }
+    return close_from(q_ind, first, q, false);
+  }
+
+  // S, v and the drift at the closed qc (constraints evaluated there), into the caller's buffers;
+  // with jac the tool terms too. Ends with forwardKinematics(q, v, 0) in data_.
+  void fill_state(const VectorXd &qc, const Eigen::Ref<const VectorXd> &v_ind, double *q, double *v, double *S,
+                  double *drift, double *jac, double *jdv, double *pos, double *rot) {
+    MapRow Sm(S, nv_, n_ind_);
+    Sm.setZero();
+    for (int i = 0; i < n_ind_; ++i) Sm(idx_ind_[i], i) = 1.0;
+    // the stacked closure keeps -(J_c,pas)^-1 and dq_pas/dq_ind of each sample apart from the warm start
+    const MatrixXd *neg_inv = &neg_jp_inv_;
+    MatrixXd s_pas_sample;
+    const MatrixXd *s_pas = &s_pas_;
+    if (stack_sample_) {
+      neg_inv = &neg_jp_inv_stack_;
+      MatrixXd jac_ind(n_c_, n_ind_);
+      for (int j = 0; j < n_ind_; ++j) jac_ind.col(j) = jac_c_.col(idx_ind_[j]);
+      s_pas_sample.noalias() = neg_jp_inv_stack_ * jac_ind;
+      s_pas = &s_pas_sample;
+    }
+    for (int j = 0; j < n_pas_; ++j) Sm.row(idx_pas_[j]) = s_pas->row(j);
+    MapVec qv(q, nv_), vv(v, nv_), dv(drift, nv_);
+    qv = qc;
+    vv.noalias() = Sm * v_ind;
+    Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree(N_TASK, nv_);
+    if (jac) {  // joint Jacobians of qc are in data_ (from the last constraint update)
+      jac_world_.setZero();
+      jac_local_.setZero();
+      pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL_WORLD_ALIGNED, jac_world_);
+      pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
+      jac_tree.topRows(2) = jac_world_.topRows(2);
+      jac_tree.bottomRows(3) = jac_local_.bottomRows(3);
+    }
+    pin::forwardKinematics(model_, data_, qv, vv, zeros_);
+    dv.setZero();
+    if (n_pas_) {
+      VectorXd jdot_v(n_c_);
+      for (auto &loop : loops_) {
+        loop.model.calc(model_, data_, loop.data);
+        jdot_v.segment(loop.offset, loop.rows_t.rows()).noalias() =
+            loop.rows_t * loop.data.constraint_acceleration_error;
+      }
+      VectorXd d = *neg_inv * jdot_v;
+      for (int j = 0; j < n_pas_; ++j) dv[idx_pas_[j]] = d[j];
+    }
+    if (!jac) return;
+    MapRow(jac, N_TASK, n_ind_).noalias() = jac_tree * Sm;
+    if (jdv) {
+      Eigen::Map<Eigen::Matrix<double, N_TASK, 1>> jd(jdv);
+      const pin::Motion acc_point = pin::getFrameClassicalAcceleration(model_, data_, tool_, pin::LOCAL_WORLD_ALIGNED);
+      const pin::Motion acc_local = pin::getFrameAcceleration(model_, data_, tool_, pin::LOCAL);
+      jd.head<2>() = acc_point.linear().head<2>();
+      jd.tail<3>() = acc_local.angular();
+      jd.noalias() += jac_tree * dv;
+    }
+    const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
+    Eigen::Map<Eigen::Vector3d> pos_map(pos);
+    Eigen::Map<Eigen::Matrix<double, 3, 3, Eigen::RowMajor>> rot_map(rot);
+    pos_map = placement.translation();
+    rot_map = placement.rotation();
+  }
+
+  // joint_state of ClosedChain into qs_, vs_, s_, drift_ (for the one-call dynamics).
+  bool joint_state_into(const Eigen::Ref<const VectorXd> &q_ind, const Eigen::Ref<const VectorXd> &v_ind) {
+    VectorXd qc;
+    if (!close_warm(q_ind, qc)) return false;
+    qs_.resize(nv_);
+    vs_.resize(nv_);
+    drift_.resize(nv_);
+    s_.resize(nv_, n_ind_);
+    fill_state(qc, v_ind, qs_.data(), vs_.data(), s_.data(), drift_.data(), nullptr, nullptr, nullptr, nullptr);
+    return true;
+  }
+
+ public:
+  // stacked closure: fill_state reads the sample's own -(J_c,pas)^-1
+  bool stack_sample_ = false;
+
+ private:
+  pin::Model model_;
+  pin::Data data_;
+  std::vector<Loop> loops_;
+  std::vector<int> idx_ind_, idx_pas_;
+  int nv_ = 0, n_ind_ = 0, n_pas_ = 0;
+  Eigen::Index n_c_ = 0;
+  pin::FrameIndex tool_ = 0;
+  double tol_;
+  int max_it_;
+  VectorXd q_warm_, q_warm_ind_, q_seed_, q_home_, zeros_;
+  bool has_home_ = false;
+  MatrixXd s_pas_, neg_jp_inv_, neg_inv_candidate_, neg_jp_inv_stack_;
+  double mode_sign_ = 0.0;
+  VectorXd residual_;
+  MatrixXd jac_c_, jac_loop_;
+  pin::Data::Matrix6x jac_world_, jac_local_;
+  VectorXd qs_, vs_, drift_;
+  RowMat s_;
+  Failure failure_;
+};
+
+}  // namespace
+
+NB_MODULE(_kernel, m) {
+  m.doc() = "Closed-chain kinematics and dynamics of haptic_pin in C++ (see haptic_pin._kernel_chain).";
+  m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
+  nb::class_<Chain>(m, "Chain")
+      .def(nb::init<const std::string &, CArr, CArr, CArr, const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &,
+                    const std::vector<int> &, int, CArr, double, int>())
+      .def_prop_ro("nv", &Chain::nv)
+      .def_prop_ro("n_ind", &Chain::n_ind)
+      .def_prop_ro("n_constraints", &Chain::n_constraints)
+      .def_prop_ro("njoints", &Chain::njoints)
+      .def("failure",
+           [](const Chain &c) { return std::make_tuple(c.failure().reason, c.failure().residual, c.failure().iterations); })
+      .def("get_warm", [](const Chain &c) {
+        auto [q, s, n, mode, has_home, home] = c.get_warm();
+        const RowMat sr = s, nr = n;  // row-major copies for numpy
+        return std::make_tuple(std::vector<double>(q.data(), q.data() + q.size()),
+                               std::vector<double>(sr.data(), sr.data() + sr.size()),
+                               std::vector<double>(nr.data(), nr.data() + nr.size()), mode, has_home,
+                               std::vector<double>(home.data(), home.data() + home.size()));
+      })
+      .def("set_warm", &Chain::set_warm)
+      .def("set_home", &Chain::set_home)
+      .def("close", &Chain::close)
+      .def("close_guess", &Chain::close_guess)
+      .def("adopt", &Chain::adopt)
+      .def("state", &Chain::state)
+      .def("states",
+           [](Chain &c, CArr q_ind, CArr v_ind, CArr q_guess, bool use_guess, Arr q, Arr v, Arr S, Arr drift, Arr jac,
+              Arr pos, Arr rot) {
+             c.stack_sample_ = use_guess;
+             int status;
+             try {
+               status = c.states(q_ind, v_ind, q_guess, use_guess, q, v, S, drift, jac, pos, rot);
+             } catch (...) {
+               c.stack_sample_ = false;
+               throw;
+             }
+             c.stack_sample_ = false;
+             return status;
+           })
+      .def("mass_and_bias", &Chain::mass_and_bias)
+      .def("gravity", &Chain::gravity_terms)
+      .def("inverse_dynamics", &Chain::inverse_dynamics)
+      .def("task_terms", &Chain::task_terms)
+      .def("inverse_dynamics_ind", &Chain::inverse_dynamics_ind)
+      .def("forward_dynamics_ind", &Chain::forward_dynamics_ind)
+      .def("task_dynamics_ind", &Chain::task_dynamics_ind);
+}
