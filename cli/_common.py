@@ -4,16 +4,25 @@ from __future__ import annotations
 
 import json
 
+import click
 import numpy as np
 
 from haptic_pin import Mechanism
 
+backend_option = click.option(
+    "--backend",
+    type=click.Choice(["kernel", "python"]),
+    default="kernel",
+    show_default=True,
+    help="What computes the kinematics and dynamics: the compiled kernel, or the Python reference (slower).",
+)
 
-def load_mechanism(urdf: str | None, loops: str | None) -> Mechanism:
-    """The built-in device, or the user's URDF and loop-closure file."""
+
+def load_mechanism(urdf: str | None, loops: str | None, backend: str = "kernel") -> Mechanism:
+    """The built-in device, or the user's URDF and loop-closure file, on the given backend."""
     if urdf is None and loops is None:
-        return Mechanism.default()
-    return Mechanism.from_urdf(urdf, loops=loops)
+        return Mechanism.default(backend=backend)
+    return Mechanism.from_urdf(urdf, loops=loops, backend=backend)
 
 
 def _plain(value):

@@ -7,7 +7,7 @@ import numpy as np
 
 from haptic_pin.design import PEAK_WRENCH, workspace_report
 
-from ._common import load_mechanism, to_json
+from ._common import backend_option, load_mechanism, to_json
 
 
 @click.command()
@@ -21,7 +21,8 @@ from ._common import load_mechanism, to_json
     help="Workspace grid points per translational axis.",
 )
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON (nothing else on stdout).")
-def model(urdf, loops, points, as_json):
+@backend_option
+def model(urdf, loops, points, as_json, backend):
     """Summarise a mechanism: joints, masses, loop closure, workspace and force capability.
 
     Without options it describes the built-in five-dof device. The workspace check solves the
@@ -29,7 +30,7 @@ def model(urdf, loops, points, as_json):
     ranges) and reports the task Jacobian's condition number and the share of each motor's peak
     torque needed for the paper's peak loads (4.5 N; 150, 150, 10 mN m) plus gravity.
     """
-    mech = load_mechanism(urdf, loops)
+    mech = load_mechanism(urdf, loops, backend)
     m = mech.model
     joints = []
     for jid in range(1, m.njoints):

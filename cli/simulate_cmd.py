@@ -18,7 +18,7 @@ from haptic_pin.simulation import (
     write_results,
 )
 
-from ._common import load_mechanism
+from ._common import backend_option, load_mechanism
 from ._output import result_folder
 
 
@@ -77,6 +77,7 @@ def _positive(ctx, param, value):
 )
 @click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (five task dofs).")
 @click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
+@backend_option
 def simulate_cmd(
     control,
     mode,
@@ -95,6 +96,7 @@ def simulate_cmd(
     as_json,
     urdf,
     loops,
+    backend,
 ):
     """Force control of the haptic device against a testing session (Figs. 5-10).
 
@@ -126,7 +128,7 @@ def simulate_cmd(
         overrides["sensor"] = {"noise": [fraction * fs for fs in FULL_SCALE.tolist()]}
     config = config.replace(overrides)
     folder = None if (as_json and out is None) else result_folder(out, force, "simulate")
-    mech = load_mechanism(urdf, loops)
+    mech = load_mechanism(urdf, loops, backend)
     if mech.n_ind != 5:
         raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
     total = progress_total(config)

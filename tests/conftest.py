@@ -32,8 +32,27 @@ def random_task_poses(n, seed=0, margin=1.0):
     return poses
 
 
-@pytest.fixture(scope="session")
+BACKENDS = ("kernel", "python")
+
+
+@pytest.fixture(params=BACKENDS)
+def backend(request):
+    """Each backend in turn (for physics tests that build their own mechanism)."""
+    return request.param
+
+
+@pytest.fixture(scope="module", params=BACKENDS)
+def mech_each_backend(request):
+    """The paper's device on each backend in turn (a module's own ``mech`` can alias it)."""
+    return Mechanism.default(backend=request.param)
+
+
+@pytest.fixture(scope="module")
 def random_states(mech):
+    return make_random_states(mech)
+
+
+def make_random_states(mech):
     """(q_ind, v_ind, a_ind) triples at random poses over the workspace, seeded."""
     rng = np.random.default_rng(1)
     states = []

@@ -8,10 +8,15 @@ from conftest import BASE_HALF_SEPARATION, L_DISTAL, L_PROXIMAL
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from haptic_pin import Mechanism
+from haptic_pin import Mechanism, dynamics
 from haptic_pin.integrators import rk4_step
 
 REL_TOL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def mech(mech_each_backend):  # the physics checks of this module run against both backends
+    return mech_each_backend
 
 
 def test_forward_inverts_inverse_dynamics(mech, random_states):
@@ -81,9 +86,9 @@ def test_power_balance(mech, random_states):
         assert rate == pytest.approx(power, rel=1e-6, abs=1e-9 * (1 + abs(power)))
 
 
-def test_energy_drift_shrinks_at_rk4_order():
+def test_energy_drift_shrinks_at_rk4_order(backend):
     """Unforced, gravity on: the energy error of RK4 falls as dt^4 (ratio 16 per halving)."""
-    mech = Mechanism.default()
+    mech = Mechanism.default(backend=backend)
     q0 = mech.inverse_kinematics([0.02, 0.15, 0.3, 0.2, -0.2])
     v0 = np.array([1.0, -0.5, 2.0, 1.0, 3.0])
     zero = np.zeros(5)
@@ -100,11 +105,17 @@ def test_energy_drift_shrinks_at_rk4_order():
 
 
 def test_mass_matrix_includes_reflected_rotor_inertia(mech):
-    bare = Mechanism.default()
+    bare = Mechanism.default(backend=mech.backend)
     bare.model.armature[:] = 0.0
+    bare.sync_backend()
     extra = mech.mass_matrix(mech.home) - bare.mass_matrix(mech.home)
     expected = np.diag([a.rotor_inertia * a.ratio**2 for a in mech.actuators])
     np.testing.assert_allclose(extra, expected, atol=1e-15)
+    # and the backend's own reduced mass matrix (the kernel copies the armature)
+    st_, st_bare = mech.state(mech.home, np.zeros(5)), bare.state(mech.home, np.zeros(5))
+    extra_ind = dynamics.mass_and_bias(mech.model, mech.data, st_)[0]
+    extra_ind -= dynamics.mass_and_bias(bare.model, bare.data, st_bare)[0]
+    np.testing.assert_allclose(extra_ind, expected, atol=1e-15)
 
 
 @settings(max_examples=40, deadline=None)
@@ -189,8 +200,8 @@ def _fivebar_lagrangian():
     )
 
 
-def test_second_derivation_lagrangian_fivebar():
-    mech = Mechanism.default()
+def test_second_derivation_lagrangian_fivebar(backend):
+    mech = Mechanism.default(backend=backend)
     mass_f, bias_f, jac_f, jdotv_f = _fivebar_lagrangian()
     model = mech.model
     idx = [model.joints[model.getJointId(n)].idx_q for n in ("motor_left", "motor_right", "elbow_left", "elbow_right")]

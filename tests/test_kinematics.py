@@ -11,6 +11,11 @@ FD_STEP = 1e-6  # central differences: truncation error ~ h^2, rounding ~ eps / 
 FD_TOL = 1e-7
 
 
+@pytest.fixture(scope="module")
+def mech(mech_each_backend):  # the physics checks of this module run against both backends
+    return mech_each_backend
+
+
 def closed_form_passive(q_motor_left, q_motor_right, mode=1.0):
     """Planar five-bar, by circle intersection: elbow angles (relative) and endpoint.
 
@@ -130,8 +135,8 @@ def test_state_arrays_are_owned_by_the_caller(mech):
         np.testing.assert_array_equal(a, b)
 
 
-def test_out_of_reach_raises_loop_closure_error():
-    mech = Mechanism.default()
+def test_out_of_reach_raises_loop_closure_error(backend):
+    mech = Mechanism.default(backend=backend)
     # this five-bar closes for any motor angles (elbows at most 0.28 m < 2 l2 apart) except where
     # the two elbows coincide: the distal links then turn freely together (a singularity)
     c = BASE_HALF_SEPARATION / L_PROXIMAL
@@ -168,7 +173,7 @@ def test_bad_arrays_raise_input_error(mech, bad):
 
 def test_planar_fast_path_equals_the_general_newton(random_states):
     """The scalar planar closure and its row selection give what the general path gives."""
-    fast, general = Mechanism.default(), Mechanism.default()
+    fast, general = Mechanism.default(backend="python"), Mechanism.default(backend="python")
     chain = general.chain
     chain._planar, chain._selection = False, None
     loop = chain.loops[0]

@@ -1,0 +1,254 @@
+"""The compiled backend against the Python reference: every quantity, one state and stacked, on
+four mechanisms (the paper's device, the planar five-bar example, example-robot-data's double
+pendulum, a spatial loop with three constraint rows); whole simulations; bad input; pickling."""
+
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import BASE_HALF_SEPARATION, L_PROXIMAL, random_task_poses
+from test_model import erd_urdf
+
+from haptic_pin import Mechanism, dynamics
+from haptic_pin.exceptions import InputError, LoopClosureError, ModelError
+from haptic_pin.simulation import SimulationConfig, simulate
+
+REL = 1e-10  # kernel vs Python, relative to the largest entry of the Python value
+ROOT = Path(__file__).resolve().parent.parent
+
+SPATIAL_URDF = """<?xml version="1.0"?>
+<robot name="spatial_loop">
+  <link name="base_link"/>
+  <link name="a1_link"><inertial><origin xyz="0 0 0.05"/><mass value="0.2"/>
+    <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="5e-5"/></inertial></link>
+  <link name="a2_link"><inertial><origin xyz="0.1 0 0"/><mass value="0.15"/>
+    <inertia ixx="2e-5" ixy="0" ixz="0" iyy="5e-4" iyz="0" izz="5e-4"/></inertial></link>
+  <link name="a_tip"/>
+  <link name="b1_link"><inertial><origin xyz="0 0 0.05"/><mass value="0.2"/>
+    <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="5e-5"/></inertial></link>
+  <link name="b2_link"><inertial><origin xyz="0.075 0.01 0"/><mass value="0.1"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="2e-4" iyz="0" izz="2e-4"/></inertial></link>
+  <link name="b3_link"><inertial><origin xyz="0.075 0 0.01"/><mass value="0.1"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="2e-4" iyz="0" izz="2e-4"/></inertial></link>
+  <link name="b_tip"/>
+  <joint name="a1" type="revolute"><parent link="base_link"/><child link="a1_link"/>
+    <origin xyz="0 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="10"/></joint>
+  <joint name="a2" type="revolute"><parent link="a1_link"/><child link="a2_link"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="10"/></joint>
+  <joint name="a_tip_fixed" type="fixed"><parent link="a2_link"/><child link="a_tip"/><origin xyz="0.2 0 0"/></joint>
+  <joint name="b1" type="revolute"><parent link="base_link"/><child link="b1_link"/>
+    <origin xyz="0.3 0 0"/><axis xyz="0 0 1"/><limit lower="0" upper="6.28" effort="1" velocity="10"/></joint>
+  <joint name="b2" type="revolute"><parent link="b1_link"/><child link="b2_link"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="-3.14" upper="3.14" effort="1" velocity="10"/></joint>
+  <joint name="b3" type="revolute"><parent link="b2_link"/><child link="b3_link"/>
+    <origin xyz="0.15 0 0"/><axis xyz="0 1 0"/><limit lower="-3.14" upper="3.14" effort="1" velocity="10"/></joint>
+  <joint name="b_tip_fixed" type="fixed"><parent link="b3_link"/><child link="b_tip"/><origin xyz="0.15 0 0"/></joint>
+</robot>
+"""
+SPATIAL_TOML = """urdf = "spatial.urdf"
+gravity = [0.0, 0.0, -9.81]
+[[loops]]
+links = ["a_tip", "b_tip"]
+[independent]
+joints = ["a1", "a2"]
+passive_seed = { b1 = 3.14159, b2 = -1.2, b3 = 2.46 }
+[tool]
+frame = "a_tip"
+"""
+
+
+def _load(name, backend, tmp_dir):
+    if name == "device":
+        return Mechanism.default(backend=backend)
+    if name == "fivebar_planar":
+        return Mechanism.from_urdf(None, loops=ROOT / "examples/fivebar_planar/fivebar_planar.toml", backend=backend)
+    if name == "double_pendulum":
+        return Mechanism.from_urdf(erd_urdf("double_pendulum.urdf"), backend=backend)
+    (tmp_dir / "spatial.urdf").write_text(SPATIAL_URDF)
+    (tmp_dir / "spatial.toml").write_text(SPATIAL_TOML)
+    return Mechanism.from_urdf(None, loops=tmp_dir / "spatial.toml", backend=backend)
+
+
+@pytest.fixture(scope="module", params=["device", "fivebar_planar", "double_pendulum", "spatial"])
+def pair(request, tmp_path_factory):
+    """(kernel mechanism, Python mechanism, states (q_ind, v_ind, a_ind)) of one mechanism."""
+    tmp = tmp_path_factory.mktemp(request.param)
+    kernel, python = _load(request.param, "kernel", tmp), _load(request.param, "python", tmp)
+    assert kernel.backend == "kernel" and python.backend == "python"
+    rng = np.random.default_rng(11)
+    n = kernel.n_ind
+    if request.param == "device":
+        q_all = [python.inverse_kinematics(p) for p in random_task_poses(6, seed=4)]
+    else:
+        q_all = [python.home + rng.uniform(-0.25, 0.25, n) for _ in range(6)]
+    states = [(q, rng.normal(0.0, 1.0, n), rng.normal(0.0, 5.0, n)) for q in q_all]
+    return kernel, python, states
+
+
+def assert_close(x, y, what=""):
+    x, y = np.asarray(x), np.asarray(y)
+    assert x.shape == y.shape, what
+    scale = max(float(np.abs(y).max()) if y.size else 0.0, 1e-300)
+    np.testing.assert_allclose(x, y, rtol=0, atol=REL * scale, err_msg=what)
+
+
+def test_nothing_to_compare_is_not_compared(pair):
+    """The two mechanisms are different objects with different chains (the comparisons below
+    compare two computations, not one)."""
+    kernel, python, _ = pair
+    assert type(kernel.chain).__name__ == "KernelChain" and type(python.chain).__name__ == "ClosedChain"
+    assert_close(kernel.home, python.home, "home")
+
+
+def test_one_state_equals_the_reference(pair):
+    kernel, python, states = pair
+    for q_ind, v_ind, a_ind in states:
+        assert_close(kernel.full_configuration(q_ind), python.full_configuration(q_ind), "closure")
+        sk, sp = kernel.state(q_ind, v_ind), python.state(q_ind, v_ind)
+        for name in sp._fields:
+            assert_close(getattr(sk, name), getattr(sp, name), name)
+        jk, jp = kernel.chain.joint_state(q_ind, v_ind), python.chain.joint_state(q_ind, v_ind)
+        for x, y, name in zip(jk, jp, jp._fields):
+            assert_close(x, y, name)
+        for x, y, name in zip(
+            dynamics.joint_space_terms(kernel.model, kernel.data, sk),
+            dynamics.joint_space_terms(python.model, python.data, sp),
+            ("M_ind", "h_ind", "g_ind"),
+        ):
+            assert_close(x, y, name)
+        assert_close(
+            dynamics.inverse_dynamics(kernel.model, kernel.data, sk, a_ind),
+            dynamics.inverse_dynamics(python.model, python.data, sp, a_ind),
+            "inverse_dynamics at a state",
+        )
+        assert_close(kernel.inverse_dynamics(q_ind, v_ind, a_ind), python.inverse_dynamics(q_ind, v_ind, a_ind))
+        tau = python.inverse_dynamics(q_ind, v_ind, a_ind)
+        assert_close(kernel.forward_dynamics(q_ind, v_ind, tau), python.forward_dynamics(q_ind, v_ind, tau))
+        assert_close(kernel.tool_pose(q_ind)[0], python.tool_pose(q_ind)[0], "tool pose")
+        if kernel.n_ind == 5:
+            for x, y, name in zip(
+                kernel.task_dynamics(q_ind, v_ind), python.task_dynamics(q_ind, v_ind), ("M_m", "V_m", "G_m", "J")
+            ):
+                assert_close(x, y, name)
+            for x, y, name in zip(
+                dynamics.task_space_terms(kernel.model, kernel.data, sk),
+                dynamics.task_space_terms(python.model, python.data, sp),
+                ("M_m", "V_m", "G_m"),
+            ):
+                assert_close(x, y, name)
+
+
+def test_stacked_states_equal_the_reference(pair):
+    kernel, python, states = pair
+    q_ind = np.array([s[0] for s in states])
+    v_ind = np.array([s[1] for s in states])
+    a_ind = np.array([s[2] for s in states])
+    reference = python.clone().chain.states(q_ind, v_ind)
+    guess = reference.q + 1e-5  # off the loop: Newton has work to do
+    for q_guess in (None, guess):
+        sk = kernel.clone().chain.states(q_ind, v_ind, q_guess)
+        sp = python.clone().chain.states(q_ind, v_ind, q_guess)
+        for name in sp._fields:
+            assert_close(getattr(sk, name), getattr(sp, name), name)
+        assert_close(
+            dynamics.inverse_dynamics_along(kernel.model, kernel.data, sk, a_ind),
+            dynamics.inverse_dynamics_along(python.model, python.data, sp, a_ind),
+            "inverse_dynamics_along",
+        )
+
+
+def test_mass_scale_and_clone_follow_the_python_model(pair):
+    """with_mass_scale edits the Python model's inertias; the kernel's dynamics follow."""
+    kernel, python, states = pair
+    heavy_k, heavy_p = kernel.with_mass_scale(1.3), python.with_mass_scale(1.3)
+    q_ind, v_ind, a_ind = states[0]
+    tau = heavy_p.inverse_dynamics(q_ind, v_ind, a_ind)
+    assert_close(heavy_k.inverse_dynamics(q_ind, v_ind, a_ind), tau)
+    assert np.abs(tau - python.inverse_dynamics(q_ind, v_ind, a_ind)).max() > 1e-6  # it did change
+    other = kernel.clone(backend="python")
+    assert other.backend == "python"
+    assert_close(other.inverse_dynamics(q_ind, v_ind, a_ind), python.inverse_dynamics(q_ind, v_ind, a_ind))
+
+
+@pytest.mark.parametrize("backend", ["kernel", "python"])
+def test_pickle_round_trip_gives_identical_results(backend):
+    mech = Mechanism.default(backend=backend).with_mass_scale(1.2)
+    q_ind = mech.inverse_kinematics([0.01, 0.17, 0.2, 0.1, -0.1])  # a warm start away from home
+    copy = pickle.loads(pickle.dumps(mech))
+    assert copy.backend == backend
+    v_ind = np.array([0.3, -0.2, 0.5, 0.1, -0.4])
+    for a, b in zip(mech.task_dynamics(q_ind + 1e-3, v_ind), copy.task_dynamics(q_ind + 1e-3, v_ind)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(mech.chain.warm_start()[0], copy.chain.warm_start()[0])
+
+
+def test_bad_input_gives_the_same_errors_from_both_backends():
+    c = BASE_HALF_SEPARATION / L_PROXIMAL  # elbows coincide: singular (see test_kinematics)
+    singular = [np.arccos(c), np.arccos(-c), 0, 0, 0]
+    for backend in ("kernel", "python"):
+        mech = Mechanism.default(backend=backend)
+        for bad in (np.zeros(4), np.zeros((5, 1)), [0, 0, np.nan, 0, 0], [0, np.inf, 0, 0, 0], "abc"):
+            for call in (
+                lambda x, m=mech: m.full_configuration(x),
+                lambda x, m=mech: m.state(m.home, x),
+                lambda x, m=mech: m.task_dynamics(x, np.zeros(5)),
+                lambda x, m=mech: m.inverse_dynamics(m.home, np.zeros(5), x),
+                lambda x, m=mech: m.forward_dynamics(m.home, x, np.zeros(5)),
+            ):
+                with pytest.raises(InputError):
+                    call(bad)
+        with pytest.raises(LoopClosureError, match="singular") as info:
+            mech.inverse_dynamics(singular, np.zeros(5), np.zeros(5))
+        assert info.value.iterations >= 0 and np.isfinite(info.value.residual)
+        with pytest.raises(LoopClosureError, match="singular"):
+            mech.task_dynamics(singular, np.zeros(5))
+        q_ind = np.tile(mech.home, (5, 1))
+        q_ind[2] = singular
+        for guess in (None, np.tile(mech.full_configuration(mech.home), (5, 1))):
+            with pytest.raises(LoopClosureError, match="sample 2"):
+                mech.clone().chain.states(q_ind, np.zeros((5, 5)), guess)
+        # and the mechanism works after the failures
+        np.testing.assert_allclose(mech.task_coordinates(mech.home), [0, 0.16, 0, 0, 0], atol=1e-12)
+    with pytest.raises(ModelError, match="backend"):
+        Mechanism.default(backend="fortran")
+
+
+@pytest.mark.parametrize("mode", ["replay", "coupled"])
+def test_simulation_equal_between_backends(mode):
+    """A short session with every imperfection on (the defaults): both laws, both backends."""
+    config = SimulationConfig().replace({"mode": mode, "session": {"duration": 0.6}})
+    results = [simulate(config, mech=Mechanism.default(backend=b)) for b in ("kernel", "python")]
+    for name, loop_k in results[0].loops.items():
+        loop_p = results[1].loops[name]
+        for field in ("f_des", "f_user", "f_sensor"):
+            np.testing.assert_allclose(getattr(loop_k, field), getattr(loop_p, field), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(loop_k.tau, loop_p.tau, rtol=0, atol=1e-12)
+        assert np.abs(loop_p.f_user).max() > 0.1  # the session did load the device
+
+
+def test_cli_backend_option_gives_the_same_summary(tmp_path):
+    import json
+
+    from click.testing import CliRunner
+
+    from haptic_pin.cli.main import main
+
+    outputs = {}
+    for backend in ("kernel", "python"):
+        result = CliRunner().invoke(main, ["model", "--json", "--points", "2", "--backend", backend])
+        assert result.exit_code == 0, result.output
+        outputs[backend] = json.loads(result.output)
+    assert_close(outputs["kernel"]["home"], outputs["python"]["home"])
+    result = CliRunner().invoke(main, ["simulate", "--backend", "fortran"])
+    assert result.exit_code != 0 and "fortran" in result.output
+    for backend in ("kernel", "python"):
+        result = CliRunner().invoke(
+            main, ["simulate", "--duration", "0.6", "--json", "--no-plots", "--backend", backend]
+        )
+        assert result.exit_code == 0, result.output
+        outputs[backend] = json.loads(result.output)
+    for law in ("open_loop", "closed_loop"):
+        for key, value in outputs["python"][law].items():
+            if isinstance(value, float):
+                assert outputs["kernel"][law][key] == pytest.approx(value, rel=1e-9, abs=1e-12), (law, key)
