@@ -26,11 +26,11 @@ from haptic_pin.simulation import SimulationConfig, simulate
 from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
 
 
-def tick_costs(n: int = 3000) -> dict:
+def tick_costs(n: int = 3000, backend: str = "kernel") -> dict:
     """Median us of each part of a closed-loop control tick run one state at a time (as a
     real-time controller and the coupled mode run it), along a real session."""
     config = SimulationConfig()
-    mech = Mechanism.default()
+    mech = Mechanism.default(backend=backend)
     traj = generate_session(n / 1000.0 + 0.5, 1000.0, seed=0).joint_trajectory(Mechanism.default())
     controller = ClosedLoopController(mech, config.environment, config.controller, FULL_SCALE)
     drives = Drives(mech.actuators, config.device)

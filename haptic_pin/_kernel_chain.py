@@ -224,6 +224,27 @@ class KernelChain(ClosedChain):
         if self._kernel.adopt(np.ascontiguousarray(q, dtype=np.float64)):
             raise self._failure()
 
+    def solve_pose(self, x_task, target_rotation, q_start, tolerance, max_iterations) -> np.ndarray:
+        """``Mechanism._solve_pose`` in C++: Newton on [loop residual; tool x, y error;
+        log3(R_target^T R)] over the whole q from q_start; the result wrapped (a new array).
+
+        Raises:
+            LoopClosureError: no convergence ("pose ... is out of reach").
+        """
+        q = np.empty(self.model.nv)
+        status = self._kernel.solve_pose(
+            np.ascontiguousarray(x_task[:2], dtype=np.float64),
+            np.ascontiguousarray(target_rotation, dtype=np.float64),
+            np.ascontiguousarray(q_start, dtype=np.float64),
+            float(tolerance),
+            int(max_iterations),
+            q,
+        )
+        if status:
+            _, residual, iterations = self._kernel.failure()
+            raise LoopClosureError(f"pose {np.round(x_task, 4).tolist()} is out of reach", residual, iterations)
+        return self.wrap(q)
+
     def joint_state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> JointState:
         nv = self.model.nv
         q, v, S, drift = np.empty(nv), np.empty(nv), np.empty((nv, self.n_ind)), np.empty(nv)

@@ -341,6 +341,8 @@ class Mechanism:
         """Newton iterations on [loop residual; tool pose error] over the full q (a new array)."""
         chain, model, data = self.chain, self.model, self.chain.data
         target_rotation = rotation_zyx(x_task[2:])
+        if isinstance(chain, KernelChain):  # the same iteration, compiled
+            return chain.solve_pose(x_task, target_rotation, q, tolerance, max_iterations)
         target_xy = x_task[:2]
         n_c = chain.n_constraints
         residual = np.empty(n_c + N_TASK)

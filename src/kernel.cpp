@@ -23,6 +23,7 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 #include <pinocchio/parsers/urdf.hpp>
+#include <pinocchio/spatial/explog.hpp>
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
@@ -179,6 +180,56 @@ class Chain {
     if (!close_from(CMapVec(q_ind.data(), n_ind_), first, q, true)) return 1;
     MapVec(q_out.data(), nv_) = q;
     return 0;
+  }
+
+  // Newton on [loop residual; tool x, y - target; log3(R_target^T R)] over the whole q (the
+  // inverse kinematics' Mechanism._solve_pose): 0 converged (q_out, not wrapped), 1 failed.
+  int solve_pose(CArr target_xy, CArr target_rotation, CArr q_start, double tolerance, int max_iterations,
+                 Arr q_out) {
+    need(target_xy.size(), 2, "target_xy");
+    need(target_rotation.size(), 9, "target_rotation");
+    need(q_start.size(), nv_, "q_start");
+    need(q_out.size(), nv_, "q");
+    const Eigen::Vector2d xy(target_xy.data()[0], target_xy.data()[1]);
+    const Eigen::Matrix3d r_target = CMapRow(target_rotation.data(), 3, 3);
+    const Eigen::Index n = n_c_ + N_TASK;
+    VectorXd q = CMapVec(q_start.data(), nv_), residual(n), step;
+    MatrixXd jacobian(n, nv_);
+    Eigen::Matrix3d jlog;
+    double norm = INFINITY;
+    int iteration = 0;
+    for (; iteration <= max_iterations; ++iteration) {
+      update_constraints(q);
+      const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
+      const Eigen::Matrix3d rot_rel = r_target.transpose() * placement.rotation();
+      residual.head(n_c_) = residual_;
+      residual.segment<2>(n_c_) = placement.translation().head<2>() - xy;
+      residual.tail<3>() = pin::log3(rot_rel);
+      norm = residual.norm();
+      if (norm < tolerance) {
+        MapVec(q_out.data(), nv_) = q;
+        return 0;
+      }
+      if (iteration == max_iterations || !std::isfinite(norm)) break;
+      jac_local_.setZero();
+      pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
+      pin::Jlog3(rot_rel, jlog);
+      jacobian.topRows(n_c_) = jac_c_;
+      jacobian.middleRows(n_c_, 2).noalias() = placement.rotation().topRows<2>() * jac_local_.topRows<3>();
+      jacobian.bottomRows(3).noalias() = jlog * jac_local_.bottomRows<3>();
+      bool solved = false;
+      if (n == nv_) {
+        Eigen::PartialPivLU<MatrixXd> lu(jacobian);
+        if (lu.determinant() != 0.0) {
+          step = lu.solve(residual);
+          solved = true;
+        }
+      }
+      if (!solved) step = jacobian.completeOrthogonalDecomposition().solve(residual);
+      q -= step;  // pin.integrate(q, -step) for one-dof joints
+    }
+    failure_ = {"out of reach", norm, iteration};
+    return 1;
   }
 
   // Take q (closed) as the last closure: check its mode, keep it as the warm start.
@@ -662,6 +713,7 @@ NB_MODULE(_kernel, m) {
       .def("close", &Chain::close)
       .def("close_guess", &Chain::close_guess)
       .def("adopt", &Chain::adopt)
+      .def("solve_pose", &Chain::solve_pose)
       .def("state", &Chain::state)
       .def("states",
            [](Chain &c, CArr q_ind, CArr v_ind, CArr q_guess, bool use_guess, Arr q, Arr v, Arr S, Arr drift, Arr jac,
