@@ -252,3 +252,12 @@ def test_cli_backend_option_gives_the_same_summary(tmp_path):
         for key, value in outputs["python"][law].items():
             if isinstance(value, float):
                 assert outputs["kernel"][law][key] == pytest.approx(value, rel=1e-9, abs=1e-12), (law, key)
+
+
+def test_inverse_kinematics_equals_the_reference():
+    kernel, python = Mechanism.default(backend="kernel"), Mechanism.default(backend="python")
+    for pose in random_task_poses(8, seed=9):
+        assert_close(kernel.closed_inverse_kinematics(pose), python.closed_inverse_kinematics(pose), str(pose))
+    for mech in (kernel, python):
+        with pytest.raises(LoopClosureError, match="out of reach"):
+            mech.inverse_kinematics([0.0, 0.5, 0, 0, 0])  # beyond l1 + l2
