@@ -9,6 +9,7 @@ Pinocchio: the Pinocchio-based names below are loaded on first use.
 from importlib import import_module
 
 from .exceptions import (
+    AssemblyModeError,
     ConfigError,
     HapticError,
     InputError,
@@ -40,6 +41,7 @@ _LAZY = {
 }
 
 __all__ = [
+    "AssemblyModeError",
     "ConfigError",
     "HapticError",
     "InputError",

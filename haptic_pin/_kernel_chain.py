@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio  # noqa: F401  (loads the Pinocchio libraries the kernel links, when not beside it)
 
-from .exceptions import LoopClosureError, ModelError
+from .exceptions import AssemblyModeError, LoopClosureError, ModelError
 from .kinematics import ChainState, ChainStates, ClosedChain, JointState
 
 try:
@@ -193,13 +193,14 @@ class KernelChain(ClosedChain):
         raise TypeError("a KernelChain is pickled with its Mechanism (Mechanism.__reduce__)")
 
     def _failure(self) -> LoopClosureError:
-        reason, residual, iterations = self._kernel.failure()
-        return LoopClosureError(reason, residual, iterations)
+        reason, residual, iterations, kind = self._kernel.failure()
+        return (AssemblyModeError if kind == 1 else LoopClosureError)(reason, residual, iterations)
 
     # ------------------------------------------------------------------ warm start
     def warm_start(self) -> tuple[np.ndarray, np.ndarray]:
-        q, s_pas, _, _, _, _ = self._kernel.get_warm()
-        return np.array(q), np.array(s_pas).reshape(self._n_pas, self.n_ind)
+        q, s_pas = np.empty(self.model.nv), np.empty((self._n_pas, self.n_ind))
+        self._kernel.warm_start(q, s_pas)
+        return q, s_pas
 
     def set_home(self, q: np.ndarray) -> None:
         self._q_home = np.array(q, dtype=np.float64)
@@ -241,7 +242,7 @@ class KernelChain(ClosedChain):
             q,
         )
         if status:
-            _, residual, iterations = self._kernel.failure()
+            _, residual, iterations, _ = self._kernel.failure()
             raise LoopClosureError(f"pose {np.round(x_task, 4).tolist()} is out of reach", residual, iterations)
         return self.wrap(q)
 

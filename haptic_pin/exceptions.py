@@ -60,6 +60,12 @@ class LoopClosureError(HapticError, ValueError):
         self.iterations = iterations
 
 
+class AssemblyModeError(LoopClosureError):
+    """The loops closed, but in the other assembly mode than the one the mechanism keeps (fixed
+    by its first closure, see ``passive_seed``): the same joint angles of the independent
+    joints, another configuration of the passive ones."""
+
+
 class ConfigError(HapticError, ValueError):
     """A configuration (parameters, options, files of a run) is invalid.
 

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv as _dgesv
 
-from .exceptions import LoopClosureError, ModelError
+from .exceptions import AssemblyModeError, LoopClosureError, ModelError
 from .model import PointLoop
 
 __all__ = ["ChainState", "ChainStates", "ClosedChain", "JointState", "euler_zyx", "rotation_zyx"]
@@ -33,27 +33,11 @@ LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 def _neg_inv_det(jacobian: np.ndarray, columns: np.ndarray) -> tuple[np.ndarray | None, float]:
     """Minus the inverse (what every caller needs) and the determinant of the square block
-    jacobian[:, columns].
-
-    Closed form for 1x1 and 2x2 (the usual planar loop), LAPACK otherwise (numpy.linalg's
-    wrappers cost ~4 us per call, the closed form well under 1 us). The inverse is None when the
-    block is singular.
-    """
-    n = len(columns)
-    if n == 2:
-        (r0, r1), (c0, c1) = jacobian.tolist(), columns.tolist()
-        a00, a01, a10, a11 = r0[c0], r0[c1], r1[c0], r1[c1]
-        det = a00 * a11 - a01 * a10
-        if det == 0.0:
-            return None, 0.0
-        return np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]]), det
+    jacobian[:, columns]; the inverse is None when the block is singular."""
     block = jacobian[:, columns]
-    if n == 1:
-        det = float(block[0, 0])
-        return (None if det == 0.0 else np.array([[-1.0 / det]])), det
-    det = float(np.linalg.det(block))
+    n = len(columns)
     _, _, inverse, info = _dgesv(block, -np.eye(n))
-    return (None if info != 0 else inverse), det
+    return (None if info != 0 else inverse), float(np.linalg.det(block))
 
 
 def rotation_zyx(angles) -> np.ndarray:
@@ -213,11 +197,6 @@ class ClosedChain:
         self._zeros_nv = np.zeros(model.nv)
         self._n_pas = len(self.idx_pas)
         self._q_warm_ind = self._q_warm[self.idx_ind]
-        self._pas_list = self.idx_pas.tolist()
-        # one loop, two rows, two passive joints: the planar five-bar, solved in scalar arithmetic
-        self._planar = len(loops) == 1 and self._n_pas == 2
-        # a single loop whose rows are coordinate axes reads them as a slice (see PointLoop)
-        self._selection = loops[0].selection if len(loops) == 1 else None
         self._s_pas = np.zeros((self._n_pas, self.n_ind))  # dq_pas/dq_ind at the last closure
         self._neg_jp_inv = np.zeros((self._n_pas,) * 2)  # -(dC/dq_pas)^-1 at the last closure
         self._mode_sign = 0.0  # fixed by the first successful closure
@@ -264,17 +243,8 @@ class ClosedChain:
         Jacobians of q in self.data)."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
-        if len(self._loop_rows) == 1:  # the usual case: no stacking
-            loop, rows_t, _ = self._loop_rows[0]
-            loop.constraint.calc(model, data, loop.data)
-            sel = self._selection
-            if sel is None:
-                self._residual = rows_t @ loop.data.constraint_position_error
-                self._jacobian_c = rows_t @ loop.constraint.jacobian(model, data, loop.data)
-            else:  # rows that are coordinate axes: a view, no product
-                self._residual = loop.data.constraint_position_error[sel]
-                self._jacobian_c = loop.constraint.jacobian(model, data, loop.data)[sel]
-            return
+        self._residual = np.empty(self.n_constraints)  # fresh arrays: callers may keep them
+        self._jacobian_c = np.empty((self.n_constraints, model.nv))
         for loop, rows_t, span in self._loop_rows:
             loop.constraint.calc(model, data, loop.data)
             np.dot(rows_t, loop.data.constraint_position_error, out=self._residual[span])
@@ -308,20 +278,12 @@ class ClosedChain:
             array). Leaves the joint placements, joint Jacobians and J_c of q in the caches.
 
         Raises:
-            LoopClosureError: no convergence (out of reach, singular), or the other assembly mode.
+            LoopClosureError: no convergence (out of reach, singular); AssemblyModeError (a
+                LoopClosureError): the loop closed in the other assembly mode.
         """
         if q_guess is None:
             first = self._q_warm.copy()
-            if self._planar:  # the usual call, on the fast path; the general loop on failure
-                p0, p1 = self._pas_list
-                s0, s1 = (self._s_pas @ (q_ind - self._q_warm_ind)).tolist()
-                first[p0] += s0
-                first[p1] += s1
-                try:
-                    return self._accept_warm(self._newton_planar(first, q_ind))
-                except LoopClosureError:
-                    pass
-            elif self._n_pas:
+            if self._n_pas:
                 first[self.idx_pas] += self._s_pas @ (q_ind - self._q_warm_ind)
         else:
             first = q_guess
@@ -334,7 +296,7 @@ class ClosedChain:
                 break
             except LoopClosureError as exc:
                 error = error or exc
-                if "assembly mode" in str(exc) and start is first and q_guess is not None:
+                if isinstance(exc, AssemblyModeError) and start is first and q_guess is not None:
                     raise
         else:
             raise error
@@ -361,15 +323,15 @@ class ClosedChain:
             self._s_pas = self._neg_jp_inv @ self._jacobian_c.take(self.idx_ind, axis=1)
         return q
 
-    def _newton(self, q_ind: np.ndarray, start: np.ndarray) -> np.ndarray:
-        """Newton iterations on the passive coordinates from ``start`` (steps clipped to 0.5 rad)."""
+    def _newton(self, q_ind: np.ndarray, start: np.ndarray, check: bool = True) -> np.ndarray:
+        """Newton iterations on the passive coordinates from ``start`` (steps clipped to 0.5 rad):
+        the one loop-closure solver of :meth:`close` and :meth:`states`. With ``check`` False the
+        converged closure is not checked for singularity and assembly mode (the caller does it)."""
         q = start.copy()
         q[self.idx_ind] = q_ind
         if self.n_constraints == 0:
             self._update_constraints(q)
             return q
-        if self._planar:
-            return self._newton_planar(q, None)
         pas = self.idx_pas
         norm, neg_inv, det = math.inf, None, 0.0
         for iteration in range(self.max_iterations + 1):
@@ -386,36 +348,8 @@ class ClosedChain:
             step = neg_inv @ residual
             largest = math.sqrt(step @ step)
             q[pas] += step if largest < 0.5 else step * (0.5 / largest)
-        self._accept(neg_inv, det, norm, iteration)
-        return q
-
-    def _newton_planar(self, q: np.ndarray, q_ind: np.ndarray | None) -> np.ndarray:
-        """:meth:`_newton` for one loop of two independent rows and two passive joints (the planar
-        five-bar), in scalar arithmetic: the same iteration, without numpy's per-call cost.
-        Iterates on q in place (after setting q_ind into it, when given)."""
-        if q_ind is not None:
-            q[self.idx_ind] = q_ind
-        p0, p1 = self._pas_list
-        norm, det, a00, a01, a10, a11 = math.inf, 0.0, 0.0, 0.0, 0.0, 0.0
-        for iteration in range(self.max_iterations + 1):
-            self._update_constraints(q)
-            (r0, r1), (row0, row1) = self._residual.tolist(), self._jacobian_c.tolist()
-            a00, a01, a10, a11 = row0[p0], row0[p1], row1[p0], row1[p1]
-            det = a00 * a11 - a01 * a10
-            norm = math.sqrt(r0 * r0 + r1 * r1)
-            if norm < self.tolerance:
-                break
-            if iteration == self.max_iterations or not math.isfinite(norm):
-                raise LoopClosureError("the loop cannot close: out of reach or singular", norm, iteration)
-            if det == 0.0:
-                raise LoopClosureError("singular loop-closure Jacobian", norm, iteration)
-            s0, s1 = (a01 * r1 - a11 * r0) / det, (a10 * r0 - a00 * r1) / det
-            largest = math.sqrt(s0 * s0 + s1 * s1)
-            scale = 1.0 if largest < 0.5 else 0.5 / largest
-            q[p0] += scale * s0
-            q[p1] += scale * s1
-        neg_inv = None if det == 0.0 else np.array([[-a11 / det, a01 / det], [a10 / det, -a00 / det]])
-        self._accept(neg_inv, det, norm, iteration)
+        if check:
+            self._accept(neg_inv, det, norm, iteration)
         return q
 
     def _accept(self, neg_inv: np.ndarray | None, det: float, norm: float, iteration: int) -> None:
@@ -425,7 +359,7 @@ class ClosedChain:
         if self._mode_sign == 0.0:
             self._mode_sign = math.copysign(1.0, det)
         elif math.copysign(1.0, det) != self._mode_sign:
-            raise LoopClosureError("the loop closed in the other assembly mode", norm, iteration)
+            raise AssemblyModeError("the loop closed in the other assembly mode", norm, iteration)
         self._neg_jp_inv = neg_inv
 
     def wrap(self, q: np.ndarray) -> np.ndarray:
@@ -451,10 +385,6 @@ class ClosedChain:
         pin.forwardKinematics(model, data, q, v, self._zeros_nv)
         if not self._n_pas:
             return None
-        if self._selection is not None:
-            loop = self._loop_rows[0][0]
-            loop.constraint.calc(model, data, loop.data)
-            return loop.data.constraint_acceleration_error[self._selection]
         jdot_v = np.empty(self.n_constraints)
         for loop, rows_t, span in self._loop_rows:
             loop.constraint.calc(model, data, loop.data)
@@ -557,7 +487,7 @@ class ClosedChain:
                 try:
                     q_all[k] = self.close(q_ind[k])
                 except LoopClosureError as exc:
-                    raise LoopClosureError(f"{exc.reason} at sample {k}", exc.residual, exc.iterations) from None
+                    raise type(exc)(f"{exc.reason} at sample {k}", exc.residual, exc.iterations) from None
                 jac_c[k] = self._jacobian_c
                 keep_tool_terms(k)
         else:
@@ -582,46 +512,31 @@ class ClosedChain:
         return ChainStates(q_all, v_all, S, drift, jac_tree @ S, position, rotation)
 
     def _close_stack(self, q_ind, q_guess, jac_c, keep_tool_terms) -> np.ndarray:
-        """Newton's iteration of :meth:`_newton` on a stack of samples: per sample the
-        residual and J_c (Pinocchio), for the stack the steps. Fills ``jac_c`` (N, n_c, nv) at
-        the solutions, calls ``keep_tool_terms(k)`` there, keeps the last sample as the warm
-        start; returns the closed configurations (N, nq)."""
+        """:meth:`_newton` on each sample of a stack from its guess, the assembly mode checked
+        over the stack. Fills ``jac_c`` (N, n_c, nv) at the solutions, calls
+        ``keep_tool_terms(k)`` there, keeps the last sample as the warm start; returns the
+        closed configurations (N, nq)."""
         n, pas = len(q_ind), self.idx_pas
         q_all = np.array(q_guess, dtype=np.float64)
         q_all[:, self.idx_ind] = q_ind
         if n == 0:
             return q_all
         residual = np.zeros((n, self.n_constraints))
-        active = np.arange(n)
-        for iteration in range(self.max_iterations + 1):
-            still = []
-            for k in active.tolist():
-                self._update_constraints(q_all[k])
-                residual[k], jac_c[k] = self._residual, self._jacobian_c
-                if math.sqrt(self._residual @ self._residual) < self.tolerance:
-                    keep_tool_terms(k)
-                else:
-                    still.append(k)
-            if not still:
-                break
-            active = np.array(still)
-            norm = float(np.linalg.norm(residual[active[0]]))
-            if iteration == self.max_iterations or not np.all(np.isfinite(residual[active])):
-                raise LoopClosureError(
-                    f"the loop cannot close at sample {active[0]}: out of reach or singular", norm, iteration
-                )
+        for k in range(n):
             try:
-                step = np.linalg.solve(jac_c[active][:, :, pas], -residual[active][:, :, None])[:, :, 0]
-            except np.linalg.LinAlgError:
-                raise LoopClosureError("singular loop-closure Jacobian in the stack", norm, iteration) from None
-            largest = np.linalg.norm(step, axis=1, keepdims=True)
-            q_all[active[:, None], pas] += step * np.minimum(1.0, 0.5 / np.maximum(largest, 1e-300))
+                q_all[k] = self._newton(q_ind[k], q_all[k], check=False)
+            except LoopClosureError as exc:
+                raise type(exc)(f"{exc.reason} at sample {k}", exc.residual, exc.iterations) from None
+            residual[k], jac_c[k] = self._residual, self._jacobian_c
+            keep_tool_terms(k)
         if self._n_pas:
             det = np.linalg.det(jac_c[:, :, pas])
             bad = np.flatnonzero((np.abs(det) < 1e-12) | (np.sign(det) != (self._mode_sign or np.sign(det[0]))))
             if len(bad):
                 k = int(bad[0])
-                kind = "at a singular configuration" if abs(det[k]) < 1e-12 else "in the other assembly mode"
-                raise LoopClosureError(f"the loop closes {kind} at sample {k}", float(np.linalg.norm(residual[k])), 0)
+                singular = abs(det[k]) < 1e-12
+                kind = "at a singular configuration" if singular else "in the other assembly mode"
+                error = LoopClosureError if singular else AssemblyModeError
+                raise error(f"the loop closes {kind} at sample {k}", float(np.linalg.norm(residual[k])), 0)
         self.close(q_ind[-1], q_all[-1])  # the last sample becomes the warm start (and fixes the mode if unset)
         return q_all

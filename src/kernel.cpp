@@ -67,6 +67,7 @@ struct Failure {
   std::string reason;
   double residual = 0.0;
   int iterations = 0;
+  int kind = 0;  // 0: cannot close or singular; 1: closed in the other assembly mode
 };
 
 class Chain {
@@ -128,6 +129,18 @@ class Chain {
     jac_world_ = pin::Data::Matrix6x::Zero(6, nv_);
     jac_local_ = pin::Data::Matrix6x::Zero(6, nv_);
     zeros_ = VectorXd::Zero(nv_);
+    // work buffers (no allocation on the per-state paths)
+    block_ = MatrixXd::Zero(n_pas_, n_pas_);
+    lu_ = Eigen::PartialPivLU<MatrixXd>(n_pas_);
+    jac_ind_ = MatrixXd::Zero(n_c_, n_ind_);
+    step_ = VectorXd::Zero(n_pas_);
+    shift_ = VectorXd::Zero(n_pas_);
+    jdot_v_ = VectorXd::Zero(n_c_);
+    dq_ind_ = VectorXd::Zero(n_ind_);
+    first_ = q_warm_;
+    qc_ = q_warm_;
+    a_ = VectorXd::Zero(nv_);
+    jac_tree_ = Eigen::Matrix<double, N_TASK, Eigen::Dynamic>::Zero(N_TASK, nv_);
   }
 
   // ---------------------------------------------------------------- sizes and warm start
@@ -153,6 +166,13 @@ class Chain {
     has_home_ = has_home;
     if (has_home) q_home_ = CMapVec(home.data(), nv_);
   }
+  // The warm start q (nv) and dq_pas/dq_ind there (n_pas, n_ind) into the caller's arrays.
+  void warm_start(Arr q, Arr s_pas) const {
+    need(q.size(), nv_, "q");
+    need(s_pas.size(), size_t(n_pas_ * n_ind_), "s_pas");
+    MapVec(q.data(), nv_) = q_warm_;
+    MapRow(s_pas.data(), n_pas_, n_ind_) = s_pas_;
+  }
   void set_home(CArr q) {
     need(q.size(), nv_, "q");
     q_home_ = CMapVec(q.data(), nv_);
@@ -164,10 +184,8 @@ class Chain {
   int close(CArr q_ind, Arr q_out) {
     need(q_ind.size(), n_ind_, "q_ind");
     need(q_out.size(), nv_, "q");
-    CMapVec qi(q_ind.data(), n_ind_);
-    VectorXd q;
-    if (!close_warm(qi, q)) return 1;
-    MapVec(q_out.data(), nv_) = q;
+    if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc_)) return 1;
+    MapVec(q_out.data(), nv_) = qc_;
     return 0;
   }
 
@@ -228,7 +246,7 @@ class Chain {
       if (!solved) step = jacobian.completeOrthogonalDecomposition().solve(residual);
       q -= step;  // pin.integrate(q, -step) for one-dof joints
     }
-    failure_ = {"out of reach", norm, iteration};
+    failure_ = {"out of reach", norm, iteration, 0};
     return 1;
   }
 
@@ -262,7 +280,7 @@ class Chain {
       need(rot.size(), 9, "rotation");
       if (want_jdv) need(jdv.size(), N_TASK, "jacobian_dot_v");
     }
-    VectorXd qc;
+    VectorXd &qc = qc_;
     if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc)) return 1;
     fill_state(qc, CMapVec(v_ind.data(), n_ind_), q.data(), v.data(), S.data(), drift.data(),
                want_task ? jac.data() : nullptr, want_task && want_jdv ? jdv.data() : nullptr,
@@ -301,10 +319,7 @@ class Chain {
         double det = 1.0;
         int iters = 0;
         if (!newton(qi, CMapVec(q_guess.data() + k * nv_, nv_), qc, det, iters, true)) {
-          if (failure_.reason.rfind("the loop cannot close", 0) == 0)
-            failure_.reason = "the loop cannot close at sample " + std::to_string(k) + ": out of reach or singular";
-          else
-            failure_.reason = "singular loop-closure Jacobian at sample " + std::to_string(k);
+          failure_.reason += " at sample " + std::to_string(k);
           return 1;
         }
         if (n_pas_) {
@@ -314,7 +329,7 @@ class Chain {
             failure_ = {std::string("the loop closes ") +
                             (singular ? "at a singular configuration" : "in the other assembly mode") + " at sample " +
                             std::to_string(k),
-                        residual_.norm(), 0};
+                        residual_.norm(), 0, singular ? 0 : 1};
             mode_sign_ = mode_before;
             return 1;
           }
@@ -391,8 +406,9 @@ class Chain {
     need(a_ind.size(), n_ind_, "a_ind");
     need(tau.size(), n_ind_, "tau");
     if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
-    VectorXd a = s_.topRows(nv_) * CMapVec(a_ind.data(), n_ind_) + drift_;
-    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, a);
+    a_.noalias() = s_ * CMapVec(a_ind.data(), n_ind_);
+    a_ += drift_;
+    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, a_);
     return 0;
   }
 
@@ -482,19 +498,19 @@ class Chain {
     }
   }
 
-  // -(J_c,pas)^-1 into neg_jp_inv_candidate_, its determinant; false when exactly singular.
+  // -(J_c,pas)^-1 into neg_inv_candidate_, its determinant; false when exactly singular.
   bool neg_inv_det(double &det) {
-    MatrixXd block(n_pas_, n_pas_);
-    for (int j = 0; j < n_pas_; ++j) block.col(j) = jac_c_.col(idx_pas_[j]);
-    Eigen::PartialPivLU<MatrixXd> lu(block);
-    det = lu.determinant();
+    for (int j = 0; j < n_pas_; ++j) block_.col(j) = jac_c_.col(idx_pas_[j]);
+    lu_.compute(block_);
+    det = lu_.determinant();
     if (det == 0.0 || !std::isfinite(det)) return false;
-    neg_inv_candidate_ = -lu.inverse();
+    neg_inv_candidate_ = lu_.inverse();
+    neg_inv_candidate_ *= -1.0;
     return true;
   }
 
-  bool fail(const std::string &reason, double norm, int iterations) {
-    failure_ = {reason, norm, iterations};
+  bool fail(const std::string &reason, double norm, int iterations, int kind = 0) {
+    failure_ = {reason, norm, iterations, kind};
     return false;
   }
 
@@ -504,18 +520,17 @@ class Chain {
     if (mode_sign_ == 0.0)
       mode_sign_ = std::copysign(1.0, det);
     else if (std::copysign(1.0, det) != mode_sign_)
-      return fail("the loop closed in the other assembly mode", norm, iteration);
+      return fail("the loop closed in the other assembly mode", norm, iteration, 1);
     neg_jp_inv_ = neg_inv_candidate_;
     return true;
   }
 
   void accept_warm(const VectorXd &q) {
     q_warm_ = q;
-    q_warm_ind_ = take(q, idx_ind_);
+    for (int i = 0; i < n_ind_; ++i) q_warm_ind_[i] = q[idx_ind_[i]];
     if (n_pas_) {
-      MatrixXd jac_ind(n_c_, n_ind_);
-      for (int j = 0; j < n_ind_; ++j) jac_ind.col(j) = jac_c_.col(idx_ind_[j]);
-      s_pas_.noalias() = neg_jp_inv_ * jac_ind;
+      for (int j = 0; j < n_ind_; ++j) jac_ind_.col(j) = jac_c_.col(idx_ind_[j]);
+      s_pas_.noalias() = neg_jp_inv_ * jac_ind_;
     }
   }
 
@@ -541,10 +556,10 @@ class Chain {
       if (iteration == max_it_ || !std::isfinite(norm))
         return fail("the loop cannot close: out of reach or singular", norm, iteration);
       if (!invertible) return fail("singular loop-closure Jacobian", norm, iteration);
-      VectorXd step = neg_inv_candidate_ * residual_;
-      const double largest = step.norm();
-      if (!(largest < 0.5)) step *= 0.5 / largest;
-      for (int j = 0; j < n_pas_; ++j) q[idx_pas_[j]] += step[j];
+      step_.noalias() = neg_inv_candidate_ * residual_;
+      const double largest = step_.norm();
+      if (!(largest < 0.5)) step_ *= 0.5 / largest;
+      for (int j = 0; j < n_pas_; ++j) q[idx_pas_[j]] += step_[j];
     }
     iterations = iteration;
     if (stack) {
@@ -572,7 +587,7 @@ class Chain {
         first_error = failure_;
         have_error = true;
       }
-      if (s == 0 && guessed && failure_.reason.find("assembly mode") != std::string::npos) return false;
+      if (s == 0 && guessed && failure_.kind == 1) return false;
     }
     failure_ = first_error;
     return false;
@@ -580,12 +595,13 @@ class Chain {
 
   // close(q_ind) of ClosedChain: warm start moved to first order along the loop.
   bool close_warm(const Eigen::Ref<const VectorXd> &q_ind, VectorXd &q) {
-    VectorXd first = q_warm_;
+    first_ = q_warm_;
     if (n_pas_) {
-      VectorXd shift = s_pas_ * (q_ind - q_warm_ind_);
-      for (int j = 0; j < n_pas_; ++j) first[idx_pas_[j]] += shift[j];
+      dq_ind_ = q_ind - q_warm_ind_;
+      shift_.noalias() = s_pas_ * dq_ind_;
+      for (int j = 0; j < n_pas_; ++j) first_[idx_pas_[j]] += shift_[j];
     }
-    return close_from(q_ind, first, q, false);
+    return close_from(q_ind, first_, q, false);
   }
 
   // S, v and the drift at the closed qc (constraints evaluated there), into the caller's buffers;
@@ -610,7 +626,7 @@ class Chain {
     MapVec qv(q, nv_), vv(v, nv_), dv(drift, nv_);
     qv = qc;
     vv.noalias() = Sm * v_ind;
-    Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree(N_TASK, nv_);
+    auto &jac_tree = jac_tree_;
     if (jac) {  // joint Jacobians of qc are in data_ (from the last constraint update)
       jac_world_.setZero();
       jac_local_.setZero();
@@ -622,14 +638,13 @@ class Chain {
     pin::forwardKinematics(model_, data_, qv, vv, zeros_);
     dv.setZero();
     if (n_pas_) {
-      VectorXd jdot_v(n_c_);
       for (auto &loop : loops_) {
         loop.model.calc(model_, data_, loop.data);
-        jdot_v.segment(loop.offset, loop.rows_t.rows()).noalias() =
+        jdot_v_.segment(loop.offset, loop.rows_t.rows()).noalias() =
             loop.rows_t * loop.data.constraint_acceleration_error;
       }
-      VectorXd d = *neg_inv * jdot_v;
-      for (int j = 0; j < n_pas_; ++j) dv[idx_pas_[j]] = d[j];
+      shift_.noalias() = *neg_inv * jdot_v_;
+      for (int j = 0; j < n_pas_; ++j) dv[idx_pas_[j]] = shift_[j];
     }
     if (!jac) return;
     MapRow(jac, N_TASK, n_ind_).noalias() = jac_tree * Sm;
@@ -650,7 +665,7 @@ class Chain {
 
   // joint_state of ClosedChain into qs_, vs_, s_, drift_ (for the one-call dynamics).
   bool joint_state_into(const Eigen::Ref<const VectorXd> &q_ind, const Eigen::Ref<const VectorXd> &v_ind) {
-    VectorXd qc;
+    VectorXd &qc = qc_;
     if (!close_warm(q_ind, qc)) return false;
     qs_.resize(nv_);
     vs_.resize(nv_);
@@ -684,6 +699,10 @@ class Chain {
   VectorXd qs_, vs_, drift_;
   RowMat s_;
   Failure failure_;
+  MatrixXd block_, jac_ind_;
+  Eigen::PartialPivLU<MatrixXd> lu_;
+  VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
+  Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree_;
 };
 
 }  // namespace
@@ -699,7 +718,10 @@ NB_MODULE(_kernel, m) {
       .def_prop_ro("n_constraints", &Chain::n_constraints)
       .def_prop_ro("njoints", &Chain::njoints)
       .def("failure",
-           [](const Chain &c) { return std::make_tuple(c.failure().reason, c.failure().residual, c.failure().iterations); })
+           [](const Chain &c) {
+             const Failure &f = c.failure();
+             return std::make_tuple(f.reason, f.residual, f.iterations, f.kind);
+           })
       .def("get_warm", [](const Chain &c) {
         auto [q, s, n, mode, has_home, home] = c.get_warm();
         const RowMat sr = s, nr = n;  // row-major copies for numpy
@@ -710,6 +732,7 @@ NB_MODULE(_kernel, m) {
       })
       .def("set_warm", &Chain::set_warm)
       .def("set_home", &Chain::set_home)
+      .def("warm_start", &Chain::warm_start)
       .def("close", &Chain::close)
       .def("close_guess", &Chain::close_guess)
       .def("adopt", &Chain::adopt)

@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 from conftest import BASE_HALF_SEPARATION, L_DISTAL, L_PROXIMAL, random_task_poses
 
-from haptic_pin import InputError, LoopClosureError, Mechanism, euler_zyx, rotation_zyx
+from haptic_pin import AssemblyModeError, InputError, LoopClosureError, Mechanism, euler_zyx, rotation_zyx
 
 FD_STEP = 1e-6  # central differences: truncation error ~ h^2, rounding ~ eps / h
 FD_TOL = 1e-7
@@ -159,7 +159,7 @@ def test_assembly_mode_is_kept(mech):
     q_right = q[model.joints[model.getJointId("motor_right")].idx_q]
     flipped[i_el], flipped[i_er], _ = closed_form_passive(q[0], q_right, mode=-1.0)
     assert np.linalg.norm(mech.chain.residual(flipped)) < 1e-12
-    with pytest.raises(LoopClosureError, match="assembly mode"):
+    with pytest.raises(AssemblyModeError):
         mech.chain.close(mech.home, q_guess=flipped)
 
 
@@ -169,19 +169,6 @@ def test_bad_arrays_raise_input_error(mech, bad):
         mech.full_configuration(bad)
     with pytest.raises(InputError):
         mech.task_dynamics(mech.home, bad)
-
-
-def test_planar_fast_path_equals_the_general_newton(random_states):
-    """The scalar planar closure and its row selection give what the general path gives."""
-    fast, general = Mechanism.default(backend="python"), Mechanism.default(backend="python")
-    chain = general.chain
-    chain._planar, chain._selection = False, None
-    loop = chain.loops[0]
-    assert loop.selection == slice(0, 2)  # the planar loop's rows are frame a's x and y
-    for q_ind, v_ind, _ in random_states:
-        a, b = fast.state(q_ind, v_ind), general.state(q_ind, v_ind)
-        for x, y in zip(a, b):
-            np.testing.assert_allclose(x, y, atol=1e-12)
 
 
 def _motion(mech, duration=1.0, seed=3):
@@ -224,7 +211,7 @@ def test_stacked_closure_keeps_the_assembly_mode_and_reports_the_sample(mech):
     guess = traj.configuration.copy()
     k = 7  # start this sample on the other assembly mode's exact solution
     guess[k, i_el], guess[k, i_er], _ = closed_form_passive(guess[k, 0], guess[k, i_mr], mode=-1.0)
-    with pytest.raises(LoopClosureError, match="other assembly mode at sample 7"):
+    with pytest.raises(AssemblyModeError, match="at sample 7"):
         mech.clone().chain.states(traj.q, traj.v, guess)
     c = BASE_HALF_SEPARATION / L_PROXIMAL  # the singular motor angles of test_out_of_reach
     q_ind = traj.q.copy()
