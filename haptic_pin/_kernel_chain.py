@@ -335,32 +335,51 @@ class KernelChain(ClosedChain):
         return M_m, V_m, G_m
 
     # ------------------------------------------------------------------ one call from the independent state
-    def inverse_dynamics_ind(self, q_ind, v_ind, a_ind) -> np.ndarray:
+    # These take the user's arrays unchecked: the kernel checks their shape and finiteness, and
+    # on bad input (or a type it cannot take, e.g. a list) they return None, after which the
+    # caller runs the full checks (which raise the InputError) and calls again.
+    def inverse_dynamics_ind(self, q_ind, v_ind, a_ind) -> np.ndarray | None:
         """Closure, S, drift and S^T rnea in one call (``Mechanism.inverse_dynamics``)."""
         tau = np.empty(self.n_ind)
-        if self._kernel.inverse_dynamics_ind(q_ind, v_ind, a_ind, tau):
-            raise self._failure()
+        try:
+            status = self._kernel.inverse_dynamics_ind(q_ind, v_ind, a_ind, tau)
+        except (TypeError, ValueError):
+            return None
+        if status:
+            return self._status(status)
         return tau
 
-    def forward_dynamics_ind(self, q_ind, v_ind, tau_ind) -> np.ndarray:
+    def forward_dynamics_ind(self, q_ind, v_ind, tau_ind) -> np.ndarray | None:
         """Reduced forward dynamics M_ind^-1 (tau_ind - h_ind) in one call."""
         a = np.empty(self.n_ind)
-        status = self._kernel.forward_dynamics_ind(q_ind, v_ind, tau_ind, a)
-        if status == 1:
-            raise self._failure()
+        try:
+            status = self._kernel.forward_dynamics_ind(q_ind, v_ind, tau_ind, a)
+        except (TypeError, ValueError):
+            return None
         if status:
-            raise np.linalg.LinAlgError("Singular matrix")
+            return self._status(status)
         return a
 
     def task_dynamics_ind(self, q_ind, v_ind):
-        """(M_m, V_m, G_m, J) in one call (``Mechanism.task_dynamics``)."""
+        """(M_m, V_m, G_m, J) in one call (``Mechanism.task_dynamics``), or None (see above)."""
         M_m, V_m, G_m, jac = np.empty((5, 5)), np.empty(5), np.empty(5), np.empty((5, self.n_ind))
-        status = self._kernel.task_dynamics_ind(q_ind, v_ind, M_m, V_m, G_m, jac)
+        try:
+            status = self._kernel.task_dynamics_ind(q_ind, v_ind, M_m, V_m, G_m, jac)
+        except (TypeError, ValueError):
+            return None
+        if status:
+            return self._status(status)
+        return M_m, V_m, G_m, jac
+
+    def _status(self, status: int) -> None:
+        """Raise for a kernel status (1 closure, 2 singular J, 3 singular M_ind); None for 4 (bad input)."""
         if status == 1:
             raise self._failure()
-        if status:
+        if status == 2:
             raise np.linalg.LinAlgError("the task Jacobian is singular: the tool cannot move in every task direction")
-        return M_m, V_m, G_m, jac
+        if status == 3:
+            raise np.linalg.LinAlgError("Singular matrix")
+        return None
 
 
 def kernel_of(model, state):

@@ -398,16 +398,24 @@ class Mechanism:
         Args:
             q_ind [rad], v_ind [rad/s], a_ind [rad/s^2]: shapes (n_ind,).
         """
+        if isinstance(self.chain, KernelChain):  # one compiled call, which checks the arrays
+            tau = self.chain.inverse_dynamics_ind(q_ind, v_ind, a_ind)
+            if tau is not None:
+                return tau
         q_ind, v_ind, a_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(a_ind, "a_ind")
-        if isinstance(self.chain, KernelChain):  # one compiled call
+        if isinstance(self.chain, KernelChain):  # (lists and the like, now checked)
             return self.chain.inverse_dynamics_ind(q_ind, v_ind, a_ind)
         st = self.chain.joint_state(q_ind, v_ind)
         return dynamics.inverse_dynamics(self.model, self.data, st, a_ind)
 
     def forward_dynamics(self, q_ind, v_ind, tau_ind) -> np.ndarray:
         """Independent accelerations under torques tau_ind [N m], passive joints free [rad/s^2], shape (n_ind,)."""
+        if isinstance(self.chain, KernelChain):  # one compiled call, which checks the arrays
+            a_ind = self.chain.forward_dynamics_ind(q_ind, v_ind, tau_ind)
+            if a_ind is not None:
+                return a_ind
         q_ind, v_ind, tau_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(tau_ind, "tau_ind")
-        if isinstance(self.chain, KernelChain):  # one compiled call
+        if isinstance(self.chain, KernelChain):
             return self.chain.forward_dynamics_ind(q_ind, v_ind, tau_ind)
         st = self.chain.joint_state(q_ind, v_ind)
         M_ind, h_ind = dynamics.mass_and_bias(self.model, self.data, st)
@@ -424,8 +432,11 @@ class Mechanism:
             :data:`TASK_AXES` ([xdot, ydot] in world, angular velocity in the tool frame).
         """
         self._require_task()
-        if isinstance(self.chain, KernelChain):  # one compiled call
-            return self.chain.task_dynamics_ind(self._q_ind(q_ind), self._v_ind(v_ind))
+        if isinstance(self.chain, KernelChain):  # one compiled call, which checks the arrays
+            terms = self.chain.task_dynamics_ind(q_ind, v_ind)
+            if terms is None:
+                terms = self.chain.task_dynamics_ind(self._q_ind(q_ind), self._v_ind(v_ind))
+            return terms
         st = self.state(q_ind, v_ind)
         M_m, V_m, G_m = dynamics.task_space_terms(self.model, self.data, st)
         return M_m, V_m, G_m, st.jacobian

@@ -44,10 +44,22 @@ using CMapVec = Eigen::Map<const VectorXd>;
 
 using Arr = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;  // a user's vector
 
 namespace {
 
 constexpr int N_TASK = 5;  // [xdot, ydot] in world, angular velocity in LOCAL
+
+// Status 4: an input of a checked entry point has the wrong size or a NaN/inf (the Python wrapper
+// then runs its full input checks, which raise the InputError).
+constexpr int BAD_INPUT = 4;
+
+bool finite_of_size(const CVec &x, size_t n) {
+  if (x.size() != n) return false;
+  for (size_t i = 0; i < n; ++i)
+    if (!std::isfinite(x.data()[i])) return false;
+  return true;
+}
 
 void need(size_t got, size_t expected, const char *name) {
   if (got != expected)
@@ -400,10 +412,9 @@ class Chain {
 
   // ---------------------------------------------------------------- one call from q_ind
   // inverse dynamics with the loop closure: 0 ok, 1 closure failed.
-  int inverse_dynamics_ind(CArr q_ind, CArr v_ind, CArr a_ind, Arr tau) {
-    need(q_ind.size(), n_ind_, "q_ind");
-    need(v_ind.size(), n_ind_, "v_ind");
-    need(a_ind.size(), n_ind_, "a_ind");
+  int inverse_dynamics_ind(CVec q_ind, CVec v_ind, CVec a_ind, Arr tau) {
+    if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_) || !finite_of_size(a_ind, n_ind_))
+      return BAD_INPUT;
     need(tau.size(), n_ind_, "tau");
     if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
     a_.noalias() = s_ * CMapVec(a_ind.data(), n_ind_);
@@ -412,11 +423,11 @@ class Chain {
     return 0;
   }
 
-  // reduced forward dynamics: a_ind = M_ind^-1 (tau_ind - h_ind): 0 ok, 1 closure, 3 singular M_ind.
-  int forward_dynamics_ind(CArr q_ind, CArr v_ind, CArr tau_ind, Arr a_out) {
-    need(q_ind.size(), n_ind_, "q_ind");
-    need(v_ind.size(), n_ind_, "v_ind");
-    need(tau_ind.size(), n_ind_, "tau_ind");
+  // reduced forward dynamics: a_ind = M_ind^-1 (tau_ind - h_ind): 0 ok, 1 closure, 3 singular M_ind,
+  // 4 bad input.
+  int forward_dynamics_ind(CVec q_ind, CVec v_ind, CVec tau_ind, Arr a_out) {
+    if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_) || !finite_of_size(tau_ind, n_ind_))
+      return BAD_INPUT;
     need(a_out.size(), n_ind_, "a_ind");
     if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
     VectorXd h = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, drift_);
@@ -428,9 +439,8 @@ class Chain {
   }
 
   // task_dynamics with the loop closure: 0 ok, 1 closure failed, 2 singular J.
-  int task_dynamics_ind(CArr q_ind, CArr v_ind, Arr M_m, Arr V_m, Arr G_m, Arr jac) {
-    need(q_ind.size(), n_ind_, "q_ind");
-    need(v_ind.size(), n_ind_, "v_ind");
+  int task_dynamics_ind(CVec q_ind, CVec v_ind, Arr M_m, Arr V_m, Arr G_m, Arr jac) {
+    if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_)) return BAD_INPUT;
     need(M_m.size(), N_TASK * N_TASK, "M_m");
     need(V_m.size(), N_TASK, "V_m");
     need(G_m.size(), N_TASK, "G_m");
