@@ -246,6 +246,25 @@ class KernelChain(ClosedChain):
             raise LoopClosureError(f"pose {np.round(x_task, 4).tolist()} is out of reach", residual, iterations)
         return self.wrap(q)
 
+    def ik_along(self, poses, lower, upper, tolerance, max_iterations) -> tuple[np.ndarray, np.ndarray, int]:
+        """The inverse kinematics along a session in C++ (see
+        ``Mechanism.closed_inverse_kinematics_along``): (q_ind (N, 5), q (N, nq), samples done)."""
+        poses = np.ascontiguousarray(poses, dtype=np.float64)
+        n = len(poses)
+        q_ind, q = np.empty((n, self.n_ind)), np.empty((n, self.model.nv))
+        done = self._kernel.ik_along(
+            poses,
+            np.ascontiguousarray(lower, dtype=np.float64),
+            np.ascontiguousarray(upper, dtype=np.float64),
+            np.ascontiguousarray(self._lower, dtype=np.float64),
+            np.ascontiguousarray(self._revolute, dtype=bool),
+            float(tolerance),
+            int(max_iterations),
+            q_ind,
+            q,
+        )
+        return q_ind, q, int(done)
+
     def joint_state(self, q_ind: np.ndarray, v_ind: np.ndarray) -> JointState:
         nv = self.model.nv
         q, v, S, drift = np.empty(nv), np.empty(nv), np.empty((nv, self.n_ind)), np.empty(nv)

@@ -337,6 +337,26 @@ class Mechanism:
             outside,
         )
 
+    def closed_inverse_kinematics_along(self, poses, tolerance: float = 1e-12, max_iterations: int = 50):
+        """:meth:`closed_inverse_kinematics` along a motion, each sample started from the last
+        three solutions extrapolated (as ``Session.joint_trajectory`` does), for as many samples
+        as succeed: on the kernel backend the whole loop is compiled.
+
+        Args:
+            poses: task poses, shape (N, 5) (see :meth:`task_coordinates`).
+
+        Returns:
+            (q_ind (N, 5), q (N, nq), done): rows [:done] are solved; done < N when sample
+            ``done`` needs :meth:`closed_inverse_kinematics` (which then raises its error), and
+            always 0 on the Python backend.
+        """
+        self._require_task()
+        poses = np.asarray(poses, dtype=np.float64)
+        n = len(poses)
+        if not isinstance(self.chain, KernelChain) or poses.shape != (n, N_TASK) or not np.isfinite(poses).all():
+            return np.empty((n, self.n_ind)), np.empty((n, self.model.nq)), 0
+        return self.chain.ik_along(poses, self.lower_limits, self.upper_limits, tolerance, max_iterations)
+
     def _solve_pose(self, x_task, q, tolerance, max_iterations) -> np.ndarray:
         """Newton iterations on [loop residual; tool pose error] over the full q (a new array)."""
         chain, model, data = self.chain, self.model, self.chain.data

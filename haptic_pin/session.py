@@ -87,10 +87,15 @@ class Session:
         Raises:
             WorkspaceError: the motion leaves the workspace (names the time and the joints).
         """
-        q = np.empty((len(self.time), mech.n_ind))
-        configuration = np.empty((len(self.time), mech.model.nq))
-        guess = None
+        # as far as it goes in one compiled call (kernel backend), then sample by sample
+        q, configuration, done = mech.closed_inverse_kinematics_along(self.pose)
+        if progress is not None:
+            for _ in range(done // 500):
+                progress(500)
+        guess = q[done - 1] if done else None
         for k, pose in enumerate(self.pose):
+            if k < done:
+                continue
             if k >= 3:  # extrapolate the last three solutions (error ~ T^3 x jerk): one Newton step
                 guess = 3.0 * (q[k - 1] - q[k - 2]) + q[k - 3]
             elif k == 2:

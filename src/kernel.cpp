@@ -222,44 +222,88 @@ class Chain {
     need(q_out.size(), nv_, "q");
     const Eigen::Vector2d xy(target_xy.data()[0], target_xy.data()[1]);
     const Eigen::Matrix3d r_target = CMapRow(target_rotation.data(), 3, 3);
-    const Eigen::Index n = n_c_ + N_TASK;
-    VectorXd q = CMapVec(q_start.data(), nv_), residual(n), step;
-    MatrixXd jacobian(n, nv_);
-    Eigen::Matrix3d jlog;
-    double norm = INFINITY;
-    int iteration = 0;
-    for (; iteration <= max_iterations; ++iteration) {
-      update_constraints(q);
-      const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
-      const Eigen::Matrix3d rot_rel = r_target.transpose() * placement.rotation();
-      residual.head(n_c_) = residual_;
-      residual.segment<2>(n_c_) = placement.translation().head<2>() - xy;
-      residual.tail<3>() = pin::log3(rot_rel);
-      norm = residual.norm();
-      if (norm < tolerance) {
-        MapVec(q_out.data(), nv_) = q;
-        return 0;
-      }
-      if (iteration == max_iterations || !std::isfinite(norm)) break;
-      jac_local_.setZero();
-      pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
-      pin::Jlog3(rot_rel, jlog);
-      jacobian.topRows(n_c_) = jac_c_;
-      jacobian.middleRows(n_c_, 2).noalias() = placement.rotation().topRows<2>() * jac_local_.topRows<3>();
-      jacobian.bottomRows(3).noalias() = jlog * jac_local_.bottomRows<3>();
-      bool solved = false;
-      if (n == nv_) {
-        Eigen::PartialPivLU<MatrixXd> lu(jacobian);
-        if (lu.determinant() != 0.0) {
-          step = lu.solve(residual);
-          solved = true;
+    VectorXd q(nv_);
+    if (!pose_newton(xy, r_target, CMapVec(q_start.data(), nv_), tolerance, max_iterations, q)) return 1;
+    MapVec(q_out.data(), nv_) = q;
+    return 0;
+  }
+
+  // The inverse kinematics along a session (Session.joint_trajectory with
+  // Mechanism.closed_inverse_kinematics): per pose [x, y, theta_x, theta_y, theta_z], from the
+  // warm start moved along the loop to the guess extrapolated from the last three solutions,
+  // then from home; wrapped, inside the limits, assembly mode checked, adopted. Returns the
+  // number of samples done: fewer than N when a sample needs the Python path (which then
+  // reports the failure with its message).
+  int ik_along(CArr poses, CArr lower, CArr upper, CArr wrap_lower, nb::ndarray<const bool, nb::c_contig> revolute,
+               double tolerance, int max_iterations, Arr q_ind_out, Arr q_out) {
+    const size_t n = poses.ndim() ? poses.shape(0) : 0;
+    need(poses.size(), n * N_TASK, "poses");
+    need(lower.size(), n_ind_, "lower");
+    need(upper.size(), n_ind_, "upper");
+    need(wrap_lower.size(), nv_, "wrap_lower");
+    need(revolute.size(), nv_, "revolute");
+    need(q_ind_out.size(), n * n_ind_, "q_ind");
+    need(q_out.size(), n * nv_, "q");
+    if (n_ind_ != N_TASK) throw std::invalid_argument("the inverse kinematics needs 5 independent joints");
+    MapRow qi_all(q_ind_out.data(), n, n_ind_), q_all(q_out.data(), n, nv_);
+    VectorXd guess(n_ind_), start(nv_), q(nv_);
+    const double two_pi = 2.0 * M_PI;
+    for (size_t k = 0; k < n; ++k) {
+      const double *x = poses.data() + k * N_TASK;
+      const Eigen::Vector2d xy(x[0], x[1]);
+      const Eigen::Matrix3d target = rotation_zyx(x[2], x[3], x[4]);
+      const bool has_guess = k >= 1;  // (the last solution at k = 1)
+      if (k >= 3)
+        guess = 3.0 * (qi_all.row(k - 1) - qi_all.row(k - 2)).transpose() + qi_all.row(k - 3).transpose();
+      else if (k == 2)
+        guess = 2.0 * qi_all.row(1).transpose() - qi_all.row(0).transpose();
+      else if (k == 1)
+        guess = qi_all.row(0).transpose();
+      start = q_warm_;
+      if (has_guess) {
+        if (n_pas_) {
+          for (int i = 0; i < n_ind_; ++i) dq_ind_[i] = guess[i] - start[idx_ind_[i]];
+          shift_.noalias() = s_pas_ * dq_ind_;
+          for (int j = 0; j < n_pas_; ++j) start[idx_pas_[j]] += shift_[j];
         }
+        for (int i = 0; i < n_ind_; ++i) start[idx_ind_[i]] = guess[i];
       }
-      if (!solved) step = jacobian.completeOrthogonalDecomposition().solve(residual);
-      q -= step;  // pin.integrate(q, -step) for one-dof joints
+      bool done = false;
+      for (int attempt = 0; attempt < 2 && !done; ++attempt) {
+        if (attempt == 1) {
+          if (!has_home_) break;
+          start = q_home_;
+        }
+        if (!pose_newton(xy, target, start, tolerance, max_iterations, q)) break;  // Python reports it
+        for (int i = 0; i < nv_; ++i) {  // ClosedChain.wrap
+          if (!revolute.data()[i]) continue;
+          const double offset = q[i] - wrap_lower.data()[i];
+          if (offset < 0.0 || offset >= two_pi) {  // np.mod: fmod, moved into [0, 2 pi)
+            double m = std::fmod(offset, two_pi);
+            if (m < 0.0) m += two_pi;
+            q[i] = wrap_lower.data()[i] + m;
+          }
+        }
+        bool inside = true;
+        for (int i = 0; i < n_ind_; ++i) {
+          const double value = q[idx_ind_[i]];
+          inside = inside && value >= lower.data()[i] && value <= upper.data()[i];
+        }
+        done = inside;
+      }
+      if (!done) return int(k);
+      // adopt: the constraints at q, the mode check, the warm start
+      update_constraints(q);
+      if (n_c_) {
+        double det;
+        const bool ok = neg_inv_det(det);
+        if (!accept(ok, det, residual_.norm(), 0)) return int(k);
+      }
+      accept_warm(q);
+      q_all.row(k) = q.transpose();
+      for (int i = 0; i < n_ind_; ++i) qi_all(k, i) = q[idx_ind_[i]];
     }
-    failure_ = {"out of reach", norm, iteration, 0};
-    return 1;
+    return int(n);
   }
 
   // Take q (closed) as the last closure: check its mode, keep it as the warm start.
@@ -495,6 +539,57 @@ class Chain {
     return 0;
   }
 
+  static Eigen::Matrix3d rotation_zyx(double rx, double ry, double rz) {  // kinematics.rotation_zyx
+    const double cx = std::cos(rx), sx = std::sin(rx), cy = std::cos(ry), sy = std::sin(ry);
+    const double cz = std::cos(rz), sz = std::sin(rz);
+    Eigen::Matrix3d r;
+    r << cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx, sz * cy, sz * sy * sx + cz * cx,
+        sz * sy * cx - cz * sx, -sy, cy * sx, cy * cx;
+    return r;
+  }
+
+  // Newton on [loop residual; tool x, y - target; log3(R_target^T R)] over the whole q from
+  // start (Mechanism._solve_pose); false (failure_ set) when it does not converge.
+  bool pose_newton(const Eigen::Vector2d &xy, const Eigen::Matrix3d &r_target, const Eigen::Ref<const VectorXd> &start,
+                   double tolerance, int max_iterations, VectorXd &q) {
+    const Eigen::Index n = n_c_ + N_TASK;
+    q = start;
+    pose_residual_.resize(n);
+    pose_jacobian_.resize(n, nv_);
+    Eigen::Matrix3d jlog;
+    double norm = INFINITY;
+    int iteration = 0;
+    for (; iteration <= max_iterations; ++iteration) {
+      update_constraints(q);
+      const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
+      const Eigen::Matrix3d rot_rel = r_target.transpose() * placement.rotation();
+      pose_residual_.head(n_c_) = residual_;
+      pose_residual_.segment<2>(n_c_) = placement.translation().head<2>() - xy;
+      pose_residual_.tail<3>() = pin::log3(rot_rel);
+      norm = pose_residual_.norm();
+      if (norm < tolerance) return true;
+      if (iteration == max_iterations || !std::isfinite(norm)) break;
+      jac_local_.setZero();
+      pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
+      pin::Jlog3(rot_rel, jlog);
+      pose_jacobian_.topRows(n_c_) = jac_c_;
+      pose_jacobian_.middleRows(n_c_, 2).noalias() = placement.rotation().topRows<2>() * jac_local_.topRows<3>();
+      pose_jacobian_.bottomRows(3).noalias() = jlog * jac_local_.bottomRows<3>();
+      bool solved = false;
+      if (n == nv_) {
+        pose_lu_.compute(pose_jacobian_);
+        if (pose_lu_.determinant() != 0.0) {
+          pose_step_ = pose_lu_.solve(pose_residual_);
+          solved = true;
+        }
+      }
+      if (!solved) pose_step_ = pose_jacobian_.completeOrthogonalDecomposition().solve(pose_residual_);
+      q -= pose_step_;  // pin.integrate(q, -step) for one-dof joints
+    }
+    failure_ = {"out of reach", norm, iteration, 0};
+    return false;
+  }
+
   // Residual (n_c) and J_c (n_c, nv) at q; leaves oMi and the joint Jacobians in data_.
   void update_constraints(const VectorXd &q) {
     pin::computeJointJacobians(model_, data_, q);
@@ -713,6 +808,9 @@ class Chain {
   Eigen::PartialPivLU<MatrixXd> lu_;
   VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
   Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree_;
+  VectorXd pose_residual_, pose_step_;
+  MatrixXd pose_jacobian_;
+  Eigen::PartialPivLU<MatrixXd> pose_lu_;
 };
 
 }  // namespace
@@ -747,6 +845,7 @@ NB_MODULE(_kernel, m) {
       .def("close_guess", &Chain::close_guess)
       .def("adopt", &Chain::adopt)
       .def("solve_pose", &Chain::solve_pose)
+      .def("ik_along", &Chain::ik_along)
       .def("state", &Chain::state)
       .def("states",
            [](Chain &c, CArr q_ind, CArr v_ind, CArr q_guess, bool use_guess, Arr q, Arr v, Arr S, Arr drift, Arr jac,

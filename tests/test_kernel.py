@@ -11,7 +11,7 @@ from conftest import BASE_HALF_SEPARATION, L_PROXIMAL, random_task_poses
 from test_model import erd_urdf
 
 from haptic_pin import Mechanism, dynamics
-from haptic_pin.exceptions import InputError, LoopClosureError, ModelError
+from haptic_pin.exceptions import InputError, LoopClosureError, ModelError, WorkspaceError
 from haptic_pin.simulation import SimulationConfig, simulate
 
 REL = 1e-10  # kernel vs Python, relative to the largest entry of the Python value
@@ -261,3 +261,22 @@ def test_inverse_kinematics_equals_the_reference():
     for mech in (kernel, python):
         with pytest.raises(LoopClosureError, match="out of reach"):
             mech.inverse_kinematics([0.0, 0.5, 0, 0, 0])  # beyond l1 + l2
+
+
+def test_session_inverse_kinematics_equals_the_reference():
+    """The compiled inverse kinematics along a session gives the Python loop's trajectory, and a
+    session that leaves the workspace fails with the same message on both backends."""
+    from haptic_pin.session import Session, generate_session
+
+    session = generate_session(1.0, 1000.0, seed=2)
+    trajectories = [session.joint_trajectory(Mechanism.default(backend=b)) for b in ("kernel", "python")]
+    for name in ("q", "v", "a", "configuration"):
+        assert_close(getattr(trajectories[0], name), getattr(trajectories[1], name), name)
+    pose = session.pose.copy()
+    pose[600:, 1] += np.linspace(0.0, 0.5, len(pose) - 600)  # out of reach by the end
+    messages = []
+    for backend in ("kernel", "python"):
+        with pytest.raises(WorkspaceError) as info:
+            Session(session.time, pose, "test").joint_trajectory(Mechanism.default(backend=backend))
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
