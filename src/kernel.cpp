@@ -153,6 +153,9 @@ class Chain {
     qc_ = q_warm_;
     a_ = VectorXd::Zero(nv_);
     jac_tree_ = Eigen::Matrix<double, N_TASK, Eigen::Dynamic>::Zero(N_TASK, nv_);
+    st_ = MatrixXd::Zero(n_ind_, nv_);
+    y_ = MatrixXd::Zero(N_TASK, nv_);
+    ym_ = MatrixXd::Zero(N_TASK, nv_);
   }
 
   // ---------------------------------------------------------------- sizes and warm start
@@ -490,14 +493,17 @@ class Chain {
     need(G_m.size(), N_TASK, "G_m");
     need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
     if (n_ind_ != N_TASK) throw std::invalid_argument("task terms need 5 independent joints");
-    VectorXd qc;
-    if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc)) return 1;
-    VectorXd q(nv_), v(nv_), drift(nv_), jdv(N_TASK), pos(3);
-    RowMat S(nv_, n_ind_);
+    if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc_)) return 1;
+    qs_.resize(nv_);
+    vs_.resize(nv_);
+    drift_.resize(nv_);
+    s_.resize(nv_, n_ind_);
+    Eigen::Matrix<double, N_TASK, 1> jdv;
+    Eigen::Vector3d pos;
     Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot;
-    fill_state(qc, CMapVec(v_ind.data(), n_ind_), q.data(), v.data(), S.data(), drift.data(), jac.data(), jdv.data(),
-               pos.data(), rot.data());
-    return task_terms_raw(q, v, S, drift, CMapRow(jac.data(), N_TASK, n_ind_), jdv, M_m.data(), V_m.data(),
+    fill_state(qc_, CMapVec(v_ind.data(), n_ind_), qs_.data(), vs_.data(), s_.data(), drift_.data(), jac.data(),
+               jdv.data(), pos.data(), rot.data());
+    return task_terms_raw(qs_, vs_, s_, drift_, CMapRow(jac.data(), N_TASK, n_ind_), jdv, M_m.data(), V_m.data(),
                           G_m.data());
   }
 
@@ -527,13 +533,15 @@ class Chain {
     Eigen::Matrix<double, N_TASK, N_TASK> jt = jac.transpose();
     Eigen::PartialPivLU<Eigen::Matrix<double, N_TASK, N_TASK>> lu(jt);
     if (!(std::abs(lu.determinant()) > 0.0)) return 2;
-    MatrixXd y = lu.solve(MatrixXd(S.transpose()));  // J^-T S^T, (5, nv)
+    st_ = S.transpose();
+    y_.noalias() = lu.solve(st_);  // J^-T S^T, (5, nv)
     Eigen::Map<Eigen::Matrix<double, N_TASK, N_TASK, Eigen::RowMajor>> Mm(M_m);
     Eigen::Map<Eigen::Matrix<double, N_TASK, 1>> Vm(V_m), Gm(G_m);
     const MatrixXd &M = mass(q);
-    Mm.noalias() = y * M * y.transpose();
-    Gm.noalias() = y * pin::computeGeneralizedGravity(model_, data_, q);
-    Vm.noalias() = y * pin::rnea(model_, data_, q, v, drift);
+    ym_.noalias() = y_ * M;
+    Mm.noalias() = ym_ * y_.transpose();
+    Gm.noalias() = y_ * pin::computeGeneralizedGravity(model_, data_, q);
+    Vm.noalias() = y_ * pin::rnea(model_, data_, q, v, drift);
     Vm -= Gm;
     Vm.noalias() -= Mm * jdv;
     return 0;
@@ -733,11 +741,11 @@ class Chain {
     vv.noalias() = Sm * v_ind;
     auto &jac_tree = jac_tree_;
     if (jac) {  // joint Jacobians of qc are in data_ (from the last constraint update)
-      jac_world_.setZero();
       jac_local_.setZero();
-      pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL_WORLD_ALIGNED, jac_world_);
       pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
-      jac_tree.topRows(2) = jac_world_.topRows(2);
+      // LOCAL_WORLD_ALIGNED linear rows = R_tool LOCAL linear rows
+      const pin::SE3 &oMtool = pin::updateFramePlacement(model_, data_, tool_);
+      jac_tree.topRows(2).noalias() = oMtool.rotation().topRows<2>() * jac_local_.topRows<3>();
       jac_tree.bottomRows(3) = jac_local_.bottomRows(3);
     }
     pin::forwardKinematics(model_, data_, qv, vv, zeros_);
@@ -809,6 +817,7 @@ class Chain {
   VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
   Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree_;
   VectorXd pose_residual_, pose_step_;
+  MatrixXd st_, y_, ym_;
   MatrixXd pose_jacobian_;
   Eigen::PartialPivLU<MatrixXd> pose_lu_;
 };
