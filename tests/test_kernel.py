@@ -1,6 +1,7 @@
 """The compiled backend against the Python reference: every quantity, one state and stacked, on
-four mechanisms (the paper's device, the planar five-bar example, example-robot-data's double
-pendulum, a spatial loop with three constraint rows); whole simulations; bad input; pickling."""
+five mechanisms (the paper's device, the planar five-bar example, example-robot-data's double
+pendulum, a spatial loop with three constraint rows, two spatial loops); whole simulations; bad
+input; pickling."""
 
 import pickle
 from pathlib import Path
@@ -57,6 +58,24 @@ passive_seed = { b1 = 3.14159, b2 = -1.2, b3 = 2.46 }
 frame = "a_tip"
 """
 
+# a third chain from the base to the same tip: two loops, six constraint rows
+THIRD_CHAIN = """  <link name="c1_link"><inertial><origin xyz="0 0 0.05"/><mass value="0.2"/>
+    <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="5e-5"/></inertial></link>
+  <link name="c2_link"><inertial><origin xyz="0.075 0 0.01"/><mass value="0.1"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="2e-4" iyz="0" izz="2e-4"/></inertial></link>
+  <link name="c3_link"><inertial><origin xyz="0.075 0.01 0"/><mass value="0.1"/>
+    <inertia ixx="1e-5" ixy="0" ixz="0" iyy="2e-4" iyz="0" izz="2e-4"/></inertial></link>
+  <link name="c_tip"/>
+  <joint name="c1" type="revolute"><parent link="base_link"/><child link="c1_link"/>
+    <origin xyz="0.2 0.2 0"/><axis xyz="0 0 1"/><limit lower="-3.14" upper="3.14" effort="1" velocity="10"/></joint>
+  <joint name="c2" type="revolute"><parent link="c1_link"/><child link="c2_link"/>
+    <origin xyz="0 0 0.1"/><axis xyz="0 1 0"/><limit lower="-3.14" upper="3.14" effort="1" velocity="10"/></joint>
+  <joint name="c3" type="revolute"><parent link="c2_link"/><child link="c3_link"/>
+    <origin xyz="0.15 0 0"/><axis xyz="0 1 0"/><limit lower="-3.14" upper="3.14" effort="1" velocity="10"/></joint>
+  <joint name="c_tip_fixed" type="fixed"><parent link="c3_link"/><child link="c_tip"/><origin xyz="0.15 0 0"/></joint>
+</robot>
+"""
+
 
 def _load(name, backend, tmp_dir):
     if name == "device":
@@ -65,12 +84,19 @@ def _load(name, backend, tmp_dir):
         return Mechanism.from_urdf(None, loops=ROOT / "examples/fivebar_planar/fivebar_planar.toml", backend=backend)
     if name == "double_pendulum":
         return Mechanism.from_urdf(erd_urdf("double_pendulum.urdf"), backend=backend)
-    (tmp_dir / "spatial.urdf").write_text(SPATIAL_URDF)
-    (tmp_dir / "spatial.toml").write_text(SPATIAL_TOML)
-    return Mechanism.from_urdf(None, loops=tmp_dir / "spatial.toml", backend=backend)
+    urdf, toml = SPATIAL_URDF, SPATIAL_TOML
+    if name == "two_loops":
+        urdf = urdf.replace("</robot>\n", THIRD_CHAIN)
+        toml = toml.replace("[independent]", '[[loops]]\nlinks = ["a_tip", "c_tip"]\n[independent]')
+        toml = toml.replace("b3 = 2.46 }", "b3 = 2.46, c1 = -1.5708, c2 = -0.8, c3 = 1.68 }")
+    (tmp_dir / "spatial.urdf").write_text(urdf)
+    (tmp_dir / "spatial.toml").write_text(toml)
+    mech = Mechanism.from_urdf(None, loops=tmp_dir / "spatial.toml", backend=backend)
+    assert mech.chain.n_constraints == (6 if name == "two_loops" else 3)
+    return mech
 
 
-@pytest.fixture(scope="module", params=["device", "fivebar_planar", "double_pendulum", "spatial"])
+@pytest.fixture(scope="module", params=["device", "fivebar_planar", "double_pendulum", "spatial", "two_loops"])
 def pair(request, tmp_path_factory):
     """(kernel mechanism, Python mechanism, states (q_ind, v_ind, a_ind)) of one mechanism."""
     tmp = tmp_path_factory.mktemp(request.param)
