@@ -1,5 +1,7 @@
 // haptic_pin._kernel: the closed-chain kinematics and dynamics of haptic_pin.kinematics /
-// haptic_pin.dynamics in C++ (Pinocchio), one state or a stack of N states.
+// haptic_pin.dynamics (and the inverse kinematics' Newton of haptic_pin.mechanism) in C++
+// (Pinocchio), one state or a stack of N states. The Python code stays the reference: every
+// function here follows one there (named in its comment) and is tested against it.
 //
 // The Python wrapper (haptic_pin/_kernel_chain.py) checks every input and allocates every output
 // (C-contiguous float64 arrays); the functions here fill them. They check only what keeps them
