@@ -24,7 +24,7 @@ from haptic_pin.simulation import (
 )
 from haptic_pin.simulation.metrics import steady_window_start
 
-from ._common import load_mechanism
+from ._common import backend_option, load_mechanism
 from ._output import result_folder
 
 
@@ -103,6 +103,7 @@ class DivergedRun(click.ClickException):
     help="An identified model (folder of 'haptic identify'): the controller's model and its friction and "
     "drive-gain compensation (no Coulomb term in coupled mode); the simulated device stays the configured one.",
 )
+@backend_option
 def simulate_cmd(
     control,
     mode,
@@ -122,6 +123,7 @@ def simulate_cmd(
     urdf,
     loops,
     model_dir,
+    backend,
 ):
     """Force control of the haptic device against a testing session (Figs. 5-10).
 
@@ -152,7 +154,7 @@ def simulate_cmd(
         fraction = sensor_noise / FULL_SCALE[0]  # the same fraction of every axis' full scale
         overrides["sensor"] = {"noise": [fraction * fs for fs in FULL_SCALE.tolist()]}
     config = config.replace(overrides)
-    mech = load_mechanism(urdf, loops)
+    mech = load_mechanism(urdf, loops, backend)
     if mech.n_ind != 5:
         raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
     extra = {}

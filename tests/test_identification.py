@@ -83,6 +83,7 @@ def test_regressor_columns_are_parameter_derivatives(mech, reg, states):
             work.model.inertias[i] = pin.Inertia.FromDynamicParameters(theta[10 * (i - 1) : 10 * i])
         n0 = reg.n_inertial
         work.model.armature[work.chain.idx_ind] = theta[n0 : n0 + 5]
+        work.sync_backend()
         return work.inverse_dynamics(q, v, a) + _friction(v, theta[n0 + 5 : n0 + 10], theta[n0 + 10 :])
 
     for j in range(reg.n_params):

@@ -125,6 +125,7 @@ class IdentifiedModel:
                 raise ModelError(f"the identified model has no parameters for body {body!r}") from None
             model.inertias[i] = pin.Inertia.FromDynamicParameters(params)
         model.armature[out.chain.idx_ind] = self.armature
+        out.sync_backend()  # (the compiled kernel holds its own copy of the inertias)
         return out
 
     def compensation(self, sign_velocity: float = 0.0, coulomb: bool = True) -> DriveCompensation:
