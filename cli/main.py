@@ -43,11 +43,12 @@ def _register():
         sys.modules["matplotlib"].use("Agg")
     else:
         os.environ["MPLBACKEND"] = "Agg"
-    from . import model_cmd, simulate_cmd, stability_cmd
+    from . import model_cmd, simulate_cmd, stability_cmd, sweep_cmd
 
     main.add_command(model_cmd.model)
     main.add_command(simulate_cmd.simulate_cmd, name="simulate")
     main.add_command(stability_cmd.stability)
+    main.add_command(sweep_cmd.sweep)
 
 
 _register()

@@ -15,6 +15,7 @@ from .exceptions import (
     LoopClosureError,
     ModelError,
     SessionError,
+    SweepError,
     WorkspaceError,
 )
 
@@ -46,6 +47,7 @@ __all__ = [
     "LoopClosureError",
     "ModelError",
     "SessionError",
+    "SweepError",
     "WorkspaceError",
     *_LAZY,
 ]

@@ -97,3 +97,16 @@ class SessionError(HapticError, ValueError):
         super().__init__(where + message)
         self.path = path
         self.line = line
+
+
+class SweepError(HapticError, RuntimeError):
+    """A sweep cannot go on: its executor failed for a reason other than a point's own error
+    (those are recorded in the results) or a worker's death (retried once, then recorded).
+
+    Attributes:
+        point: the point whose task failed, or None.
+    """
+
+    def __init__(self, message: str, point: int | None = None):
+        super().__init__(message)
+        self.point = point

@@ -1,0 +1,203 @@
+"""``haptic sweep``: design sweeps and robustness studies, locally (loky) or on a Dask cluster."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from haptic_pin.sweep import Criterion, ResultStore, load_sweep, result_schema, run_sweep, summarise
+from haptic_pin.sweep.plots import write_figures
+from haptic_pin.sweep.summary import objective_values
+
+from ._common import to_json
+from ._output import result_folder
+
+
+class _Progress:
+    """A progress bar on stderr (points done / failed / ETA), only on a terminal."""
+
+    def __init__(self):
+        self.bar = None
+        self.failed = 0
+
+    def start(self, store, n, backend):
+        if n and sys.stderr.isatty():
+            self.bar = click.progressbar(
+                length=n,
+                label=f"{n} points on {backend}",
+                file=sys.stderr,
+                show_eta=True,
+                item_show_func=lambda _: f"{self.failed} failed" if self.failed else None,
+            )
+            self.bar.__enter__()
+
+    def update(self, row):
+        self.failed += row["status"] != "ok"
+        if self.bar is not None:
+            self.bar.update(1, row)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.__exit__(None, None, None)
+
+
+@click.command()
+@click.argument("sweep_file", required=False, type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), help="Result folder (default: new, timestamped).")
+@click.option("--force", is_flag=True, help="Write into a non-empty --out folder (its previous results are replaced).")
+@click.option(
+    "--resume",
+    type=click.Path(file_okay=False, exists=True),
+    help="Run only the points missing from this sweep folder (a killed or interrupted sweep).",
+)
+@click.option("--workers", type=int, help="Local loky worker processes.  [default: the number of CPUs]")
+@click.option("--scheduler", help="Run on an existing Dask cluster: its scheduler's address, tcp://HOST:PORT.")
+@click.option("--dask-local", type=int, help="Start a Dask LocalCluster of N worker processes here and run on it.")
+@click.option(
+    "--criterion",
+    help='Report the fraction of points meeting it, e.g. "closed_loop.fy.rms < 0.05 and stable" '
+    "(column names, numbers, < <= > >= == !=, and/or/not, + - * /, abs()).",
+)
+@click.option("--objective", help="Column to rank the points by.  [default: closed_loop.fy.rms]")
+@click.option("--goal", type=click.Choice(["min", "max"]), help="Rank by lowest or highest objective.  [default: min]")
+@click.option("--top", type=click.IntRange(1), default=5, show_default=True, help="Best points to list.")
+@click.option("--no-plots", is_flag=True, help="Write no figures.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON on stdout (nothing else there).")
+def sweep(
+    sweep_file, out, force, resume, workers, scheduler, dask_local, criterion, objective, goal, top, no_plots, as_json
+):
+    """Run a design sweep or robustness study described by SWEEP_FILE (TOML).
+
+    \b
+    [sweep]                  task = "simulate" | "stability" | "both", base = "config.toml",
+                             samples = N (draws of the random axes), seed = 0
+    [overrides.<section>]    config values, as in a simulate config file
+    [axes]                   "controller.kp" = [0.3, 0.5]              grid values
+                             "controller.ki" = { geomspace = [50, 400, 4] }   or linspace
+                             "device.mass_scale" = { uniform = [0.8, 1.2] }   or normal, loguniform
+                             "environment.stiffness[0]" = [331, 2483]   a list element
+
+    The points are the grid's product times the random draws; each gets its own seed. Rows go
+    to the Parquet dataset OUT/results as points finish: a killed sweep loses only the points in
+    flight, and --resume OUT runs the rest. Prints the best points, the worst case and the
+    fraction meeting --criterion; writes summary.json and figures (heat map of a 2-axis grid
+    with the stability boundary, scatter and histogram of random draws).
+    """
+    if resume and (out or force):
+        raise click.UsageError("--resume runs into its own folder: give no --out/--force with it")
+    if not resume and not sweep_file:
+        raise click.UsageError("give a SWEEP_FILE (or --resume DIR)")
+    plan = load_sweep(sweep_file) if sweep_file else None
+    checked = plan if plan is not None else ResultStore.open(resume).plan
+    schema = result_schema(checked)
+    criterion = criterion if criterion is not None else checked.criterion
+    if criterion:
+        Criterion(criterion, schema)  # a bad criterion fails now, before anything runs
+    if objective is not None:
+        objective_values(schema.empty_table(), objective, goal or "min")
+    folder = Path(resume) if resume else result_folder(out, force, "sweep")
+    progress = _Progress()
+    try:
+        run = run_sweep(
+            plan,
+            folder,
+            resume=bool(resume),
+            workers=workers,
+            scheduler=scheduler,
+            dask_local=dask_local,
+            progress=progress.update,
+            on_start=progress.start,
+        )
+    except KeyboardInterrupt:
+        msg = f"interrupted; the points done are in {folder}/results: haptic sweep --resume {folder}"
+        raise click.ClickException(msg) from None
+    finally:
+        progress.close()
+    summary = summarise(run.table, run.plan, objective, goal, criterion, top)
+    summary["run"] = {
+        "folder": str(folder),
+        "backend": run.backend,
+        "ran": run.stats.ran,
+        "skipped": run.skipped,
+        "retried": run.stats.retried,
+        "wall_time": run.stats.wall_time,
+    }
+    figures = []
+    if not no_plots:
+        met = Criterion(criterion, run.table.schema).evaluate(run.table) if criterion else None
+        column, direction = summary["objective"]["column"], summary["objective"]["goal"]
+        figures = write_figures(run.table, run.plan, column, direction, folder, met)
+    summary["figures"] = [p.name for p in figures]
+    text = to_json(summary)
+    (folder / "summary.json").write_text(text + "\n")
+    if as_json:
+        click.echo(text)
+        return
+    _report(run, summary, folder)
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if value is None:
+        return "-"
+    return str(value)
+
+
+def _rows(entries: list[dict], columns: list[str]) -> None:
+    widths = [max(len(c), *(len(_fmt(e.get(c))) for e in entries)) for c in columns]
+    click.echo("  " + "  ".join(c.rjust(w) for c, w in zip(columns, widths)))
+    for e in entries:
+        click.echo("  " + "  ".join(_fmt(e.get(c)).rjust(w) for c, w in zip(columns, widths)))
+
+
+def _report(run, summary, folder) -> None:
+    plan = run.plan
+    grid = " x ".join(str(len(a.values)) for a in plan.grid_axes) or "no grid"
+    randoms = len(plan.random_axes)
+    draws = f"{plan.samples} draw{'s' * (plan.samples > 1)}" + (f" of {randoms} random axes" if randoms else "")
+    click.echo(
+        f"sweep {plan.source or folder}: {summary['points']} points "
+        f"({plan.task}; grid {grid}, {draws}), seed {plan.seed}"
+    )
+    stats = run.stats
+    resumed = f" ({run.skipped} already done)" if run.skipped else ""
+    retried = f", {stats.retried} retried after a worker died" if stats.retried else ""
+    click.echo(
+        f"ran {stats.ran} points{resumed} on {run.backend} in {stats.wall_time:.1f} s: "
+        f"{summary['ok']} ok, {summary['failed']} failed{retried}"
+    )
+    column, goal = summary["objective"]["column"], summary["objective"]["goal"]
+    axes = [a.name for a in plan.axes]
+    extra = [c for c in ("stable", "meets_criterion") if any(c in e for e in summary["best"])]
+    if summary["best"]:
+        click.echo(f"best points by {column} ({'lowest' if goal == 'min' else 'highest'} first):")
+        _rows(summary["best"], ["point", *axes, column, *extra])
+    if summary["worst"] is not None:
+        w = summary["worst"]
+        where = ", ".join(f"{a} = {_fmt(w[a])}" for a in axes)
+        status = f" [{w['status']}]" if "status" in w else ""
+        click.echo(f"worst case: point {w['point']} ({where}): {column} = {_fmt(w[column])}{status}")
+    if "cells" in summary:
+        cells = summary["cells"]
+        click.echo(
+            f"grid cells by their worst case over {plan.samples} draws (best {len(cells['best'])} of {cells['count']}):"
+        )
+        _rows(
+            cells["best"],
+            [a.name for a in plan.grid_axes]
+            + ["worst", "median"]
+            + (["met_fraction"] if "met_fraction" in cells["best"][0] else []),
+        )
+    if "criterion" in summary:
+        c = summary["criterion"]
+        fraction = "" if c["fraction"] is None else f" ({100 * c['fraction']:.1f} %)"
+        click.echo(f'criterion "{c["expression"]}": met by {c["met"]} of {c["of"]} points{fraction}')
+    for failure in summary["failures"][:3]:
+        click.echo(f"failed: point {failure['point']}: {failure['status']}")
+    click.echo(
+        f"results: {folder}/results ({summary['done']} rows), summary.json"
+        + "".join(f", {f}" for f in summary["figures"])
+    )

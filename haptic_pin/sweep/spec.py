@@ -1,0 +1,445 @@
+"""The sweep file: what to vary, how, and the list of points it expands to.
+
+A sweep file is TOML with three tables (every other key is an error)::
+
+    [sweep]
+    task = "simulate"          # "simulate" (replay or coupled, per the config), "stability" or "both"
+    base = "base.toml"         # optional: a simulate config file, relative to the sweep file
+    samples = 50               # draws of the random axes (default 1)
+    seed = 0                   # the sweep's seed (draws and per-point seeds)
+    seeds = "spawn"            # "spawn": each point its own seed; "fixed": every point the config's
+    objective = "closed_loop.fy.rms"   # optional: the column the summary ranks by
+    goal = "min"               # or "max"
+    criterion = "closed_loop.fy.rms < 0.05"   # optional (the CLI's --criterion overrides it)
+    [overrides.session]        # optional: inline config tables, as in a simulate config
+    duration = 2.0
+    [axes]                     # any config parameter by its dotted name, a list element as [i]
+    "controller.kp" = [0.3, 0.5, 0.8]                     # grid values
+    "controller.ki" = { geomspace = [50.0, 400.0, 4] }    # or linspace = [a, b, n], values = [...]
+    "device.mass_scale" = { uniform = [0.8, 1.2] }        # random: uniform = [low, high],
+    "environment.stiffness[0]" = [331.0, 2483.0]          #   normal = [mean, sd], loguniform
+    "device.coulomb_friction" = { uniform = [0, 2], relative = true }   # factors of the base value
+    grip = { values = [0.5, 1, 2], relative = true, keys = ["hand.stiffness", "hand.damping"] }
+
+``relative = true`` makes the axis' values factors of the base value (a list parameter is
+scaled element by element); ``keys`` applies one axis to several parameters, the axis name being
+then a free label. The points are the product of the grid axes (the last one varying fastest)
+times ``samples`` draws of the random axes: point ``i`` is grid cell ``i // samples``, draw
+``i % samples``, and every grid cell sees the same draws. With no random axis, ``samples > 1``
+repeats each grid point, each with its own seed.
+
+Seeds: ``SeedSequence(seed).spawn(2)`` gives the draws' stream and the points' parent; the
+points' parent spawns one child per point, whose first 32-bit word is the point's
+``config.seed`` (its session and sensor noise). So a point's seed depends on its index alone,
+never on the backend, the worker count or the order of execution.
+
+Every point's configuration is built (and so checked) here, before anything runs.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+from ..exceptions import ConfigError
+from ..simulation.config import SimulationConfig, load_config
+
+__all__ = ["TASKS", "Axis", "Point", "SweepPlan", "load_sweep", "parse_sweep"]
+
+TASKS = ("simulate", "stability", "both")
+_SWEEP_KEYS = ("task", "base", "samples", "seed", "seeds", "objective", "goal", "criterion")
+_GRID_FORMS = ("values", "linspace", "geomspace")
+_RANDOM_FORMS = ("uniform", "normal", "loguniform")
+_AXIS_KEYS = (*_GRID_FORMS, *_RANDOM_FORMS, "relative", "keys")
+_KEY = re.compile(r"[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*")
+_PART = re.compile(r"([A-Za-z_]\w*)((?:\[\d+\])*)")
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept dimension."""
+
+    name: str
+    """Column name: the dotted parameter key, or the label of a ``keys`` axis."""
+    targets: tuple[tuple, ...]
+    """Parameter paths it sets, each a tuple of table keys (str) and list indices (int)."""
+    form: str
+    """"values", "linspace", "geomspace" (grid) or "uniform", "normal", "loguniform" (random)."""
+    values: tuple = ()
+    """Grid values (empty for a random axis)."""
+    params: tuple = ()
+    """Random axis parameters: (low, high) or (mean, sd)."""
+    relative: bool = False
+    """Values are factors of the base value."""
+
+    @property
+    def random(self) -> bool:
+        return self.form in _RANDOM_FORMS
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """n draws [the parameter's unit, or factors when relative], shape (n,)."""
+        a, b = self.params
+        if self.form == "uniform":
+            return rng.uniform(a, b, n)
+        if self.form == "normal":
+            return rng.normal(a, b, n)
+        return np.exp(rng.uniform(math.log(a), math.log(b), n))
+
+    def to_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "targets": [_key_text(t) for t in self.targets],
+            "form": self.form,
+            "values": list(self.values),
+            "params": list(self.params),
+            "relative": self.relative,
+        }
+
+
+@dataclass(frozen=True)
+class Point:
+    """One configuration of the sweep."""
+
+    index: int
+    values: dict
+    """{axis name: value}."""
+    seed: int
+    config: SimulationConfig = field(repr=False)
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """A parsed, checked sweep: its definition and every point."""
+
+    task: str
+    samples: int
+    seed: int
+    seeds: str
+    axes: tuple[Axis, ...]
+    base: SimulationConfig = field(repr=False)
+    """The base config with the overrides applied."""
+    points: tuple[Point, ...] = field(repr=False)
+    objective: str | None = None
+    goal: str = "min"
+    criterion: str | None = None
+    source: str = ""
+    """The sweep file's path (informative)."""
+
+    @property
+    def grid_axes(self) -> tuple[Axis, ...]:
+        return tuple(a for a in self.axes if not a.random)
+
+    @property
+    def random_axes(self) -> tuple[Axis, ...]:
+        return tuple(a for a in self.axes if a.random)
+
+    @property
+    def grid_shape(self) -> tuple[int, ...]:
+        return tuple(len(a.values) for a in self.grid_axes)
+
+    def to_dict(self) -> dict:
+        """Plain data (JSON-ready) that :meth:`from_dict` reads back exactly, the points' values
+        and seeds included: what ``--resume`` runs from."""
+        return {
+            "version": 1,
+            "source": self.source,
+            "task": self.task,
+            "samples": self.samples,
+            "seed": self.seed,
+            "seeds": self.seeds,
+            "objective": self.objective,
+            "goal": self.goal,
+            "criterion": self.criterion,
+            "axes": [a.to_dict() for a in self.axes],
+            "base": self.base.to_dict(),
+            "points": [{"point": p.index, "seed": p.seed, "values": p.values} for p in self.points],
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict) -> SweepPlan:
+        """The plan :meth:`to_dict` wrote (the configs rebuilt from the base and the values)."""
+        try:
+            base = SimulationConfig.from_mapping(data["base"])
+            axes = tuple(
+                Axis(
+                    a["name"],
+                    tuple(_parse_key(t) for t in a["targets"]),
+                    a["form"],
+                    tuple(a["values"]),
+                    tuple(a["params"]),
+                    a["relative"],
+                )
+                for a in data["axes"]
+            )
+            base_tree = base.to_dict()
+            points = tuple(
+                Point(p["point"], p["values"], p["seed"], _point_config(base_tree, axes, p["values"], p["seed"]))
+                for p in data["points"]
+            )
+            return cls(
+                data["task"],
+                data["samples"],
+                data["seed"],
+                data["seeds"],
+                axes,
+                base,
+                points,
+                data["objective"],
+                data["goal"],
+                data["criterion"],
+                data["source"],
+            )
+        except (KeyError, TypeError, IndexError) as exc:
+            raise ConfigError(f"unreadable sweep plan: {exc}") from None
+
+
+def load_sweep(path: str | Path) -> SweepPlan:
+    """Parse and check a sweep file (see the module docstring).
+
+    Raises:
+        ConfigError: unreadable file, unknown key, impossible range, zero points, or a point whose
+            configuration is invalid (the message names the point and its values).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read sweep file {path}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"cannot parse sweep file {path}: {exc}") from None
+    return parse_sweep(data, path.parent, source=str(path))
+
+
+def parse_sweep(data: dict, folder: str | Path = ".", source: str = "") -> SweepPlan:
+    """:func:`load_sweep` on already-parsed TOML; ``folder`` resolves ``base``."""
+    _known(data, ("sweep", "overrides", "axes"), "sweep file: unknown table")
+    sweep = data.get("sweep", {})
+    if not isinstance(sweep, dict):
+        raise ConfigError("[sweep] must be a table", "sweep")
+    _known(sweep, _SWEEP_KEYS, "[sweep]: unknown key", "sweep.")
+    task = sweep.get("task", "simulate")
+    if task not in TASKS:
+        raise ConfigError(f"sweep.task must be one of {', '.join(TASKS)}, got {task!r}", "sweep.task")
+    samples = _integer(sweep.get("samples", 1), "sweep.samples", minimum=0)
+    seed = _integer(sweep.get("seed", 0), "sweep.seed", minimum=0)
+    seeds = sweep.get("seeds", "spawn")
+    if seeds not in ("spawn", "fixed"):
+        raise ConfigError(f"sweep.seeds must be 'spawn' or 'fixed', got {seeds!r}", "sweep.seeds")
+    goal = sweep.get("goal", "min")
+    if goal not in ("min", "max"):
+        raise ConfigError(f"sweep.goal must be 'min' or 'max', got {goal!r}", "sweep.goal")
+    for key in ("objective", "criterion", "base"):
+        if key in sweep and not isinstance(sweep[key], str):
+            raise ConfigError(f"sweep.{key} must be a string", f"sweep.{key}")
+
+    base = SimulationConfig()
+    if "base" in sweep:
+        base = load_config(Path(folder) / sweep["base"])
+    overrides = data.get("overrides", {})
+    try:
+        base = base.replace(overrides)
+    except ConfigError as exc:
+        raise ConfigError(f"overrides: {exc}", exc.key) from None
+    base_tree = base.to_dict()
+
+    axes_table = data.get("axes", {})
+    if not isinstance(axes_table, dict):
+        raise ConfigError("[axes] must be a table", "axes")
+    axes = tuple(_parse_axis(name, spec, base_tree) for name, spec in axes_table.items())
+    names = [t for a in axes for t in a.targets]
+    if len(set(names)) != len(names):
+        raise ConfigError("axes: a parameter is set by two axes", "axes")
+
+    grid = [a for a in axes if not a.random]
+    randoms = [a for a in axes if a.random]
+    n_cells = math.prod(len(a.values) for a in grid)
+    if n_cells * samples == 0:
+        raise ConfigError(f"the sweep has zero points ({n_cells} grid cells x {samples} samples)", "sweep.samples")
+
+    draws_seq, points_seq = np.random.SeedSequence(seed).spawn(2)
+    rng = np.random.default_rng(draws_seq)
+    draws = {a.name: a.draw(rng, samples).tolist() for a in randoms}
+    point_seeds = [int(s.generate_state(1)[0]) for s in points_seq.spawn(n_cells * samples)]
+    points = []
+    for cell, grid_values in enumerate(itertools.product(*(a.values for a in grid))):
+        for s in range(samples):
+            index = cell * samples + s
+            values = {a.name: v for a, v in zip(grid, grid_values)}
+            values |= {a.name: draws[a.name][s] for a in randoms}
+            values = {a.name: values[a.name] for a in axes}  # file order
+            point_seed = point_seeds[index] if seeds == "spawn" else base.seed
+            points.append(Point(index, values, point_seed, _point_config(base_tree, axes, values, point_seed)))
+    return SweepPlan(
+        task,
+        samples,
+        seed,
+        seeds,
+        axes,
+        base,
+        tuple(points),
+        sweep.get("objective"),
+        goal,
+        sweep.get("criterion"),
+        source,
+    )
+
+
+def _known(table: dict, known, what: str, prefix: str = "") -> None:
+    for key in table:
+        if key not in known:
+            raise ConfigError(f"{what} {prefix}{key!r} (known: {', '.join(known)})", prefix + key)
+
+
+def _integer(value, key: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or int(value) != value or value < minimum:
+        raise ConfigError(f"{key} must be an integer >= {minimum}, got {value!r}", key)
+    return int(value)
+
+
+def _number(value, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{key} must be a finite number, got {value!r}", key)
+    return float(value)
+
+
+def _parse_key(text: str) -> tuple:
+    """'environment.stiffness[0]' -> ('environment', 'stiffness', 0)."""
+    if not isinstance(text, str) or not _KEY.fullmatch(text):
+        raise ConfigError(f"axes: {text!r} is not a parameter name (dotted keys, list elements as [i])", str(text))
+    path = []
+    for name, indices in _PART.findall(text):
+        path.append(name)
+        path += [int(i) for i in re.findall(r"\d+", indices)]
+    return tuple(path)
+
+
+def _key_text(path: tuple) -> str:
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
+    return out
+
+
+def _lookup(tree: dict, path: tuple, key: str):
+    """The base value at ``path``; ConfigError if the path is not a parameter."""
+    node, walked = tree, ""
+    for part in path:
+        if isinstance(part, int):
+            if not isinstance(node, list):
+                raise ConfigError(f"axes: {walked} is not a list, so {key!r} has no element [{part}]", key)
+            if part >= len(node):
+                raise ConfigError(f"axes: {walked} has {len(node)} elements, so {key!r} is out of range", key)
+            node = node[part]
+            walked += f"[{part}]"
+            continue
+        if not isinstance(node, dict) or part not in node:
+            known = ", ".join(sorted(node)) if isinstance(node, dict) else ""
+            where = f" in {walked}" if walked else ""
+            raise ConfigError(f"axes: unknown parameter {key!r} (known{where}: {known})", key)
+        node = node[part]
+        walked = f"{walked}.{part}" if walked else part
+    if isinstance(node, dict):
+        raise ConfigError(f"axes: {key!r} is a table, not a parameter", key)
+    return node
+
+
+def _parse_axis(name: str, spec, base_tree: dict) -> Axis:
+    where = f"axes.{name!r}" if not _KEY.fullmatch(str(name)) else f"axes.{name}"
+    table = spec if isinstance(spec, dict) else {"values": spec}
+    _known(table, _AXIS_KEYS, f"{where}: unknown key")
+    forms = [k for k in table if k in _GRID_FORMS + _RANDOM_FORMS]
+    if len(forms) != 1:
+        raise ConfigError(
+            f"{where}: give exactly one of a list of values, values, linspace, geomspace, uniform, normal, loguniform",
+            name,
+        )
+    (form,) = forms
+    relative = table.get("relative", False)
+    if not isinstance(relative, bool):
+        raise ConfigError(f"{where}.relative must be true or false", name)
+    if "keys" in table:
+        keys = table["keys"]
+        if not isinstance(keys, list) or not keys or not all(isinstance(k, str) for k in keys):
+            raise ConfigError(f"{where}.keys must be a non-empty list of parameter names", name)
+    else:
+        keys = [name]
+    targets = tuple(_parse_key(k) for k in keys)
+    leaves = [_lookup(base_tree, t, k) for t, k in zip(targets, keys)]
+    arg = table[form]
+    values: tuple = ()
+    params: tuple = ()
+    if form == "values":
+        if not isinstance(arg, list):
+            raise ConfigError(f"{where}: values must be a list", name)
+        values = tuple(arg)
+    elif form in ("linspace", "geomspace"):
+        if not isinstance(arg, list) or len(arg) != 3:
+            raise ConfigError(f"{where}: {form} must be [start, stop, n]", name)
+        a, b = _number(arg[0], f"{where}.{form}[0]"), _number(arg[1], f"{where}.{form}[1]")
+        n = _integer(arg[2], f"{where}.{form}[2] (the number of values)", minimum=0)
+        if form == "geomspace" and not (a * b > 0):
+            raise ConfigError(f"{where}: geomspace needs start and stop of the same sign, non-zero", name)
+        values = tuple((np.linspace if form == "linspace" else np.geomspace)(a, b, n).tolist())
+    else:
+        if not isinstance(arg, list) or len(arg) != 2:
+            raise ConfigError(f"{where}: {form} must be a list of two numbers", name)
+        a, b = _number(arg[0], f"{where}.{form}[0]"), _number(arg[1], f"{where}.{form}[1]")
+        if form == "uniform" and not a < b:
+            raise ConfigError(f"{where}: uniform needs low < high, got [{a:g}, {b:g}]", name)
+        if form == "loguniform" and not 0 < a < b:
+            raise ConfigError(f"{where}: loguniform needs 0 < low < high, got [{a:g}, {b:g}]", name)
+        if form == "normal" and not b > 0:
+            raise ConfigError(f"{where}: normal needs a standard deviation > 0, got {b:g}", name)
+        params = (a, b)
+        for leaf, key in zip(leaves, keys):
+            numeric = isinstance(leaf, (int, float)) and not isinstance(leaf, bool)
+            if not (numeric or (relative and isinstance(leaf, list))):
+                raise ConfigError(f"{where}: {key} is not a number, so it cannot be drawn at random", name)
+    if form in _GRID_FORMS and not values:
+        raise ConfigError(f"{where}: no values (the sweep would have zero points)", name)
+    if relative:
+        for leaf, key in zip(leaves, keys):
+            numeric = isinstance(leaf, (int, float, list)) and not isinstance(leaf, bool)
+            if not numeric:
+                raise ConfigError(f"{where}: {key} is not numeric, so it cannot be relative", name)
+        for v in values:
+            _number(v, f"{where}: a relative value")
+    return Axis(str(name), targets, form, values, params, relative)
+
+
+def _point_config(base_tree: dict, axes, values: dict, seed: int) -> SimulationConfig:
+    """The configuration of one point: the base with each axis' value set (and the seed)."""
+    tree = copy.deepcopy(base_tree)
+    for axis in axes:
+        value = values[axis.name]
+        for path in axis.targets:
+            node = tree
+            for part in path[:-1]:
+                node = node[part]
+            if axis.relative:
+                current = node[path[-1]]
+                value_here = (
+                    [float(value) * x for x in current] if isinstance(current, list) else float(value) * current
+                )
+            else:
+                value_here = value
+            node[path[-1]] = value_here
+    tree["seed"] = seed
+    try:
+        return SimulationConfig.from_mapping(tree)
+    except ConfigError as exc:
+        shown = ", ".join(f"{k} = {v!r}" for k, v in values.items())
+        raise ConfigError(f"point with {shown}: {exc}", exc.key) from None

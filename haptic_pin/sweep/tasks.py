@@ -1,0 +1,170 @@
+"""What a worker does with one point: simulate it and/or evaluate its stability, as one flat row.
+
+A row is a dict of plain Python values keyed by the result table's columns (see
+:func:`metric_columns`): the force-error metrics of each control law as dotted names
+``<loop>.<axis>.<metric>`` ([N] on fx, fy; [N m] on tx, ty, tz; ``*_percent_fs`` in % of the
+axis' full scale; ``settling_time`` [s], null if it never settles), ``<loop>.saturated_fraction``
+[-] and ``<loop>.diverged_at`` [s] (null: did not diverge); the stability task's
+``k_max_sampled`` [N/m] (null: stable to the top of the range), ``stable`` and
+``spectral_radius`` [-]; ``status`` ("ok" or the error's one-line message) and ``wall_time`` [s].
+A point that raises gives a row with its message and no metrics: the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import time
+from pathlib import Path
+
+from ..exceptions import ConfigError
+from ..simulation.config import SimulationConfig
+from ..simulation.metrics import AXES
+
+__all__ = [
+    "LOOP_METRICS",
+    "STABILITY_COLUMNS",
+    "loops_of",
+    "metric_columns",
+    "one_line",
+    "run_point",
+    "simulation_metrics",
+    "stability_metrics",
+]
+
+LOOP_METRICS = (
+    "rms",
+    "max_abs",
+    "steady_mean",
+    "rms_percent_fs",
+    "max_abs_percent_fs",
+    "steady_mean_percent_fs",
+    "settling_time",
+    "noise_rms",
+)
+"""Per axis, per control law (see :func:`haptic_pin.simulation.force_error_metrics`)."""
+STABILITY_COLUMNS = {"k_max_sampled": "float", "stable": "bool", "spectral_radius": "float"}
+_LOOPS = {"open": ("open_loop",), "closed": ("closed_loop",), "both": ("open_loop", "closed_loop")}
+
+
+def loops_of(config: SimulationConfig) -> tuple[str, ...]:
+    """The control laws a config runs: ("open_loop", "closed_loop") or one of them."""
+    return _LOOPS[config.control]
+
+
+def metric_columns(task: str, configs) -> dict[str, str]:
+    """{column: "float" | "bool"} of the metrics a task gives over these configs (in order)."""
+    columns: dict[str, str] = {}
+    if task in ("simulate", "both"):
+        loops = {name for c in configs for name in loops_of(c)}
+        for loop in ("open_loop", "closed_loop"):
+            if loop not in loops:
+                continue
+            for axis in AXES:
+                columns |= {f"{loop}.{axis}.{m}": "float" for m in LOOP_METRICS}
+            columns |= {f"{loop}.saturated_fraction": "float", f"{loop}.diverged_at": "float"}
+    if task in ("stability", "both"):
+        columns |= STABILITY_COLUMNS
+    return columns
+
+
+@functools.lru_cache(maxsize=1)
+def _mechanism():
+    """The controller's model of the device, loaded once per worker process (simulate clones it
+    and scales the true device's masses itself, so points do not share state through it)."""
+    from ..mechanism import Mechanism
+
+    return Mechanism.default()
+
+
+def simulation_metrics(config: SimulationConfig) -> dict:
+    """One :func:`haptic_pin.simulation.simulate` run, flattened to the row's metric columns."""
+    from ..simulation.runner import simulate
+
+    result = simulate(config, _mechanism())
+    row = {}
+    for name, loop in result.loops.items():
+        for axis in AXES:
+            row |= {f"{name}.{axis}.{m}": loop.metrics[axis][m] for m in LOOP_METRICS}
+        summary = result.summary()[name]
+        row[f"{name}.saturated_fraction"] = summary["saturated_fraction"]
+        row[f"{name}.diverged_at"] = summary["diverged_at"]
+    return row
+
+
+def _config_stability():
+    try:
+        from ..stability import config_stability
+    except ImportError:
+        raise ConfigError(
+            "the stability task needs haptic_pin.stability.config_stability, missing from this version", "sweep.task"
+        ) from None
+    return config_stability
+
+
+def stability_metrics(config: SimulationConfig) -> dict:
+    """The predictive stability of the configured loop (haptic_pin.stability.config_stability):
+    ``k_max_sampled`` [N/m] (None: stable to the top of its range), ``stable`` (at the
+    configured stiffness) and ``spectral_radius`` [-]."""
+    report = _config_stability()(config)
+    k = report["k_max_sampled"]
+    return {
+        "k_max_sampled": None if k is None else float(k),
+        "stable": bool(report["stable"]),
+        "spectral_radius": float(report["spectral_radius"]),
+    }
+
+
+def check_task(task: str) -> None:
+    """Raise ConfigError now (before anything runs) if the task cannot run in this version."""
+    if task in ("stability", "both"):
+        _config_stability()
+
+
+def one_line(exc: BaseException, limit: int = 300) -> str:
+    """``"SessionError: session duration must be > 0.5 s, got 0.4"``: the type and first line."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    line = f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def run_point(task: str, config: SimulationConfig, point: int, fault=None) -> dict:
+    """Run one point in a worker; never raises for the point's own errors.
+
+    Args:
+        task: "simulate", "stability" or "both".
+        config: the point's configuration (its seed included).
+        point: the point's index (returned in the row).
+        fault: test-only fault injection, not exposed by the CLI: ("raise",) raises in the point,
+            ("exit",) kills the worker process (os._exit), ("exit_once", marker) kills it unless
+            the file ``marker`` exists (and creates it first).
+
+    Returns:
+        the row: {"point", metric columns..., "status", "wall_time"}.
+    """
+    started = time.perf_counter()
+    try:
+        if fault is not None:
+            _inject(fault)
+        row = {}
+        if task in ("simulate", "both"):
+            row |= simulation_metrics(config)
+        if task in ("stability", "both"):
+            row |= stability_metrics(config)
+        status = "ok"
+    except Exception as exc:  # the point's own failure is data: recorded, the sweep goes on
+        row, status = {}, one_line(exc)
+    return {"point": point, **row, "status": status, "wall_time": time.perf_counter() - started}
+
+
+def _inject(fault) -> None:
+    kind = fault[0]
+    if kind == "raise":
+        raise RuntimeError("injected fault")
+    if kind == "exit":
+        os._exit(3)
+    if kind == "exit_once":
+        marker = Path(fault[1])
+        if not marker.exists():
+            marker.touch()
+            os._exit(3)
