@@ -12,7 +12,8 @@ call under loky: futures give the per-point outcome this needs.)
 Failures: a point's own exception is caught in the worker and recorded (see
 :mod:`.tasks`). A worker that dies (loky: ``TerminatedWorkerError`` on the futures in flight;
 Dask: ``KilledWorker``) may have been running another point: every point in flight is run again,
-alone, so the one that kills its worker is known; if it dies again it is recorded as failed.
+alone, so that a death is known to be its point's. A point whose worker dies while it runs alone
+is retried once more (alone), then recorded as failed ("worker died twice running this point").
 (A ``LocalCluster`` started here lets the scheduler give up at the first death,
 ``allowed-failures = 0``; an existing cluster first retries per its own ``allowed-failures``.)
 """
@@ -110,7 +111,8 @@ def open_backend(workers: int | None = None, scheduler: str | None = None, dask_
         else:
             address = scheduler
         try:
-            client = stack.enter_context(Client(address, timeout="10s"))
+            timeout = dask.config.get("distributed.comm.timeouts.connect")
+            client = stack.enter_context(Client(address, timeout=timeout))
         except (OSError, TimeoutError, ValueError) as exc:
             raise ConfigError(f"cannot reach the Dask scheduler at {address}: {one_line(exc)}") from None
         slots = max(1, sum(client.nthreads().values()))
@@ -158,18 +160,24 @@ def run_points(backend: Backend, store, indices, progress=None, faults: dict | N
     todo = collections.deque(indices)
     alone = collections.deque()  # points in flight when a worker died: each run again by itself
     pending: dict[cf.Future, int] = {}
-    attempts: collections.Counter = collections.Counter()
+    attempts: collections.Counter = collections.Counter()  # times submitted
+    deaths: collections.Counter = collections.Counter()  # deaths while running alone: its own
     window = 2 * backend.slots
     ran = failed = 0
 
     def submit(i):
-        pending[backend.submit(run_point, plan.task, configs[i], i, faults.get(i))] = i
+        future = backend.submit(run_point, plan.task, configs[i], i, faults.get(i))
+        pending[future] = i
+        attempts[i] += 1
+        return future
+
+    solo = None  # the future running alone (nothing else in flight): a death is its own
 
     try:
         while todo or alone or pending:
             if alone:
                 if not pending:
-                    submit(alone.popleft())
+                    solo = submit(alone.popleft())
             else:
                 while todo and len(pending) < window:
                     submit(todo.popleft())
@@ -177,12 +185,12 @@ def run_points(backend: Backend, store, indices, progress=None, faults: dict | N
             died = False
             for future in sorted(done, key=pending.get):
                 i = pending.pop(future)
-                attempts[i] += 1
                 try:
                     result = future.result()
                 except backend.deaths as exc:
                     died = True
-                    if attempts[i] < 2:
+                    deaths[i] += future is solo
+                    if deaths[i] < 2:
                         alone.append(i)
                         continue
                     result = {"point": i, "status": f"worker died twice running this point: {one_line(exc, 200)}"}

@@ -229,7 +229,7 @@ def parse_sweep(data: dict, folder: str | Path = ".", source: str = "") -> Sweep
     sweep = data.get("sweep", {})
     if not isinstance(sweep, dict):
         raise ConfigError("[sweep] must be a table", "sweep")
-    _known(sweep, _SWEEP_KEYS, "[sweep]: unknown key", "sweep.")
+    _known(sweep, _SWEEP_KEYS, "unknown key", "sweep.")
     task = sweep.get("task", "simulate")
     if task not in TASKS:
         raise ConfigError(f"sweep.task must be one of {', '.join(TASKS)}, got {task!r}", "sweep.task")
@@ -300,7 +300,7 @@ def parse_sweep(data: dict, folder: str | Path = ".", source: str = "") -> Sweep
 def _known(table: dict, known, what: str, prefix: str = "") -> None:
     for key in table:
         if key not in known:
-            raise ConfigError(f"{what} {prefix}{key!r} (known: {', '.join(known)})", prefix + key)
+            raise ConfigError(f"{what} {prefix + key!r} (known: {', '.join(known)})", prefix + key)
 
 
 def _integer(value, key: str, minimum: int) -> int:

@@ -100,7 +100,7 @@ def summarise(
         return out
 
     order = np.argsort(cost, kind="stable")
-    finite = [k for k in order if np.isfinite(cost[k])]
+    finite = [k for k in order if cost[k] < np.inf]  # -inf: a null k_max_sampled maximised
     n_ok = sum(s == "ok" for s in status)
     summary = {
         "points": len(plan.points),
