@@ -459,15 +459,22 @@ def test_summary_ranks_a_null_k_max_as_stable_to_the_top(small_table):
     assert summary["worst"]["point"] == 2 and summary["criterion"]["met"] == 2
 
 
-def test_stability_task_runs_when_available(tmp_path):
+def test_stability_and_both_tasks_give_the_analysis_values(tmp_path):
     try:
-        from haptic_pin.stability import config_stability
+        from haptic_pin.stability.predictive import config_stability
     except ImportError:
-        pytest.skip("haptic_pin.stability.config_stability is not in this version")
-    path = write(tmp_path, '[sweep]\ntask = "stability"\n' + SHORT + '[axes]\n"controller.kp" = [0.3, 0.8]\n')
+        pytest.skip("haptic_pin.stability's config_stability is not in this version")
+    path = write(tmp_path, '[sweep]\ntask = "both"\n' + SHORT + '[axes]\n"controller.kp" = [0.5, 5.0]\n')
     plan = load_sweep(path)
-    run = run_sweep(plan, tmp_path / "out", workers=1)
-    for point, row in zip(plan.points, run.table.to_pylist()):
-        expected = config_stability(point.config)
-        assert row["status"] == "ok" and row["stable"] == bool(expected["stable"])
-        assert row["spectral_radius"] == float(expected["spectral_radius"])
+    run = run_sweep(plan, tmp_path / "out", workers=2)
+    table = run.table
+    assert {"k_max_sampled", "stable", "spectral_radius", "closed_loop.fy.rms"} <= set(table.column_names)
+    for point, row in zip(plan.points, table.to_pylist()):
+        expected = config_stability(point.config)  # in-process, its own mechanism
+        assert row["status"] == "ok"
+        assert row["stable"] == expected["stable"] and row["spectral_radius"] == expected["spectral_radius"]
+        assert row["k_max_sampled"] == expected["k_max_sampled"]
+        assert row["stable"] == (row["spectral_radius"] < 1.0)
+    # a criterion over both kinds of column
+    summary = summarise(table, plan, criterion="closed_loop.fy.rms < 1 and stable")
+    assert summary["criterion"]["met"] == sum(r["stable"] for r in table.to_pylist())

@@ -93,20 +93,25 @@ def simulation_metrics(config: SimulationConfig) -> dict:
 
 
 def _config_stability():
-    try:
+    try:  # the issue-11 analysis: re-exported by haptic_pin.stability, or in its module
         from ..stability import config_stability
     except ImportError:
-        raise ConfigError(
-            "the stability task needs haptic_pin.stability.config_stability, missing from this version", "sweep.task"
-        ) from None
+        try:
+            from ..stability.predictive import config_stability
+        except ImportError:
+            raise ConfigError(
+                "the stability task needs haptic_pin.stability.config_stability, missing from this version",
+                "sweep.task",
+            ) from None
     return config_stability
 
 
 def stability_metrics(config: SimulationConfig) -> dict:
-    """The predictive stability of the configured loop (haptic_pin.stability.config_stability):
-    ``k_max_sampled`` [N/m] (None: stable to the top of its range), ``stable`` (at the
-    configured stiffness) and ``spectral_radius`` [-]."""
-    report = _config_stability()(config)
+    """The predictive stability of the simulated loop (the one call to issue 11's analysis,
+    :func:`haptic_pin.stability.predictive.config_stability`): ``k_max_sampled`` [N/m] (None:
+    stable to the top of its range), ``stable`` (at the configured stiffness) and
+    ``spectral_radius`` [-] of the sampled closed-loop map."""
+    report = _config_stability()(config, _mechanism())
     k = report["k_max_sampled"]
     return {
         "k_max_sampled": None if k is None else float(k),
