@@ -11,8 +11,9 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_the_three_notebooks_exist():
-    assert [p.name for p in NOTEBOOKS] == ["01_mechanism.ipynb", "02_force_control.ipynb", "03_stability.ipynb"]
+def test_the_notebooks_exist():
+    names = [p.name for p in NOTEBOOKS]
+    assert {"01_mechanism.ipynb", "02_force_control.ipynb", "03_stability.ipynb", "05_robustness.ipynb"} <= set(names)
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

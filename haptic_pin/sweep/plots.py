@@ -60,7 +60,13 @@ def plot_heatmap(table: pa.Table, plan, column: str, goal: str = "min"):
     fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
     x = np.arange(shape[1])
     y = np.arange(shape[0])
-    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(worst), shading="nearest", cmap="viridis")
+    finite = worst[np.isfinite(worst)]
+    norm = None  # a log colour scale when the objective spans decades
+    if len(finite) and finite.min() > 0 and finite.max() > 20 * finite.min():
+        from matplotlib.colors import LogNorm
+
+        norm = LogNorm(finite.min(), finite.max())
+    mesh = ax.pcolormesh(x, y, np.ma.masked_invalid(worst), shading="nearest", cmap="viridis", norm=norm)
     label = column + (" (worst over draws)" if plan.samples > 1 else "")
     fig.colorbar(mesh, ax=ax, label=label)
     if np.any(np.isfinite(frac)):
