@@ -1,0 +1,108 @@
+"""Cost of ``haptic sweep`` on this machine (a table, not a test).
+
+    python benchmarks/bench_sweep.py [--quick]
+
+Targets (issue 13, 2-core machine): overhead per point <= 50 ms beyond the simulation itself
+(1-point tasks, local backend); two local workers run a 40-point coupled study >= 1.7x faster
+than one; 1000 stability points <= 30 s.
+
+What is timed:
+
+* overhead: a sweep of N replay points (0.6 s sessions, closed loop) on one warm loky worker;
+  overhead per point = (the sweep's wall time - the sum of the points' own time in the worker)
+  / N: submitting, pickling the config and the row, writing the part file (flushed to disk),
+  bookkeeping. The cold start (a fresh worker importing haptic_pin, the first simulate) is
+  printed apart.
+* speed-up: a 40-point coupled study (0.6 s sessions, closed loop: short sessions, so the
+  per-point overhead weighs more than it would in a real 5-10 s study) on 1 then 2 warm workers.
+* stability: points of the "stability" task (issue 11's predictive analysis) on 2 workers,
+  extrapolated to 1000.
+
+The machine is shared: the load average is printed with the table, and a loaded machine lowers
+the speed-up (two workers cannot get two free cores).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+from haptic_pin.sweep import load_sweep, run_sweep
+
+SHORT = """
+[overrides]
+control = "closed"
+mode = "{mode}"
+steady_start = 0.3
+[overrides.session]
+duration = 0.6
+"""
+
+
+def _plan(folder: Path, name: str, n: int, mode: str = "replay", task: str = "simulate"):
+    path = folder / f"{name}.toml"
+    text = f'[sweep]\ntask = "{task}"\nsamples = {n}\n' + SHORT.format(mode=mode)
+    text += '[axes]\n"device.mass_scale" = { uniform = [0.9, 1.1] }\n'
+    path.write_text(textwrap.dedent(text))
+    return load_sweep(path)
+
+
+def _run(plan, folder: Path, workers: int):
+    started = time.perf_counter()
+    run = run_sweep(plan, folder, workers=workers)
+    wall = time.perf_counter() - started
+    inside = sum(run.table.column("wall_time").to_pylist())
+    assert run.stats.failed == 0, run.table.column("status").to_pylist()
+    return wall, inside
+
+
+def main(quick: bool = False) -> None:
+    work = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+    n_over, n_coupled, n_stab = (10, 12, 6) if quick else (30, 40, 20)
+    rows = []
+
+    cold_plan = _plan(work, "cold", 1)
+    wall, inside = _run(cold_plan, work / "cold", 1)
+    rows.append(("cold start: 1 point on a fresh worker", f"{wall:.2f} s", f"point itself {inside:.2f} s"))
+
+    plan = _plan(work, "overhead", n_over)
+    wall, inside = _run(plan, work / "overhead", 1)
+    per = (wall - inside) / n_over
+    rows.append(
+        (f"overhead per point ({n_over} replay points, 1 warm worker)", f"{1e3 * per:.1f} ms", "target <= 50 ms")
+    )
+    rows.append(("  mean point time in the worker", f"{1e3 * inside / n_over:.0f} ms", ""))
+
+    plan = _plan(work, "coupled", n_coupled, mode="coupled")
+    _run(_plan(work, "warm2", 2, mode="coupled"), work / "warm1", 1)
+    one, _ = _run(plan, work / "c1", 1)
+    _run(_plan(work, "warm2", 4, mode="coupled"), work / "warm2", 2)  # two warm workers
+    two, _ = _run(plan, work / "c2", 2)
+    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 1 worker", f"{one:.1f} s", ""))
+    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 2 workers", f"{two:.1f} s", ""))
+    rows.append(("  speed-up 1 -> 2 workers", f"{one / two:.2f}x", "target >= 1.7x"))
+
+    try:
+        plan = _plan(work, "stab", n_stab, task="stability")
+    except Exception as exc:  # the stability task needs issue 11's analysis
+        rows.append(("stability points", "n/a", str(exc)))
+    else:
+        wall, inside = _run(plan, work / "stab", 2)
+        per_point = f"{1e3 * inside / n_stab:.0f} ms a point in the worker"
+        rows.append((f"{n_stab} stability points, 2 workers", f"{wall:.1f} s", per_point))
+        rows.append(("  extrapolated to 1000 points", f"{1000 * wall / n_stab:.0f} s", "target <= 30 s"))
+
+    width = max(len(r[0]) for r in rows)
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"haptic sweep on {os.cpu_count()} CPUs (load average {load}); loky backend")
+    print(f"{'':{width}}  {'value':>10}  note")
+    for name, value, note in rows:
+        print(f"{name:{width}}  {value:>10}  {note}")
+
+
+if __name__ == "__main__":
+    main(quick="--quick" in sys.argv)
