@@ -29,6 +29,7 @@ class _Progress:
                 label=f"{n} points on {backend}",
                 file=sys.stderr,
                 show_eta=True,
+                show_pos=True,
                 item_show_func=lambda _: f"{self.failed} failed" if self.failed else None,
             )
             self.bar.__enter__()
@@ -79,7 +80,9 @@ def sweep(
                              "device.mass_scale" = { uniform = [0.8, 1.2] }   or normal, loguniform
                              "environment.stiffness[0]" = [331, 2483]   a list element
 
-    The points are the grid's product times the random draws; each gets its own seed. Rows go
+    In an axis table, relative = true makes the values factors of the base value, and keys =
+    ["hand.stiffness", "hand.damping"] lets one axis set several parameters. The points are the
+    grid's product times the random draws; each gets its own seed. Rows go
     to the Parquet dataset OUT/results as points finish: a killed sweep loses only the points in
     flight, and --resume OUT runs the rest. Prints the best points, the worst case and the
     fraction meeting --criterion; writes summary.json and figures (heat map of a 2-axis grid
@@ -163,12 +166,16 @@ def _report(run, summary, folder) -> None:
         f"({plan.task}; grid {grid}, {draws}), seed {plan.seed}"
     )
     stats = run.stats
-    resumed = f" ({run.skipped} already done)" if run.skipped else ""
-    retried = f", {stats.retried} retried after a worker died" if stats.retried else ""
-    click.echo(
-        f"ran {stats.ran} points{resumed} on {run.backend} in {stats.wall_time:.1f} s: "
-        f"{summary['ok']} ok, {summary['failed']} failed{retried}"
-    )
+    if stats.ran == 0:
+        done = f"{summary['ok']} ok, {summary['failed']} failed"
+        click.echo(f"nothing to run: the {run.skipped} points are done ({done})")
+    else:
+        resumed = f" ({run.skipped} already done)" if run.skipped else ""
+        retried = f", {stats.retried} retried after a worker died" if stats.retried else ""
+        click.echo(
+            f"ran {stats.ran} points{resumed} on {run.backend} in {stats.wall_time:.1f} s: "
+            f"{summary['ok']} ok, {summary['failed']} failed{retried}"
+        )
     column, goal = summary["objective"]["column"], summary["objective"]["goal"]
     axes = [a.name for a in plan.axes]
     extra = [c for c in ("stable", "meets_criterion") if any(c in e for e in summary["best"])]
@@ -179,6 +186,8 @@ def _report(run, summary, folder) -> None:
         w = summary["worst"]
         where = ", ".join(f"{a} = {_fmt(w[a])}" for a in axes)
         status = f" [{w['status']}]" if "status" in w else ""
+        if "stable" in w and w["stable"] is not None:
+            status += ", stable" if w["stable"] else ", unstable"
         click.echo(f"worst case: point {w['point']} ({where}): {column} = {_fmt(w[column])}{status}")
     if "cells" in summary:
         cells = summary["cells"]
