@@ -79,12 +79,21 @@ def main(quick: bool = False) -> None:
 
     plan = _plan(work, "coupled", n_coupled, mode="coupled")
     _run(_plan(work, "warm2", 2, mode="coupled"), work / "warm1", 1)
-    one, _ = _run(plan, work / "c1", 1)
+    one, inside_one = _run(plan, work / "c1", 1)
     _run(_plan(work, "warm2", 4, mode="coupled"), work / "warm2", 2)  # two warm workers
-    two, _ = _run(plan, work / "c2", 2)
-    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 1 worker", f"{one:.1f} s", ""))
-    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 2 workers", f"{two:.1f} s", ""))
+    two, inside_two = _run(plan, work / "c2", 2)
+    per_one, per_two = (f"{1e3 * x / n_coupled:.0f} ms a point in the worker" for x in (inside_one, inside_two))
+    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 1 worker", f"{one:.1f} s", per_one))
+    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 2 workers", f"{two:.1f} s", per_two))
     rows.append(("  speed-up 1 -> 2 workers", f"{one / two:.2f}x", "target >= 1.7x"))
+    # a point slower with 2 workers than with 1 is the machine's other load taking the 2nd core
+    rows.append(
+        (
+            "  ideal on this load (2 x 1-worker point time / 2-worker point time)",
+            f"{2 * inside_one / inside_two:.2f}x",
+            "",
+        )
+    )
 
     try:
         plan = _plan(work, "stab", n_stab, task="stability")

@@ -207,6 +207,8 @@ BAD = {
     "bad value for its parameter": ('[axes]\n"controller.kp" = ["high"]\n', "controller.kp must be a number"),
     "impossible point": ('[axes]\n"device.coulomb_friction[0]" = [1e-3, -1e-3]\n', "point with"),
     "bad toml": ("[axes\n", "cannot parse"),
+    "seed axis": ('[axes]\n"seed" = [1, 2]\n', "the seed is set per point"),
+    "axis named as a column": ('[axes]\nstable = { values = [1.0], keys = ["controller.kp"] }\n', "result column"),
 }
 
 
@@ -392,6 +394,20 @@ def test_a_worker_that_dies_is_retried_once_then_recorded(study, reference, tmp_
     expected = rows(reference.table)
     for point, row in rows(run.table).items():
         if point != 2:
+            same(row, expected[point])
+
+
+def test_a_worker_that_dies_on_dask_is_recorded_and_the_rest_match(study, reference, tmp_path):
+    # the LocalCluster started here lets the scheduler give up at the first death (KilledWorker):
+    # the same policy as under loky, through the same code path
+    run = run_sweep(study, tmp_path / "dask-dies", dask_local=2, faults={3: ("exit",)})
+    assert run.backend.startswith("dask (tcp://127.0.0.1:")
+    by_point = {r["point"]: r for r in run.table.to_pylist()}
+    assert sorted(by_point) == list(range(6))
+    assert by_point[3]["status"].startswith("worker died twice running this point: KilledWorker")
+    expected = rows(reference.table)
+    for point, row in rows(run.table).items():
+        if point != 3:
             same(row, expected[point])
 
 

@@ -62,6 +62,7 @@ _SWEEP_KEYS = ("task", "base", "samples", "seed", "seeds", "objective", "goal", 
 _GRID_FORMS = ("values", "linspace", "geomspace")
 _RANDOM_FORMS = ("uniform", "normal", "loguniform")
 _AXIS_KEYS = (*_GRID_FORMS, *_RANDOM_FORMS, "relative", "keys")
+_RESERVED = ("point", "seed", "status", "wall_time", "attempts", "k_max_sampled", "stable", "spectral_radius")
 _KEY = re.compile(r"[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*")
 _PART = re.compile(r"([A-Za-z_]\w*)((?:\[\d+\])*)")
 
@@ -259,6 +260,11 @@ def parse_sweep(data: dict, folder: str | Path = ".", source: str = "") -> Sweep
     if not isinstance(axes_table, dict):
         raise ConfigError("[axes] must be a table", "axes")
     axes = tuple(_parse_axis(name, spec, base_tree) for name, spec in axes_table.items())
+    for axis in axes:
+        if ("seed",) in axis.targets:
+            raise ConfigError("axes: the seed is set per point by the sweep ([sweep] seed and seeds)", "seed")
+        if axis.name in _RESERVED or axis.name.startswith(("open_loop.", "closed_loop.")):
+            raise ConfigError(f"axes: {axis.name!r} is the name of a result column", axis.name)
     names = [t for a in axes for t in a.targets]
     if len(set(names)) != len(names):
         raise ConfigError("axes: a parameter is set by two axes", "axes")
