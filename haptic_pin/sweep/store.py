@@ -12,8 +12,8 @@ Layout of ``DIR``:
 
 Columns (one row per point): ``point`` (int), one per axis under its name, ``seed`` (the point's
 ``config.seed``), the metrics of :func:`haptic_pin.sweep.tasks.metric_columns`, ``status``
-("ok" or the error's one-line message), ``wall_time`` [s] in the worker, ``attempts`` (2 when a
-worker died under the point and it was run again).
+("ok" or the error's one-line message), ``wall_time`` [s] in the worker, ``attempts`` (times the
+point was submitted: 1, more when a worker died while it was in flight, see :mod:`.engine`).
 """
 
 from __future__ import annotations
