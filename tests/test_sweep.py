@@ -24,7 +24,7 @@ from click.testing import CliRunner
 from haptic_pin import ConfigError
 from haptic_pin.cli.main import main
 from haptic_pin.simulation import SimulationConfig, simulate
-from haptic_pin.sweep import Criterion, load_sweep, parse_sweep, run_sweep, summarise
+from haptic_pin.sweep import Criterion, grid_map, load_sweep, parse_sweep, run_sweep, summarise
 from haptic_pin.sweep.tasks import LOOP_METRICS
 
 # short replay sessions (the generated session needs > 0.5 s), the closed loop only: ~0.1 s a point
@@ -438,6 +438,11 @@ def test_cli_report_criterion_figures_and_folders(tmp_path):
     assert summary["worst"]["closed_loop.fy.rms"] == rms.max()
     worst_cell = max(rms.reshape(4, 2).max(axis=1))  # cells: 2 draws each
     assert summary["cells"]["worst"]["worst"] == worst_cell
+    # the heat map's numbers: rows K_p, columns K_i, the worst of each cell's draws; stable
+    # (no stability task: not diverged) everywhere
+    worst, stable = grid_map(table, load_sweep(path), "closed_loop.fy.rms")
+    np.testing.assert_array_equal(worst, rms.reshape(2, 2, 2).max(axis=2))
+    np.testing.assert_array_equal(stable, np.ones((2, 2)))
     # never overwritten silently; --force replaces the previous sweep's rows
     result = cli(path, "--out", out)
     assert result.exit_code == 1 and "--force" in result.output

@@ -7,7 +7,7 @@ from .engine import RunStats, open_backend, run_points
 from .runner import SweepRun, run_sweep
 from .spec import TASKS, Axis, Point, SweepPlan, load_sweep, parse_sweep
 from .store import ResultStore, result_schema
-from .summary import default_objective, objective_values, summarise
+from .summary import default_objective, grid_map, objective_values, stable_fraction, summarise
 from .tasks import metric_columns, run_point
 
 __all__ = [
@@ -20,6 +20,7 @@ __all__ = [
     "SweepPlan",
     "SweepRun",
     "default_objective",
+    "grid_map",
     "load_sweep",
     "metric_columns",
     "objective_values",
@@ -29,5 +30,6 @@ __all__ = [
     "run_point",
     "run_points",
     "run_sweep",
+    "stable_fraction",
     "summarise",
 ]

@@ -2,8 +2,7 @@
 
 - :func:`plot_heatmap`: a 2-axis grid, the objective per cell (worst case over the cell's draws)
   with the stability boundary: the 0.5 contour of the fraction of the cell's draws that are
-  stable (``stable`` column) or, without it, that did not diverge (``closed_loop.diverged_at``
-  null), and unstable cells crossed out.
+  stable, and unstable cells crossed out (the numbers: :func:`~.summary.grid_map`).
 - :func:`plot_draws`: random draws, the objective against each random axis (colour: meets the
   criterion or not) and its histogram.
 """
@@ -13,25 +12,9 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from .summary import objective_values
+from .summary import grid_map
 
 __all__ = ["plot_draws", "plot_heatmap", "write_figures"]
-
-
-def _stable_fraction(table: pa.Table) -> np.ndarray | None:
-    """Per row 1.0 stable, 0.0 not, NaN unknown; None when the table says nothing about it."""
-    ok = np.asarray(table.column("status").to_numpy(zero_copy_only=False) == "ok")
-    if "stable" in table.schema.names:
-        stable = table.column("stable").to_pylist()
-        return np.array([np.nan if (s is None or not o) else float(s) for s, o in zip(stable, ok)])
-    for loop in ("closed_loop", "open_loop"):
-        name = f"{loop}.diverged_at"
-        if name in table.schema.names and table.column(name).null_count < table.num_rows:
-            diverged = table.column(name).to_pylist()
-            return np.array([np.nan if not o else float(d is None) for d, o in zip(diverged, ok)])
-        if name in table.schema.names:
-            return np.where(ok, 1.0, np.nan)
-    return None
 
 
 def plot_heatmap(table: pa.Table, plan, column: str, goal: str = "min"):
@@ -43,20 +26,8 @@ def plot_heatmap(table: pa.Table, plan, column: str, goal: str = "min"):
     import matplotlib.pyplot as plt
 
     ax_x, ax_y = plan.grid_axes[-1], plan.grid_axes[-2]  # the last axis varies fastest: columns
-    shape = (len(ax_y.values), len(ax_x.values))
-    cost = objective_values(table, column, goal)
-    stable = _stable_fraction(table)
-    worst = np.full(shape, np.nan)
-    frac = np.full(shape, np.nan)
-    points = np.asarray(table.column("point").to_numpy())
-    cells = points // plan.samples
-    for cell in np.unique(cells):
-        rows = cells == cell
-        r, c = divmod(int(cell), shape[1])
-        value = cost[rows].max()
-        worst[r, c] = np.nan if not np.isfinite(value) else (value if goal == "min" else -value)
-        if stable is not None and np.any(np.isfinite(stable[rows])):
-            frac[r, c] = np.nanmean(stable[rows])
+    worst, frac = grid_map(table, plan, column, goal)
+    shape = worst.shape
     fig, ax = plt.subplots(figsize=(6.4, 4.8), constrained_layout=True)
     x = np.arange(shape[1])
     y = np.arange(shape[0])

@@ -22,7 +22,7 @@ from ..exceptions import ConfigError
 from .criterion import Criterion
 from .spec import SweepPlan
 
-__all__ = ["default_objective", "objective_values", "summarise"]
+__all__ = ["default_objective", "grid_map", "objective_values", "stable_fraction", "summarise"]
 
 
 def default_objective(plan: SweepPlan, schema: pa.Schema) -> tuple[str, str]:
@@ -144,3 +144,48 @@ def summarise(
         rows.sort(key=lambda r: (r[0], r[1]))
         summary["cells"] = {"count": len(rows), "best": [r[2] for r in rows[:top]], "worst": rows[-1][2]}
     return summary
+
+
+def stable_fraction(table: pa.Table) -> np.ndarray | None:
+    """Per row 1.0 stable, 0.0 not, NaN unknown (a failed point), shape (rows,): the ``stable``
+    column (the predictive analysis) or, without it, whether the simulation did not diverge
+    (``<loop>.diverged_at`` null); None when the table says nothing about stability."""
+    ok = np.asarray(table.column("status").to_numpy(zero_copy_only=False) == "ok")
+    if "stable" in table.schema.names:
+        stable = table.column("stable").to_pylist()
+        return np.array([np.nan if (s is None or not o) else float(s) for s, o in zip(stable, ok)])
+    for loop in ("closed_loop", "open_loop"):
+        name = f"{loop}.diverged_at"
+        if name in table.schema.names and table.column(name).null_count < table.num_rows:
+            diverged = table.column(name).to_pylist()
+            return np.array([np.nan if not o else float(d is None) for d, o in zip(diverged, ok)])
+        if name in table.schema.names:
+            return np.where(ok, 1.0, np.nan)
+    return None
+
+
+def grid_map(table: pa.Table, plan: SweepPlan, column: str, goal: str = "min") -> tuple[np.ndarray, np.ndarray]:
+    """The last two grid axes as a map: per cell the worst objective over its draws and the
+    fraction of its draws that are stable (see :func:`stable_fraction`).
+
+    Returns:
+        (worst, stable) of shape (len(second-to-last axis), len(last axis)), NaN where unknown
+        (the other grid axes, if any, must have one value).
+    """
+    ax_x, ax_y = plan.grid_axes[-1], plan.grid_axes[-2]  # the last axis varies fastest: columns
+    shape = (len(ax_y.values), len(ax_x.values))
+    if int(np.prod(plan.grid_shape)) != shape[0] * shape[1]:
+        raise ConfigError("a map needs exactly two grid axes with more than one value", "axes")
+    cost = objective_values(table, column, goal)
+    stable = stable_fraction(table)
+    worst = np.full(shape, np.nan)
+    frac = np.full(shape, np.nan)
+    cells = np.asarray(table.column("point").to_numpy()) // plan.samples
+    for cell in np.unique(cells):
+        rows = cells == cell
+        r, c = divmod(int(cell), shape[1])
+        value = cost[rows].max()
+        worst[r, c] = np.nan if not np.isfinite(value) else (value if goal == "min" else -value)
+        if stable is not None and np.any(np.isfinite(stable[rows])):
+            frac[r, c] = np.nanmean(stable[rows])
+    return worst, frac
