@@ -7,10 +7,6 @@ from pathlib import Path
 
 import click
 
-from haptic_pin.sweep import Criterion, ResultStore, load_sweep, result_schema, run_sweep, summarise
-from haptic_pin.sweep.plots import write_figures
-from haptic_pin.sweep.summary import objective_values
-
 from ._common import to_json
 from ._output import result_folder
 
@@ -88,6 +84,11 @@ def sweep(
     fraction meeting --criterion; writes summary.json and figures (heat map of a 2-axis grid
     with the stability boundary, scatter and histogram of random draws).
     """
+    # the library (pyarrow, dask, joblib) is imported when the command runs, not for haptic --help
+    from haptic_pin.sweep import Criterion, ResultStore, load_sweep, result_schema, run_sweep, summarise
+    from haptic_pin.sweep.plots import write_figures
+    from haptic_pin.sweep.summary import objective_values
+
     if resume and (out or force):
         raise click.UsageError("--resume runs into its own folder: give no --out/--force with it")
     if not resume and not sweep_file:

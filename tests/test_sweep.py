@@ -499,3 +499,29 @@ def test_stability_and_both_tasks_give_the_analysis_values(tmp_path):
     # a criterion over both kinds of column
     summary = summarise(table, plan, criterion="closed_loop.fy.rms < 1 and stable")
     assert summary["criterion"]["met"] == sum(r["stable"] for r in table.to_pylist())
+
+
+def test_progress_bar_counts_points_and_failures(monkeypatch):
+    import io
+
+    from haptic_pin.cli import sweep_cmd
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    terminal = Terminal()
+    monkeypatch.setattr(sys, "stderr", terminal)
+    progress = sweep_cmd._Progress()
+    progress.start(None, 3, "loky (2 workers)")
+    for status in ("ok", "SessionError: x", "ok"):
+        progress.update({"status": status})
+    progress.close()
+    text = terminal.getvalue()
+    assert "3 points on loky (2 workers)" in text and "3/3" in text and "1 failed" in text
+    quiet = sweep_cmd._Progress()  # not a terminal: no bar
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    quiet.start(None, 3, "loky")
+    quiet.update({"status": "ok"})
+    quiet.close()
+    assert quiet.bar is None and quiet.failed == 0
