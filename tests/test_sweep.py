@@ -481,10 +481,7 @@ def test_summary_ranks_a_null_k_max_as_stable_to_the_top(small_table):
 
 
 def test_stability_and_both_tasks_give_the_analysis_values(tmp_path):
-    try:
-        from haptic_pin.stability.predictive import config_stability
-    except ImportError:
-        pytest.skip("haptic_pin.stability's config_stability is not in this version")
+    from haptic_pin.stability import config_stability
     path = write(tmp_path, '[sweep]\ntask = "both"\n' + SHORT + '[axes]\n"controller.kp" = [0.5, 5.0]\n')
     plan = load_sweep(path)
     run = run_sweep(plan, tmp_path / "out", workers=2)

@@ -93,22 +93,18 @@ def simulation_metrics(config: SimulationConfig) -> dict:
 
 
 def _config_stability():
-    try:  # the issue-11 analysis: re-exported by haptic_pin.stability, or in its module
+    try:
         from ..stability import config_stability
     except ImportError:
-        try:
-            from ..stability.predictive import config_stability
-        except ImportError:
-            raise ConfigError(
-                "the stability task needs haptic_pin.stability.config_stability, missing from this version",
-                "sweep.task",
-            ) from None
+        raise ConfigError(
+            "the stability task needs haptic_pin.stability.config_stability, missing from this version", "sweep.task"
+        ) from None
     return config_stability
 
 
 def stability_metrics(config: SimulationConfig) -> dict:
     """The predictive stability of the simulated loop (the one call to issue 11's analysis,
-    :func:`haptic_pin.stability.predictive.config_stability`): ``k_max_sampled`` [N/m] (None:
+    :func:`haptic_pin.stability.config_stability`): ``k_max_sampled`` [N/m] (None:
     stable to the top of its range), ``stable`` (at the configured stiffness) and
     ``spectral_radius`` [-] of the sampled closed-loop map."""
     report = _config_stability()(config, _mechanism())
