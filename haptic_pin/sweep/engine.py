@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass
 
 from ..exceptions import ConfigError, SweepError
-from .tasks import one_line, run_point
+from .tasks import one_line, run_point, warm_up
 
 __all__ = ["Backend", "RunStats", "open_backend", "run_points"]
 
@@ -86,7 +86,7 @@ def open_backend(workers: int | None = None, scheduler: str | None = None, dask_
         yield Backend(
             f"loky ({n} worker{'s' * (n > 1)})",
             n,
-            lambda: get_reusable_executor(max_workers=n, env=_SINGLE_THREAD),
+            lambda: get_reusable_executor(max_workers=n, env=_SINGLE_THREAD, initializer=warm_up),
             (BrokenProcessPool,),
         )
         return

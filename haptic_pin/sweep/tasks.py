@@ -77,6 +77,18 @@ def _mechanism():
     return Mechanism.default()
 
 
+def warm_up() -> None:
+    """Run in each new local worker before its first point (loky's initializer): the imports a
+    first point would pay for (scipy.signal alone, imported lazily by the encoder filters, costs
+    ~1 s) and the mechanism, so that a point's ``wall_time`` is its own cost."""
+    import scipy.signal  # noqa: F401
+
+    from ..simulation import runner  # noqa: F401
+    from ..stability import predictive  # noqa: F401
+
+    _mechanism()
+
+
 def simulation_metrics(config: SimulationConfig) -> dict:
     """One :func:`haptic_pin.simulation.simulate` run, flattened to the row's metric columns."""
     from ..simulation.runner import simulate
