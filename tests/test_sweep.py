@@ -482,13 +482,14 @@ def test_summary_ranks_a_null_k_max_as_stable_to_the_top(small_table):
 
 def test_stability_and_both_tasks_give_the_analysis_values(tmp_path):
     from haptic_pin.stability import config_stability
+
     path = write(tmp_path, '[sweep]\ntask = "both"\n' + SHORT + '[axes]\n"controller.kp" = [0.5, 5.0]\n')
     plan = load_sweep(path)
-    run = run_sweep(plan, tmp_path / "out", workers=2)
+    run = run_sweep(plan, tmp_path / "out", workers=1)  # point 1 runs after point 0 in one worker
     table = run.table
     assert {"k_max_sampled", "stable", "spectral_radius", "closed_loop.fy.rms"} <= set(table.column_names)
     for point, row in zip(plan.points, table.to_pylist()):
-        expected = config_stability(point.config)  # in-process, its own mechanism
+        expected = config_stability(point.config)  # in-process, a fresh mechanism: no order effect
         assert row["status"] == "ok"
         assert row["stable"] == expected["stable"] and row["spectral_radius"] == expected["spectral_radius"]
         assert row["k_max_sampled"] == expected["k_max_sampled"]
