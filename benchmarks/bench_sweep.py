@@ -14,7 +14,8 @@ What is timed:
   bookkeeping. The cold start (a fresh worker importing haptic_pin, the first simulate) is
   printed apart.
 * speed-up: a 40-point coupled study (0.6 s sessions, closed loop: short sessions, so the
-  per-point overhead weighs more than it would in a real 5-10 s study) on 1 then 2 warm workers.
+  per-point overhead weighs more than it would in a real 5-10 s study) on 1 then 2 warm workers,
+  alternated three times, the best of each kept.
 * stability: points of the "stability" task (issue 11's predictive analysis) on 2 workers,
   extrapolated to 1000.
 
@@ -63,6 +64,7 @@ def _run(plan, folder: Path, workers: int):
 def main(quick: bool = False) -> None:
     work = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
     n_over, n_coupled, n_stab = (10, 12, 6) if quick else (30, 40, 20)
+    repeats = 1 if quick else 3
     rows = []
 
     cold_plan = _plan(work, "cold", 1)
@@ -78,22 +80,20 @@ def main(quick: bool = False) -> None:
     rows.append(("  mean point time in the worker", f"{1e3 * inside / n_over:.0f} ms", ""))
 
     plan = _plan(work, "coupled", n_coupled, mode="coupled")
-    _run(_plan(work, "warm2", 2, mode="coupled"), work / "warm1", 1)
-    one, inside_one = _run(plan, work / "c1", 1)
-    _run(_plan(work, "warm2", 4, mode="coupled"), work / "warm2", 2)  # two warm workers
-    two, inside_two = _run(plan, work / "c2", 2)
+    results = {1: [], 2: []}  # (wall, time in the workers), alternated: the load drifts
+    for rep in range(repeats):
+        for workers in (1, 2):
+            _run(_plan(work, f"warm{workers}", 2 * workers, mode="coupled"), work / f"w{workers}-{rep}", workers)
+            results[workers].append(_run(plan, work / f"c{workers}-{rep}", workers))
+    (one, inside_one), (two, inside_two) = (min(results[w]) for w in (1, 2))
     per_one, per_two = (f"{1e3 * x / n_coupled:.0f} ms a point in the worker" for x in (inside_one, inside_two))
-    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 1 worker", f"{one:.1f} s", per_one))
-    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 2 workers", f"{two:.1f} s", per_two))
+    best = f"best of {repeats}, "
+    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 1 worker", f"{one:.1f} s", best + per_one))
+    rows.append((f"{n_coupled}-point coupled study (0.6 s sessions), 2 workers", f"{two:.1f} s", best + per_two))
     rows.append(("  speed-up 1 -> 2 workers", f"{one / two:.2f}x", "target >= 1.7x"))
     # a point slower with 2 workers than with 1 is the machine's other load taking the 2nd core
-    rows.append(
-        (
-            "  ideal on this load (2 x 1-worker point time / 2-worker point time)",
-            f"{2 * inside_one / inside_two:.2f}x",
-            "",
-        )
-    )
+    ideal = 2 * inside_one / inside_two
+    rows.append(("  ideal on this load (2 x 1-worker point time / 2-worker point time)", f"{ideal:.2f}x", ""))
 
     try:
         plan = _plan(work, "stab", n_stab, task="stability")
