@@ -11,9 +11,10 @@ from nbclient import NotebookClient
 NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
 
 
-def test_the_notebooks_exist():
+def test_the_notebooks_exist_numbered_in_order():
     names = [p.name for p in NOTEBOOKS]
-    assert {"01_mechanism.ipynb", "02_force_control.ipynb", "03_stability.ipynb", "05_robustness.ipynb"} <= set(names)
+    assert names[:4] == ["01_mechanism.ipynb", "02_force_control.ipynb", "03_stability.ipynb", "04_design.ipynb"]
+    assert [int(n[:2]) for n in names] == list(range(1, len(names) + 1))
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)

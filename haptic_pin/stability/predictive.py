@@ -60,6 +60,7 @@ __all__ = [
     "stiffness_map",
     "StiffnessMap",
     "LinearisationError",
+    "stability_warning",
 ]
 
 AXES = ("fx", "fy", "tx", "ty", "tz")
@@ -190,7 +191,8 @@ def _analysis_config(config):
 
 def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     """A :class:`CoupledLoop` of the small-signal config with translational (k, b)."""
-    from ..control import ClosedLoopController, OpenLoopController
+    from ..control import make_law
+    from ..simulation.config import laws_of
     from ..simulation.coupled import CoupledLoop, Hand
     from ..simulation.device import Drives, ForceSensor, JointEstimator
 
@@ -198,11 +200,8 @@ def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     stiffness = (k, k) + tuple(env.stiffness[2:])
     damping = (b, b) + tuple(env.damping[2:])
     env = dataclasses.replace(env, stiffness=stiffness, damping=damping)
-    ctrl_mech = mech.clone()
-    if config.control == "open":
-        controller = OpenLoopController(ctrl_mech, env)
-    else:
-        controller = ClosedLoopController(ctrl_mech, env, config.controller, FULL_SCALE)
+    law = laws_of(config)[-1]  # "both": the closed loop
+    controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE)  # (no passivity layer)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     period = 1.0 / config.rate
     drives = Drives(mech.actuators, config.device)
@@ -364,33 +363,55 @@ def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     if "estimator_q" in parts:
         parts["estimator_q"] = point.q_ind.copy()
     parts["reading"] = loop.controller.desired_wrench(st, zero) + np.asarray(loop.sensor.bias)
+    if loop.delay:  # the commands in the delay line: the one the tick computes there
+        loop.set_state_vector(np.concatenate(list(parts.values())))
+        tau = loop.tick()
+        for i in range(loop.delay):
+            parts[f"pending_{i}"] = tau.copy()
     return np.concatenate(list(parts.values()))
 
 
-def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 40) -> np.ndarray:
-    """The equilibrium x = step(x) by chord-Newton iterations (the Jacobian refreshed once, when
-    the first guess's transient is gone)."""
+def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60):
+    """The equilibrium x = step(x) by chord-Newton iterations (the Jacobian refreshed whenever
+    an iteration does not halve the residual; a step halved while it leaves the workspace), and
+    whether it was found (False: a loop that runs away from every start, returned at rest at the
+    pose)."""
     x = _initial_state(loop, point)
     A = _jacobian(loop, x, reference)
     eye = np.eye(len(x))
-    refreshed = False
     r = _period(loop, x, reference) - x
-    first = np.abs(r).max()
+    refreshes = 0
     for _ in range(iterations):
         if np.all(np.abs(r) <= 1e-12 * np.maximum(1.0, np.abs(x))):
             break
-        if not refreshed and np.abs(r).max() < 1e-3 * first:
-            A, refreshed = _jacobian(loop, x, reference), True
         dx, *_ = np.linalg.lstsq(A - eye, -r, rcond=None)
-        x = x + dx
-        r = _period(loop, x, reference) - x
+        scale, norm = 1.0, np.abs(r).max()
+        for _ in range(12):
+            try:
+                trial = x + scale * dx
+                r_trial = _period(loop, trial, reference) - trial
+            except (LoopClosureError, np.linalg.LinAlgError):
+                r_trial = None
+            if r_trial is not None and np.all(np.isfinite(r_trial)) and np.abs(r_trial).max() < 10.0 * norm:
+                break
+            scale *= 0.5
+        if r_trial is None:
+            break  # every step leaves the workspace
+        x, r = trial, r_trial
+        if np.abs(r).max() > 0.5 * norm and refreshes < 8:  # slow or growing: a fresh Jacobian
+            A, refreshes = _jacobian(loop, x, reference), refreshes + 1
     if not np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
+        # a loop so unstable that no equilibrium is found: linearised at rest at the pose, the
+        # verdict is certain only when |z| is far above 1
+        start = _initial_state(loop, point)
+        if np.abs(np.linalg.eigvals(_jacobian(loop, start, reference))).max() > 1.05:
+            return start, False
         raise LinearisationError(
             f"no equilibrium of the loop near pose {np.round(point.pose, 4).tolist()} "
             f"(residual {np.abs(r).max():.3g} after {iterations} iterations): the loop drifts or diverges",
             point.pose,
         )
-    return x
+    return x, True
 
 
 def _check_drives(loop, x, point) -> None:
@@ -431,8 +452,9 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
     try:
-        x_eq = _equilibrium(loop, point, reference)
-        _check_drives(loop, x_eq, point)
+        x_eq, at_equilibrium = _equilibrium(loop, point, reference)
+        if at_equilibrium:
+            _check_drives(loop, x_eq, point)
         loop.set_state_vector(x_eq)
         tau = loop.tick()
         plant = _plant_jacobian_exact if exact_zoh else _plant_jacobian
@@ -450,9 +472,10 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     assumptions = (
         "encoder quantisation dropped (filters kept)",
         "Coulomb friction dropped (viscous kept): a lower bound of the device with it",
-        "sensor noise dropped, drives unsaturated",
+        "sensor noise dropped, drives unsaturated, no passivity layer (nonlinear; the simulation shows it)",
         "exact ZOH of the linearised plant" if exact_zoh else f"the simulator's integrator ({loop.substeps} RK4/T)",
-        "hand holding still at the pose",
+        "hand holding still at the pose" if at_equilibrium else
+        "no equilibrium (the loop runs away): linearised at rest at the pose, |z| far above 1",
     )
     lin = LinearisedLoop(A0, Ak, Ab, x_eq, loop.state_layout(), k0, b0, loop.period, assumptions)
     return lin, point
@@ -568,7 +591,10 @@ def limiting_factors(config, mech=None, pose=None, k_range=(0.0, 20000.0)) -> li
     out = []
     for name, change, applies in candidates:
         if applies:
-            k = predict(config.replace(change), mech, pose, k_range, refine=False).k_max_sampled
+            try:
+                k = predict(config.replace(change), mech, pose, k_range, refine=False).k_max_sampled
+            except LinearisationError:
+                k = 0.0  # no equilibrium: the loop drifts or diverges
             out.append({"element": name, "k_max_sampled": k})
     return out
 
@@ -715,3 +741,37 @@ def stiffness_map(config, mech=None, nx: int = 10, ny: int = 10, margin: float =
             if progress is not None:
                 progress(1)
     return StiffnessMap(xs, ys, k_max, freq, axis, tuple(k_range))
+
+
+# ---------------------------------------------------------------------------- before a run
+def stability_warning(config, mech=None) -> str | None:
+    """A one-line warning when the configured loop is unstable by its own analysis, else None:
+    replay, the imposed-motion force loop's sampled poles (:func:`haptic_pin.control.force_loop_poles`,
+    Jury: K_p < 1 without filters); coupled, the loop that runs (:func:`predict`). Instability
+    is a valid thing to simulate: the caller warns and runs."""
+    from ..control import force_loop_poles
+    from ..simulation.config import laws_of
+
+    if "closed" not in laws_of(config):
+        if config.mode == "replay":
+            return None
+    if config.mode == "replay":
+        kp, ki, kd = config.controller.axis_gains()
+        worst = max(
+            float(np.abs(force_loop_poles(p, i, d, 1.0 / config.rate, config.sensor.bandwidth)).max())
+            for p, i, d in {(float(a), float(b), float(c)) for a, b, c in zip(kp, ki, kd)}
+        )
+        if worst >= 1.0:
+            return (f"the replay force loop is unstable with these gains (sampled pole |z| = {worst:.4g} >= 1; "
+                    "with the hand imposing the motion K_p must stay below 1)")
+        return None
+    try:
+        p = predict(config, mech, refine=False)
+    except (LinearisationError, ConfigError) as exc:
+        return f"the loop that runs could not be analysed: {exc}"
+    if p.stable:
+        return None
+    k = "every k" if not p.k_max_sampled else f"k above {p.k_max_sampled:.5g} N/m"
+    mode = p.unstable_mode
+    return (f"the loop that runs is unstable at k = {p.k_configured:g} N/m (unstable for {k}: a "
+            f"{mode['frequency']:.3g} Hz mode, |z| = {mode['abs_z']:.5g})")

@@ -29,7 +29,10 @@ def default_objective(plan: SweepPlan, schema: pa.Schema) -> tuple[str, str]:
     """(column, goal) the summary ranks by (see the module docstring)."""
     if plan.objective:
         return plan.objective, plan.goal
-    for column in ("closed_loop.fy.rms", "open_loop.fy.rms", "spectral_radius"):
+    for column in ("closed_loop.fy.rms", "open_loop.fy.rms"):
+        if column in schema.names:
+            return column, "min"
+    for column in [*(n for n in schema.names if n.endswith(".fy.rms")), "spectral_radius"]:  # another law
         if column in schema.names:
             return column, "min"
     raise ConfigError("no objective column to rank by", "objective")  # pragma: no cover

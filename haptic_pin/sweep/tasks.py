@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 from ..exceptions import ConfigError
-from ..simulation.config import SimulationConfig
+from ..simulation.config import SimulationConfig, laws_of
 from ..simulation.metrics import AXES
 
 __all__ = [
@@ -44,22 +44,24 @@ LOOP_METRICS = (
 )
 """Per axis, per control law (see :func:`haptic_pin.simulation.force_error_metrics`)."""
 STABILITY_COLUMNS = {"k_max_sampled": "float", "stable": "bool", "spectral_radius": "float"}
-_LOOPS = {"open": ("open_loop",), "closed": ("closed_loop",), "both": ("open_loop", "closed_loop")}
 
 
 def loops_of(config: SimulationConfig) -> tuple[str, ...]:
-    """The control laws a config runs: ("open_loop", "closed_loop") or one of them."""
-    return _LOOPS[config.control]
+    """The result names of the laws a config runs ("open_loop", "closed_loop", or a registered
+    law's own name), as :func:`haptic_pin.simulation.simulate` names them."""
+    from ..simulation.runner import result_name
+
+    return tuple(result_name(law) for law in laws_of(config))
 
 
 def metric_columns(task: str, configs) -> dict[str, str]:
     """{column: "float" | "bool"} of the metrics a task gives over these configs (in order)."""
     columns: dict[str, str] = {}
     if task in ("simulate", "both"):
-        loops = {name for c in configs for name in loops_of(c)}
-        for loop in ("open_loop", "closed_loop"):
-            if loop not in loops:
-                continue
+        loops = []
+        for c in configs:
+            loops += [name for name in loops_of(c) if name not in loops]
+        for loop in loops:
             for axis in AXES:
                 columns |= {f"{loop}.{axis}.{m}": "float" for m in LOOP_METRICS}
             columns |= {f"{loop}.saturated_fraction": "float", f"{loop}.diverged_at": "float"}
