@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 
 import click
 
 from ._common import to_json
 from ._output import result_folder
+
+_FILES = ("summary.json", "heatmap.png", "draws.png")
+"""The files a sweep writes at its end (beside its dataset results/ and its plan sweep.json)."""
 
 
 class _Progress:
@@ -85,6 +87,7 @@ def sweep(
     with the stability boundary, scatter and histogram of random draws).
     """
     # the library (pyarrow, dask, joblib) is imported when the command runs, not for haptic --help
+    from haptic_pin.resultdir import ResultFolder
     from haptic_pin.sweep import Criterion, ResultStore, load_sweep, result_schema, run_sweep, summarise
     from haptic_pin.sweep.plots import write_figures
     from haptic_pin.sweep.summary import objective_values
@@ -101,7 +104,11 @@ def sweep(
         Criterion(criterion, schema)  # a bad criterion fails now, before anything runs
     if objective is not None:
         objective_values(schema.empty_table(), objective, goal or "min")
-    folder = Path(resume) if resume else result_folder(out, force, "sweep")
+    # the folder is checked before anything runs (a non-empty one needs --force); the dataset
+    # (results/, sweep.json) is written into it as points finish, the summary and figures are
+    # staged and moved in at the end (haptic_pin.resultdir: one run per folder, a manifest)
+    staged = ResultFolder(resume, True, _FILES).open() if resume else result_folder(out, force, "sweep", _FILES)
+    folder = staged.path
     progress = _Progress()
     try:
         run = run_sweep(
@@ -115,8 +122,12 @@ def sweep(
             on_start=progress.start,
         )
     except KeyboardInterrupt:
+        staged.discard()
         msg = f"interrupted; the points done are in {folder}/results: haptic sweep --resume {folder}"
         raise click.ClickException(msg) from None
+    except BaseException:
+        staged.discard()
+        raise
     finally:
         progress.close()
     summary = summarise(run.table, run.plan, objective, goal, criterion, top)
@@ -128,14 +139,15 @@ def sweep(
         "retried": run.stats.retried,
         "wall_time": run.stats.wall_time,
     }
-    figures = []
-    if not no_plots:
-        met = Criterion(criterion, run.table.schema).evaluate(run.table) if criterion else None
-        column, direction = summary["objective"]["column"], summary["objective"]["goal"]
-        figures = write_figures(run.table, run.plan, column, direction, folder, met)
-    summary["figures"] = [p.name for p in figures]
-    text = to_json(summary)
-    (folder / "summary.json").write_text(text + "\n")
+    with staged.writing() as stage:
+        figures = []
+        if not no_plots:
+            met = Criterion(criterion, run.table.schema).evaluate(run.table) if criterion else None
+            column, direction = summary["objective"]["column"], summary["objective"]["goal"]
+            figures = write_figures(run.table, run.plan, column, direction, stage, met)
+        summary["figures"] = [p.name for p in figures]
+        text = to_json(summary)
+        (stage / "summary.json").write_text(text + "\n")
     if as_json:
         click.echo(text)
         return

@@ -93,10 +93,9 @@ class PIDGains:
         if self.inertia not in INERTIA:
             raise ConfigError(f"controller.inertia must be one of {', '.join(INERTIA)}, got {self.inertia!r}",
                               "controller.inertia")
-        for name in ("kp", "ki", "kd", "integral_limit", "rotation_scale"):
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ConfigError(f"controller.{name} must be finite, got {value}", f"controller.{name}")
+        if not (np.isfinite(self.rotation_scale) and self.rotation_scale >= 0):
+            raise ConfigError(f"controller.rotation_scale must be a finite number >= 0, got {self.rotation_scale}",
+                              "controller.rotation_scale")
 
     def axis_gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K_p, K_i, K_d) per task axis, shape (5,) each."""

@@ -14,7 +14,8 @@ def test_default_run_writes_figures(tmp_path):
     result = CliRunner().invoke(main, ["stability", "--out", str(out), "--points", "50"])
     assert result.exit_code == 0, result.output
     assert "k_max continuous: unbounded" in result.output
-    assert {p.name for p in out.iterdir()} == {
+    assert (out / ".haptic-manifest.json").is_file()
+    assert {p.name for p in out.iterdir() if not p.name.startswith(".")} == {
         "root_locus.png",
         "k_sweep.png",
         "step_response.png",
@@ -87,7 +88,9 @@ def test_loop_that_runs_json_and_files(tmp_path):
     out = tmp_path / "z"
     result = CliRunner().invoke(main, ["stability", "--zwidth", "--out", str(out), "--k-max", "6000"])
     assert result.exit_code == 0, result.output
-    assert {p.name for p in out.iterdir()} == {"loop_k_sweep.png", "zwidth.png", "zwidth.csv", "zwidth.json"}
+    assert {p.name for p in out.iterdir() if not p.name.startswith(".")} == {
+        "loop_k_sweep.png", "zwidth.png", "zwidth.csv", "zwidth.json"
+    }
     rows = np.loadtxt(out / "zwidth.csv", delimiter=",", skiprows=1)
     assert np.all(np.diff(rows[:, 1]) > 0)  # damping widens the stable range here
 

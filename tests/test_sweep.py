@@ -368,15 +368,18 @@ def test_kill_and_resume_gives_each_point_once_with_the_same_values(study, refer
 
 
 def test_a_point_that_raises_is_recorded_and_the_sweep_goes_on(tmp_path):
-    # a 0.4 s session is a valid config but cannot be generated (> 0.5 s): simulate raises
-    path = write(tmp_path, SHORT + '[axes]\n"session.duration" = [0.4, 0.6]\n')
-    run = run_sweep(path, tmp_path / "out", workers=1, faults={1: ("raise",)})
-    by_point = {r["point"]: r for r in run.table.to_pylist()}
-    assert by_point[0]["status"] == "SessionError: session duration must be > 0.5 s, got 0.4"
-    assert by_point[1]["status"] == "RuntimeError: injected fault"
-    assert by_point[0]["closed_loop.fy.rms"] is None and run.stats.failed == 2
-    run = run_sweep(path, tmp_path / "out2", workers=1)
-    assert [r["status"] for r in run.table.to_pylist()] == [by_point[0]["status"], "ok"]
+    # a session file that does not exist is a valid config, but simulate cannot read it
+    missing = tmp_path / "missing.csv"
+    path = write(tmp_path, SHORT + f'[axes]\n"session.file" = ["{missing}"]\n')
+    plan = load_sweep(path)
+    plan2 = parse_sweep({"overrides": {"control": "closed", "session": {"duration": 0.6}}, "sweep": {"samples": 2}})
+    run = run_sweep(path, tmp_path / "out", workers=1)
+    (row,) = run.table.to_pylist()
+    assert row["status"].startswith(f"SessionError: {missing}: cannot read the session file")
+    assert row["closed_loop.fy.rms"] is None and run.stats.failed == 1 and len(plan.points) == 1
+    # an exception of any kind in a point: recorded, the next point runs
+    run = run_sweep(plan2, tmp_path / "out2", workers=1, faults={0: ("raise",)})
+    assert [r["status"] for r in run.table.to_pylist()] == ["RuntimeError: injected fault", "ok"]
 
 
 def test_a_worker_that_dies_is_retried_once_then_recorded(study, reference, tmp_path):

@@ -749,18 +749,13 @@ def stability_warning(config, mech=None) -> str | None:
     replay, the imposed-motion force loop's sampled poles (:func:`haptic_pin.control.force_loop_poles`,
     Jury: K_p < 1 without filters); coupled, the loop that runs (:func:`predict`). Instability
     is a valid thing to simulate: the caller warns and runs."""
-    from ..control import force_loop_poles
+    from ..simulation.checks import replay_force_loop_radius
     from ..simulation.config import laws_of
 
-    if "closed" not in laws_of(config):
-        if config.mode == "replay":
-            return None
     if config.mode == "replay":
-        kp, ki, kd = config.controller.axis_gains()
-        worst = max(
-            float(np.abs(force_loop_poles(p, i, d, 1.0 / config.rate, config.sensor.bandwidth)).max())
-            for p, i, d in {(float(a), float(b), float(c)) for a, b, c in zip(kp, ki, kd)}
-        )
+        if "closed" not in laws_of(config):
+            return None
+        worst = replay_force_loop_radius(config)
         if worst >= 1.0:
             return (f"the replay force loop is unstable with these gains (sampled pole |z| = {worst:.4g} >= 1; "
                     "with the hand imposing the motion K_p must stay below 1)")
