@@ -96,6 +96,13 @@ class DivergedRun(click.ClickException):
 )
 @click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (five task dofs).")
 @click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
+@click.option(
+    "--model",
+    "model_dir",
+    type=click.Path(),
+    help="An identified model (folder of 'haptic identify'): the controller's model and its friction and "
+    "drive-gain compensation (no Coulomb term in coupled mode); the simulated device stays the configured one.",
+)
 def simulate_cmd(
     control,
     mode,
@@ -114,6 +121,7 @@ def simulate_cmd(
     as_json,
     urdf,
     loops,
+    model_dir,
 ):
     """Force control of the haptic device against a testing session (Figs. 5-10).
 
@@ -147,6 +155,16 @@ def simulate_cmd(
     mech = load_mechanism(urdf, loops)
     if mech.n_ind != 5:
         raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
+    extra = {}
+    if model_dir is not None:
+        from haptic_pin.identification.model import load_identified_model
+
+        identified = load_identified_model(model_dir)
+        coulomb = config.mode == "replay"  # (in coupled mode a lagged Coulomb term feeds a limit cycle)
+        if not coulomb:
+            click.echo("note: coupled mode: the identified Coulomb friction is not compensated", err=True)
+        compensation = identified.compensation(coulomb=coulomb)
+        extra = {"controller_mech": identified.mechanism(mech), "torque_compensation": compensation}
     # the destination is checked (and its staging folder made) before the run is computed
     folder = None if (as_json and out is None) else result_folder(out, force, "simulate", PATTERNS)
     with folder if folder is not None else contextlib.nullcontext():
@@ -162,9 +180,9 @@ def simulate_cmd(
         show = total > 3000 and sys.stderr.isatty()
         if show:
             with click.progressbar(length=total, label="simulating", file=sys.stderr, show_eta=True) as bar:
-                result = simulate(config, mech, session, progress=bar.update)
+                result = simulate(config, mech, session, progress=bar.update, **extra)
         else:
-            result = simulate(config, mech, session)
+            result = simulate(config, mech, session, **extra)
         written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=not no_plots)
     if as_json:
         click.echo(summary_json(result))

@@ -166,6 +166,7 @@ class _Estimates:
         self.jac_t = np.ascontiguousarray(states.jacobian.transpose(0, 2, 1))  # (N, n_ind, 5)
         self.f_des = controller.desired_wrenches(states, v_e)  # (N, 5)
         self.jacobian, self.q_ind = states.jacobian, q_e  # (for a passivity layer) (N, 5, n_ind), (N, n_ind)
+        self.v = v_e  # (N, n_ind), for a torque compensation
 
 
 def simulate(
@@ -173,6 +174,8 @@ def simulate(
     mech: Mechanism | None = None,
     session: Session | None = None,
     progress=None,
+    controller_mech: Mechanism | None = None,
+    torque_compensation=None,
 ) -> SimulationResult:
     """Run the configured force-control simulation.
 
@@ -183,6 +186,11 @@ def simulate(
         session: the user motion (default: from ``config.session``, generated or read from CSV).
         progress: optional callable(n_samples_done_since_last_call) for a progress bar; the
             total is :func:`progress_total`.
+        controller_mech: the controller's model when it is not ``mech`` (e.g. an identified
+            one); the simulated device stays ``mech`` with the mass scale.
+        torque_compensation: optional callable(tau_ind, v_ind) -> demand, affine in tau with a
+            ``gain`` attribute (tau + f(v)) / gain (the identified drives,
+            :class:`~haptic_pin.identification.model.DriveCompensation`), applied to the laws' torques.
 
     Returns:
         :class:`SimulationResult`.
@@ -211,9 +219,14 @@ def simulate(
     env = config.environment
     plant = estimates = reference = None  # what the laws share: the device along the motion and
     # the controller's estimates of it (replay), or the hand's reference (coupled)
+    ctrl_model = controller_mech or mech
     if config.mode == "replay":
         plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
-        estimates = _Estimates(OpenLoopController(mech.clone(), env, config.controller), config, plant, traj, progress)
+        law = OpenLoopController(ctrl_model.clone(), env, config.controller)
+        estimates = _Estimates(law, config, plant, traj, progress)
+        if torque_compensation is not None:  # (tau + f(v_e)) / gain, on the precomputed terms
+            estimates.tau_model = torque_compensation(estimates.tau_model, estimates.v)
+            estimates.jac_t = estimates.jac_t / np.asarray(torque_compensation.gain)[:, None]
     else:
         reference = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
@@ -226,7 +239,8 @@ def simulate(
         if config.passivity.mode != "off":
             passivity = PassivityLayer(config.passivity, 1.0 / config.rate)
         # the model given, with its own warm starts
-        controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE, passivity)
+        controller = make_law(law, ctrl_model.clone(), env, config.controller, FULL_SCALE, passivity,
+                              torque_compensation)
         rng = np.random.default_rng(seeds[law])
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
