@@ -113,13 +113,14 @@ def _register():
         sys.modules["matplotlib"].use("Agg")
     else:
         os.environ["MPLBACKEND"] = "Agg"
-    from . import identify_cmd, model_cmd, simulate_cmd, stability_cmd, tune_cmd
+    from . import identify_cmd, model_cmd, simulate_cmd, stability_cmd, sweep_cmd, tune_cmd
 
     main.add_command(model_cmd.model)
     main.add_command(simulate_cmd.simulate_cmd, name="simulate")
     main.add_command(stability_cmd.stability)
     main.add_command(tune_cmd.tune)
     main.add_command(identify_cmd.identify_cmd, name="identify")
+    main.add_command(sweep_cmd.sweep)
 
 
 _register()

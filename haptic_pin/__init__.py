@@ -18,6 +18,7 @@ from .exceptions import (
     LoopClosureError,
     ModelError,
     SessionError,
+    SweepError,
     WorkspaceError,
 )
 
@@ -53,6 +54,7 @@ __all__ = [
     "LoopClosureError",
     "ModelError",
     "SessionError",
+    "SweepError",
     "WorkspaceError",
     *_LAZY,
 ]

@@ -22,8 +22,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
-from .exceptions import SingularityError
 from ._kernel_chain import kernel_of
+from .exceptions import SingularityError
 from .kinematics import ChainState, ChainStates, JointState
 
 __all__ = ["inverse_dynamics", "inverse_dynamics_along", "joint_space_terms", "mass_and_bias", "task_space_terms"]

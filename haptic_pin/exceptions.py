@@ -168,3 +168,16 @@ class IdentificationError(HapticError, ValueError):
     def __init__(self, message: str, parameters: tuple[str, ...] = ()):
         super().__init__(message)
         self.parameters = tuple(parameters)
+
+
+class SweepError(HapticError, RuntimeError):
+    """A sweep cannot go on: its executor failed for a reason other than a point's own error
+    (those are recorded in the results) or a worker's death (retried once, then recorded).
+
+    Attributes:
+        point: the point whose task failed, or None.
+    """
+
+    def __init__(self, message: str, point: int | None = None):
+        super().__init__(message)
+        self.point = point
