@@ -563,8 +563,9 @@ def k_max_config(config, **kwargs) -> float | None:
 
 def config_stability(config, mech=None, pose=None) -> dict:
     """The stability metrics of a configuration for sweeps: {"k_max_sampled": float | None,
-    "stable": bool, "spectral_radius": float} (see :func:`predict`)."""
-    p = predict(config, mech, pose)
+    "stable": bool, "spectral_radius": float} (see :func:`predict`; k_max without the
+    equilibrium's refinement at k_max, which moves it by ~1e-5 relative and doubles the cost)."""
+    p = predict(config, mech, pose, refine=False)
     return {"k_max_sampled": p.k_max_sampled, "stable": p.stable, "spectral_radius": p.spectral_radius}
 
 
