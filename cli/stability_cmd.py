@@ -319,7 +319,9 @@ def _figures(folder, p, model, report, sample_time, delay, k_min, k_max):
 
     locus = root_locus(p, model, "gain")
     fig = plot_root_locus(
-        locus, f"Root locus over g scaling (K_p, K_i, K_d) = g x ({p.Kp:g}, {p.Ki:g}, {p.Kd:g}) ({model})"
+        locus,
+        f"Root locus over g: (K_p, K_i, K_d) = g x ({p.Kp:g}, {p.Ki:g}, {p.Kd:g}) ({model})",
+        nominal=(1.0, np.roots(report.characteristic_polynomial)),
     )
     fig.savefig(folder / "root_locus.png", dpi=110)
     fig = plot_k_sweep(report)

@@ -232,3 +232,18 @@ def test_no_integral_no_spurious_roots():
         assert np.all(np.abs(poles - 1.0) > 1e-3) and np.all(np.abs(poles) < 1.0)
         with_integral = force_loop_poles(0.5, 1e-9, 0.0, 1e-3, bandwidth)  # tends to the same + a pole near 1
         assert np.min(np.abs(with_integral - 1.0)) < 1e-6
+
+
+def test_root_locus_figure_names_its_gain_and_marks_the_nominal_point():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from haptic_pin.stability import characteristic_polynomial, root_locus
+    from haptic_pin.stability.plots import plot_root_locus
+
+    poles = np.roots(characteristic_polynomial(TABLE_1, "paper"))
+    fig = plot_root_locus(root_locus(TABLE_1, "paper", "gain"), "g x (K_p, K_i, K_d)", nominal=(1.0, poles))
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert "nominal: gain = 1" in labels
+    marked = fig.axes[0].lines[-0]  # the nominal poles are drawn first
+    assert np.allclose(np.sort(marked.get_xdata()), np.sort(poles.real))

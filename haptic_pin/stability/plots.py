@@ -21,9 +21,14 @@ __all__ = [
 ]
 
 
-def plot_root_locus(locus: RootLocus, title: str = "Root locus"):
-    """Branches of the closed-loop poles (Fig. 13), the crossing marked."""
+def plot_root_locus(locus: RootLocus, title: str = "Root locus", nominal: tuple | None = None):
+    """Branches of the closed-loop poles (Fig. 13), the crossing marked; ``nominal`` = (value,
+    poles) marks the analysed point (e.g. gain 1: the configured gains)."""
     fig, ax = plt.subplots(figsize=(6, 5))
+    if nominal is not None:
+        value, poles = nominal
+        ax.plot(np.real(poles), np.imag(poles), "D", color="k", mfc="#f0e442", ms=7, ls="none",
+                label=f"nominal: {locus.parameter} = {value:g}", zorder=5)
     for j in range(locus.loci.shape[1]):
         ax.plot(locus.loci[:, j].real, locus.loci[:, j].imag, lw=1.2)
     ax.plot(locus.loci[0].real, locus.loci[0].imag, "kx", label=f"{locus.parameter} = {locus.values[0]:.3g}")
