@@ -245,5 +245,5 @@ def test_root_locus_figure_names_its_gain_and_marks_the_nominal_point():
     fig = plot_root_locus(root_locus(TABLE_1, "paper", "gain"), "g x (K_p, K_i, K_d)", nominal=(1.0, poles))
     labels = fig.axes[0].get_legend_handles_labels()[1]
     assert "nominal: gain = 1" in labels
-    marked = fig.axes[0].lines[-0]  # the nominal poles are drawn first
+    marked = fig.axes[0].lines[0]  # the nominal poles are drawn first
     assert np.allclose(np.sort(marked.get_xdata()), np.sort(poles.real))
