@@ -464,10 +464,17 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         P = plant(loop, x_eq, tau, reference)  # the plant does not see k or b
         dk, db = max(1.0, 0.05 * k0), max(0.1, 0.05 * b0)
         A0 = _compose(loop, *_tick_jacobian(loop, x_eq), P)
-        loop_k, _ = _build_loop(small, mech, k0 + dk, b0, substeps)
-        loop_b, _ = _build_loop(small, mech, k0, b0 + db, substeps)
-        Ak = (_compose(loop, *_tick_jacobian(loop_k, x_eq), P) - A0) / dk
-        Ab = (_compose(loop, *_tick_jacobian(loop_b, x_eq), P) - A0) / db
+        # k and b reach the map only through the law's environment: the same loop with it swapped
+        law, env0 = loop.controller, loop.controller.environment
+        tick_at = {}
+        for name, (k, b) in {"k": (k0 + dk, b0), "b": (k0, b0 + db)}.items():
+            law.environment = dataclasses.replace(
+                env0, stiffness=(k, k) + tuple(env0.stiffness[2:]), damping=(b, b) + tuple(env0.damping[2:])
+            )
+            tick_at[name] = _tick_jacobian(loop, x_eq)
+        law.environment = env0
+        Ak = (_compose(loop, *tick_at["k"], P) - A0) / dk
+        Ab = (_compose(loop, *tick_at["b"], P) - A0) / db
     except (LoopClosureError, np.linalg.LinAlgError) as exc:
         raise LinearisationError(
             f"the loop cannot be linearised at pose {np.round(point.pose, 4).tolist()}: {exc}", point.pose
@@ -502,7 +509,7 @@ def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, point
             hi = mid
         else:
             lo = mid
-        if hi - lo <= 1e-9 * hi:
+        if hi - lo <= 1e-8 * hi:
             break
     return float(0.5 * (lo + hi))
 
@@ -564,7 +571,7 @@ def k_max_config(config, **kwargs) -> float | None:
 def config_stability(config, mech=None, pose=None) -> dict:
     """The stability metrics of a configuration for sweeps: {"k_max_sampled": float | None,
     "stable": bool, "spectral_radius": float} (see :func:`predict`; k_max without the
-    equilibrium's refinement at k_max, which moves it by ~1e-5 relative and doubles the cost)."""
+    equilibrium's refinement at k_max, which moves it by < 0.1 % and doubles the cost)."""
     p = predict(config, mech, pose, refine=False)
     return {"k_max_sampled": p.k_max_sampled, "stable": p.stable, "spectral_radius": p.spectral_radius}
 
