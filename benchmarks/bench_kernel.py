@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pinocchio as pin
-from bench_mechanism import median_us
+from bench_mechanism import along_path, median_us
 from bench_simulation import tick_costs
 
 from haptic_pin import Mechanism
@@ -26,19 +26,7 @@ BACKENDS = ("kernel", "python")
 def per_call(backend: str) -> dict:
     """Median us per call along a 1 kHz path (each call at the next sample, warm-started)."""
     mech = Mechanism.default(backend=backend)
-    q_ind = mech.inverse_kinematics([0.02, 0.15, 0.3, 0.2, -0.1])
-    v_ind = np.array([0.5, -0.3, 1.0, 0.5, -1.0])
-    a_ind = np.array([2.0, 1.0, -3.0, 0.5, 4.0])
-    path = [q_ind + 1e-3 * k * v_ind for k in range(50)]
-    path = path + path[::-1]
-    counter = [0]
-
-    def along(fn):
-        def call():
-            counter[0] = (counter[0] + 1) % len(path)
-            return fn(path[counter[0]])
-
-        return call
+    q_ind, v_ind, a_ind, along = along_path(mech)
 
     return {
         "loop closure": median_us(along(lambda x: mech.chain.close(x))),

@@ -26,13 +26,13 @@ def median_us(fn, repeat: int = 7, number: int = 500) -> float:
     return float(np.median(samples))
 
 
-def main() -> None:
-    mech = Mechanism.default()
+def along_path(mech):
+    """(q_ind, v_ind, a_ind, along): a state of the default device and ``along(fn)``, a call of
+    fn(q_ind) at the next sample of a 1 kHz trajectory each time (warm-started from the previous
+    one: the motors move by 1 ms of v_ind per call, back and forth), as in a control tick."""
     q_ind = mech.inverse_kinematics([0.02, 0.15, 0.3, 0.2, -0.1])
     v_ind = np.array([0.5, -0.3, 1.0, 0.5, -1.0])
     a_ind = np.array([2.0, 1.0, -3.0, 0.5, 4.0])
-    # along a 1 kHz trajectory: each call at the next sample, warm-started from the previous one
-    # (the motors move by 1 ms of v_ind per call, back and forth), as in a control tick
     path = [q_ind + 1e-3 * k * v_ind for k in range(50)]
     path = path + path[::-1]
     counter = [0]
@@ -43,6 +43,13 @@ def main() -> None:
             return fn(path[counter[0]])
 
         return call
+
+    return q_ind, v_ind, a_ind, along
+
+
+def main() -> None:
+    mech = Mechanism.default()
+    q_ind, v_ind, a_ind, along = along_path(mech)
 
     q = mech.full_configuration(q_ind)
     data = mech.model.createData()

@@ -92,8 +92,8 @@ class WorkspaceError(HapticError, ValueError):
         self.joints = joints
 
 
-class SessionError(HapticError, ValueError):
-    """A recorded session (user motion file) is unreadable or malformed.
+class FileError(HapticError, ValueError):
+    """A file the user gave is unreadable or malformed; the message starts with ``path:line:``.
 
     Attributes:
         path: the file at fault, or None.
@@ -105,6 +105,10 @@ class SessionError(HapticError, ValueError):
         super().__init__(where + message)
         self.path = path
         self.line = line
+
+
+class SessionError(FileError):
+    """A recorded session (user motion file) is unreadable or malformed (see :class:`FileError`)."""
 
 
 class OutputError(HapticError, OSError):
@@ -142,19 +146,9 @@ class HapticWarning(UserWarning):
     what the filters need, a session cut short). The command line prints it as one line."""
 
 
-class DataError(HapticError, ValueError):
-    """A recorded data file (a device log for identification) is unreadable or malformed.
-
-    Attributes:
-        path: the file at fault, or None.
-        line: the line number at fault (1-based), or None.
-    """
-
-    def __init__(self, message: str, path: str | None = None, line: int | None = None):
-        where = "" if path is None else f"{path}{'' if line is None else f':{line}'}: "
-        super().__init__(where + message)
-        self.path = path
-        self.line = line
+class DataError(FileError):
+    """A recorded data file (a device log for identification) is unreadable or malformed (see
+    :class:`FileError`)."""
 
 
 class IdentificationError(HapticError, ValueError):
