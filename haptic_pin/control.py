@@ -85,7 +85,11 @@ class PIDGains:
     inertia: str = "full"
     """Inertia compensation, the M_m vdot of Eq. 5 (both laws): "full" (on the encoders'
     filtered acceleration, the paper), "none" (gravity and Coriolis only: the user feels the
-    device's inertia, the force loop fights it)."""
+    device's inertia, the force loop fights it), "observer" (on a Kalman filter's acceleration
+    estimate from the encoder angles, :mod:`haptic_pin.observer`)."""
+    observer_jerk: float = 1e3
+    """Inertia "observer": the filter's jerk standard deviation [rad/s^3] (its bandwidth: ~20 Hz at
+    the five-bar's resolution; higher: less lag, more quantisation noise)."""
 
     def __post_init__(self):
         from .exceptions import ConfigError
@@ -103,7 +107,7 @@ class PIDGains:
         return self.kp * scale, self.ki * scale, self.kd * scale
 
 
-INERTIA = ("full", "none")
+INERTIA = ("full", "none", "observer")
 """The inertia-compensation choices of :class:`PIDGains`."""
 
 
@@ -156,7 +160,7 @@ class OpenLoopController:
 
     def __init__(
         self, mech, environment: VirtualEnvironment, gains: PIDGains | None = None, passivity=None,
-        torque_compensation=None,
+        torque_compensation=None, observer=None,
     ):
         self.mech = mech
         self.environment = environment
@@ -166,6 +170,12 @@ class OpenLoopController:
         """A :class:`~haptic_pin.passivity.PassivityLayer` on the rendered wrench, or None."""
         self.torque_compensation = torque_compensation
         """Optional callable(tau_ind, v_ind) -> drive demand (e.g. identified friction and gains)."""
+        self.observer = observer
+        """The :class:`~haptic_pin.observer.KalmanAcceleration` of inertia "observer", or None."""
+        if self.gains.inertia == "observer" and observer is None:
+            from .exceptions import ConfigError
+
+            raise ConfigError('controller.inertia = "observer" needs the encoders\' observer', "controller.inertia")
 
     def desired_wrench(self, state: ChainState, v_ind: np.ndarray) -> np.ndarray:
         """F_des = F_r at the (estimated) tool pose and velocity, shape (5,)."""
@@ -182,13 +192,18 @@ class OpenLoopController:
         """Clear the controller's memory (integral, previous error, the passivity observer)."""
         if self.passivity is not None:
             self.passivity.reset()
+        if self.observer is not None:
+            self.observer.reset()
 
     def memory(self) -> dict:
-        """The law's states that carry from tick to tick, {name: array}: none in open loop."""
-        return {}
+        """The law's states that carry from tick to tick, {name: array}: the acceleration
+        observer's (inertia "observer"), none else in open loop."""
+        return {} if self.observer is None else {"observer": self.observer.memory()}
 
     def set_memory(self, memory: dict) -> None:
         """Set the states named by :meth:`memory` (arrays of the same shapes)."""
+        if "observer" in memory:
+            self.observer.set_memory(memory["observer"])
 
     def force_command(self, f_des, f_sensor, saturated: bool, period: float, f_des_of_reading=None) -> np.ndarray:
         """The wrench the computed torque renders this tick: F_des in open loop, shape (5,).
@@ -217,15 +232,21 @@ class OpenLoopController:
         wrench = self.force_command(f_des, f_sensor, saturated, period, f_des_of_reading)
         if self.passivity is not None:
             wrench = self.passivity.apply(wrench, f_sensor, state.jacobian, state.q[self.mech.chain.idx_ind])
-        tau = computed_torque(self.mech, state, self.feed_forward_acceleration(a_ind), wrench)
+        a_ff = self.observed_acceleration(state) if self.observer is not None else self.feed_forward_acceleration(a_ind)
+        tau = computed_torque(self.mech, state, a_ff, wrench)
         if self.torque_compensation is not None:
             tau = self.torque_compensation(tau, v_ind)
         return tau, f_des
 
     def feed_forward_acceleration(self, a_ind: np.ndarray) -> np.ndarray:
-        """The acceleration the computed torque compensates the inertia for: the estimate
-        (inertia "full") or zero ("none"), shape like a_ind."""
+        """The acceleration the computed torque compensates the inertia for: the encoders'
+        estimate (inertia "full") or zero ("none"), shape like a_ind ("observer": see
+        :meth:`observed_acceleration`)."""
         return a_ind if self.compensates_inertia else np.zeros_like(a_ind)
+
+    def observed_acceleration(self, state) -> np.ndarray:
+        """Inertia "observer": one sample of the Kalman filter on the state's joint angles."""
+        return self.observer.update(state.q[self.mech.chain.idx_ind])
 
 
 class ClosedLoopController(OpenLoopController):
@@ -241,9 +262,10 @@ class ClosedLoopController(OpenLoopController):
     closed = True
 
     def __init__(
-        self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray, torque_compensation=None
+        self, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale: np.ndarray, torque_compensation=None,
+        observer=None,
     ):
-        super().__init__(mech, environment, gains, torque_compensation=torque_compensation)
+        super().__init__(mech, environment, gains, torque_compensation=torque_compensation, observer=observer)
         self.limit = gains.integral_limit * np.asarray(full_scale, dtype=float)
         self._kp, self._ki, self._kd = gains.axis_gains()
         self.reset()
@@ -256,7 +278,7 @@ class ClosedLoopController(OpenLoopController):
     def memory(self) -> dict:
         """{"integral": K_i integral(F_err) [N, N m] (5,)} when K_i != 0, and {"previous_error":
         F_err of the last tick (5,)} when K_d != 0 (a state that never changes is left out)."""
-        out = {}
+        out = super().memory()
         if self.gains.ki:
             out["integral"] = self.integral.copy()
         if self.gains.kd:
@@ -264,6 +286,7 @@ class ClosedLoopController(OpenLoopController):
         return out
 
     def set_memory(self, memory: dict) -> None:
+        super().set_memory(memory)
         if "integral" in memory:
             self.integral = np.array(memory["integral"], dtype=float)
         if "previous_error" in memory:
@@ -313,7 +336,7 @@ Eq. 12). A new law is a class with the :class:`ForceLaw` calls, registered here.
 
 
 def make_law(name: str, mech, environment: VirtualEnvironment, gains: PIDGains, full_scale=None, passivity=None,
-             torque_compensation=None):
+             torque_compensation=None, observer=None):
     """The law registered as ``name``, for the controller's model ``mech``.
 
     Raises:
@@ -326,7 +349,8 @@ def make_law(name: str, mech, environment: VirtualEnvironment, gains: PIDGains, 
         raise ConfigError(f"unknown control law {name!r}; known: {', '.join(LAWS)}", "control")
     cls = LAWS[name]
     if cls is OpenLoopController:
-        return cls(mech, environment, gains, passivity, torque_compensation)
-    law = cls(mech, environment, gains, FULL_SCALE if full_scale is None else full_scale, torque_compensation)
+        return cls(mech, environment, gains, passivity, torque_compensation, observer)
+    law = cls(mech, environment, gains, FULL_SCALE if full_scale is None else full_scale, torque_compensation,
+              observer)
     law.passivity = passivity
     return law

@@ -78,3 +78,26 @@ def test_passivity_layer_bounds_the_energy_of_free_space_with_inertia_compensati
         assert loop.diverged_at is None and not loop.saturated[-1000:].any()
         speed = np.abs(np.diff(loop.q, axis=0)).max(axis=1)
         assert speed[-500:].max() < speed[:500].max()
+
+
+def test_kalman_acceleration_tracks_a_constant_acceleration_and_lags_less_than_the_filters():
+    """A parabola q = a0 t^2 / 2 sampled by fine encoders: the steady-state filter's estimate
+    converges to a0 (the triple integrator model holds it without error); and it is the
+    minimum-variance gain: the Riccati solution makes the a-posteriori covariance stationary."""
+    from haptic_pin.observer import KalmanAcceleration
+
+    T, a0 = 1e-3, np.array([2.0, -3.0])
+    kf = KalmanAcceleration(np.array([1e-7, 1e-7]), T, jerk=1e3)
+    t = np.arange(2000) * T
+    estimate = kf.along(0.5 * a0 * t[:, None] ** 2)
+    assert np.allclose(estimate[-1], a0, rtol=1e-6)
+    assert np.all(np.abs(np.linalg.eigvals((np.eye(3) - np.outer(kf.gain[0], [1, 0, 0])) @ kf.F)) < 1)
+
+
+def test_inertia_observer_is_a_law_state_and_widens_the_margin(mech):
+    base = SimulationConfig().replace({"mode": "coupled", "control": "closed"})
+    observed = predict(base.replace({"controller": {"inertia": "observer"}}), mech, refine=False)
+    assert observed.linearised.layout.get("law_observer") == 15  # [q, v, a] per joint
+    assert observed.k_max_sampled > 1.5 * predict(base, mech, refine=False).k_max_sampled
+    with pytest.raises(ConfigError):  # the law refuses to run without its observer
+        make_law("closed", mech, VirtualEnvironment(), PIDGains(inertia="observer"))

@@ -157,7 +157,12 @@ class _Estimates:
         mech = controller.mech
         estimator = JointEstimator(config.encoder, plant.drives.ratio, 1.0 / config.rate)
         q_e, v_e, a_e = estimator.along(traj.q, traj.v, traj.a)
-        a_ff = controller.feed_forward_acceleration(a_e)  # what the law compensates the inertia for
+        # what the law compensates the inertia for (its Kalman filter runs on the angles alone)
+        a_ff = (
+            controller.observer.along(q_e)
+            if controller.observer is not None
+            else controller.feed_forward_acceleration(a_e)
+        )
         # the loops close near the true configurations, moved to first order: q + S (q_e - q)
         true = plant.states
         guess = true.q + np.einsum("kij,kj->ki", true.S, q_e - traj.q)
@@ -222,7 +227,7 @@ def simulate(
     ctrl_model = controller_mech or mech
     if config.mode == "replay":
         plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
-        law = OpenLoopController(ctrl_model.clone(), env, config.controller)
+        law = OpenLoopController(ctrl_model.clone(), env, config.controller, observer=_observer(config, mech))
         estimates = _Estimates(law, config, plant, traj, progress)
         if torque_compensation is not None:  # (tau + f(v_e)) / gain, on the precomputed terms
             estimates.tau_model = torque_compensation(estimates.tau_model, estimates.v)
@@ -239,8 +244,16 @@ def simulate(
         if config.passivity.mode != "off":
             passivity = PassivityLayer(config.passivity, 1.0 / config.rate)
         # the model given, with its own warm starts
-        controller = make_law(law, ctrl_model.clone(), env, config.controller, FULL_SCALE, passivity,
-                              torque_compensation)
+        controller = make_law(
+            law,
+            ctrl_model.clone(),
+            env,
+            config.controller,
+            FULL_SCALE,
+            passivity,
+            torque_compensation,
+            _observer(config, mech),
+        )
         rng = np.random.default_rng(seeds[law])
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
@@ -249,6 +262,15 @@ def simulate(
         loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
         wall[name] = _time.perf_counter() - t0
     return SimulationResult(config, session, traj, loops, wall)
+
+
+def _observer(config: SimulationConfig, mech):
+    """The law's acceleration observer when its inertia compensation asks for one, else None."""
+    if config.controller.inertia != "observer":
+        return None
+    from ..observer import KalmanAcceleration
+
+    return KalmanAcceleration.from_config(config, mech)
 
 
 def result_name(law: str) -> str:

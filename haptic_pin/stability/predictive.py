@@ -204,7 +204,10 @@ def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     damping = (b, b) + tuple(env.damping[2:])
     env = dataclasses.replace(env, stiffness=stiffness, damping=damping)
     law = laws_of(config)[-1]  # "both": the closed loop
-    controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE)  # (no passivity layer)
+    from ..simulation.runner import _observer
+
+    controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE, observer=_observer(config, mech))
+    # (no passivity layer)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     period = 1.0 / config.rate
     drives = Drives(mech.actuators, config.device)
