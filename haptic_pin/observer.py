@@ -13,11 +13,9 @@ the discrete algebraic Riccati equation (scipy.linalg.solve_discrete_are): the l
 linear estimate of v and a for that motion model. ``sigma_j`` sets its bandwidth (1e3 rad/s^3:
 ~20 Hz at the five-bar's 2.4e-4 rad resolution; 1e4: ~40 Hz). It reads the encoders only (the
 commanded torque is not an input: in replay the motion is the hand's, not the torque's).
-
-On the default device at the default gains (notebook 04): k_max 418 N/m with the paper's filtered
-acceleration, 559 N/m without the feed-forward, 747 / 1103 / 1612 N/m with this filter at
-sigma_j = 1e3 / 3e3 / 1e4 rad/s^3 — less lag — at the price of the quantisation noise it passes
-to the feed-forward (replay RMS error 0.029 / 0.070 / 0.21 N on y against 0.017 N without it).
+Less lag than the cascaded filters widens the loop's margin; the price is the quantisation noise
+it passes to the feed-forward (notebook 04 compares the choices on k_max, replay error and free
+space).
 """
 
 from __future__ import annotations

@@ -166,9 +166,9 @@ class SimulationConfig:
     rate: float = 1000.0
     """Control rate [Hz]."""
     substeps: int = 1
-    """Physics steps (RK4, the Coulomb friction implicit) per control period in coupled mode (1 to 1000): one
-    is enough (the stability margin changes by < 1e-5 relative from 1 to 4 steps and agrees with
-    the exact zero-order hold of the linearised plant; ``haptic stability --config`` reports it)."""
+    """Physics steps (RK4, the friction implicit) per control period in coupled mode (1 to 1000):
+    one is enough, the stability margin does not move with the step count (``haptic stability
+    --config FILE --convergence`` reports it against the exact zero-order hold)."""
     seed: int = 0
     """Seeds the generated session and the sensor noise."""
     steady_start: float | None = None
