@@ -185,7 +185,7 @@ def simulate_cmd(
                 result = simulate(config, mech, session, progress=bar.update, **extra)
         else:
             result = simulate(config, mech, session, **extra)
-        written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=not no_plots)
+        written = [] if folder is None else write_results(result, folder, plots=not no_plots)
     if as_json:
         click.echo(summary_json(result))
     else:

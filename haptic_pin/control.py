@@ -229,9 +229,12 @@ class OpenLoopController:
             (tau_ind [N m] shape (n_ind,), F_des shape (5,)).
         """
         f_des = self.desired_wrench(state, v_ind)
-        wrench = self.force_command(f_des, f_sensor, saturated, period, f_des_of_reading)
-        if self.passivity is not None:
-            wrench = self.passivity.apply(wrench, f_sensor, state.jacobian, state.q[self.mech.chain.idx_ind])
+        reference = f_des
+        if self.passivity is not None:  # its damping joins the reference: the force loop renders it
+            reference = self.passivity.apply(f_des, f_sensor, state.jacobian, state.q[self.mech.chain.idx_ind])
+            if f_des_of_reading is not None:
+                f_des_of_reading = f_des_of_reading + self.passivity.added
+        wrench = self.force_command(reference, f_sensor, saturated, period, f_des_of_reading)
         a_ff = self.observed_acceleration(state) if self.observer is not None else self.feed_forward_acceleration(a_ind)
         tau = computed_torque(self.mech, state, a_ff, wrench)
         if self.torque_compensation is not None:

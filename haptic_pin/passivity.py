@@ -1,29 +1,44 @@
 """Time-domain passivity: a passivity observer and controller as a layer on any force law
 (Hannaford & Ryu 2002, "Time-domain passivity control of haptic interfaces", IEEE TRA 18(1)).
 
-The port is the tool, where the hand meets the device. The *observer* sums, every sample, the
-energy the user puts into the device (and through it into the virtual environment),
+The port is the tool, where the hand meets the device, restricted to the task axes named in
+``axes`` (the axes the stiff environment acts on, e.g. ["x", "y"] for a wall; all five by
+default). The *observer* sums, every sample, the energy the user puts into the device (and
+through it into the virtual environment),
 
     E[n] = E[n-1] - (F_T[n] + F_T[n-1]) / 2 . dx[n]      per task axis, or summed ("port"),
 
 with F_T the wrench the device applies to the hand (the force/torque sensor's readings at the
 ends of the last period) and dx = J (q[n] - q[n-1]) the tool's displacement over it from the
-encoder angles (world [dx, dy], tool-frame rotation) — a displacement, not a filtered velocity:
+encoder angles (world [dx, dy], tool-frame rotation) -- a displacement, not a filtered velocity:
 the observer sums the power of a reactive exchange (a spring pushed in and out), and a filter's
-phase lag of a few degrees would read more energy than the wall makes. A passive
-device never gives back more than it received: E >= 0. When E < 0 the *controller* adds a
-damping wrench that dissipates the excess within the sample,
+phase lag of a few degrees would read more energy than the wall makes. A passive device never
+gives back more than it received: E >= 0.
 
-    alpha = -E / (T |v|^2)   (clipped to the damping limit),   F <- F - alpha v,   E <- E + T alpha |v|^2,
+The *controller* adds a damping wrench when the energy it expects, E_exp = E + the dissipation
+it has commanded that the observer cannot have measured yet, is negative:
 
-so that the device looks passive at the port whatever the law and the virtual environment do
+    alpha = -E_exp / (T |v_f|^2)   (clipped to the damping limit),   dF = -alpha v_f,
+
+with v_f the port velocity dx/T through a first-order low-pass (``velocity_cutoff``): dx/T of
+quantised encoders is noise of one count per period, and a damper on it chatters near the
+Nyquist frequency. Because the observer reads the *measured* wrench, the commanded dissipation
+T alpha |v_f|^2 shows up in E a few samples later -- the hold and the trapezoid spread it over
+two readings, a command delay of d periods postpones it by d -- so it is counted in E_exp for
+those ``d + 2`` samples only, then left to the observer (counting it for ever would count it
+twice and let the device stay active on credit). The damping is added to the law's *reference*
+F_des (:meth:`haptic_pin.control.OpenLoopController.command`), so that a closed force loop
+renders it instead of removing it as an error.
+
+So the device looks passive at the port whatever the law and the virtual environment do
 (sampling, delay, a stiff wall, a lagging estimate). It needs no model. Its cost is
 transparency: the added damping is a force error the user feels; :attr:`PassivityLayer.added`
 records it. A window (``window`` [s]) lets the observer forget energy older than that (the
 "windowed" observer: old stored energy does not hide new active behaviour); 0 keeps it all.
 
-The layer is nonlinear (it switches on E < 0): the predictive analysis leaves it out (the loop's
-small-signal behaviour is the law's while E >= 0); the nonlinear simulation shows its effect.
+The layer is nonlinear (it switches on E_exp < 0): the predictive analysis leaves it out (the
+loop's small-signal behaviour is the law's while the layer is idle); the nonlinear simulation
+shows its effect.
 """
 
 from __future__ import annotations
@@ -34,6 +49,7 @@ import numpy as np
 
 from .environment import FULL_SCALE
 from .exceptions import ConfigError
+from .taskspace import N_TASK, TASK_AXES
 
 __all__ = ["PASSIVITY_MODES", "PassivityConfig", "PassivityLayer"]
 
@@ -48,12 +64,18 @@ class PassivityConfig:
 
     mode: str = "off"
     """"off", "axis" (an observer and a damper per task axis) or "port" (one observer of the
-    total energy, the damping along the velocity)."""
+    total energy on :attr:`axes`, the damping along the port velocity)."""
     window: float = 0.0
     """Observer window [s]: energy older than this is forgotten (0: the whole history)."""
     damping_limit: tuple[float, ...] = tuple(float(x) for x in FULL_SCALE / _REFERENCE_SPEED)
     """Largest added damping per axis [N s/m, N s/m, N m s/rad x 3]: the full-scale wrench at
     0.1 m/s and 1 rad/s (the drives' current limit bounds what can be rendered anyway)."""
+    axes: tuple[str, ...] = TASK_AXES
+    """The task axes of the port (names of :data:`~haptic_pin.taskspace.TASK_AXES`); the others
+    are neither observed nor damped."""
+    velocity_cutoff: float = 30.0
+    """Cut-off [Hz] of the first-order low-pass on the port velocity the damper acts along
+    (``inf``: the raw dx/T)."""
 
     def __post_init__(self):
         if self.mode not in PASSIVITY_MODES:
@@ -62,8 +84,17 @@ class PassivityConfig:
         if not (np.isfinite(self.window) and self.window >= 0):
             raise ConfigError(f"passivity.window must be >= 0 s, got {self.window}", "passivity.window")
         limit = np.asarray(self.damping_limit, dtype=float)
-        if limit.shape != (5,) or not np.all(np.isfinite(limit)) or np.any(limit < 0):
-            raise ConfigError("passivity.damping_limit must be five finite values >= 0", "passivity.damping_limit")
+        if limit.shape != (N_TASK,) or not np.all(np.isfinite(limit)) or np.any(limit < 0):
+            raise ConfigError(f"passivity.damping_limit must be {N_TASK} finite values >= 0", "passivity.damping_limit")
+        axes = tuple(self.axes)
+        unknown = [a for a in axes if a not in TASK_AXES]
+        if unknown or not axes or len(set(axes)) != len(axes):
+            raise ConfigError(f"passivity.axes must be distinct names of {', '.join(TASK_AXES)}, got {list(axes)}",
+                              "passivity.axes")
+        object.__setattr__(self, "axes", axes)
+        if not (self.velocity_cutoff > 0):  # NaN fails too
+            raise ConfigError(f"passivity.velocity_cutoff must be > 0 Hz, got {self.velocity_cutoff}",
+                              "passivity.velocity_cutoff")
 
 
 class PassivityLayer:
@@ -72,31 +103,41 @@ class PassivityLayer:
     Args:
         config: :class:`PassivityConfig`.
         period: control period T [s].
+        delay: the device's command delay [periods] (how long the damping takes to be measured).
     """
 
-    def __init__(self, config: PassivityConfig, period: float):
+    def __init__(self, config: PassivityConfig, period: float, delay: int = 0):
         self.config = config
         self.period = period
         self.per_axis = config.mode == "axis"
-        self.limit = np.asarray(config.damping_limit, dtype=float)
+        self.mask = np.array([axis in config.axes for axis in TASK_AXES])
+        self.limit = np.where(self.mask, np.asarray(config.damping_limit, dtype=float), 0.0)
         self.window = int(round(config.window / period)) if config.window > 0 else 0
+        self.in_flight_samples = int(delay) + 2
+        cutoff = config.velocity_cutoff
+        self._smoothing = 1.0 if not np.isfinite(cutoff) else float(1.0 - np.exp(-2.0 * np.pi * cutoff * period))
         self.reset()
 
     def reset(self) -> None:
-        self.energy = np.zeros(5 if self.per_axis else 1)
-        """Observed energy [J] per axis (or one for the port)."""
+        size = N_TASK if self.per_axis else 1
+        self.energy = np.zeros(size)
+        """Observed energy [J] per axis (or one for the port): what the readings say."""
+        self.expected = np.zeros(size)
+        """The energy the controller expects once its last dampings are measured [J]."""
         self._history = []  # the last ``window`` power samples (windowed observer)
+        self._in_flight = []  # the commanded dissipation of the last in_flight_samples samples [J]
         self._q = self._f = None  # the last sample's angles and reading
-        self.added = np.zeros(5)
+        self._v_filtered = np.zeros(N_TASK)
+        self.added = np.zeros(N_TASK)
         """The damping wrench added at the last sample [N, N m], shape (5,)."""
-        self.alpha = np.zeros(5)
+        self.alpha = np.zeros(N_TASK)
         """The damping of the last sample [N s/m, N m s/rad], shape (5,)."""
 
     def apply(self, wrench: np.ndarray, f_sensor: np.ndarray, jacobian: np.ndarray, q_ind: np.ndarray) -> np.ndarray:
         """The wrench to render [N, N m], shape (5,): ``wrench`` plus the controller's damping.
 
         Args:
-            wrench: what the law would render, shape (5,).
+            wrench: what the law would render (its reference F_des), shape (5,).
             f_sensor: the sensed wrench on the hand (the last reading), shape (5,).
             jacobian: task Jacobian at the measured angles, shape (5, n_ind).
             q_ind: the encoders' angles [rad], shape (n_ind,).
@@ -104,9 +145,11 @@ class PassivityLayer:
         T = self.period
         if self._q is None:
             self._q, self._f = q_ind, f_sensor
-        v_task = jacobian @ (q_ind - self._q) / T  # the displacement over the last period / T
+        v_task = np.where(self.mask, jacobian @ (q_ind - self._q) / T, 0.0)  # displacement / T
         power = -0.5 * (f_sensor + self._f) * v_task  # into the device, per axis [W]
         self._q, self._f = q_ind, f_sensor
+        self._v_filtered = self._v_filtered + self._smoothing * (v_task - self._v_filtered)
+        v_f = self._v_filtered
         if not self.per_axis:
             power = np.array([power.sum()])
         if self.window:
@@ -114,19 +157,21 @@ class PassivityLayer:
             if len(self._history) > self.window:
                 self.energy = self.energy - T * self._history.pop(0)
         self.energy = self.energy + T * power
-        alpha = np.zeros(5)
+        expected = self.energy + sum(self._in_flight, np.zeros_like(self.energy))
+        alpha = np.zeros(N_TASK)
         if self.per_axis:
-            active = (self.energy < 0) & (np.abs(v_task) > 1e-9)
-            alpha[active] = np.minimum(-self.energy[active] / (T * v_task[active] ** 2), self.limit[active])
-            dissipated = T * alpha * v_task**2
+            active = (expected < 0) & (np.abs(v_f) > 1e-9)
+            alpha[active] = np.minimum(-expected[active] / (T * v_f[active] ** 2), self.limit[active])
+            dissipation = T * alpha * v_f**2
         else:
-            speed2 = float(v_task @ v_task)
-            if self.energy[0] < 0 and speed2 > 1e-18:
-                alpha[:] = np.minimum(-self.energy[0] / (T * speed2), self.limit)
-            dissipated = np.array([T * float(alpha @ (v_task**2))])
-        self.energy = self.energy + dissipated
-        if self.window and self._history:
-            self._history[-1] = self._history[-1] + dissipated / T
+            speed2 = float(v_f @ v_f)
+            if expected[0] < 0 and speed2 > 1e-18:
+                alpha[:] = np.minimum(-expected[0] / (T * speed2), self.limit)
+            dissipation = np.array([T * float(alpha @ (v_f**2))])
+        self._in_flight.append(dissipation)
+        if len(self._in_flight) > self.in_flight_samples:
+            self._in_flight.pop(0)
+        self.expected = expected + dissipation
         self.alpha = alpha
-        self.added = -alpha * v_task
+        self.added = -alpha * v_f
         return wrench + self.added

@@ -1,6 +1,8 @@
 """The force laws as one protocol (registry, inertia-compensation choices) and the passivity
 layer (Hannaford & Ryu): each checked against what it must do in the simulation."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -8,7 +10,9 @@ from haptic_pin import ConfigError, Mechanism
 from haptic_pin.control import LAWS, ClosedLoopController, OpenLoopController, PIDGains, make_law
 from haptic_pin.environment import VirtualEnvironment
 from haptic_pin.passivity import PassivityConfig, PassivityLayer
+from haptic_pin.taskspace import TASK_AXES
 from haptic_pin.simulation import SimulationConfig, simulate
+from haptic_pin.simulation.config import load_config
 from haptic_pin.stability.predictive import predict, still_session
 
 
@@ -47,19 +51,51 @@ def test_rotation_scale_scales_the_rotational_gains_only():
     assert np.allclose(kd, [0.001, 0.001, 0.00025, 0.00025, 0.00025])
 
 
-def test_passivity_controller_keeps_the_observed_energy_nonnegative():
-    """Every sample: after the controller, E >= 0 unless the damping hit its limit, and the
-    added wrench is -alpha v with alpha >= 0."""
+def test_passivity_controller_keeps_the_expected_energy_nonnegative():
+    """Every sample: after the controller, the energy it expects (observed + its dissipation not
+    measured yet) is >= 0 unless the damping hit its limit; alpha >= 0, and the axes outside the
+    port are neither damped nor observed."""
     rng = np.random.default_rng(0)
-    for mode in ("axis", "port"):
-        layer = PassivityLayer(PassivityConfig(mode=mode), 1e-3)
+    for mode, axes in (("axis", TASK_AXES), ("port", TASK_AXES), ("port", ("x", "y"))):
+        layer = PassivityLayer(PassivityConfig(mode=mode, axes=axes), 1e-3)
         jac, q = np.eye(5), np.zeros(5)
+        outside = ~np.isin(TASK_AXES, axes)
         for _ in range(2000):
             q = q + rng.normal(scale=1e-4, size=5)
             layer.apply(np.zeros(5), rng.normal(scale=2.0, size=5), jac, q)
-            clipped = np.any(layer.alpha >= layer.limit - 1e-12)
-            assert np.all(layer.alpha >= 0)
-            assert clipped or np.all(layer.energy >= -1e-12)
+            clipped = np.any(layer.alpha[~outside] >= layer.limit[~outside] - 1e-12)
+            assert np.all(layer.alpha >= 0) and np.all(layer.added[outside] == 0)
+            assert clipped or np.all(layer.expected >= -1e-12)
+
+
+def test_passivity_layer_cancels_an_active_damper_without_counting_its_damping_twice():
+    """A closed form: the tool moves as x = A sin(w t) on x, the law renders an active damper
+    F = +b v (it feeds the hand b v^2), the sensor reads the rendered wrench one period later
+    (the hold). Without the layer the observed energy falls as -b int v^2; with it the layer
+    must dissipate just that: the energy stays bounded (a few samples' worth) and its mean
+    dissipation T alpha v_f . v equals b <v^2> to a few per cent (the filter's cos(lag)). Had it
+    counted its commanded dissipation for ever, the observer would read the measured damping
+    a second time and the device would run active on credit."""
+    T, b, A, w = 1e-3, 2.0, 0.01, 2 * np.pi * 2.0
+    n = 4000
+    t = np.arange(n) * T
+    x = A * np.sin(w * t)
+    layer = PassivityLayer(PassivityConfig(mode="port", axes=("x",)), T)
+    jac = np.eye(5)
+    reading = np.zeros(5)
+    energy, dissipated, generated = [], 0.0, 0.0
+    for k in range(1, n):
+        v = (x[k] - x[k - 1]) / T
+        rendered = layer.apply(np.array([b * v, 0, 0, 0, 0]), reading, jac, np.array([x[k], 0, 0, 0, 0]))
+        reading = rendered  # held over the next period, read at its end
+        energy.append(layer.energy[0])
+        if k > n // 2:
+            v_next = (x[min(k + 1, n - 1)] - x[k]) / T
+            dissipated += -layer.added[0] * v_next * T
+            generated += b * v * v_next * T
+    assert min(energy) > -20 * T * b * (A * w) ** 2  # bounded: ~20 samples of the peak power
+    assert abs(energy[-1]) < 20 * T * b * (A * w) ** 2
+    assert dissipated == pytest.approx(generated, rel=0.05)
 
 
 def test_passivity_layer_bounds_the_energy_of_free_space_with_inertia_compensation(mech):
@@ -101,3 +137,49 @@ def test_inertia_observer_is_a_law_state_and_widens_the_margin(mech):
     assert observed.k_max_sampled > 1.5 * predict(base, mech, refine=False).k_max_sampled
     with pytest.raises(ConfigError):  # the law refuses to run without its observer
         make_law("closed", mech, VirtualEnvironment(), PIDGains(inertia="observer"))
+
+
+BONE_PASSIVE = Path(__file__).resolve().parents[1] / "docs" / "bone_passive.toml"
+LIGHT_GRIP = {"stiffness": [75.0, 75.0, 0.025, 0.1875, 0.1875], "damping": [1.0, 1.0, 2.5e-4, 2.5e-3, 2.5e-3]}
+
+
+def test_passivity_layer_renders_bone_with_a_light_grip(mech):
+    """The tuned bone law (2483 N/m) with the hand's stiffness and damping / 4, the default
+    session, every imperfection: alone it limit-cycles into the current limit; with the layer
+    on the wall's port (x, y) the drives never saturate and the force error stays small."""
+    config = load_config(BONE_PASSIVE).replace({"hand": LIGHT_GRIP})
+    alone = simulate(config.replace({"passivity": {"mode": "off"}}), mech).loops["closed_loop"]
+    layered = simulate(config, mech).loops["closed_loop"]
+    assert alone.saturated.mean() > 0.1 and alone.metrics["fy"]["rms"] > 0.5
+    assert not layered.saturated.any() and layered.diverged_at is None
+    assert layered.metrics["fx"]["rms"] < 0.15 and layered.metrics["fy"]["rms"] < 0.15
+
+
+def test_a_sample_of_delay_grows_at_the_predicted_rate_and_the_layer_holds_it(mech):
+    """Bone with one period of command delay and no Coulomb friction (the small-signal loop the
+    analysis linearises): predicted unstable (k_max below 2483 N/m). Held still at the analysed
+    pose, the simulated mode grows at log(rho)/T, the predicted rate, until the current limit;
+    with the layer it does not grow and nothing saturates."""
+    from scipy.signal import butter, sosfiltfilt
+
+    from haptic_pin.stability.predictive import linearise
+
+    config = load_config(BONE_PASSIVE).replace({"device": {"delay": 1, "coulomb_friction": [0.0] * 5}})
+    bare = config.replace({"passivity": {"mode": "off"}})
+    prediction = predict(bare, mech, refine=False)
+    assert not prediction.stable and prediction.k_max_sampled < 2483.0
+    rate = np.log(prediction.spectral_radius) * config.rate  # [1/s]
+    session = still_session(bare, linearise(bare, mech)[1].pose, 2e-5, 3.0)
+    band = butter(4, [8.0, 30.0], btype="band", fs=config.rate, output="sos")
+
+    def envelope(loop):  # band RMS of the y force error over 0.5 s windows from 0.5 s to 2.5 s
+        e = sosfiltfilt(band, loop.error[:, 1])
+        return np.array([np.sqrt(np.mean(e[i:i + 500] ** 2)) for i in range(500, 2500, 500)])
+
+    alone = envelope(simulate(bare, mech, session).loops["closed_loop"])
+    measured = np.polyfit(0.5 * np.arange(len(alone)), np.log(alone), 1)[0]
+    assert measured == pytest.approx(rate, rel=0.1)
+    layered_loop = simulate(config, mech, session).loops["closed_loop"]
+    layered = envelope(layered_loop)
+    assert not layered_loop.saturated.any() and layered.max() < 0.05 * alone.max()
+    assert layered[-1] < 2 * layered[0]

@@ -286,3 +286,27 @@ def test_command_delay_shifts_the_open_loop_torque_in_replay():
     for d in (1, 3):
         delayed = simulate(base.replace({"device": {"delay": d}})).loops["open_loop"].tau
         assert np.array_equal(delayed[d:], plain[:-d]) and np.array_equal(delayed[:d], np.repeat(plain[:1], d, axis=0))
+
+
+def test_results_know_the_joint_names(mech, tmp_path):
+    """Per-joint arrays carry the sidecar's joint names: by-name access, per-joint metrics in
+    the summary (peak and RMS torque, recomputed here from the arrays), the names in the NPZ."""
+    from haptic_pin.simulation.output import write_results
+
+    config = SimulationConfig().replace({"session": {"duration": 0.3}, "control": "closed"})
+    result = simulate(config, mech)
+    loop = result.loops["closed_loop"]
+    assert result.joints == loop.joints == tuple(mech.independent_joints)
+    for i, name in enumerate(mech.independent_joints):
+        assert np.array_equal(loop.joint(name)["tau"], loop.tau[:, i])
+        assert np.array_equal(loop.joint(name)["q"], loop.q[:, i])
+        row = result.summary()["closed_loop"]["joints"][name]
+        assert row["peak_torque"] == np.abs(loop.tau[:, i]).max()
+        assert row["rms_torque"] == pytest.approx(np.sqrt(np.mean(loop.tau[:, i] ** 2)), rel=1e-12)
+    with pytest.raises(KeyError, match="motor_left"):
+        loop.joint("no_such_joint")
+    write_results(result, tmp_path / "out", plots=False)
+    with np.load(tmp_path / "out" / "timeseries.npz") as saved:
+        assert tuple(saved["joint_names"]) == result.joints
+    header = (tmp_path / "out" / "timeseries_closed_loop.csv").read_text().splitlines()[0].split(",")
+    assert [f"tau_{j}" for j in result.joints] == [c for c in header if c.startswith("tau_")]

@@ -403,6 +403,10 @@ def _coerce(value, current, hint, key: str):
         raise ConfigError(
             f"{key} must be a list of numbers (one per independent joint) or a table {{joint name = number}}", key
         )
+    if isinstance(current, tuple) and "str" in str(hint):  # a list of names, any length
+        if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(f"{key} must be a list of names", key)
+        return tuple(value)
     if isinstance(current, tuple):
         if not isinstance(value, (list, tuple)) or len(value) != len(current):
             raise ConfigError(f"{key} must be a list of {len(current)} numbers", key)

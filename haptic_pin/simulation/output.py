@@ -48,7 +48,7 @@ def _loop_table(result, loop, joints) -> tuple[list[str], np.ndarray]:
     return columns, data
 
 
-def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool = True) -> list[Path]:
+def write_results(result, folder: str | Path | ResultFolder, joints=None, plots: bool = True) -> list[Path]:
     """Write the time series, summary and figures of ``result`` into ``folder`` (created).
 
     Files: ``summary.json``; ``timeseries.npz`` (every array); ``timeseries_<loop>.csv`` per
@@ -60,7 +60,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool
         folder: target folder, or a :class:`~haptic_pin.resultdir.ResultFolder` opened before the
             run (a path may exist: the files of an earlier run there are replaced, other files
             are kept).
-        joints: names of the independent joints (CSV headers, Fig. 6).
+        joints: names of the independent joints (CSV headers, Fig. 6); default ``result.joints``.
 
     Returns:
         the paths written.
@@ -68,6 +68,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool
     Raises:
         OutputError: the folder cannot be written (names ``folder``).
     """
+    joints = tuple(result.joints if joints is None else joints)
     if not isinstance(folder, ResultFolder):
         folder = ResultFolder(folder, force=True, patterns=PATTERNS)
     with folder.writing() as staging:
@@ -78,6 +79,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool
             "q": result.trajectory.q,
             "v": result.trajectory.v,
             "a": result.trajectory.a,
+            "joint_names": np.array(joints, dtype=str),
         }
         for name, loop in result.loops.items():
             columns, data = _loop_table(result, loop, joints)

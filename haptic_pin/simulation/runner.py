@@ -71,6 +71,28 @@ class LoopResult:
     metrics: dict = field(default_factory=dict)
     diverged_at: float | None = None
     """Time [s] at which a coupled run left the workspace or blew up (then NaN after)."""
+    joints: tuple[str, ...] = ()
+    """Names of the independent joints: the columns of :attr:`q` and :attr:`tau`."""
+
+    def joint(self, name: str) -> dict:
+        """One joint's histories by its name: ``{"q": [rad] (N,), "tau": [N m] (N,)}``.
+
+        Raises:
+            KeyError: no independent joint of that name (the message lists them).
+        """
+        if name not in self.joints:
+            raise KeyError(f"no independent joint {name!r} (joints: {', '.join(self.joints)})")
+        i = self.joints.index(name)
+        return {"q": self.q[:, i], "tau": self.tau[:, i]}
+
+    def joint_metrics(self) -> dict:
+        """Per joint, by name: peak and RMS torque [N m] (NaN samples of a diverged run left out)."""
+        out = {}
+        for i, name in enumerate(self.joints):
+            tau = self.tau[:, i][np.isfinite(self.tau[:, i])]
+            out[name] = {"peak_torque": float(np.abs(tau).max()) if tau.size else float("nan"),
+                         "rms_torque": float(np.sqrt(np.mean(tau**2))) if tau.size else float("nan")}
+        return out
 
     @property
     def error(self) -> np.ndarray:
@@ -98,6 +120,8 @@ class SimulationResult:
     """{"open_loop": LoopResult, "closed_loop": LoopResult} (those that were run)."""
     wall_time: dict
     """Seconds spent: {"prepare": ..., "open_loop": ..., "closed_loop": ...}."""
+    joints: tuple[str, ...] = ()
+    """Names of the independent joints (the columns of every per-joint array)."""
 
     @property
     def time(self) -> np.ndarray:
@@ -117,6 +141,7 @@ class SimulationResult:
             out[name] = dict(loop.metrics)
             out[name]["saturated_fraction"] = float(np.mean(loop.saturated))
             out[name]["diverged_at"] = loop.diverged_at
+            out[name]["joints"] = loop.joint_metrics()
         out["parameters"] = self.config.to_dict()
         out["session"] = {
             "source": self.session.source,
@@ -124,6 +149,7 @@ class SimulationResult:
             "samples": len(self.session.time),
             "desired_peak": dict(zip(AXES, np.abs(next(iter(self.loops.values())).f_des).max(axis=0).tolist())),
         }
+        out["joints"] = list(self.joints)
         out["full_scale"] = dict(zip(AXES, FULL_SCALE.tolist()))
         out["wall_time"] = self.wall_time
         return out
@@ -242,7 +268,7 @@ def simulate(
         t0 = _time.perf_counter()
         passivity = None
         if config.passivity.mode != "off":
-            passivity = PassivityLayer(config.passivity, 1.0 / config.rate)
+            passivity = PassivityLayer(config.passivity, 1.0 / config.rate, config.device.delay)
         # the model given, with its own warm starts
         controller = make_law(
             law,
@@ -259,9 +285,10 @@ def simulate(
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:
             loop = _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress)
-        loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
+        metrics = force_error_metrics(traj.time, loop.error, config.steady_start)
+        loops[name] = dataclasses.replace(loop, metrics=metrics, joints=tuple(mech.independent_joints))
         wall[name] = _time.perf_counter() - t0
-    return SimulationResult(config, session, traj, loops, wall)
+    return SimulationResult(config, session, traj, loops, wall, tuple(mech.independent_joints))
 
 
 def _observer(config: SimulationConfig, mech):
@@ -347,11 +374,12 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
-            f_in = force_command(f_des[k], reading, sat, period)
-        else:  # the reading is the previous sample's: compare it with that sample's F_des
-            f_in = force_command(f_des[k], reading, sat, period, f_des[k - 1] if k else f_des[0])
-        if layer is not None:
-            f_in = layer.apply(f_in, reading, estimates.jacobian[k], estimates.q_ind[k])
+        reference, of_reading = f_des[k], None if hold else (f_des[k - 1] if k else f_des[0])
+        if layer is not None:  # its damping joins the reference, as in the law's command
+            reference = layer.apply(reference, reading, estimates.jacobian[k], estimates.q_ind[k])
+            of_reading = None if of_reading is None else of_reading + layer.added
+        # without the hold the reading is the previous sample's: compared with that sample's F_des
+        f_in = force_command(reference, reading, sat, period, of_reading)
         tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
         if pending:
             pending.append(tau_applied)
