@@ -310,3 +310,18 @@ def test_results_know_the_joint_names(mech, tmp_path):
         assert tuple(saved["joint_names"]) == result.joints
     header = (tmp_path / "out" / "timeseries_closed_loop.csv").read_text().splitlines()[0].split(",")
     assert [f"tau_{j}" for j in result.joints] == [c for c in header if c.startswith("tau_")]
+
+
+def test_soft_tissue_closed_loop_tracks_the_sensor_to_its_bias(mech):
+    """Replay at 331 N/m, no inertia feed-forward, every imperfection: the integral drives the
+    *reading* to F_des, so the steady error F_T - F_des is minus the sensor's bias (what taring
+    leaves, 0.2 % FS per axis) plus the law's own share; with the bias removed that share is
+    below 0.03 % FS on every axis, and the RMS on x, y below 0.03 N."""
+    config = SimulationConfig().replace({"control": "closed", "controller": {"inertia": "none"}})
+    bias = np.asarray(config.sensor.bias) / FULL_SCALE * 100  # [% FS]
+    with_bias = simulate(config, mech).loops["closed_loop"].metrics
+    without = simulate(config.replace({"sensor": {"bias": [0.0] * 5}}), mech).loops["closed_loop"].metrics
+    for i, axis in enumerate(AXES):
+        assert abs(without[axis]["steady_mean_percent_fs"]) < 0.03
+        assert with_bias[axis]["steady_mean_percent_fs"] == pytest.approx(-bias[i], abs=0.03)
+    assert with_bias["fx"]["rms"] < 0.03 and with_bias["fy"]["rms"] < 0.03
