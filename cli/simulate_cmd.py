@@ -223,6 +223,14 @@ def _table(result) -> None:
             )
         if loop.diverged_at is not None:
             click.echo(f"{'':12}diverged at t = {loop.diverged_at:.3f} s (left the workspace)")
+        layer = loop.passivity_metrics()
+        if layer is not None:
+            added = layer["added_rms"] or {}
+            click.echo(
+                f"{'':12}passivity layer: damped {100 * layer['active_fraction']:.1f} % of the samples, added RMS "
+                f"fx {added.get('fx', float('nan')):.3g} N, fy {added.get('fy', float('nan')):.3g} N; observed energy "
+                f"min {1e3 * layer['min_energy']:.3g} mJ, final {1e3 * layer['final_energy']:.3g} mJ"
+            )
         saturated = float(loop.saturated.mean())
         if saturated > 0:
             click.echo(f"{'':12}drives saturated (current limit) {100 * saturated:.1f} % of the time")

@@ -16,9 +16,10 @@ phase lag of a few degrees would read more energy than the wall makes. A passive
 gives back more than it received: E >= 0.
 
 The *controller* adds a damping wrench when the energy it expects, E_exp = E + the dissipation
-it has commanded that the observer cannot have measured yet, is negative:
+it has commanded that the observer cannot have measured yet, is below -E_m (``energy_margin``,
+0 by default: the observer's own error, see :attr:`PassivityConfig.energy_margin`):
 
-    alpha = -E_exp / (T |v_f|^2)   (clipped to the damping limit),   dF = -alpha v_f,
+    alpha = -(E_exp + E_m) / (T |v_f|^2)   (clipped to the damping limit),   dF = -alpha v_f,
 
 with v_f the port velocity dx/T through a first-order low-pass (``velocity_cutoff``): dx/T of
 quantised encoders is noise of one count per period, and a damper on it chatters near the
@@ -76,6 +77,11 @@ class PassivityConfig:
     velocity_cutoff: float = 30.0
     """Cut-off [Hz] of the first-order low-pass on the port velocity the damper acts along
     (``inf``: the raw dx/T)."""
+    energy_margin: float = 0.0
+    """[J] The controller acts on the deficit beyond this: E_exp < -energy_margin. The observer's
+    own error -- encoder quantisation, |F_T| times one count's tool displacement per count (about
+    0.05 mJ at 2 N on the paper's device), and the sensor's bias times the travel -- reads as
+    phantom deficits that a zero margin damps (0: the textbook controller)."""
 
     def __post_init__(self):
         if self.mode not in PASSIVITY_MODES:
@@ -92,6 +98,9 @@ class PassivityConfig:
             raise ConfigError(f"passivity.axes must be distinct names of {', '.join(TASK_AXES)}, got {list(axes)}",
                               "passivity.axes")
         object.__setattr__(self, "axes", axes)
+        if not (np.isfinite(self.energy_margin) and self.energy_margin >= 0):
+            raise ConfigError(f"passivity.energy_margin must be >= 0 J, got {self.energy_margin}",
+                              "passivity.energy_margin")
         if not (self.velocity_cutoff > 0):  # NaN fails too
             raise ConfigError(f"passivity.velocity_cutoff must be > 0 Hz, got {self.velocity_cutoff}",
                               "passivity.velocity_cutoff")
@@ -158,15 +167,16 @@ class PassivityLayer:
                 self.energy = self.energy - T * self._history.pop(0)
         self.energy = self.energy + T * power
         expected = self.energy + sum(self._in_flight, np.zeros_like(self.energy))
+        deficit = -(expected + self.config.energy_margin)  # > 0: to dissipate
         alpha = np.zeros(N_TASK)
         if self.per_axis:
-            active = (expected < 0) & (np.abs(v_f) > 1e-9)
-            alpha[active] = np.minimum(-expected[active] / (T * v_f[active] ** 2), self.limit[active])
+            active = (deficit > 0) & (np.abs(v_f) > 1e-9)
+            alpha[active] = np.minimum(deficit[active] / (T * v_f[active] ** 2), self.limit[active])
             dissipation = T * alpha * v_f**2
         else:
             speed2 = float(v_f @ v_f)
-            if expected[0] < 0 and speed2 > 1e-18:
-                alpha[:] = np.minimum(-expected[0] / (T * speed2), self.limit)
+            if deficit[0] > 0 and speed2 > 1e-18:
+                alpha[:] = np.minimum(deficit[0] / (T * speed2), self.limit)
             dissipation = np.array([T * float(alpha @ (v_f**2))])
         self._in_flight.append(dissipation)
         if len(self._in_flight) > self.in_flight_samples:

@@ -86,6 +86,9 @@ def write_results(result, folder: str | Path | ResultFolder, joints=None, plots:
             np.savetxt(staging / f"timeseries_{name}.csv", data, delimiter=",", header=",".join(columns), comments="")
             for key in ("f_des", "f_user", "f_sensor", "tau", "q", "saturated"):
                 arrays[f"{name}_{key}"] = getattr(loop, key)
+            if loop.passivity is not None:
+                arrays[f"{name}_passivity_energy"] = loop.passivity["energy"]
+                arrays[f"{name}_passivity_added"] = loop.passivity["added"]
         np.savez_compressed(staging / "timeseries.npz", **arrays)
         if plots:
             _figures(result, staging, joints)
@@ -95,7 +98,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints=None, plots:
 def _figures(result, folder: Path, joints) -> None:
     import matplotlib.pyplot as plt
 
-    from .plots import plot_actuator_angles, plot_desired_forces, plot_force_errors, plot_path
+    from .plots import plot_actuator_angles, plot_desired_forces, plot_force_errors, plot_passivity, plot_path
 
     plot_path(result).savefig(folder / "fig05_path.png", dpi=110)
     plot_actuator_angles(result, joints).savefig(folder / "fig06_actuator_angles.png", dpi=110)
@@ -104,4 +107,7 @@ def _figures(result, folder: Path, joints) -> None:
         if name in result.loops:
             fig = plot_force_errors(result.loops[name], result.time, figure)
             fig.savefig(folder / f"{file}_{name}_errors.png", dpi=110)
+    for name, loop in result.loops.items():
+        if loop.passivity is not None:
+            plot_passivity(loop, result.time).savefig(folder / f"fig11_{name}_passivity.png", dpi=110)
     plt.close("all")

@@ -91,11 +91,34 @@ def plot_force_errors(loop, time, figure: str):
     return _per_axis(time, loop.error, title, "error ", bands=bands, band_label="±5 % of full scale")
 
 
+def plot_passivity(loop, time):
+    """The passivity layer at work: the energy its observer reads [J] and the damping wrench
+    it added on x, y [N] (its transparency cost), against time [s]."""
+    record = loop.passivity
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 4.2), sharex=True)
+    energy = record["energy"]
+    labels = ["port"] if energy.shape[1] == 1 else list(AXES)
+    for column, label in zip(energy.T, labels):
+        top.plot(time, 1e3 * column, lw=0.8, label=label)
+    top.axhline(0.0, color="0.4", lw=0.6, ls=":")
+    top.set_ylabel("observed energy [mJ]")
+    top.legend(fontsize=7, ncol=5)
+    for i, axis in enumerate(AXES[:2]):
+        bottom.plot(time, record["added"][:, i], lw=0.6, label=f"added {axis}")
+    bottom.set_ylabel("added damping [N]")
+    bottom.set_xlabel("t [s]")
+    bottom.legend(fontsize=7)
+    top.set_title(f"{loop.name.replace('_', ' ')}: passivity observer and controller", fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
 FIGURES = {
     "fig05_path.png": "tool path against the desired path (Fig. 5)",
     "fig06_actuator_angles.png": "actuator angles from inverse kinematics (Fig. 6)",
     "fig07_desired_forces.png": "desired forces F_r (Fig. 7)",
     "fig08_open_loop_errors.png": "open-loop force errors (Fig. 8)",
     "fig10_closed_loop_errors.png": "closed-loop force errors (Fig. 10)",
+    "fig11_<loop>_passivity.png": "the passivity layer's observed energy and added damping (with a layer)",
 }
 """File names written by :func:`haptic_pin.simulation.write_results`, and what each shows."""

@@ -73,6 +73,25 @@ class LoopResult:
     """Time [s] at which a coupled run left the workspace or blew up (then NaN after)."""
     joints: tuple[str, ...] = ()
     """Names of the independent joints: the columns of :attr:`q` and :attr:`tau`."""
+    passivity: dict | None = None
+    """The passivity layer's record when it ran: ``energy`` [J] (N, 5) per axis or (N, 1) for
+    the port (what the observer reads), ``added`` [N, N m] (N, 5) (the damping wrench it added
+    to the reference: its transparency cost); None without the layer."""
+
+    def passivity_metrics(self) -> dict | None:
+        """The layer's summary: final and lowest observed energy [J], the fraction of samples it
+        damped, and the RMS of its added wrench per axis [N, N m] (NaN samples left out)."""
+        if self.passivity is None:
+            return None
+        energy, added = self.passivity["energy"].sum(axis=1), self.passivity["added"]
+        ok = np.isfinite(energy) & np.all(np.isfinite(added), axis=1)
+        energy, added = energy[ok], added[ok]
+        return {
+            "final_energy": float(energy[-1]) if energy.size else float("nan"),
+            "min_energy": float(energy.min()) if energy.size else float("nan"),
+            "active_fraction": float(np.mean(np.any(added != 0.0, axis=1))) if energy.size else float("nan"),
+            "added_rms": dict(zip(AXES, np.sqrt(np.mean(added**2, axis=0)).tolist())) if energy.size else None,
+        }
 
     def joint(self, name: str) -> dict:
         """One joint's histories by its name: ``{"q": [rad] (N,), "tau": [N m] (N,)}``.
@@ -142,6 +161,8 @@ class SimulationResult:
             out[name]["saturated_fraction"] = float(np.mean(loop.saturated))
             out[name]["diverged_at"] = loop.diverged_at
             out[name]["joints"] = loop.joint_metrics()
+            if loop.passivity is not None:
+                out[name]["passivity"] = loop.passivity_metrics()
         out["parameters"] = self.config.to_dict()
         out["session"] = {
             "source": self.session.source,
@@ -364,6 +385,7 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
     force_command = controller.force_command
     layer = controller.passivity
+    record = _PassivityRecord(n, layer)
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet); without
     # the hold, the first tick's reading (the previous sample's) is of that command too
@@ -378,6 +400,7 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         if layer is not None:  # its damping joins the reference, as in the law's command
             reference = layer.apply(reference, reading, estimates.jacobian[k], estimates.q_ind[k])
             of_reading = None if of_reading is None else of_reading + layer.added
+            record.add(k, layer)
         # without the hold the reading is the previous sample's: compared with that sample's F_des
         f_in = force_command(reference, reading, sat, period, of_reading)
         tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
@@ -390,7 +413,8 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
         if progress is not None and k % 500 == 499:
             progress(500)
-    return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
+    return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated,
+                      passivity=record.arrays())
 
 
 def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
@@ -403,6 +427,7 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
     loop.start(traj.q[0], traj.v[0], traj.a[0])
+    record = _PassivityRecord(n, controller.passivity)
     diverged = None
     for k in range(n):
         kn = min(k + 1, n - 1)
@@ -414,9 +439,28 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
             f_user[k:], f_des[k:], tau_out[k:], q_out[k:] = np.nan, np.nan, np.nan, np.nan
             break
         f_sensor[k], saturated[k] = loop.reading, loop.saturated
+        record.add(k, controller.passivity)
         if progress is not None and k % 500 == 499:
             progress(500)
-    return LoopResult(name, f_des, f_user, f_sensor, tau_out, q_out, saturated, diverged_at=diverged)
+    return LoopResult(name, f_des, f_user, f_sensor, tau_out, q_out, saturated, diverged_at=diverged,
+                      passivity=record.arrays())
+
+
+class _PassivityRecord:
+    """The passivity layer's energy and added wrench, sample by sample (nothing without a layer)."""
+
+    def __init__(self, n: int, layer):
+        self.energy = self.added = None
+        if layer is not None:
+            self.energy = np.full((n, len(layer.energy)), np.nan)
+            self.added = np.full((n, 5), np.nan)
+
+    def add(self, k: int, layer) -> None:
+        if self.energy is not None:
+            self.energy[k], self.added[k] = layer.energy, layer.added
+
+    def arrays(self) -> dict | None:
+        return None if self.energy is None else {"energy": self.energy, "added": self.added}
 
 
 def _reference(mech: Mechanism, traj: JointTrajectory):
