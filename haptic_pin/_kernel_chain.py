@@ -95,13 +95,15 @@ class KernelChain(ClosedChain):
         tolerance=1e-14,
         max_iterations=30,
         urdf_xml: str = "",
+        *,
+        task=None,
     ):
         if _kernel is None:
             raise ModelError(
                 f"the compiled kernel haptic_pin._kernel is not available ({_IMPORT_ERROR}): "
                 "reinstall haptic-pin with a C++ compiler, or use backend='python'"
             )
-        super().__init__(model, loops, independent_joints, tool_frame, passive_seed, tolerance, max_iterations)
+        super().__init__(model, loops, independent_joints, tool_frame, passive_seed, tolerance, max_iterations, task=task)
         self._urdf_xml = urdf_xml
         self._kernel = None
         self.sync()
@@ -139,6 +141,7 @@ class KernelChain(ClosedChain):
                 loops,
                 [int(i) for i in self.idx_ind],
                 int(self.tool_frame),
+                np.ascontiguousarray(self.task.selection, dtype=np.float64),
                 np.ascontiguousarray(self._q_warm, dtype=np.float64),
                 float(self.tolerance),
                 int(self.max_iterations),
@@ -226,15 +229,15 @@ class KernelChain(ClosedChain):
             raise self._failure()
 
     def solve_pose(self, x_task, target_rotation, q_start, tolerance, max_iterations) -> np.ndarray:
-        """``Mechanism._solve_pose`` in C++: Newton on [loop residual; tool x, y error;
-        log3(R_target^T R)] over the whole q from q_start; the result wrapped (a new array).
+        """``Mechanism._solve_pose`` in C++: Newton on [loop residual; the task rows of
+        [p - p_target; log3(R_target^T R)]] over the whole q from q_start; the result wrapped (a new array).
 
         Raises:
             LoopClosureError: no convergence ("pose ... is out of reach").
         """
         q = np.empty(self.model.nv)
         status = self._kernel.solve_pose(
-            np.ascontiguousarray(x_task[:2], dtype=np.float64),
+            np.ascontiguousarray(self.task.pose_targets(x_task), dtype=np.float64),
             np.ascontiguousarray(target_rotation, dtype=np.float64),
             np.ascontiguousarray(q_start, dtype=np.float64),
             float(tolerance),
@@ -248,12 +251,18 @@ class KernelChain(ClosedChain):
 
     def ik_along(self, poses, lower, upper, tolerance, max_iterations) -> tuple[np.ndarray, np.ndarray, int]:
         """The inverse kinematics along a session in C++ (see
-        ``Mechanism.closed_inverse_kinematics_along``): (q_ind (N, 5), q (N, nq), samples done)."""
+        ``Mechanism.closed_inverse_kinematics_along``): (q_ind (N, n_ind), q (N, nq), samples done)."""
+        task = self.task
         poses = np.ascontiguousarray(poses, dtype=np.float64)
         n = len(poses)
+        targets = poses.copy()
+        targets[:, task.rotation] = 0.0
+        angles = np.zeros((n, 3))
+        angles[:, task.rotation_axes] = poses[:, task.rotation]
         q_ind, q = np.empty((n, self.n_ind)), np.empty((n, self.model.nv))
         done = self._kernel.ik_along(
-            poses,
+            targets,
+            angles,
             np.ascontiguousarray(lower, dtype=np.float64),
             np.ascontiguousarray(upper, dtype=np.float64),
             np.ascontiguousarray(self._lower, dtype=np.float64),
@@ -278,8 +287,9 @@ class KernelChain(ClosedChain):
     def state(self, q_ind: np.ndarray, v_ind: np.ndarray, jacobian_dot_v: bool = True) -> ChainState:
         nv, n = self.model.nv, self.n_ind
         q, v, S, drift = np.empty(nv), np.empty(nv), np.empty((nv, n)), np.empty(nv)
-        jac, pos, rot = np.empty((5, n)), np.empty(3), np.empty((3, 3))
-        jdv = np.empty(5) if jacobian_dot_v else _EMPTY
+        n_task = self.task.n
+        jac, pos, rot = np.empty((n_task, n)), np.empty(3), np.empty((3, 3))
+        jdv = np.empty(n_task) if jacobian_dot_v else _EMPTY
         if self._kernel.state(q_ind, v_ind, q, v, S, drift, jac, jdv, pos, rot, True, jacobian_dot_v):
             raise self._failure()
         st = KernelChainState(q, v, S, drift, jac, jdv if jacobian_dot_v else None, pos, rot)
@@ -297,7 +307,7 @@ class KernelChain(ClosedChain):
             np.empty((n, nv)),
             np.empty((n, nv, n_ind)),
             np.empty((n, nv)),
-            np.empty((n, 5, n_ind)),
+            np.empty((n, self.task.n, n_ind)),
             np.empty((n, 3)),
             np.empty((n, 3, 3)),
         )
@@ -345,7 +355,8 @@ class KernelChain(ClosedChain):
 
     def task_space_terms(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """M_m, V_m, G_m at a state with Jdot v (see :func:`haptic_pin.dynamics.task_space_terms`)."""
-        M_m, V_m, G_m = np.empty((5, 5)), np.empty(5), np.empty(5)
+        m = self.task.n
+        M_m, V_m, G_m = np.empty((m, m)), np.empty(m), np.empty(m)
         status = self._kernel.task_terms(
             state.q, state.v, state.S, state.drift, state.jacobian, state.jacobian_dot_v, M_m, V_m, G_m
         )
@@ -381,7 +392,8 @@ class KernelChain(ClosedChain):
 
     def task_dynamics_ind(self, q_ind, v_ind):
         """(M_m, V_m, G_m, J) in one call (``Mechanism.task_dynamics``), or None (see above)."""
-        M_m, V_m, G_m, jac = np.empty((5, 5)), np.empty(5), np.empty(5), np.empty((5, self.n_ind))
+        m = self.task.n
+        M_m, V_m, G_m, jac = np.empty((m, m)), np.empty(m), np.empty(m), np.empty((m, self.n_ind))
         try:
             status = self._kernel.task_dynamics_ind(q_ind, v_ind, M_m, V_m, G_m, jac)
         except (TypeError, ValueError):

@@ -8,9 +8,11 @@ Notation (all arrays float64):
     S           velocity map, v = S v_ind, shape (nv, n_ind), with J_c S = 0.
     drift       Sdot v_ind, shape (nv,): the accelerations a = S a_ind + Sdot v_ind satisfy
                 J_c a + Jdot_c v = 0.
-    J           task Jacobian, shape (5, n_ind) for the paper's device: v_task = J v_ind with
-                v_task = [xdot, ydot] of the tool point in WORLD [m/s] and the angular velocity
-                [omega_x', omega_y', omega_z'] of the tool in the tool frame (LOCAL) [rad/s].
+    J           task Jacobian, shape (n_task, n_ind): v_task = J v_ind with v_task the rows of
+                the task (:class:`haptic_pin.taskspace.TaskSpace`), P [pdot; omega]: the tool
+                point's velocity in WORLD [m/s] along the translation rows and the tool's angular
+                velocity in the tool frame (LOCAL) [rad/s] about the rotation rows. For the
+                paper's device, [xdot, ydot, omega_x', omega_y', omega_z'], shape (5, n_ind).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from scipy.linalg.lapack import dgesv as _dgesv
 
 from .exceptions import AssemblyModeError, LoopClosureError, ModelError
 from .model import PointLoop
+from .taskspace import PAPER_TASK, TaskSpace
 
 __all__ = ["ChainState", "ChainStates", "ClosedChain", "JointState", "euler_zyx", "rotation_zyx"]
 
@@ -144,6 +147,7 @@ class ClosedChain:
         passive_seed: initial values of passive joints {name: value}, choosing the assembly mode.
         tolerance: loop residual accepted [m].
         max_iterations: Newton iterations before giving up.
+        task: the task rows of J (default: the paper's five, :data:`~haptic_pin.taskspace.PAPER_TASK`).
     """
 
     def __init__(
@@ -155,7 +159,10 @@ class ClosedChain:
         passive_seed: dict[str, float] | None = None,
         tolerance: float = 1e-14,
         max_iterations: int = 30,
+        *,
+        task: TaskSpace | None = None,
     ):
+        self.task = task or PAPER_TASK
         self.model = model
         self.data = model.createData()
         self.loops = loops
@@ -437,14 +444,15 @@ class ClosedChain:
         # the tool's task Jacobian over the tree: [xdot, ydot] in world, angular velocity in
         # LOCAL (the joint Jacobians were computed at q by close())
         jac_world, jac_local = self._tool_jacobians()
-        jac_tree = np.concatenate((jac_world[:2], jac_local[3:]))
+        task = self.task
+        jac_tree = task.rows_of(np.concatenate((jac_world[:3], jac_local[3:])))
         # tool acceleration at a = drift: classical point acceleration in world (it carries the
         # w x v term), angular acceleration in LOCAL; both affine in a, slope jac_tree
         jac_dot_v = None
         if jacobian_dot_v:
             acc_point = pin.getFrameClassicalAcceleration(model, data, frame, LOCAL_WORLD_ALIGNED).linear
             acc_angular = pin.getFrameAcceleration(model, data, frame, LOCAL).angular
-            jac_dot_v = np.concatenate((acc_point[:2], acc_angular)) + jac_tree @ drift
+            jac_dot_v = task.rows_of(np.concatenate((acc_point, acc_angular))) + jac_tree @ drift
         placement = data.oMf[frame]
         return ChainState(
             q, v, S, drift, jac_tree @ S, jac_dot_v, placement.translation.copy(), placement.rotation.copy()
@@ -473,11 +481,12 @@ class ClosedChain:
         n, nv, n_c, n_pas = len(q_ind), self.model.nv, self.n_constraints, self._n_pas
         placements, frame = self.data.oMf, self.tool_frame
         jac_c = np.zeros((n, n_c, nv))
-        jac_tree, position, rotation = np.empty((n, 5, nv)), np.empty((n, 3)), np.empty((n, 3, 3))
+        task = self.task
+        jac_tree, position, rotation = np.empty((n, task.n, nv)), np.empty((n, 3)), np.empty((n, 3, 3))
 
         def keep_tool_terms(k):  # at a configuration just closed, its joint Jacobians in self.data
             jac_world, jac_local = self._tool_jacobians()
-            jac_tree[k, :2], jac_tree[k, 2:] = jac_world[:2], jac_local[3:]
+            jac_tree[k] = task.rows_of(np.concatenate((jac_world[:3], jac_local[3:])))
             placement = placements[frame]
             position[k], rotation[k] = placement.translation, placement.rotation
 

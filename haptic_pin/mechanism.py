@@ -38,7 +38,7 @@ from .model import (
     load_spec,
     parse_urdf,
 )
-from .taskspace import N_TASK, TASK_AXES
+from .taskspace import N_TASK, PAPER_TASK, TASK_AXES, TaskSpace
 
 __all__ = ["BACKENDS", "Mechanism", "N_TASK", "TASK_AXES"]
 
@@ -61,6 +61,9 @@ class Mechanism:
         passive_joints: names of the other joints, solved by loop closure.
         actuators: one :class:`Actuator` per independent joint (unit drive if not declared).
         tool_frame: name of the task frame.
+        task: the task space (:class:`~haptic_pin.taskspace.TaskSpace`): the rows of every task
+            vector, their names and full scales (the sidecar's ``[task]``; the paper's five
+            directions when it declares none).
         home: q_ind of the home pose [rad]: the workspace centre with the tool axes along the world
             axes, or (no five-dof workspace declared) the middle of the joint ranges.
         backend: "kernel" (compiled) or "python" (see :data:`BACKENDS`); every state and
@@ -80,6 +83,7 @@ class Mechanism:
         self.spec = spec
         self.model = build_model(self.urdf_path, spec)
         self.data = self.model.createData()
+        self.task: TaskSpace = spec.task or PAPER_TASK
         self.loop_links = [(loop.link_a, loop.link_b) for loop in spec.loops]
         self.independent_joints = tuple(spec.independent_joints)
         tool = spec.tool_frame or self._last_link()
@@ -94,9 +98,9 @@ class Mechanism:
             spec.passive_seed,
         )
         if backend == "kernel":
-            self.chain = KernelChain(*chain_args, urdf_xml=Path(self.urdf_path).read_text())
+            self.chain = KernelChain(*chain_args, urdf_xml=Path(self.urdf_path).read_text(), task=self.task)
         else:
-            self.chain = ClosedChain(*chain_args)
+            self.chain = ClosedChain(*chain_args, task=self.task)
         names = self.model.names
         by_v = {self.model.joints[i].idx_v: names[i] for i in range(1, self.model.njoints)}
         self.passive_joints = tuple(by_v[i] for i in self.chain.idx_pas)
@@ -111,6 +115,7 @@ class Mechanism:
         """Upper limits of q_ind, shape (n_ind,)."""
         self.home = self._find_home()
         self.chain.set_home(self.chain.close(self.home))
+        self._check_task_rank()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -205,15 +210,52 @@ class Mechanism:
 
     def _find_home(self) -> np.ndarray:
         """IK of the workspace centre with the tool axes along the world axes; else the seed."""
-        if self.spec.workspace_centre is None or self.n_ind != N_TASK:
+        if self.spec.workspace_centre is None or self.n_ind != self.task.n:
             # the middle of the independent joints' ranges (0 where the URDF sets no limits)
             limited = np.isfinite(self.lower_limits) & np.isfinite(self.upper_limits)
             middle = np.zeros(self.n_ind)
             middle[limited] = 0.5 * (self.lower_limits[limited] + self.upper_limits[limited])
             q = self.chain.close(middle)
             return q[self.chain.idx_ind].copy()
-        x, y = self.spec.workspace_centre
-        return self.inverse_kinematics([x, y, 0.0, 0.0, 0.0])
+        pose = np.zeros(self.task.n)
+        pose[self.task.translation] = self.spec.workspace_centre
+        return self.inverse_kinematics(pose)
+
+    def _check_task_rank(self, samples: int = 8, seed: int = 0) -> None:
+        """Raise when a task row is one the mechanism cannot move along: the task Jacobian
+        rank-deficient at home and at ``samples`` random poses about it (within the joint limits,
+        0.3 rad around home). The warm start is left as it was.
+
+        Raises:
+            ModelError: naming the row (the largest component of the left null vector).
+        """
+        if self.n_ind != self.task.n:
+            return
+        rng = np.random.default_rng(seed)
+        warm = self.chain.warm_state()
+        worst = None
+        try:
+            for k in range(samples + 1):
+                q_ind = self.home if k == 0 else self.home + rng.uniform(-0.3, 0.3, self.n_ind)
+                q_ind = np.clip(q_ind, self.lower_limits, self.upper_limits)
+                try:
+                    jac = self.chain.state(q_ind, np.zeros(self.n_ind), False).jacobian
+                except LoopClosureError:
+                    continue
+                u, sing, _ = np.linalg.svd(jac)
+                if sing[-1] > 1e-9 * max(sing[0], 1e-300):
+                    return  # full rank here
+                worst = u[:, -1]
+        finally:
+            self.chain.set_warm_state(warm)
+        if worst is None:
+            return  # (no pose to check: the closure reports its own errors)
+        row = self.task.axes[int(np.argmax(np.abs(worst)))]
+        raise ModelError(
+            f"the mechanism cannot move along task row {row!r}: the task Jacobian is singular at every pose "
+            f"sampled (declare task rows the tool can move along)",
+            self.spec.path,
+        )
 
     # ------------------------------------------------------------------ input checks
     def _q_ind(self, q_ind) -> np.ndarray:
@@ -223,9 +265,10 @@ class Mechanism:
         return as_vector(v_ind, self.n_ind, name)
 
     def _require_task(self) -> None:
-        if self.n_ind != N_TASK:
+        if self.n_ind != self.task.n:
+            names = "x, y, X', Y', Z'" if self.task.is_paper else ", ".join(self.task.axes)
             raise ModelError(
-                f"task-space quantities need {N_TASK} independent joints (x, y, X', Y', Z'); "
+                f"task-space quantities need {self.task.n} independent joints ({names}); "
                 f"this mechanism has {self.n_ind}"
             )
 
@@ -280,7 +323,9 @@ class Mechanism:
             pin.forwardKinematics(self.model, self.chain.data, q)
 
     def task_coordinates(self, q_ind) -> np.ndarray:
-        """Task pose [x, y, theta_x', theta_y', theta_z'] ([m], [rad]), shape (5,).
+        """Task pose ([m], [rad]), shape (n_task,): :meth:`TaskSpace.coordinates
+        <haptic_pin.taskspace.TaskSpace.coordinates>` of the tool pose. For the paper's device
+        [x, y, theta_x', theta_y', theta_z'], shape (5,).
 
         x, y: tool point in world. The angles are ZYX Euler angles of the tool orientation in world,
         R = Rz(theta_z') Ry(theta_y') Rx(theta_x'), so that near the home orientation they are the
@@ -288,7 +333,9 @@ class Mechanism:
         """
         self._require_task()
         position, rotation = self.tool_pose(q_ind)
-        return np.concatenate((position[:2], euler_zyx(rotation)))
+        if self.task.is_paper:
+            return np.concatenate((position[:2], euler_zyx(rotation)))
+        return self.task.coordinates(position, rotation)
 
     def inverse_kinematics(
         self, x_task, q_ind_guess=None, tolerance: float = 1e-12, max_iterations: int = 50
@@ -300,13 +347,13 @@ class Mechanism:
         branch outside the joint limits (e.g. the wrist's flipped solution), again from home.
 
         Args:
-            x_task: [x, y, theta_x', theta_y', theta_z'] ([m], [rad]), shape (5,)
-                (see :meth:`task_coordinates`).
-            q_ind_guess: start, shape (5,).
+            x_task: task pose ([m], [rad]), shape (n_task,) (see :meth:`task_coordinates`;
+                the paper's [x, y, theta_x', theta_y', theta_z']).
+            q_ind_guess: start, shape (n_ind,).
             tolerance: accepted pose and loop residual [m, rad].
 
         Returns:
-            q_ind [rad], shape (5,).
+            q_ind [rad], shape (n_ind,).
 
         Raises:
             LoopClosureError: the pose is out of reach or singular.
@@ -319,7 +366,7 @@ class Mechanism:
     ) -> np.ndarray:
         """:meth:`inverse_kinematics`, returning the whole closed configuration q [rad], shape (nq,)."""
         self._require_task()
-        x_task = as_vector(x_task, N_TASK, "x_task")
+        x_task = as_vector(x_task, self.task.n, "x_task")
         chain = self.chain
         start, s_pas = chain.warm_start()
         if q_ind_guess is not None:
@@ -351,38 +398,38 @@ class Mechanism:
         as succeed: on the kernel backend the whole loop is compiled.
 
         Args:
-            poses: task poses, shape (N, 5) (see :meth:`task_coordinates`).
+            poses: task poses, shape (N, n_task) (see :meth:`task_coordinates`).
 
         Returns:
-            (q_ind (N, 5), q (N, nq), done): rows [:done] are solved; done < N when sample
+            (q_ind (N, n_ind), q (N, nq), done): rows [:done] are solved; done < N when sample
             ``done`` needs :meth:`closed_inverse_kinematics` (which then raises its error), and
             always 0 on the Python backend.
         """
         self._require_task()
         poses = np.asarray(poses, dtype=np.float64)
         n = len(poses)
-        if not isinstance(self.chain, KernelChain) or poses.shape != (n, N_TASK) or not np.isfinite(poses).all():
+        if not isinstance(self.chain, KernelChain) or poses.shape != (n, self.task.n) or not np.isfinite(poses).all():
             return np.empty((n, self.n_ind)), np.empty((n, self.model.nq)), 0
         return self.chain.ik_along(poses, self.lower_limits, self.upper_limits, tolerance, max_iterations)
 
     def _solve_pose(self, x_task, q, tolerance, max_iterations) -> np.ndarray:
         """Newton iterations on [loop residual; tool pose error] over the full q (a new array)."""
         chain, model, data = self.chain, self.model, self.chain.data
-        target_rotation = rotation_zyx(x_task[2:])
+        task = self.task
+        target_rotation = rotation_zyx(x_task[2:]) if task.is_paper else task.target_rotation(x_task)
         if isinstance(chain, KernelChain):  # the same iteration, compiled
             return chain.solve_pose(x_task, target_rotation, q, tolerance, max_iterations)
-        target_xy = x_task[:2]
+        targets = task.pose_targets(x_task)
         n_c = chain.n_constraints
-        residual = np.empty(n_c + N_TASK)
-        jacobian = np.empty((n_c + N_TASK, model.nv))
+        residual = np.empty(n_c + task.n)
+        jacobian = np.empty((n_c + task.n, model.nv))
         norm = math.inf
         for iteration in range(max_iterations + 1):
             chain._update_constraints(q)
             placement = pin.updateFramePlacement(model, data, self._tool_id)
             rot_rel = target_rotation.T @ placement.rotation
             residual[:n_c] = chain._residual
-            residual[n_c : n_c + 2] = placement.translation[:2] - target_xy
-            residual[n_c + 2 :] = pin.log3(rot_rel)
+            residual[n_c:] = task.rows_of(np.concatenate((placement.translation, pin.log3(rot_rel)))) - targets
             norm = math.sqrt(residual @ residual)
             if norm < tolerance:
                 return chain.wrap(q)
@@ -390,8 +437,9 @@ class Mechanism:
                 break
             jac_local = pin.getFrameJacobian(model, data, self._tool_id, pin.ReferenceFrame.LOCAL)
             jacobian[:n_c] = chain._jacobian_c
-            jacobian[n_c : n_c + 2] = placement.rotation[:2] @ jac_local[:3]
-            jacobian[n_c + 2 :] = pin.Jlog3(rot_rel) @ jac_local[3:]
+            jacobian[n_c:] = task.rows_of(
+                np.concatenate((placement.rotation @ jac_local[:3], pin.Jlog3(rot_rel) @ jac_local[3:]))
+            )
             if jacobian.shape[0] == jacobian.shape[1]:  # the usual case: as many equations as joints
                 _, _, step, info = dgesv(jacobian, residual)
             if jacobian.shape[0] != jacobian.shape[1] or info != 0:
@@ -453,11 +501,12 @@ class Mechanism:
         """Task-space dynamics of Eq. 3-5: tau_ind = J^T (M_m vdot + V_m + G_m + F).
 
         Args:
-            q_ind [rad], v_ind [rad/s]: shapes (5,).
+            q_ind [rad], v_ind [rad/s]: shapes (n_ind,) (n_ind = n_task).
 
         Returns:
-            (M_m (5, 5), V_m (5,), G_m (5,), J (5, 5)); task directions as in
-            :data:`TASK_AXES` ([xdot, ydot] in world, angular velocity in the tool frame).
+            (M_m (n_task, n_task), V_m (n_task,), G_m (n_task,), J (n_task, n_ind)); task
+            directions as in :attr:`task` (the paper's: [xdot, ydot] in world, angular velocity in
+            the tool frame).
         """
         self._require_task()
         if isinstance(self.chain, KernelChain):  # one compiled call, which checks the arrays

@@ -19,8 +19,8 @@ Sidecar format (all keys but ``independent.joints`` optional)::
     [tool]
     frame = "tool_link"                     # task frame (default: the last link)
     tip = "tip_link"                        # drawn and reported, not used in the task
-    workspace_centre = [0.0, 0.16]          # [m] home endpoint in world x-y
-    workspace_size = [0.1, 0.1]             # [m]
+    workspace_centre = [0.0, 0.16]          # [m] home endpoint along the task's translation rows (x-y)
+    workspace_size = [0.1, 0.1]             # [m] (a box along the same rows)
     orientation_range = [3.14, 0.52, 0.52]  # [rad] half-ranges about X', Y', Z'
     [actuators.j1]
     torque_constant = 0.0234                # K_T [N m/A]
@@ -29,6 +29,9 @@ Sidecar format (all keys but ``independent.joints`` optional)::
     ratio = 13.0                            # drive reduction
     peak_current = 4.0                      # [A]
     continuous_torque = 0.028               # [N m] at the motor
+    [task]                                  # the task rows (haptic_pin.taskspace; default: the paper's five)
+    angles = "zyx"
+    rows = [{ name = "x", translation = [1, 0, 0], wrench = "fx", full_scale = 4.5 }, ...]
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ import numpy as np
 import pinocchio as pin
 
 from .exceptions import ModelError
+from .taskspace import TaskSpace
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -122,6 +126,8 @@ class MechanismSpec:
     workspace_size: tuple[float, float] | None = None
     orientation_range: tuple[float, float, float] | None = None
     actuators: dict[str, Actuator] = field(default_factory=dict)
+    task: TaskSpace | None = None
+    """The declared task space (None: the paper's five directions, :data:`haptic_pin.taskspace.PAPER_TASK`)."""
     path: str | None = None
     """The sidecar file this spec was read from, if any."""
 
@@ -143,7 +149,7 @@ def _floats(value, n: int, key: str, path: str) -> tuple[float, ...]:
     return out
 
 
-_SIDECAR_KEYS = {"urdf", "gravity", "loops", "independent", "tool", "actuators"}
+_SIDECAR_KEYS = {"urdf", "gravity", "loops", "independent", "tool", "actuators", "task"}
 _ACTUATOR_KEYS = set(Actuator.__dataclass_fields__)
 
 
@@ -199,6 +205,8 @@ def load_spec(path: str | Path) -> MechanismSpec:
             raise ModelError(f"{path}: actuators.{name} parameters must be positive", path)
         actuators[name] = Actuator(**values)
     seed = {str(k): float(v) for k, v in independent.get("passive_seed", {}).items()}
+    task = TaskSpace.from_table(raw["task"], path) if "task" in raw else None
+    n_t = 2 if task is None else len(task.translation)  # workspace coordinates: the translation rows
     return MechanismSpec(
         independent_joints=tuple(joints),
         loops=tuple(loops),
@@ -208,15 +216,16 @@ def load_spec(path: str | Path) -> MechanismSpec:
         tool_frame=tool.get("frame"),
         tip_frame=tool.get("tip"),
         workspace_centre=(
-            _floats(tool["workspace_centre"], 2, "workspace_centre", path) if "workspace_centre" in tool else None
+            _floats(tool["workspace_centre"], n_t, "workspace_centre", path) if "workspace_centre" in tool else None
         ),
         workspace_size=(
-            _floats(tool["workspace_size"], 2, "workspace_size", path) if "workspace_size" in tool else None
+            _floats(tool["workspace_size"], n_t, "workspace_size", path) if "workspace_size" in tool else None
         ),
         orientation_range=(
             _floats(tool["orientation_range"], 3, "orientation_range", path) if "orientation_range" in tool else None
         ),
         actuators=actuators,
+        task=task,
         path=path,
     )
 

@@ -50,7 +50,7 @@ using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cp
 
 namespace {
 
-constexpr int N_TASK = 5;  // [xdot, ydot] in world, angular velocity in LOCAL
+// The task rows (haptic_pin.taskspace): v_task = P [pdot in world; omega in LOCAL], P (n_task, 6).
 
 // Status 4: an input of a checked entry point has the wrong size or a NaN/inf (the Python wrapper
 // then runs its full input checks, which raise the InputError).
@@ -88,7 +88,7 @@ class Chain {
  public:
   Chain(const std::string &urdf_xml, CArr gravity, CArr armature, CArr inertias,
         const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &loops, const std::vector<int> &idx_ind,
-        int tool_frame, CArr q_warm, double tolerance, int max_iterations)
+        int tool_frame, CArr task_rows, CArr q_warm, double tolerance, int max_iterations)
       : tol_(tolerance), max_it_(max_iterations) {
     pin::urdf::buildModelFromXML(urdf_xml, model_);
     nv_ = model_.nv;
@@ -107,6 +107,10 @@ class Chain {
       model_.inertias[i] = pin::Inertia(p[0], Eigen::Vector3d(p[1], p[2], p[3]), rot);
     }
     tool_ = pin::FrameIndex(tool_frame);
+    if (task_rows.ndim() != 2 || task_rows.shape(1) != 6 || task_rows.shape(0) < 1)
+      throw std::invalid_argument("task rows must be (n_task, 6)");
+    n_task_ = int(task_rows.shape(0));
+    task_p_ = CMapRow(task_rows.data(), n_task_, 6);
     for (const auto &[j1, m1, j2, m2, rows] : loops) {
       need(m1.size(), 16, "placement");
       need(m2.size(), 16, "placement");
@@ -154,16 +158,18 @@ class Chain {
     first_ = q_warm_;
     qc_ = q_warm_;
     a_ = VectorXd::Zero(nv_);
-    jac_tree_ = Eigen::Matrix<double, N_TASK, Eigen::Dynamic>::Zero(N_TASK, nv_);
+    jac_tree_ = MatrixXd::Zero(n_task_, nv_);
+    jac_six_ = MatrixXd::Zero(6, nv_);
     st_ = MatrixXd::Zero(n_ind_, nv_);
-    y_ = MatrixXd::Zero(N_TASK, nv_);
-    ym_ = MatrixXd::Zero(N_TASK, nv_);
+    y_ = MatrixXd::Zero(n_task_, nv_);
+    ym_ = MatrixXd::Zero(n_task_, nv_);
   }
 
   // ---------------------------------------------------------------- sizes and warm start
   int nv() const { return nv_; }
   int n_ind() const { return n_ind_; }
   int n_constraints() const { return n_c_; }
+  int n_task() const { return n_task_; }
   int njoints() const { return int(model_.njoints); }
   const Failure &failure() const { return failure_; }
 
@@ -217,46 +223,50 @@ class Chain {
     return 0;
   }
 
-  // Newton on [loop residual; tool x, y - target; log3(R_target^T R)] over the whole q (the
-  // inverse kinematics' Mechanism._solve_pose): 0 converged (q_out, not wrapped), 1 failed.
-  int solve_pose(CArr target_xy, CArr target_rotation, CArr q_start, double tolerance, int max_iterations,
+  // Newton on [loop residual; P_lin p + P_ang log3(R_target^T R) - target] over the whole q (the
+  // inverse kinematics' Mechanism._solve_pose; target: the translation coordinates, 0 on the
+  // rotation rows): 0 converged (q_out, not wrapped), 1 failed.
+  int solve_pose(CArr target, CArr target_rotation, CArr q_start, double tolerance, int max_iterations,
                  Arr q_out) {
-    need(target_xy.size(), 2, "target_xy");
+    need(target.size(), n_task_, "target");
     need(target_rotation.size(), 9, "target_rotation");
     need(q_start.size(), nv_, "q_start");
     need(q_out.size(), nv_, "q");
-    const Eigen::Vector2d xy(target_xy.data()[0], target_xy.data()[1]);
+    const VectorXd x = CMapVec(target.data(), n_task_);
     const Eigen::Matrix3d r_target = CMapRow(target_rotation.data(), 3, 3);
     VectorXd q(nv_);
-    if (!pose_newton(xy, r_target, CMapVec(q_start.data(), nv_), tolerance, max_iterations, q)) return 1;
+    if (!pose_newton(x, r_target, CMapVec(q_start.data(), nv_), tolerance, max_iterations, q)) return 1;
     MapVec(q_out.data(), nv_) = q;
     return 0;
   }
 
   // The inverse kinematics along a session (Session.joint_trajectory with
-  // Mechanism.closed_inverse_kinematics): per pose [x, y, theta_x, theta_y, theta_z], from the
+  // Mechanism.closed_inverse_kinematics): per pose (its translation targets, shape (n_task,),
+  // and the ZYX angles of its tool orientation, angles (N, 3)), from the
   // warm start moved along the loop to the guess extrapolated from the last three solutions,
   // then from home; wrapped, inside the limits, assembly mode checked, adopted. Returns the
   // number of samples done: fewer than N when a sample needs the Python path (which then
   // reports the failure with its message).
-  int ik_along(CArr poses, CArr lower, CArr upper, CArr wrap_lower, nb::ndarray<const bool, nb::c_contig> revolute,
-               double tolerance, int max_iterations, Arr q_ind_out, Arr q_out) {
+  int ik_along(CArr poses, CArr angles, CArr lower, CArr upper, CArr wrap_lower,
+               nb::ndarray<const bool, nb::c_contig> revolute, double tolerance, int max_iterations, Arr q_ind_out,
+               Arr q_out) {
     const size_t n = poses.ndim() ? poses.shape(0) : 0;
-    need(poses.size(), n * N_TASK, "poses");
+    need(poses.size(), n * n_task_, "poses");
+    need(angles.size(), n * 3, "angles");
     need(lower.size(), n_ind_, "lower");
     need(upper.size(), n_ind_, "upper");
     need(wrap_lower.size(), nv_, "wrap_lower");
     need(revolute.size(), nv_, "revolute");
     need(q_ind_out.size(), n * n_ind_, "q_ind");
     need(q_out.size(), n * nv_, "q");
-    if (n_ind_ != N_TASK) throw std::invalid_argument("the inverse kinematics needs 5 independent joints");
+    if (n_ind_ != n_task_) throw std::invalid_argument("the inverse kinematics needs n_task independent joints");
     MapRow qi_all(q_ind_out.data(), n, n_ind_), q_all(q_out.data(), n, nv_);
     VectorXd guess(n_ind_), start(nv_), q(nv_);
     const double two_pi = 2.0 * M_PI;
     for (size_t k = 0; k < n; ++k) {
-      const double *x = poses.data() + k * N_TASK;
-      const Eigen::Vector2d xy(x[0], x[1]);
-      const Eigen::Matrix3d target = rotation_zyx(x[2], x[3], x[4]);
+      const VectorXd xy = CMapVec(poses.data() + k * n_task_, n_task_);
+      const double *angle = angles.data() + 3 * k;
+      const Eigen::Matrix3d target = rotation_zyx(angle[0], angle[1], angle[2]);
       const bool has_guess = k >= 1;  // (the last solution at k = 1)
       if (k >= 3)
         guess = 3.0 * (qi_all.row(k - 1) - qi_all.row(k - 2)).transpose() + qi_all.row(k - 3).transpose();
@@ -336,10 +346,10 @@ class Chain {
     need(S.size(), size_t(nv_ * n_ind_), "S");
     need(drift.size(), nv_, "drift");
     if (want_task) {
-      need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
+      need(jac.size(), size_t(n_task_ * n_ind_), "jacobian");
       need(pos.size(), 3, "position");
       need(rot.size(), 9, "rotation");
-      if (want_jdv) need(jdv.size(), N_TASK, "jacobian_dot_v");
+      if (want_jdv) need(jdv.size(), n_task_, "jacobian_dot_v");
     }
     VectorXd &qc = qc_;
     if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc)) return 1;
@@ -362,7 +372,7 @@ class Chain {
     need(v.size(), n * nv_, "v");
     need(S.size(), n * nv_ * n_ind_, "S");
     need(drift.size(), n * nv_, "drift");
-    need(jac.size(), n * N_TASK * n_ind_, "jacobian");
+    need(jac.size(), n * n_task_ * n_ind_, "jacobian");
     need(pos.size(), n * 3, "position");
     need(rot.size(), n * 9, "rotation");
     if (n == 0) return 0;
@@ -397,7 +407,7 @@ class Chain {
         }
       }
       fill_state(qc, CMapVec(v_ind.data() + k * n_ind_, n_ind_), q.data() + k * nv_, v.data() + k * nv_,
-                 S.data() + k * nv_ * n_ind_, drift.data() + k * nv_, jac.data() + k * N_TASK * n_ind_, nullptr,
+                 S.data() + k * nv_ * n_ind_, drift.data() + k * nv_, jac.data() + k * n_task_ * n_ind_, nullptr,
                  pos.data() + 3 * k, rot.data() + 9 * k);
     }
     if (use_guess) {  // the last sample becomes the warm start (and fixes the mode if unset)
@@ -448,15 +458,15 @@ class Chain {
   // M_m, V_m, G_m of Eq. 3-5 (status 2: singular task Jacobian).
   int task_terms(CArr q, CArr v, CArr S, CArr drift, CArr jac, CArr jdv, Arr M_m, Arr V_m, Arr G_m) {
     check_state(q, v, S, drift, 1);
-    need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
-    need(jdv.size(), N_TASK, "jacobian_dot_v");
-    need(M_m.size(), N_TASK * N_TASK, "M_m");
-    need(V_m.size(), N_TASK, "V_m");
-    need(G_m.size(), N_TASK, "G_m");
-    if (n_ind_ != N_TASK) throw std::invalid_argument("task terms need 5 independent joints");
+    need(jac.size(), size_t(n_task_ * n_ind_), "jacobian");
+    need(jdv.size(), n_task_, "jacobian_dot_v");
+    need(M_m.size(), n_task_ * n_task_, "M_m");
+    need(V_m.size(), n_task_, "V_m");
+    need(G_m.size(), n_task_, "G_m");
+    if (n_ind_ != n_task_) throw std::invalid_argument("task terms need as many independent joints as task rows");
     return task_terms_raw(CMapVec(q.data(), nv_), CMapVec(v.data(), nv_), CMapRow(S.data(), nv_, n_ind_),
-                          CMapVec(drift.data(), nv_), CMapRow(jac.data(), N_TASK, n_ind_), CMapVec(jdv.data(), N_TASK),
-                          M_m.data(), V_m.data(), G_m.data());
+                          CMapVec(drift.data(), nv_), CMapRow(jac.data(), n_task_, n_ind_),
+                          CMapVec(jdv.data(), n_task_), M_m.data(), V_m.data(), G_m.data());
   }
 
   // ---------------------------------------------------------------- one call from q_ind
@@ -490,22 +500,22 @@ class Chain {
   // task_dynamics with the loop closure: 0 ok, 1 closure failed, 2 singular J.
   int task_dynamics_ind(CVec q_ind, CVec v_ind, Arr M_m, Arr V_m, Arr G_m, Arr jac) {
     if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_)) return BAD_INPUT;
-    need(M_m.size(), N_TASK * N_TASK, "M_m");
-    need(V_m.size(), N_TASK, "V_m");
-    need(G_m.size(), N_TASK, "G_m");
-    need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
-    if (n_ind_ != N_TASK) throw std::invalid_argument("task terms need 5 independent joints");
+    need(M_m.size(), n_task_ * n_task_, "M_m");
+    need(V_m.size(), n_task_, "V_m");
+    need(G_m.size(), n_task_, "G_m");
+    need(jac.size(), size_t(n_task_ * n_ind_), "jacobian");
+    if (n_ind_ != n_task_) throw std::invalid_argument("task terms need as many independent joints as task rows");
     if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc_)) return 1;
     qs_.resize(nv_);
     vs_.resize(nv_);
     drift_.resize(nv_);
     s_.resize(nv_, n_ind_);
-    Eigen::Matrix<double, N_TASK, 1> jdv;
+    VectorXd jdv(n_task_);
     Eigen::Vector3d pos;
     Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot;
     fill_state(qc_, CMapVec(v_ind.data(), n_ind_), qs_.data(), vs_.data(), s_.data(), drift_.data(), jac.data(),
                jdv.data(), pos.data(), rot.data());
-    return task_terms_raw(qs_, vs_, s_, drift_, CMapRow(jac.data(), N_TASK, n_ind_), jdv, M_m.data(), V_m.data(),
+    return task_terms_raw(qs_, vs_, s_, drift_, CMapRow(jac.data(), n_task_, n_ind_), jdv, M_m.data(), V_m.data(),
                           G_m.data());
   }
 
@@ -532,13 +542,13 @@ class Chain {
   template <typename Q, typename V, typename SM, typename D, typename JM, typename JD>
   int task_terms_raw(const Q &q, const V &v, const SM &S, const D &drift, const JM &jac, const JD &jdv, double *M_m,
                      double *V_m, double *G_m) {
-    Eigen::Matrix<double, N_TASK, N_TASK> jt = jac.transpose();
-    Eigen::PartialPivLU<Eigen::Matrix<double, N_TASK, N_TASK>> lu(jt);
+    MatrixXd jt = jac.transpose();
+    Eigen::PartialPivLU<MatrixXd> lu(jt);
     if (!(std::abs(lu.determinant()) > 0.0)) return 2;
     st_ = S.transpose();
-    y_.noalias() = lu.solve(st_);  // J^-T S^T, (5, nv)
-    Eigen::Map<Eigen::Matrix<double, N_TASK, N_TASK, Eigen::RowMajor>> Mm(M_m);
-    Eigen::Map<Eigen::Matrix<double, N_TASK, 1>> Vm(V_m), Gm(G_m);
+    y_.noalias() = lu.solve(st_);  // J^-T S^T, (n_task, nv)
+    MapRow Mm(M_m, n_task_, n_task_);
+    MapVec Vm(V_m, n_task_), Gm(G_m, n_task_);
     const MatrixXd &M = mass(q);
     ym_.noalias() = y_ * M;
     Mm.noalias() = ym_ * y_.transpose();
@@ -558,11 +568,11 @@ class Chain {
     return r;
   }
 
-  // Newton on [loop residual; tool x, y - target; log3(R_target^T R)] over the whole q from
+  // Newton on [loop residual; P_lin p + P_ang log3(R_target^T R) - target] over the whole q from
   // start (Mechanism._solve_pose); false (failure_ set) when it does not converge.
-  bool pose_newton(const Eigen::Vector2d &xy, const Eigen::Matrix3d &r_target, const Eigen::Ref<const VectorXd> &start,
+  bool pose_newton(const VectorXd &xy, const Eigen::Matrix3d &r_target, const Eigen::Ref<const VectorXd> &start,
                    double tolerance, int max_iterations, VectorXd &q) {
-    const Eigen::Index n = n_c_ + N_TASK;
+    const Eigen::Index n = n_c_ + n_task_;
     q = start;
     pose_residual_.resize(n);
     pose_jacobian_.resize(n, nv_);
@@ -574,8 +584,9 @@ class Chain {
       const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
       const Eigen::Matrix3d rot_rel = r_target.transpose() * placement.rotation();
       pose_residual_.head(n_c_) = residual_;
-      pose_residual_.segment<2>(n_c_) = placement.translation().head<2>() - xy;
-      pose_residual_.tail<3>() = pin::log3(rot_rel);
+      pose_residual_.tail(n_task_).noalias() = task_p_.leftCols<3>() * placement.translation();
+      pose_residual_.tail(n_task_).noalias() += task_p_.rightCols<3>() * pin::log3(rot_rel);
+      pose_residual_.tail(n_task_) -= xy;
       norm = pose_residual_.norm();
       if (norm < tolerance) return true;
       if (iteration == max_iterations || !std::isfinite(norm)) break;
@@ -583,8 +594,9 @@ class Chain {
       pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
       pin::Jlog3(rot_rel, jlog);
       pose_jacobian_.topRows(n_c_) = jac_c_;
-      pose_jacobian_.middleRows(n_c_, 2).noalias() = placement.rotation().topRows<2>() * jac_local_.topRows<3>();
-      pose_jacobian_.bottomRows(3).noalias() = jlog * jac_local_.bottomRows<3>();
+      jac_six_.topRows<3>().noalias() = placement.rotation() * jac_local_.topRows<3>();
+      jac_six_.bottomRows<3>().noalias() = jlog * jac_local_.bottomRows<3>();
+      pose_jacobian_.bottomRows(n_task_).noalias() = task_p_ * jac_six_;
       bool solved = false;
       if (n == nv_) {
         pose_lu_.compute(pose_jacobian_);
@@ -747,8 +759,9 @@ class Chain {
       pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
       // LOCAL_WORLD_ALIGNED linear rows = R_tool LOCAL linear rows
       const pin::SE3 &oMtool = pin::updateFramePlacement(model_, data_, tool_);
-      jac_tree.topRows(2).noalias() = oMtool.rotation().topRows<2>() * jac_local_.topRows<3>();
-      jac_tree.bottomRows(3) = jac_local_.bottomRows(3);
+      jac_six_.topRows<3>().noalias() = oMtool.rotation() * jac_local_.topRows<3>();
+      jac_six_.bottomRows<3>() = jac_local_.bottomRows<3>();
+      jac_tree.noalias() = task_p_ * jac_six_;
     }
     pin::forwardKinematics(model_, data_, qv, vv, zeros_);
     dv.setZero();
@@ -762,13 +775,15 @@ class Chain {
       for (int j = 0; j < n_pas_; ++j) dv[idx_pas_[j]] = shift_[j];
     }
     if (!jac) return;
-    MapRow(jac, N_TASK, n_ind_).noalias() = jac_tree * Sm;
+    MapRow(jac, n_task_, n_ind_).noalias() = jac_tree * Sm;
     if (jdv) {
-      Eigen::Map<Eigen::Matrix<double, N_TASK, 1>> jd(jdv);
+      MapVec jd(jdv, n_task_);
       const pin::Motion acc_point = pin::getFrameClassicalAcceleration(model_, data_, tool_, pin::LOCAL_WORLD_ALIGNED);
       const pin::Motion acc_local = pin::getFrameAcceleration(model_, data_, tool_, pin::LOCAL);
-      jd.head<2>() = acc_point.linear().head<2>();
-      jd.tail<3>() = acc_local.angular();
+      Eigen::Matrix<double, 6, 1> six;
+      six.head<3>() = acc_point.linear();
+      six.tail<3>() = acc_local.angular();
+      jd.noalias() = task_p_ * six;
       jd.noalias() += jac_tree * dv;
     }
     const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
@@ -802,6 +817,8 @@ class Chain {
   int nv_ = 0, n_ind_ = 0, n_pas_ = 0;
   Eigen::Index n_c_ = 0;
   pin::FrameIndex tool_ = 0;
+  int n_task_ = 0;
+  MatrixXd task_p_;  // P (n_task, 6)
   double tol_;
   int max_it_;
   VectorXd q_warm_, q_warm_ind_, q_seed_, q_home_, zeros_;
@@ -817,7 +834,7 @@ class Chain {
   MatrixXd block_, jac_ind_;
   Eigen::PartialPivLU<MatrixXd> lu_;
   VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
-  Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree_;
+  MatrixXd jac_tree_, jac_six_;
   VectorXd pose_residual_, pose_step_;
   MatrixXd st_, y_, ym_;
   MatrixXd pose_jacobian_;
@@ -831,10 +848,11 @@ NB_MODULE(_kernel, m) {
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   nb::class_<Chain>(m, "Chain")
       .def(nb::init<const std::string &, CArr, CArr, CArr, const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &,
-                    const std::vector<int> &, int, CArr, double, int>())
+                    const std::vector<int> &, int, CArr, CArr, double, int>())
       .def_prop_ro("nv", &Chain::nv)
       .def_prop_ro("n_ind", &Chain::n_ind)
       .def_prop_ro("n_constraints", &Chain::n_constraints)
+      .def_prop_ro("n_task", &Chain::n_task)
       .def_prop_ro("njoints", &Chain::njoints)
       .def("failure",
            [](const Chain &c) {
