@@ -1,0 +1,152 @@
+"""The delta haptic device example (examples/delta): its closed chain against the delta's closed-form
+kinematics (Clavel's sphere intersection and the per-leg inverse), J against finite differences,
+the kernel against the Python reference, gravity against the potential energy's gradient, and the
+task-space declaration's errors."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from haptic_pin import Mechanism, ModelError
+from haptic_pin.model import load_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+DELTA = ROOT / "examples" / "delta" / "delta.toml"
+# geometry declared in examples/delta/delta.urdf (its header comment)
+R, r, LA, LB = 0.080, 0.030, 0.100, 0.170
+FD_STEP = 1e-6  # [rad]
+FD_TOL = 1e-7  # central differences at 1e-6: error ~ h^2 |f'''| ~ 1e-12, round-off ~ 1e-16 / 1e-6
+
+
+def _leg(i):
+    phi = 2.0 * np.pi * i / 3.0
+    return np.array([np.cos(phi), np.sin(phi), 0.0]), np.array([-np.sin(phi), np.cos(phi), 0.0])
+
+
+def forward_closed_form(theta):
+    """Platform point [m] by the intersection of the three spheres of radius L_b centred at the
+    elbows moved by -r u_i (the solution above the elbows)."""
+    z = np.array([0.0, 0.0, 1.0])
+    centres = np.array([(R - r + LA * np.cos(t)) * _leg(i)[0] + LA * np.sin(t) * z for i, t in enumerate(theta)])
+    c1, c2, c3 = centres
+    ex = (c2 - c1) / np.linalg.norm(c2 - c1)
+    i_ = ex @ (c3 - c1)
+    ey = c3 - c1 - i_ * ex
+    ey /= np.linalg.norm(ey)
+    ez = np.cross(ex, ey)
+    d, j = np.linalg.norm(c2 - c1), ey @ (c3 - c1)
+    x = d / 2.0
+    y = (i_**2 + j**2) / (2.0 * j) - i_ * x / j
+    h = np.sqrt(LB**2 - x**2 - y**2)
+    candidates = [c1 + x * ex + y * ey + s * h * ez for s in (1.0, -1.0)]
+    return max(candidates, key=lambda p: p[2])
+
+
+def inverse_closed_form(p):
+    """Motor angles [rad] of a platform point (elbows out), leg by leg."""
+    out = []
+    for i in range(3):
+        u, t = _leg(i)
+        a, b, c = p @ u + r - R, p @ t, p[2]
+        k = (a * a + b * b + c * c + LA * LA - LB * LB) / (2.0 * LA)
+        base, spread = np.arctan2(c, a), np.arccos(k / np.hypot(a, c))
+        out.append(max((base + spread, base - spread), key=np.cos))
+    return np.array(out)
+
+
+@pytest.fixture(scope="module", params=["kernel", "python"])
+def delta(request):
+    return Mechanism.from_urdf(None, loops=DELTA, backend=request.param)
+
+
+def _poses(mech, n=6, seed=1):
+    rng = np.random.default_rng(seed)
+    return [mech.home + rng.uniform(-0.3, 0.3, 3) for _ in range(n)]
+
+
+def test_loads_with_a_three_translation_task(delta):
+    assert delta.task.axes == ("x", "y", "z") and delta.n_ind == 3 and len(delta.loop_links) == 3
+    assert np.allclose(delta.task_coordinates(delta.home), [0.0, 0.0, 0.14], atol=1e-12)
+    np.testing.assert_allclose(delta.task.full_scale, [8.9, 8.9, 8.9])
+
+
+def test_loop_closure_against_the_sphere_intersection(delta):
+    for q_ind in _poses(delta):
+        np.testing.assert_allclose(delta.task_coordinates(q_ind), forward_closed_form(q_ind), atol=1e-12)
+        _, rotation = delta.tool_pose(q_ind)
+        np.testing.assert_allclose(rotation, np.eye(3), atol=1e-14)  # the platform translates
+
+
+def test_inverse_kinematics_against_the_closed_form(delta):
+    rng = np.random.default_rng(2)
+    for _ in range(6):
+        p = np.array([0.0, 0.0, 0.14]) + rng.uniform(-0.05, 0.05, 3)
+        np.testing.assert_allclose(delta.inverse_kinematics(p), inverse_closed_form(p), atol=1e-10)
+
+
+def test_jacobian_and_jdot_v_against_finite_differences(delta):
+    rng = np.random.default_rng(3)
+    for q_ind in _poses(delta, 4):
+        st = delta.state(q_ind, rng.normal(size=3))
+        fd = np.column_stack([
+            (delta.task_coordinates(q_ind + FD_STEP * e) - delta.task_coordinates(q_ind - FD_STEP * e)) / (2 * FD_STEP)
+            for e in np.eye(3)
+        ])
+        np.testing.assert_allclose(st.jacobian, fd, atol=FD_TOL)
+        v = st.v[delta.chain.idx_ind]
+        j_plus = delta.state(q_ind + FD_STEP * v, v).jacobian
+        j_minus = delta.state(q_ind - FD_STEP * v, v).jacobian
+        np.testing.assert_allclose(st.jacobian_dot_v, (j_plus - j_minus) @ v / (2 * FD_STEP), atol=FD_TOL)
+
+
+def test_kernel_against_the_python_reference():
+    kernel = Mechanism.from_urdf(None, loops=DELTA, backend="kernel")
+    python = Mechanism.from_urdf(None, loops=DELTA, backend="python")
+    rng = np.random.default_rng(4)
+    for q_ind in _poses(kernel):
+        v, a = rng.normal(size=3), rng.normal(size=3)
+        tau_k, tau_p = kernel.inverse_dynamics(q_ind, v, a), python.inverse_dynamics(q_ind, v, a)
+        np.testing.assert_allclose(tau_k, tau_p, rtol=1e-10, atol=1e-12)
+        for x, y in zip(kernel.task_dynamics(q_ind, v), python.task_dynamics(q_ind, v)):
+            np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-12)
+        # forward dynamics inverts the inverse dynamics
+        np.testing.assert_allclose(kernel.forward_dynamics(q_ind, v, tau_k), a, rtol=1e-9, atol=1e-10)
+
+
+def test_gravity_is_the_gradient_of_the_potential_energy(delta):
+    for q_ind in _poses(delta, 3):
+        grad = np.array([
+            (delta.potential_energy(q_ind + FD_STEP * e) - delta.potential_energy(q_ind - FD_STEP * e)) / (2 * FD_STEP)
+            for e in np.eye(3)
+        ])
+        np.testing.assert_allclose(delta.gravity(q_ind), grad, atol=1e-8)
+
+
+def test_a_task_row_the_mechanism_cannot_move_along_is_named(tmp_path):
+    text = DELTA.read_text().replace('{ name = "z", translation = [0, 0, 1], wrench = "fz", full_scale = 8.9 }',
+                                     '{ name = "rz", rotation = "z", wrench = "tz", full_scale = 0.1 }')
+    text = text.replace('workspace_centre = [0.0, 0.0, 0.14]', 'workspace_centre = [0.0, 0.0]')
+    text = text.replace('workspace_size = [0.1, 0.1, 0.1]', 'workspace_size = [0.1, 0.1]')
+    text = text.replace('urdf = "delta.urdf"', f'urdf = "{DELTA.parent / "delta.urdf"}"')
+    spec = tmp_path / "rz.toml"
+    spec.write_text(text)
+    with pytest.raises(ModelError, match="cannot move along task row 'rz'"):
+        Mechanism.from_urdf(None, loops=spec)
+
+
+@pytest.mark.parametrize(
+    "row, message",
+    [
+        ('{ name = "x", translation = [0, 0, 0], full_scale = 1 }', "translation must be a world direction"),
+        ('{ name = "x", rotation = "w", full_scale = 1 }', "rotation must be a tool axis"),
+        ('{ name = "x", translation = [1, 0, 0], full_scale = -1 }', "full_scale must be a number > 0"),
+        ('{ name = "x", full_scale = 1 }', "exactly one of 'translation' or 'rotation'"),
+    ],
+)
+def test_malformed_task_rows_are_one_line_errors(tmp_path, row, message):
+    spec = tmp_path / "bad.toml"
+    spec.write_text(f'[independent]\njoints = ["a"]\n[task]\nrows = [{row}]\n')
+    with pytest.raises(ModelError, match=message) as info:
+        load_spec(spec)
+    assert "\n" not in str(info.value) and "task row 'x'" in str(info.value)
