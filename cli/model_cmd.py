@@ -50,6 +50,8 @@ def model(urdf, loops, points, as_json, backend):
         "urdf": mech.urdf_path,
         "loops": [list(pair) for pair in mech.loop_links],
         "tool_frame": mech.tool_frame,
+        "task": {"axes": list(mech.task.axes), "wrench_axes": list(mech.task.wrench_axes),
+                 "full_scale": mech.task.full_scale.tolist()},
         "joints": joints,
         "bodies": bodies,
         "total_mass": sum(b["mass"] for b in bodies),
@@ -57,7 +59,7 @@ def model(urdf, loops, points, as_json, backend):
         "loop_residual_home": float(np.linalg.norm(mech.chain.residual(mech.full_configuration(mech.home)))),
     }
     report = None
-    if mech.spec.workspace_centre is not None and mech.n_ind == 5:
+    if mech.spec.workspace_centre is not None and mech.n_ind == mech.task.n:
         report = workspace_report(mech, points=points)
         summary["workspace"] = {
             "centre": list(mech.spec.workspace_centre),
@@ -69,7 +71,8 @@ def model(urdf, loops, points, as_json, backend):
             "cond_planar_max": report.cond_planar_max,
         }
         summary["force_capability"] = {
-            "peak_wrench": PEAK_WRENCH,
+            "peak_wrench": PEAK_WRENCH if mech.task.is_paper else mech.task.full_scale,
+            "wrench_axes": list(mech.task.wrench_axes),
             "torque_use_max": dict(zip(mech.independent_joints, report.torque_use_max.tolist())),
             "capable": report.force_capable,
         }
@@ -79,6 +82,7 @@ def model(urdf, loops, points, as_json, backend):
     click.echo(f"Mechanism  {mech.urdf_path}")
     click.echo(f"Loops      {', '.join(' = '.join(p) for p in mech.loop_links) or 'none (a tree)'}")
     click.echo(f"Tool frame {mech.tool_frame}")
+    click.echo(f"Task       {', '.join(mech.task.axes)}")
     click.echo("")
     click.echo(f"{'joint':<14}{'role':<13}{'limits [rad]':>20}{'armature [kg m^2]':>20}{'body mass [kg]':>16}")
     for j, b in zip(joints, bodies):
@@ -92,7 +96,9 @@ def model(urdf, loops, points, as_json, backend):
         click.echo("")
         click.echo(f"workspace: {report.n_poses} poses, {report.n_unreachable} unreachable")
         click.echo(f"  cond(J) max {report.cond_jacobian_max:.2f}   planar block max {report.cond_planar_max:.3f}")
-        click.echo("force capability (share of peak torque for the paper's peak loads + gravity):")
+        loads = "the paper's peak loads" if mech.task.is_paper else (
+            "the full scale " + ", ".join(f"{a} {v:g}" for a, v in zip(mech.task.wrench_axes, mech.task.full_scale)))
+        click.echo(f"force capability (share of peak torque for {loads} + gravity):")
         for name, use in zip(mech.independent_joints, report.torque_use_max):
             click.echo(f"  {name:<12} {100 * use:6.1f} %")
         click.echo(f"  -> {'every joint meets the peak loads' if report.force_capable else 'NOT force capable'}")

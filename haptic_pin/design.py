@@ -1,8 +1,9 @@
-"""Design checks of a five-dof device over its declared workspace (reach, conditioning, force).
+"""Design checks of a device over its declared workspace (reach, conditioning, force).
 
-The workspace is the sidecar's ``workspace_centre`` +- ``workspace_size`` / 2 in world x-y, with
-the orientation half-ranges ``orientation_range`` about X', Y', Z'. The checks run on a grid that
-includes the corners of every range.
+The workspace is the sidecar's ``workspace_centre`` +- ``workspace_size`` / 2 along the task's
+translation rows (world x-y for the paper's device, x-y-z for the delta), with the orientation
+half-ranges ``orientation_range`` about X', Y', Z' on its rotation rows. The checks run on a grid
+that includes the corners of every range. The loads asked for are the task's full scale.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .exceptions import HapticError, ModelError
-from .mechanism import N_TASK, Mechanism
+from .mechanism import Mechanism
 from .taskspace import FULL_SCALE
 
 __all__ = ["PEAK_WRENCH", "PlanarMap", "WorkspaceReport", "planar_map", "singularity_map", "workspace_report"]
@@ -32,11 +33,12 @@ class WorkspaceReport:
     n_unreachable: int
     """Poses out of reach, singular, or reachable only outside the joint limits."""
     cond_jacobian_max: float
-    """Largest condition number of the 5x5 task Jacobian J over the reachable poses."""
+    """Largest condition number of the square task Jacobian J over the reachable poses."""
     cond_planar_max: float
-    """Largest condition number of J's 2x2 translational block (the planar linkage) [-]."""
+    """Largest condition number of J's translational block (rows: the translations, columns: as
+    many first joints; the planar linkage's 2x2 for the paper's device) [-]."""
     torque_use_max: np.ndarray
-    """Per independent joint, max over poses of (|g_ind| + |J^T| |F_peak|) / peak torque, shape (5,)."""
+    """Per independent joint, max over poses of (|g_ind| + |J^T| |F_peak|) / peak torque, shape (n_ind,)."""
     loop_residual_home: float
     """Loop-closure residual at home [m]."""
 
@@ -47,10 +49,14 @@ class WorkspaceReport:
 
 
 def _declared_workspace(mech: Mechanism):
-    """((centre x, y), (size x, y)) [m] of the sidecar's workspace, for a five-dof mechanism."""
+    """(centre, size) [m] of the sidecar's workspace along the task's translation rows."""
     spec = mech.spec
-    if mech.n_ind != N_TASK or spec.workspace_centre is None or spec.workspace_size is None:
-        raise ModelError("workspace checks need a five-dof mechanism with a declared workspace", spec.path)
+    if mech.n_ind != mech.task.n or spec.workspace_centre is None or spec.workspace_size is None:
+        raise ModelError(
+            f"workspace checks need a mechanism with as many independent joints as task rows ({mech.task.n}) "
+            "and a declared workspace",
+            spec.path,
+        )
     return spec.workspace_centre, spec.workspace_size
 
 
@@ -59,37 +65,42 @@ def _torque_use(mech: Mechanism, q_ind, J, peak_wrench, peak) -> np.ndarray:
     return (np.abs(mech.gravity(q_ind)) + np.abs(J.T) @ peak_wrench) / peak
 
 
-def workspace_report(mech: Mechanism, points: int = 5, peak_wrench=PEAK_WRENCH) -> WorkspaceReport:
+def workspace_report(mech: Mechanism, points: int = 5, peak_wrench=None) -> WorkspaceReport:
     """Check reach, conditioning and force capability on a grid of the declared workspace.
 
     Args:
-        mech: a five-dof mechanism whose sidecar declares the workspace.
+        mech: a mechanism whose sidecar declares the workspace (n_ind = n_task).
         points: grid points per translational axis (orientations: -max, 0, +max).
-        peak_wrench: loads to be met [N, N m], shape (5,).
+        peak_wrench: loads to be met [N, N m], shape (n_task,) (default: the task's full scale;
+            the paper's peak loads for the paper's device).
 
     Raises:
-        ModelError: the mechanism has no five-dof task space or declares no workspace.
+        ModelError: the mechanism's joints do not match its task rows, or it declares no workspace.
     """
-    (cx, cy), (sx, sy) = _declared_workspace(mech)
+    centre, size = _declared_workspace(mech)
+    task = mech.task
+    peak_wrench = task.full_scale if peak_wrench is None else np.asarray(peak_wrench, dtype=float)
     ranges = mech.spec.orientation_range or (0.0, 0.0, 0.0)
-    grid = itertools.product(
-        np.linspace(cx - sx / 2, cx + sx / 2, points),
-        np.linspace(cy - sy / 2, cy + sy / 2, points),
-        *[(-r, 0.0, r) if r > 0 else (0.0,) for r in ranges],
-    )
+    axes = [None] * task.n
+    for i, c, w in zip(task.translation, centre, size):
+        axes[i] = np.linspace(c - w / 2, c + w / 2, points)
+    for i, k in zip(task.rotation, task.rotation_axes):
+        axes[i] = (-ranges[k], 0.0, ranges[k]) if ranges[k] > 0 else (0.0,)
+    grid = itertools.product(*axes)
     peak = np.array([a.peak_joint_torque for a in mech.actuators])
     n, unreachable, cond, cond_planar = 0, 0, 0.0, 0.0
-    use = np.zeros(N_TASK)
+    use = np.zeros(mech.n_ind)
+    block = np.ix_(task.translation, np.arange(len(task.translation)))
     for pose in grid:
         n += 1
         try:
             q_ind = mech.inverse_kinematics(pose)
-            _, _, _, J = mech.task_dynamics(q_ind, np.zeros(N_TASK))
+            _, _, _, J = mech.task_dynamics(q_ind, np.zeros(mech.n_ind))
         except HapticError:  # out of reach, outside the limits, or singular (SingularityError)
             unreachable += 1
             continue
         cond = max(cond, float(np.linalg.cond(J)))
-        cond_planar = max(cond_planar, float(np.linalg.cond(J[:2, :2])))
+        cond_planar = max(cond_planar, float(np.linalg.cond(J[block])))
         use = np.maximum(use, _torque_use(mech, q_ind, J, peak_wrench, peak))
     residual = float(np.linalg.norm(mech.chain.residual(mech.full_configuration(mech.home))))
     return WorkspaceReport(n, unreachable, cond, cond_planar, use, residual)
@@ -129,7 +140,7 @@ def planar_map(mech: Mechanism, nx: int = 21, ny: int = 21, margin: float = 0.02
                 q_ind = mech.inverse_kinematics([x, y, 0.0, 0.0, 0.0])
             except HapticError:
                 continue
-            J = mech.state(q_ind, np.zeros(N_TASK)).jacobian
+            J = mech.state(q_ind, np.zeros(mech.n_ind)).jacobian
             cond[i, j] = np.linalg.cond(J)
             cond_planar[i, j] = np.linalg.cond(J[:2, :2])
             use[i, j] = np.max(_torque_use(mech, q_ind, J, peak_wrench, peak))
