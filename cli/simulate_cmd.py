@@ -148,15 +148,19 @@ def simulate_cmd(
     gains = {k: v for k, v in (("kp", kp), ("ki", ki), ("kd", kd)) if v is not None}
     if gains:
         overrides["controller"] = gains
+    mech = load_mechanism(urdf, loops, backend)
+    if mech.n_ind != mech.task.n:
+        raise ConfigError(
+            f"simulate needs as many independent joints as task rows ({mech.task.n}: {', '.join(mech.task.axes)}); "
+            f"this mechanism has {mech.n_ind}"
+        )
+    full_scale = FULL_SCALE if mech.task.is_paper else mech.task.full_scale
     if sensor_noise is not None:
         if not (math.isfinite(sensor_noise) and sensor_noise >= 0):
             raise click.BadParameter(f"must be >= 0 and finite, got {sensor_noise}", param_hint="--sensor-noise")
-        fraction = sensor_noise / FULL_SCALE[0]  # the same fraction of every axis' full scale
-        overrides["sensor"] = {"noise": [fraction * fs for fs in FULL_SCALE.tolist()]}
+        fraction = sensor_noise / full_scale[0]  # the same fraction of every axis' full scale
+        overrides["sensor"] = {"noise": [fraction * fs for fs in full_scale.tolist()]}
     config = config.replace(overrides)
-    mech = load_mechanism(urdf, loops, backend)
-    if mech.n_ind != 5:
-        raise ConfigError(f"simulate needs a mechanism with five task dofs; this one has {mech.n_ind}")
     extra = {}
     if model_dir is not None:
         from haptic_pin.identification.model import load_identified_model
@@ -170,7 +174,7 @@ def simulate_cmd(
     # the destination is checked (and its staging folder made) before the run is computed
     folder = None if (as_json and out is None) else result_folder(out, force, "simulate", PATTERNS)
     with folder if folder is not None else contextlib.nullcontext():
-        session = make_session(config)
+        session = make_session(config, mech.task)
         if config.mode == "coupled":  # (replay: the library warns by the force loop's Jury test)
             from haptic_pin.stability.predictive import stability_warning
 
@@ -185,7 +189,10 @@ def simulate_cmd(
                 result = simulate(config, mech, session, progress=bar.update, **extra)
         else:
             result = simulate(config, mech, session, **extra)
-        written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=not no_plots)
+        plots = not no_plots and mech.task.is_paper  # (the figures are the paper's five-axis ones)
+        if not no_plots and not plots:
+            click.echo("note: the figures are drawn for the paper's five task axes only; none drawn", err=True)
+        written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=plots)
     if as_json:
         click.echo(summary_json(result))
     else:
@@ -214,11 +221,12 @@ def _table(result) -> None:
     header = f"{'':12}{'axis':>5}{'rms':>12}{'max |e|':>12}{'steady mean':>13}{'% FS':>9}{'noise':>11}"
     click.echo(header)
     for name, loop in result.loops.items():
-        for axis in AXES:
+        axes = result.task.wrench_axes
+        for axis in axes:
             m = loop.metrics[axis]
-            unit = "N" if axis.startswith("f") else "N m"
+            unit = "N" if result.task.rows[result.task.index(axis)].kind == "translation" else "N m"
             click.echo(
-                f"{name if axis == 'fx' else '':12}{axis:>5}{m['rms']:>12.4g}{m['max_abs']:>12.4g}"
+                f"{name if axis == axes[0] else '':12}{axis:>5}{m['rms']:>12.4g}{m['max_abs']:>12.4g}"
                 f"{m['steady_mean']:>13.4g} {m['steady_mean_percent_fs']:>8.2f}{m['noise_rms']:>11.3g} {unit}"
             )
         if loop.diverged_at is not None:

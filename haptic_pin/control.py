@@ -101,9 +101,14 @@ class PIDGains:
             raise ConfigError(f"controller.rotation_scale must be a finite number >= 0, got {self.rotation_scale}",
                               "controller.rotation_scale")
 
-    def axis_gains(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(K_p, K_i, K_d) per task axis, shape (5,) each."""
-        scale = np.array([1.0, 1.0, self.rotation_scale, self.rotation_scale, self.rotation_scale])
+    def axis_gains(self, task=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(K_p, K_i, K_d) per task row, shape (n_task,) each (``rotation_scale`` on the rotation
+        rows; default task: the paper's five)."""
+        from .taskspace import PAPER_TASK
+
+        task = task or PAPER_TASK
+        scale = np.ones(task.n)
+        scale[task.rotation] = self.rotation_scale
         return self.kp * scale, self.ki * scale, self.kd * scale
 
 
@@ -163,6 +168,9 @@ class OpenLoopController:
         torque_compensation=None, observer=None,
     ):
         self.mech = mech
+        task = getattr(mech, "task", None)
+        if task is not None and hasattr(environment, "for_task"):
+            environment = environment.for_task(task)
         self.environment = environment
         self.gains = gains or PIDGains()
         self.compensates_inertia = self.gains.inertia == "full"
@@ -267,12 +275,12 @@ class ClosedLoopController(OpenLoopController):
     ):
         super().__init__(mech, environment, gains, torque_compensation=torque_compensation, observer=observer)
         self.limit = gains.integral_limit * np.asarray(full_scale, dtype=float)
-        self._kp, self._ki, self._kd = gains.axis_gains()
+        self._kp, self._ki, self._kd = gains.axis_gains(getattr(mech, "task", None))
         self.reset()
 
     def reset(self) -> None:
         super().reset()
-        self.integral = np.zeros(5)
+        self.integral = np.zeros(len(self.limit))
         self.previous_error = None
 
     def memory(self) -> dict:
@@ -282,7 +290,9 @@ class ClosedLoopController(OpenLoopController):
         if self.gains.ki:
             out["integral"] = self.integral.copy()
         if self.gains.kd:
-            out["previous_error"] = np.zeros(5) if self.previous_error is None else self.previous_error.copy()
+            out["previous_error"] = (
+                np.zeros(len(self.limit)) if self.previous_error is None else self.previous_error.copy()
+            )
         return out
 
     def set_memory(self, memory: dict) -> None:
@@ -342,15 +352,17 @@ def make_law(name: str, mech, environment: VirtualEnvironment, gains: PIDGains, 
     Raises:
         ConfigError: no law of that name (the message lists the known ones).
     """
-    from .environment import FULL_SCALE
     from .exceptions import ConfigError
 
+    task = getattr(mech, "task", None)
+    if task is not None and hasattr(environment, "for_task"):
+        environment = environment.for_task(task)  # checks the environment renders on these rows
     if name not in LAWS:
         raise ConfigError(f"unknown control law {name!r}; known: {', '.join(LAWS)}", "control")
     cls = LAWS[name]
     if cls is OpenLoopController:
         return cls(mech, environment, gains, passivity, torque_compensation, observer)
-    law = cls(mech, environment, gains, FULL_SCALE if full_scale is None else full_scale, torque_compensation,
-              observer)
+    law = cls(mech, environment, gains, mech.task.full_scale if full_scale is None else full_scale,
+              torque_compensation, observer)
     law.passivity = passivity
     return law

@@ -22,10 +22,19 @@ urethra. The corner at B is rounded by a small arc (see :class:`UrethraPath`) so
 closest point, R_d and F_r are continuous.
 
 The haptic device is transparent when the wrench it applies to the user's hand, F_T, equals F_r.
+
+Other environments (:data:`ENVIRONMENTS`, chosen in a config by ``[environment] type = ...``):
+:class:`VirtualWall`, a plane the tool point cannot enter, and :class:`VirtualSphere`, a stiff ball
+it cannot enter; they render a force on the task's translation rows (any task whose translations
+span their normal, e.g. the delta's x, y, z). Each environment offers ``wrench``/``wrenches``,
+``for_task`` (the check that it renders on a device's task rows), ``translational_gains`` and
+``with_gains`` (the stiffness k and damping b that stability sweeps vary), ``contact_normal`` and
+``analysis_index`` (where the analysis linearises) and ``generate_session``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -33,10 +42,12 @@ from functools import cached_property
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import ConfigError
-from .taskspace import FULL_SCALE
+from typing import ClassVar
 
-__all__ = ["FULL_SCALE", "UrethraPath", "VirtualEnvironment"]
+from .exceptions import ConfigError
+from .taskspace import FULL_SCALE, PAPER_TASK
+
+__all__ = ["ENVIRONMENTS", "FULL_SCALE", "UrethraPath", "VirtualEnvironment", "VirtualSphere", "VirtualWall"]
 
 
 @dataclass(frozen=True)
@@ -220,6 +231,8 @@ class VirtualEnvironment:
     1.2 N m/rad about Y', 0.05 N m/rad about Z'; rotational damping ~1 % of the stiffness in s.
     """
 
+    type: ClassVar[str] = "urethra"
+
     stiffness: tuple[float, ...] = (331.0, 331.0, 0.2, 1.2, 0.05)
     """Diagonal of K_r: [N/m, N/m, N m/rad, N m/rad, N m/rad]."""
     damping: tuple[float, ...] = (0.4, 0.4, 2e-3, 1.2e-2, 5e-4)
@@ -235,6 +248,50 @@ class VirtualEnvironment:
     @cached_property
     def _gains(self) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.stiffness, dtype=float), np.asarray(self.damping, dtype=float)
+
+    def for_task(self, task) -> VirtualEnvironment:
+        """This environment, checked to render on ``task`` (the paper's five rows only).
+
+        Raises:
+            ConfigError: another task space.
+        """
+        if not task.is_paper:
+            raise ConfigError(
+                f"the urethra environment renders on the paper's five task rows (x, y, rx, ry, rz), not on "
+                f"{', '.join(task.axes)}: choose [environment] type = \"wall\" or \"sphere\"",
+                "environment.type",
+            )
+        return self
+
+    def translational_gains(self) -> tuple[float, float]:
+        """(k [N/m], b [N s/m]) of the tissue across the path (the x, y stiffness and damping)."""
+        return float(self.stiffness[0]), float(self.damping[0])
+
+    def with_gains(self, k: float, b: float | None = None) -> VirtualEnvironment:
+        """A copy with the x, y stiffness k [N/m] (and damping b [N s/m]), the rotations as they are."""
+        b = self.damping[0] if b is None else b
+        return dataclasses.replace(
+            self, stiffness=(k, k) + tuple(self.stiffness[2:]), damping=(b, b) + tuple(self.damping[2:])
+        )
+
+    def contact_normal(self, position) -> np.ndarray:
+        """The world direction in which the stiffness acts at a tool point [m] (3,): the path's
+        normal at the closest point, shape (3,)."""
+        _, s = self.path.closest(np.asarray(position)[:2])
+        return np.append(self.path.normal_at(s), 0.0)
+
+    def analysis_index(self, session) -> int | None:
+        """The first session sample at least 10 mm along the path from its entry A (None: none)."""
+        _, s = self.path.closest_along(session.pose[:, :2])
+        inside = np.nonzero(s >= 0.01)[0]
+        return int(inside[0]) if len(inside) else None
+
+    def generate_session(self, duration, rate, seed, session_config, task):
+        """The seeded insertion along the path (:func:`haptic_pin.session.generate_session`)."""
+        from .session import generate_session
+
+        sc = session_config
+        return generate_session(duration, rate, seed, self.path, wander=sc.wander, roll=sc.roll, tilt=sc.tilt)
 
     def desired_rotation(self, s: float) -> np.ndarray:
         """R_d at arc length s: X' along the path tangent, zero roll and out-of-plane tilt."""
@@ -286,3 +343,210 @@ class VirtualEnvironment:
         pose_error = np.column_stack((positions[:, :2] - nearest, rotation_error))
         stiffness, damping = self._gains
         return -(stiffness * pose_error + damping * velocities)
+
+
+class _ContactEnvironment:
+    """What :class:`VirtualWall` and :class:`VirtualSphere` share: a penetration depth d >= 0 along a
+    unit normal n (world) and the force F = (k d - b n.v) n on the tool point while d > 0 (zero
+    outside), put on the task's translation rows (a spring-damper wall, unilateral in position; the
+    damping is the wall's, as a haptic renderer's). Velocities come from the task's translation rows
+    (least squares onto world), so the task's translations must span the normal."""
+
+    stiffness: float
+    damping: float
+
+    def __post_init__(self):
+        for name in ("stiffness", "damping"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"environment.{name} must be a finite number >= 0, got {value!r}", f"environment.{name}")
+        for name in ("probe_depth", "approach"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ConfigError(f"environment.{name} must be a finite number >= 0 m", f"environment.{name}")
+
+    task = None  # the TaskSpace it renders on (set by for_task; not a parameter)
+
+    def _depth_normal(self, position: np.ndarray) -> tuple[float, np.ndarray]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def for_task(self, task):
+        """A copy bound to ``task`` (its translation rows carry the force).
+
+        Raises:
+            ConfigError: the task's translations do not span the environment's normals.
+        """
+        axes = task.translation_axes
+        if len(axes) == 0 or np.linalg.matrix_rank(axes) < 3:
+            normal = self.contact_normal(self._home_point())
+            if len(axes) == 0 or np.linalg.norm(normal - np.linalg.pinv(axes) @ (axes @ normal)) > 1e-9:
+                raise ConfigError(
+                    f"a {self.type} renders a force on translation rows spanning its normal; the task rows "
+                    f"{', '.join(task.axes)} do not", "environment.type")
+        bound = dataclasses.replace(self)
+        object.__setattr__(bound, "task", task)
+        return bound
+
+    @cached_property
+    def _maps(self):
+        task = self.task or PAPER_TASK
+        axes = task.translation_axes
+        to_world = np.zeros((3, task.n))
+        to_world[:, task.translation] = np.linalg.pinv(axes)  # world point velocity from the task rows
+        to_task = np.zeros((task.n, 3))
+        to_task[task.translation] = axes  # a world force on the task rows
+        return to_world, to_task
+
+    def translational_gains(self) -> tuple[float, float]:
+        """(k [N/m], b [N s/m])."""
+        return float(self.stiffness), float(self.damping)
+
+    def with_gains(self, k: float, b: float | None = None):
+        """A copy with stiffness k [N/m] (and damping b [N s/m])."""
+        out = dataclasses.replace(self, stiffness=float(k), damping=float(self.damping if b is None else b))
+        object.__setattr__(out, "task", self.task)
+        return out
+
+    def contact_normal(self, position) -> np.ndarray:
+        """The unit normal [world] (3,) at a tool point."""
+        return self._depth_normal(np.asarray(position, dtype=float))[1]
+
+    def wrench(self, position, rotation, velocity) -> np.ndarray:
+        """F = (k d - b n.v) n on the translation rows while the tool is in (d > 0), else 0 [N],
+        shape (n_task,).
+
+        Args:
+            position: tool point in world [m], shape (3,). rotation: unused.
+            velocity: task velocity, shape (n_task,).
+        """
+        to_world, to_task = self._maps
+        depth, normal = self._depth_normal(np.asarray(position, dtype=float))
+        if depth <= 0.0:
+            return np.zeros(to_task.shape[0])
+        speed = float(normal @ (to_world @ velocity))
+        return to_task @ ((self.stiffness * depth - self.damping * speed) * normal)
+
+    def wrenches(self, positions, rotations, velocities) -> np.ndarray:
+        """:meth:`wrench` along N samples, shape (N, n_task)."""
+        return np.array([self.wrench(p, None, v) for p, v in zip(positions, velocities)]).reshape(
+            len(positions), self._maps[1].shape[0])
+
+    def depth(self, positions) -> np.ndarray:
+        """Penetration depth [m] of N tool points (N, 3) (negative outside), shape (N,)."""
+        return np.array([self._depth_normal(np.asarray(p, dtype=float))[0] for p in positions])
+
+    def analysis_index(self, session) -> int | None:
+        """The first session sample at least 1 mm into the environment (None: none)."""
+        positions = self._positions(session.pose)
+        inside = np.nonzero(self.depth(positions) >= 1e-3)[0]
+        return int(inside[0]) if len(inside) else None
+
+    def _positions(self, poses) -> np.ndarray:
+        """Tool points in world (N, 3) of task poses (N, n_task) (least squares on the translation rows)."""
+        to_world, _ = self._maps
+        return np.asarray(poses) @ to_world.T
+
+    def generate_session(self, duration, rate, seed, session_config, task):
+        """A seeded probing motion: the hand starts ``approach`` [m] outside along the normal at the
+        contact point, pushes to ``probe_depth`` [m] inside (minimum jerk, 30 % of the time), slides
+        across the surface with a smooth wander of peak ``session.wander`` [m] while pressing, and
+        leaves over the last 20 %; rotation rows stay 0."""
+        from .session import Session, _min_jerk, _smooth_noise
+
+        if not duration > 0 or not rate > 0:
+            from .exceptions import SessionError
+
+            raise SessionError(f"a generated session needs duration > 0 s and rate > 0 Hz, got {duration}, {rate}")
+        rng = np.random.default_rng(seed)
+        n = int(np.floor(duration * rate + 1e-9)) + 1
+        t = np.arange(n) / rate
+        contact = self._home_point()
+        normal = self.contact_normal(contact)
+        tangent = np.cross(normal, [0.0, 0.0, 1.0] if abs(normal[2]) < 0.9 else [1.0, 0.0, 0.0])
+        tangent /= np.linalg.norm(tangent)
+        other = np.cross(normal, tangent)
+        press = _min_jerk(t, 0.0, 0.3 * duration) - _min_jerk(t, 0.8 * duration, duration)
+        offset = self.approach - (self.approach + self.probe_depth) * press  # along the normal
+        slide = press[:, None] * np.column_stack((_smooth_noise(rng, t, session_config.wander),
+                                                   _smooth_noise(rng, t, session_config.wander)))
+        points = contact + offset[:, None] * normal + slide[:, :1] * tangent + slide[:, 1:] * other
+        pose = np.zeros((n, task.n))
+        pose[:, task.translation] = points @ task.translation_axes.T
+        return Session(t, pose, f"generated probe of a {self.type} (seed={seed})")
+
+
+@dataclass(frozen=True)
+class VirtualWall(_ContactEnvironment):
+    """A plane through ``point`` [m] with outward unit ``normal`` (world): the tool point is in at
+    depth d = (point - p) . n > 0 and feels F = (k d - b n.v) n. Defaults: the CHAI3D preset of the
+    Falcon class, 3000 N/m, no virtual damping; the plane 20 mm below the delta example's home
+    (0, 0, 0.14) m, normal up."""
+
+    type: ClassVar[str] = "wall"
+
+    stiffness: float = 3000.0
+    """k [N/m]."""
+    damping: float = 0.0
+    """b [N s/m]."""
+    point: tuple[float, float, float] = (0.0, 0.0, 0.12)
+    """A point of the plane [m] (world); also where the generated probe touches."""
+    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    """Outward normal (normalised) [world]."""
+    probe_depth: float = 0.002
+    """How far the generated session presses in [m]."""
+    approach: float = 0.02
+    """Where the generated session starts, outside along the normal [m]."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        n = np.asarray(self.normal, dtype=float)
+        if n.shape != (3,) or not np.all(np.isfinite(n)) or np.linalg.norm(n) < 1e-12:
+            raise ConfigError("environment.normal must be three finite numbers, not all zero", "environment.normal")
+        if np.asarray(self.point, dtype=float).shape != (3,) or not np.all(np.isfinite(self.point)):
+            raise ConfigError("environment.point must be three finite numbers [m]", "environment.point")
+
+    def _home_point(self) -> np.ndarray:
+        return np.asarray(self.point, dtype=float)
+
+    def _depth_normal(self, position):
+        n = np.asarray(self.normal, dtype=float)
+        n = n / np.linalg.norm(n)
+        return float((np.asarray(self.point) - position) @ n), n
+
+
+@dataclass(frozen=True)
+class VirtualSphere(_ContactEnvironment):
+    """A stiff ball of ``radius`` [m] about ``centre`` [m] (world): the tool point is in at depth
+    d = radius - |p - c| > 0 and feels F = (k d - b n.v) n, n = (p - c)/|p - c|. The generated
+    probe touches its top (the point radius above the centre along +z)."""
+
+    type: ClassVar[str] = "sphere"
+
+    stiffness: float = 3000.0
+    """k [N/m]."""
+    damping: float = 0.0
+    """b [N s/m]."""
+    centre: tuple[float, float, float] = (0.0, 0.0, 0.08)
+    """[m] world."""
+    radius: float = 0.04
+    """[m]."""
+    probe_depth: float = 0.002
+    approach: float = 0.02
+
+    def __post_init__(self):
+        super().__post_init__()
+        if not (np.isfinite(self.radius) and self.radius > 0):
+            raise ConfigError("environment.radius must be a finite number > 0 m", "environment.radius")
+
+    def _home_point(self) -> np.ndarray:
+        return np.asarray(self.centre, dtype=float) + np.array([0.0, 0.0, self.radius])
+
+    def _depth_normal(self, position):
+        r = position - np.asarray(self.centre, dtype=float)
+        distance = float(np.linalg.norm(r))
+        n = r / distance if distance > 1e-12 else np.array([0.0, 0.0, 1.0])
+        return self.radius - distance, n
+
+
+ENVIRONMENTS = {"urethra": VirtualEnvironment, "wall": VirtualWall, "sphere": VirtualSphere}
+"""The environments by ``[environment] type``: "urethra" (the paper's, the default), "wall", "sphere"."""

@@ -62,12 +62,13 @@ class Session:
     time: np.ndarray
     """[s], shape (N,), uniform, starting at 0."""
     pose: np.ndarray
-    """[x, y, theta_x', theta_y', theta_z'] ([m], [rad]), shape (N, 5)."""
+    """Task coordinates ([m], [rad]), shape (N, n_task): for the paper's device [x, y, theta_x',
+    theta_y', theta_z'], shape (N, 5)."""
     source: str = "generated"
 
     def __post_init__(self):
-        if self.time.ndim != 1 or self.pose.shape != (len(self.time), 5) or len(self.time) < 4:
-            raise SessionError(f"a session needs >= 4 samples of shape (N, 5); got pose {self.pose.shape}")
+        if self.time.ndim != 1 or self.pose.ndim != 2 or self.pose.shape[0] != len(self.time) or len(self.time) < 4:
+            raise SessionError(f"a session needs >= 4 samples of shape (N, n_task); got pose {self.pose.shape}")
 
     @property
     def rate(self) -> float:
@@ -211,8 +212,12 @@ def generate_session(
     return Session(t, pose, f"generated(seed={seed})")
 
 
-def load_session_csv(path: str | Path) -> Session:
-    """Read a session from CSV (format in the module docstring).
+def load_session_csv(path: str | Path, task=None) -> Session:
+    """Read a session from CSV (format in the module docstring; for another task space the
+    header is ``t`` then that task's coordinate names, e.g. ``t,x,y,z`` for the delta).
+
+    Args:
+        task: the device's :class:`~haptic_pin.taskspace.TaskSpace` (default: the paper's).
 
     Raises:
         SessionError: the file cannot be read, has the wrong columns, non-numbers, non-finite
@@ -229,15 +234,16 @@ def load_session_csv(path: str | Path) -> Session:
         raise SessionError("the session file is empty", str(path))
     header_line, header = lines[0]
     names = [c.strip().lower() for c in next(csv.reader([header]))]
-    if tuple(names) != CSV_COLUMNS:
+    columns = CSV_COLUMNS if task is None else ("t", *task.axes)
+    if tuple(names) != columns:
         raise SessionError(
-            f"the header must be {','.join(CSV_COLUMNS)}, got {header.strip()!r}", str(path), header_line
+            f"the header must be {','.join(columns)}, got {header.strip()!r}", str(path), header_line
         )
     rows = []
     for number, line in lines[1:]:
         cells = next(csv.reader([line]))
-        if len(cells) != len(CSV_COLUMNS):
-            raise SessionError(f"expected {len(CSV_COLUMNS)} columns, got {len(cells)}", str(path), number)
+        if len(cells) != len(columns):
+            raise SessionError(f"expected {len(columns)} columns, got {len(cells)}", str(path), number)
         try:
             values = [float(c) for c in cells]
         except ValueError:

@@ -14,6 +14,8 @@ finer around the best), so that a tune costs tens of seconds, not hours.
 
 from __future__ import annotations
 
+import dataclasses
+
 import itertools
 from dataclasses import dataclass, field
 
@@ -76,14 +78,15 @@ def _law(config, p: dict):
         "controller": {"kp": p["kp"], "ki": p["ki"], "rotation_scale": p["rotation_scale"], "inertia": p["inertia"]},
         "encoder": {"velocity_cutoff": p["velocity_cutoff"], "acceleration_cutoff": p["acceleration_cutoff"]},
     }
-    if p.get("damping") is not None:
+    config = config.replace(changes)
+    if p.get("damping") is not None:  # the environment's translational damping (the rotations' kept)
         env = config.environment
-        changes["environment"] = {"damping": [p["damping"], p["damping"]] + list(env.damping[2:])}
-    return config.replace(changes)
+        config = dataclasses.replace(config, environment=env.with_gains(env.translational_gains()[0], p["damping"]))
+    return config
 
 
 def _with_stiffness(config, k: float):
-    return config.replace({"environment": {"stiffness": [k, k] + list(config.environment.stiffness[2:])}})
+    return dataclasses.replace(config, environment=config.environment.with_gains(k))
 
 
 def tune(

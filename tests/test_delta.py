@@ -150,3 +150,60 @@ def test_malformed_task_rows_are_one_line_errors(tmp_path, row, message):
     with pytest.raises(ModelError, match=message) as info:
         load_spec(spec)
     assert "\n" not in str(info.value) and "task row 'x'" in str(info.value)
+
+
+# ---------------------------------------------------------------- simulate and stability on the delta
+SIM = ROOT / "examples" / "delta" / "delta_sim.toml"
+
+
+def test_the_wall_renders_its_closed_form_on_the_translation_rows():
+    from haptic_pin.environment import VirtualWall
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    normal = np.array([0.3, -0.2, 1.0]) / np.linalg.norm([0.3, -0.2, 1.0])
+    wall = VirtualWall(stiffness=3000.0, damping=2.0, point=(0.0, 0.0, 0.12), normal=tuple(normal)).for_task(mech.task)
+    p, v = np.array([0.002, 0.0, 0.116]), np.array([0.0, 0.0, -0.05])
+    depth = (np.array([0.0, 0.0, 0.12]) - p) @ normal
+    assert depth > 0
+    np.testing.assert_allclose(wall.wrench(p, None, v), (3000.0 * depth - 2.0 * normal @ v) * normal, rtol=1e-12)
+    np.testing.assert_array_equal(wall.wrench(np.array([0.0, 0.0, 0.13]), None, v), np.zeros(3))  # outside
+
+
+def test_replay_and_coupled_runs_on_the_delta_against_a_wall():
+    from haptic_pin.simulation import simulate
+    from haptic_pin.simulation.config import load_config
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    config = load_config(SIM).replace({"session": {"duration": 1.0}})
+    for mode in ("replay", "coupled"):
+        result = simulate(config.replace({"mode": mode}), mech)
+        assert set(result.loops["closed_loop"].metrics) == {"fx", "fy", "fz"}
+        assert all(loop.diverged_at is None for loop in result.loops.values())
+        f_des = result.loops["closed_loop"].f_des
+        assert np.abs(f_des[:, 2]).max() > 0.5 and np.abs(f_des[:, :2]).max() == 0.0  # the floor pushes up only
+        if mode == "replay":  # the force loop corrects what open loop leaves
+            open_rms = result.loops["open_loop"].metrics["fz"]["rms"]
+            assert result.loops["closed_loop"].metrics["fz"]["rms"] < open_rms
+
+
+def test_the_urethra_environment_is_refused_on_the_delta_in_one_line():
+    from haptic_pin import ConfigError
+    from haptic_pin.simulation import SimulationConfig, simulate
+
+    with pytest.raises(ConfigError, match="urethra environment renders on the paper's five task rows"):
+        simulate(SimulationConfig.ideal(), Mechanism.from_urdf(None, loops=DELTA))
+
+
+def test_predictive_stability_on_the_delta_agrees_with_the_simulation():
+    """k_max of the linearised loop that runs on the delta pressing into the wall: the spectral
+    radius crosses 1 there (the affine family A(k) against the bisection's k)."""
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.stability.predictive import predict
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    config = load_config(SIM)
+    p = predict(config, mech, refine=False)
+    assert p.k_max_sampled is not None and 0.0 < p.k_max_sampled < 20000.0
+    assert p.unstable_mode["axis"] in ("fx", "fy", "fz")
+    lin = p.linearised
+    assert lin.radius(np.array([0.9 * p.k_max_sampled]))[0] < 1.0 < lin.radius(np.array([1.1 * p.k_max_sampled]))[0]

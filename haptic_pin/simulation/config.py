@@ -56,7 +56,7 @@ except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
 from ..control import LAWS, PIDGains
-from ..environment import FULL_SCALE, VirtualEnvironment
+from ..environment import ENVIRONMENTS, FULL_SCALE, VirtualEnvironment
 from ..exceptions import ConfigError
 from ..passivity import PassivityConfig
 
@@ -171,12 +171,18 @@ class SimulationConfig:
     --config FILE --convergence`` reports it against the exact zero-order hold)."""
     seed: int = 0
     """Seeds the generated session and the sensor noise."""
+    axes: int = 5
+    """How many task rows the device has (5: the paper's; 3: the delta example's x, y, z): every
+    per-row parameter (sensor noise and bias, the hand's mass, stiffness, damping) has this many
+    values, and the device's task is checked against it (:meth:`for_task`)."""
     steady_start: float | None = None
     """Start of the steady-state window of the metrics [s] (the window runs to the end); None:
     1 s, or the whole run for a session shorter than that. A given value must lie inside the
     session."""
     session: SessionConfig = field(default_factory=SessionConfig)
     environment: VirtualEnvironment = field(default_factory=VirtualEnvironment)
+    """The virtual environment (:data:`haptic_pin.environment.ENVIRONMENTS`, chosen by
+    ``[environment] type``: "urethra", the default, "wall" or "sphere")."""
     device: DeviceConfig = field(default_factory=DeviceConfig)
     encoder: EncoderConfig = field(default_factory=EncoderConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
@@ -238,10 +244,29 @@ class SimulationConfig:
         for name in ("coulomb_friction", "viscous_friction"):
             _check_joint_values(getattr(dev, name), f"device.{name}")
         _check_joint_values(enc.counts_per_rev, "encoder.counts_per_rev")
-        _check_five(sen.noise, "sensor.noise", nonnegative=True)
-        _check_five(sen.bias, "sensor.bias")
+        if not (_finite(self.axes) and int(self.axes) == self.axes and 1 <= self.axes <= 6):
+            raise ConfigError(f"axes must be an integer from 1 to 6, got {self.axes}", "axes")
+        _check_axes(sen.noise, "sensor.noise", self.axes, nonnegative=True)
+        _check_axes(sen.bias, "sensor.bias", self.axes)
         for name in ("mass", "stiffness", "damping"):
-            _check_five(getattr(self.hand, name), f"hand.{name}", nonnegative=True)
+            _check_axes(getattr(self.hand, name), f"hand.{name}", self.axes, nonnegative=True)
+
+    def for_task(self, task) -> SimulationConfig:
+        """This config checked against a device's task rows: the per-axis parameters (sensor
+        noise and bias, the hand's mass, stiffness and damping) have one value per row (all zeros
+        stand for zeros on every row), and the environment renders on them.
+
+        Raises:
+            ConfigError: naming the parameter, its length and the task's rows.
+        """
+        self.environment.for_task(task)  # (raises for an environment that cannot render on these rows)
+        if self.axes != task.n:
+            raise ConfigError(
+                f"axes = {self.axes}, but the device has {task.n} task rows ({', '.join(task.axes)}): a config for it "
+                f"sets axes = {task.n} and gives every per-row parameter (sensor, hand) {task.n} values",
+                "axes",
+            )
+        return self
 
     @property
     def duration(self) -> float | None:
@@ -293,8 +318,12 @@ class SimulationConfig:
         return base.replace(overrides) if overrides else base
 
     def to_dict(self) -> dict:
-        """Nested plain dict (tuples as lists), the form :meth:`from_mapping` reads."""
-        return _plain(dataclasses.asdict(self))
+        """Nested plain dict (tuples as lists), the form :meth:`from_mapping` reads (the
+        environment's ``type`` written when it is not the default "urethra")."""
+        out = _plain(dataclasses.asdict(self))
+        if self.environment.type != VirtualEnvironment.type:
+            out["environment"] = {"type": self.environment.type, **out["environment"]}
+        return out
 
     @classmethod
     def from_mapping(cls, mapping: dict) -> SimulationConfig:
@@ -335,6 +364,8 @@ def _by_joint(value, joints: tuple[str, ...], key: str) -> tuple[float, ...]:
             problem = f"names {unknown}, not independent joints" if unknown else f"misses joints {missing}"
             raise ConfigError(f"{key} {problem} (the mechanism's: {', '.join(joints)})", key)
         return tuple(float(value[j]) for j in joints)
+    if len(value) != len(joints) and not any(value):  # zeros: none on every joint
+        return (0.0,) * len(joints)
     if len(value) != len(joints):
         raise ConfigError(
             f"{key} has {len(value)} values for {len(joints)} independent joints ({', '.join(joints)}); "
@@ -344,10 +375,12 @@ def _by_joint(value, joints: tuple[str, ...], key: str) -> tuple[float, ...]:
     return tuple(float(v) for v in value)
 
 
-def _check_five(value, key: str, nonnegative: bool = False) -> None:
+def _check_axes(value, key: str, axes: int, nonnegative: bool = False) -> None:
+    """A per-task-row parameter: ``axes`` finite values."""
     array = np.asarray(value, dtype=float)
-    if array.shape != (5,) or not np.all(np.isfinite(array)) or (nonnegative and np.any(array < 0)):
-        raise ConfigError(f"{key} must be five finite values{' >= 0' if nonnegative else ''}", key)
+    if array.shape != (axes,) or not np.all(np.isfinite(array)) or (nonnegative and np.any(array < 0)):
+        count = "five" if axes == 5 else str(axes)
+        raise ConfigError(f"{key} must be {count} finite values{' >= 0' if nonnegative else ''} (one per task row)", key)
 
 
 def _plain(obj):
@@ -370,6 +403,15 @@ def _replace(instance, overrides: dict, prefix: str):
             known = ", ".join(sorted(fields))
             raise ConfigError(f"unknown parameter {full!r} (known here: {known})", full)
         current = getattr(instance, key)
+        if full == "environment" and isinstance(value, dict) and "type" in value:
+            kind = value["type"]
+            if kind not in ENVIRONMENTS:
+                raise ConfigError(
+                    f"environment.type must be one of {', '.join(ENVIRONMENTS)}, got {kind!r}", "environment.type"
+                )
+            if ENVIRONMENTS[kind] is not type(current):
+                current = ENVIRONMENTS[kind]()
+            value = {k: v for k, v in value.items() if k != "type"}
         if dataclasses.is_dataclass(current):
             changes[key] = _replace(current, value, full + ".")
             continue
@@ -383,6 +425,8 @@ def _replace(instance, overrides: dict, prefix: str):
 
 
 _PER_JOINT = ("coulomb_friction", "viscous_friction", "counts_per_rev")
+_PER_AXIS = ("sensor.noise", "sensor.bias", "hand.mass", "hand.stiffness", "hand.damping")
+"""Parameters with one value per task row (checked against the device by ``for_task``)."""
 
 
 def _number(value) -> bool:
@@ -403,6 +447,10 @@ def _coerce(value, current, hint, key: str):
         raise ConfigError(
             f"{key} must be a list of numbers (one per independent joint) or a table {{joint name = number}}", key
         )
+    if isinstance(current, tuple) and key in _PER_AXIS:
+        if not isinstance(value, (list, tuple)) or not value or not all(_number(v) for v in value):
+            raise ConfigError(f"{key} must be a list of numbers, one per task row", key)
+        return tuple(float(v) for v in value)
     if isinstance(current, tuple):
         if not isinstance(value, (list, tuple)) or len(value) != len(current):
             raise ConfigError(f"{key} must be a list of {len(current)} numbers", key)

@@ -30,6 +30,7 @@ from scipy.linalg.lapack import dgesv
 
 from .. import dynamics
 from ..exceptions import LoopClosureError
+from ..taskspace import PAPER_TASK
 from ..integrators import rk4_step
 from .config import HandConfig
 from .device import Drives, ForceSensor, JointEstimator
@@ -39,29 +40,68 @@ __all__ = ["CoupledLoop", "Hand", "HandReference"]
 
 @dataclass(frozen=True)
 class Hand:
-    """The user's hand as a diagonal mass-spring-damper on the five task axes.
+    """The user's hand as a diagonal mass-spring-damper on the task rows.
 
-    Arrays of shape (5,): ``mass`` [kg, kg, kg m^2 x 3] (the rotational part is the diagonal
-    inertia I_h in the tool frame), ``stiffness`` [N/m, N/m, N m/rad x 3], ``damping``
-    [N s/m, N s/m, N m s/rad x 3].
+    Arrays of shape (n_task,): ``mass`` [kg on translation rows, kg m^2 on rotation rows: the
+    diagonal inertia I_h in the tool frame], ``stiffness`` [N/m, N m/rad], ``damping`` [N s/m,
+    N m s/rad]; for the paper's task [kg, kg, kg m^2 x 3] and so on. ``task``: the rows (default:
+    the paper's five).
     """
 
     mass: np.ndarray
     stiffness: np.ndarray
     damping: np.ndarray
+    task: object = PAPER_TASK
 
     @classmethod
-    def from_config(cls, config: HandConfig) -> Hand:
-        return cls(*(np.array(getattr(config, name), dtype=float) for name in ("mass", "stiffness", "damping")))
+    def from_config(cls, config: HandConfig, task=None) -> Hand:
+        return cls(*(np.array(getattr(config, name), dtype=float) for name in ("mass", "stiffness", "damping")),
+                   task or PAPER_TASK)
 
     def spring(self, x_error: np.ndarray, velocity_error: np.ndarray) -> np.ndarray:
         """F_s = K_h x_err + B_h v_err: the arm's pull on the hand [N, N m], shape (5,)."""
         return self.stiffness * x_error + self.damping * velocity_error
 
     def gyroscopic(self, v_task: np.ndarray) -> np.ndarray:
-        """g_h = [0, 0, omega x (I_h omega)] [N m], shape (5,), omega = v_task[2:] (tool frame)."""
-        (wx, wy, wz), (ix, iy, iz) = v_task[2:].tolist(), self.mass[2:].tolist()
-        return np.array([0.0, 0.0, (iz - iy) * wy * wz, (ix - iz) * wz * wx, (iy - ix) * wx * wy])
+        """g_h: omega x (I_h omega) on the rotation rows, 0 on the translations [N m], shape
+        (n_task,); omega the angular velocity of the rotation rows (tool frame; 0 about a tool
+        axis that is not a row, which then has no inertia either). Euler's equations."""
+        task = self.task
+        if task.is_paper:
+            (wx, wy, wz), (ix, iy, iz) = v_task[2:].tolist(), self.mass[2:].tolist()
+            return np.array([0.0, 0.0, (iz - iy) * wy * wz, (ix - iz) * wz * wx, (iy - ix) * wx * wy])
+        out = np.zeros(task.n)
+        if len(task.rotation) == 0:
+            return out
+        w, inertia = np.zeros(3), np.zeros(3)
+        w[task.rotation_axes], inertia[task.rotation_axes] = v_task[task.rotation], self.mass[task.rotation]
+        (wx, wy, wz), (ix, iy, iz) = w.tolist(), inertia.tolist()
+        g = np.array([(iz - iy) * wy * wz, (ix - iz) * wz * wx, (iy - ix) * wx * wy])
+        out[task.rotation] = g[task.rotation_axes]
+        return out
+
+    def pose_error(self, p_ref: np.ndarray, r_ref: np.ndarray, position: np.ndarray, rotation: np.ndarray):
+        """x_err on the task rows: p_ref - axis . p on the translations [m] (p_ref: the reference's
+        translation coordinates), log3(R^T R_ref) about the rotation rows' tool axes [rad]."""
+        task = self.task
+        if task.is_paper:
+            return np.concatenate((p_ref - position[:2], pin.log3(rotation.T @ r_ref)))
+        out = np.empty(task.n)
+        out[task.translation] = p_ref - task.translation_coordinates(position)
+        if len(task.rotation):
+            out[task.rotation] = pin.log3(rotation.T @ r_ref)[task.rotation_axes]
+        return out
+
+    def reference_rotation(self, reference, t: float) -> np.ndarray:
+        """The reference orientation at t [s] into the period: turned at its angular velocity."""
+        task = self.task
+        if task.is_paper:
+            return reference.rotation @ pin.exp3(reference.velocity[2:] * t)
+        if len(task.rotation) == 0:
+            return reference.rotation
+        w = np.zeros(3)
+        w[task.rotation_axes] = reference.velocity[task.rotation]
+        return reference.rotation @ pin.exp3(w * t)
 
 
 @dataclass(frozen=True)
@@ -77,9 +117,10 @@ class HandReference:
     velocity_next: np.ndarray
 
     @classmethod
-    def still(cls, position: np.ndarray, rotation: np.ndarray) -> HandReference:
-        """A hand holding still at a tool point (shape (2,)) and orientation."""
-        zero = np.zeros(5)
+    def still(cls, position: np.ndarray, rotation: np.ndarray, n_task: int = 5) -> HandReference:
+        """A hand holding still at a tool point (its translation coordinates: shape (2,) for the
+        paper's task) and orientation; ``n_task`` task rows."""
+        zero = np.zeros(n_task)
         return cls(position, position, rotation, zero, zero)
 
 
@@ -126,7 +167,7 @@ class CoupledLoop:
         layout = {"q": self.n, "v": self.n, "a": self.n}
         if not self.estimator.exact:
             layout.update(estimator_q=self.n, estimator_v=self.n, estimator_a=self.n)
-        layout["reading"] = 5
+        layout["reading"] = self.true_mech.task.n
         for i in range(self.delay):
             layout[f"pending_{i}"] = self.n
         for name, value in self.controller.memory().items():
@@ -198,9 +239,9 @@ class CoupledLoop:
         v_task = jac @ v
         frac = t / self.period
         p_ref = reference.position + frac * (reference.position_next - reference.position)
-        r_ref = reference.rotation @ pin.exp3(reference.velocity[2:] * t)
+        r_ref = hand.reference_rotation(reference, t)
         v_ref = reference.velocity + frac * (reference.velocity_next - reference.velocity)
-        x_err = np.concatenate((p_ref - st.position_tool_in_world[:2], pin.log3(st.rotation_tool_to_world.T @ r_ref)))
+        x_err = hand.pose_error(p_ref, r_ref, st.position_tool_in_world, st.rotation_tool_to_world)
         f_spring = hand.spring(x_err, v_ref - v_task)
         gyro = hand.gyroscopic(v_task)
         rhs = tau_applied - h_ind + jac.T @ (f_spring - hand.mass * jdv - gyro)

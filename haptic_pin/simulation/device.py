@@ -168,13 +168,13 @@ class ForceSensor:
         self.state = None
         self._noisy = bool(np.any(self.noise))
         self._block = block
-        self._draws = np.empty((0, 5))
+        self._draws = np.empty((0, len(self.noise)))
         self._next = 0
 
     def _white(self) -> np.ndarray:
         """Next white-noise sample (drawn in blocks: the same stream, fewer calls)."""
         if self._next == len(self._draws):
-            self._draws = self.noise * self.rng.standard_normal((self._block, 5))
+            self._draws = self.noise * self.rng.standard_normal((self._block, len(self.noise)))
             self._next = 0
         self._next += 1
         return self._draws[self._next - 1]

@@ -57,7 +57,7 @@ def steady_window_start(time: np.ndarray, steady_start: float | None = None) -> 
 
 
 def force_error_metrics(
-    time: np.ndarray, error: np.ndarray, steady_start: float | None = None, window: float = 0.05
+    time: np.ndarray, error: np.ndarray, steady_start: float | None = None, window: float = 0.05, task=None
 ) -> dict:
     """Metrics of a force-error history (definitions in the module docstring).
 
@@ -66,6 +66,8 @@ def force_error_metrics(
         error: F_T - F_des [N, N m], shape (N, 5).
         steady_start: start of the steady-state window [s] (None: see :func:`steady_window_start`).
         window: moving-average length for settling and noise [s].
+        task: the device's :class:`~haptic_pin.taskspace.TaskSpace` (its wrench names and full
+            scales; default: the paper's, :data:`AXES` and ``FULL_SCALE``).
 
     Returns:
         {axis: {"rms", "max_abs", "steady_mean", "rms_percent_fs", "max_abs_percent_fs",
@@ -78,8 +80,9 @@ def force_error_metrics(
     n = min(len(time), max(1, int(round(window / (time[1] - time[0])))))
     smooth = _moving_average(np.nan_to_num(error), n)
     result = {}
-    for j, axis in enumerate(AXES):
-        e, fs = error[:, j], float(FULL_SCALE[j])
+    names, scales = (AXES, FULL_SCALE) if task is None else (task.wrench_axes, task.full_scale)
+    for j, axis in enumerate(names):
+        e, fs = error[:, j], float(scales[j])
         if not np.all(np.isfinite(e)):
             result[axis] = dict.fromkeys(
                 ("rms", "max_abs", "steady_mean", "rms_percent_fs", "max_abs_percent_fs", "steady_mean_percent_fs"),

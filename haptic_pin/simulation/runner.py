@@ -36,11 +36,11 @@ import numpy as np
 
 from .. import dynamics
 from ..control import LAWS, OpenLoopController, make_law
-from ..environment import FULL_SCALE
 from ..exceptions import ConfigError, HapticWarning, LoopClosureError
 from ..mechanism import Mechanism
 from ..passivity import PassivityLayer
 from ..session import JointTrajectory, Session, generate_session, load_session_csv
+from ..taskspace import PAPER_TASK
 from .checks import check_memory, warn_run
 from .config import SimulationConfig, laws_of
 from .coupled import CoupledLoop, Hand, HandReference
@@ -98,6 +98,8 @@ class SimulationResult:
     """{"open_loop": LoopResult, "closed_loop": LoopResult} (those that were run)."""
     wall_time: dict
     """Seconds spent: {"prepare": ..., "open_loop": ..., "closed_loop": ...}."""
+    task: object = PAPER_TASK
+    """The device's :class:`~haptic_pin.taskspace.TaskSpace` (the wrench axes of every array)."""
 
     @property
     def time(self) -> np.ndarray:
@@ -122,9 +124,11 @@ class SimulationResult:
             "source": self.session.source,
             "duration": self.session.duration,
             "samples": len(self.session.time),
-            "desired_peak": dict(zip(AXES, np.abs(next(iter(self.loops.values())).f_des).max(axis=0).tolist())),
+            "desired_peak": dict(
+                zip(self.task.wrench_axes, np.abs(next(iter(self.loops.values())).f_des).max(axis=0).tolist())
+            ),
         }
-        out["full_scale"] = dict(zip(AXES, FULL_SCALE.tolist()))
+        out["full_scale"] = dict(zip(self.task.wrench_axes, self.task.full_scale.tolist()))
         out["wall_time"] = self.wall_time
         return out
 
@@ -140,7 +144,7 @@ class _Plant:
         self.states = states = true_mech.chain.states(traj.q, traj.v, traj.configuration, progress)
         needed = dynamics.inverse_dynamics_along(true_mech.model, true_mech.data, states, traj.a)
         self.tau_taken = drives.friction(traj.v) + needed  # (N, n_ind)
-        self.jac_inv_t = np.linalg.inv(states.jacobian.transpose(0, 2, 1))  # (N, 5, 5)
+        self.jac_inv_t = np.linalg.inv(states.jacobian.transpose(0, 2, 1))  # (N, n_task, n_task)
         velocity = np.einsum("kij,kj->ki", states.jacobian, traj.v)
         self.f_des = environment.wrenches(states.position_tool_in_world, states.rotation_tool_to_world, velocity)
 
@@ -213,15 +217,22 @@ def simulate(
         )
     started = _time.perf_counter()
     mech = mech or Mechanism.default()
-    session = session or make_session(config)
+    session = session or make_session(config, mech.task)
     config = config.for_joints(mech.independent_joints)  # per-joint tables by name, checked
+    config = config.for_task(mech.task)  # per-task-row parameters and the environment, checked
+    if session.pose.shape[1] != mech.task.n:
+        raise ConfigError(
+            f"the session has {session.pose.shape[1]} task coordinates per sample; the device's task has "
+            f"{mech.task.n} ({', '.join(mech.task.axes)})",
+            "session",
+        )
     steady_window_start(session.time, config.steady_start)  # (raises before computing)
     warn_run(config)
     if abs(session.rate - config.rate) > 1e-9 * config.rate:
         session = session.resampled(config.rate)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     traj = session.joint_trajectory(mech.clone(), progress)
-    env = config.environment
+    env = config.environment.for_task(mech.task)
     plant = estimates = reference = None  # what the laws share: the device along the motion and
     # the controller's estimates of it (replay), or the hand's reference (coupled)
     ctrl_model = controller_mech or mech
@@ -249,7 +260,7 @@ def simulate(
             ctrl_model.clone(),
             env,
             config.controller,
-            FULL_SCALE,
+            mech.task.full_scale,
             passivity,
             torque_compensation,
             _observer(config, mech),
@@ -259,9 +270,11 @@ def simulate(
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:
             loop = _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress)
-        loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
+        metrics = force_error_metrics(traj.time, loop.error, config.steady_start,
+                                      task=None if mech.task.is_paper else mech.task)
+        loops[name] = dataclasses.replace(loop, metrics=metrics)
         wall[name] = _time.perf_counter() - t0
-    return SimulationResult(config, session, traj, loops, wall)
+    return SimulationResult(config, session, traj, loops, wall, mech.task)
 
 
 def _observer(config: SimulationConfig, mech):
@@ -278,9 +291,13 @@ def result_name(law: str) -> str:
     return {"open": "open_loop", "closed": "closed_loop"}.get(law, law)
 
 
-def make_session(config: SimulationConfig) -> Session:
+def make_session(config: SimulationConfig, task=None) -> Session:
     """The session a config asks for: its CSV file (whole, or cut to a given ``duration`` with a
-    :class:`~haptic_pin.exceptions.HapticWarning`) or a generated one.
+    :class:`~haptic_pin.exceptions.HapticWarning`) or a generated one (the environment's: the
+    insertion along the urethra path, a probe of a wall or sphere).
+
+    Args:
+        task: the device's task space (default: the paper's).
 
     Raises:
         SessionError: the file is unreadable or malformed.
@@ -288,7 +305,7 @@ def make_session(config: SimulationConfig) -> Session:
     """
     sc = config.session
     if sc.file is not None:
-        session = load_session_csv(sc.file)
+        session = load_session_csv(sc.file, None if task is None or task.is_paper else task)
         check_memory(min(session.duration, config.duration or np.inf), config.rate)
         if sc.duration is not None and session.duration > sc.duration:
             warnings.warn(
@@ -301,6 +318,8 @@ def make_session(config: SimulationConfig) -> Session:
             session = Session(session.time[keep], session.pose[keep], session.source)
         return session
     check_memory(config.duration, config.rate)
+    if config.environment.type != "urethra":
+        return config.environment.generate_session(config.duration, config.rate, config.seed, sc, task or PAPER_TASK)
     return generate_session(
         config.duration, config.rate, config.seed, config.environment.path, wander=sc.wander, roll=sc.roll, tilt=sc.tilt
     )
@@ -330,7 +349,8 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     drives = plant.drives
     sensor = ForceSensor(config.sensor, period, rng)
     n = len(traj.time)
-    f_user, f_sensor, tau_out = np.empty((n, 5)), np.empty((n, 5)), np.empty((n, controller.mech.n_ind))
+    n_task = controller.mech.task.n
+    f_user, f_sensor, tau_out = np.empty((n, n_task)), np.empty((n, n_task)), np.empty((n, controller.mech.n_ind))
     saturated = np.zeros(n, dtype=bool)
     hold = config.device.zero_order_hold
     jac_inv_t, taken = plant.jac_inv_t, plant.tau_taken
@@ -367,10 +387,10 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
 
 def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
     period, drives, estimator, sensor = _instruments(controller, config, rng)
-    hand = Hand.from_config(config.hand)
+    hand = Hand.from_config(config.hand, controller.mech.task)
     loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, config.substeps)
-    n, n_ind = len(traj.time), controller.mech.n_ind
-    f_user, f_sensor, f_des = (np.full((n, 5), np.nan) for _ in range(3))
+    n, n_ind, n_task = len(traj.time), controller.mech.n_ind, controller.mech.task.n
+    f_user, f_sensor, f_des = (np.full((n, n_task), np.nan) for _ in range(3))
     tau_out, q_out = np.full((n, n_ind), np.nan), np.full((n, n_ind), np.nan)
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
@@ -380,7 +400,7 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
         kn = min(k + 1, n - 1)
         target = HandReference(ref_p[k], ref_p[kn], ref_r[k], ref_v[k], ref_v[kn])
         try:
-            tau_out[k], f_user[k], f_des[k], q_out[k] = loop.step(target, config.environment)
+            tau_out[k], f_user[k], f_des[k], q_out[k] = loop.step(target, controller.environment)
         except (LoopClosureError, np.linalg.LinAlgError):
             diverged = float(traj.time[k])
             f_user[k:], f_des[k:], tau_out[k:], q_out[k:] = np.nan, np.nan, np.nan, np.nan
@@ -392,7 +412,10 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
 
 
 def _reference(mech: Mechanism, traj: JointTrajectory):
-    """The hand's reference in coupled mode: tool point [m] (N, 2), orientation (N, 3, 3) and
-    task velocity (N, 5) of the recorded motion."""
+    """The hand's reference in coupled mode: the tool point's translation coordinates [m] (N, n_t)
+    (x, y for the paper's device), orientation (N, 3, 3) and task velocity (N, n_task) of the
+    recorded motion."""
     st = mech.chain.states(traj.q, traj.v, traj.configuration)
-    return st.position_tool_in_world[:, :2], st.rotation_tool_to_world, np.einsum("kij,kj->ki", st.jacobian, traj.v)
+    task = mech.task
+    position = st.position_tool_in_world[:, :2] if task.is_paper else st.position_tool_in_world @ task.translation_axes.T
+    return position, st.rotation_tool_to_world, np.einsum("kij,kj->ki", st.jacobian, traj.v)

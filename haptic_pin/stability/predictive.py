@@ -109,6 +109,10 @@ class LinearisedLoop:
     b0: float
     period: float
     assumptions: tuple
+    axes: tuple = AXES
+    """The wrench axes of the sensor reading (the task's)."""
+    full_scale: np.ndarray = dataclasses.field(default_factory=lambda: FULL_SCALE)
+    """Their full scales [N, N m]."""
 
     def matrix(self, k: float, b: float | None = None) -> np.ndarray:
         """A(k, b), shape (n, n)."""
@@ -133,11 +137,11 @@ class LinearisedLoop:
         i = int(np.argmax(np.abs(w)))
         z, v = w[i], vec[:, i]
         start = _offset(self.layout, "reading")
-        reading = np.abs(v[start : start + 5]) / FULL_SCALE
+        reading = np.abs(v[start : start + len(self.axes)]) / self.full_scale
         return {
             "abs_z": float(abs(z)),
             "frequency": float(abs(np.angle(z)) / (2.0 * np.pi * self.period)),
-            "axis": AXES[int(np.argmax(reading))] if np.any(reading > 0) else None,
+            "axis": self.axes[int(np.argmax(reading))] if np.any(reading > 0) else None,
         }
 
 
@@ -187,7 +191,7 @@ def _offset(layout: dict, name: str) -> int:
 # ---------------------------------------------------------------------------- building the loop
 def _analysis_config(config):
     """The config of the small-signal loop (see the module docstring)."""
-    changes = {"sensor": {"noise": [0.0] * 5}, "device": {"saturation": False, "zero_order_hold": True}}
+    changes = {"sensor": {"noise": [0.0] * config.axes}, "device": {"saturation": False, "zero_order_hold": True}}
     changes["device"]["coulomb_friction"] = [0.0] * 5
     return config.replace(changes)
 
@@ -199,21 +203,20 @@ def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     from ..simulation.coupled import CoupledLoop, Hand
     from ..simulation.device import Drives, ForceSensor, JointEstimator
 
-    env = config.environment
-    stiffness = (k, k) + tuple(env.stiffness[2:])
-    damping = (b, b) + tuple(env.damping[2:])
-    env = dataclasses.replace(env, stiffness=stiffness, damping=damping)
+    config = config.for_joints(mech.independent_joints).for_task(mech.task)
+    env = config.environment.with_gains(k, b)
     law = laws_of(config)[-1]  # "both": the closed loop
     from ..simulation.runner import _observer
 
-    controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE, observer=_observer(config, mech))
+    controller = make_law(law, mech.clone(), env, config.controller, mech.task.full_scale,
+                          observer=_observer(config, mech))
     # (no passivity layer)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     period = 1.0 / config.rate
     drives = Drives(mech.actuators, config.device)
     estimator = JointEstimator(config.encoder, drives.ratio, period, quantise=False)
     sensor = ForceSensor(config.sensor, period, np.random.default_rng(0))
-    hand = Hand.from_config(config.hand)
+    hand = Hand.from_config(config.hand, mech.task)
     loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, substeps or config.substeps)
     return loop, env
 
@@ -230,18 +233,19 @@ def operating_point(config, mech, pose=None) -> OperatingPoint:
     if pose is None:
         from ..simulation.runner import make_session
 
-        session = make_session(config)
-        path = config.environment.path
-        _, s = path.closest_along(session.pose[:, :2])
-        inside = np.nonzero(s >= 0.01)[0]
-        if len(inside) == 0:
-            raise LinearisationError("the session never goes 10 mm into the path: give a pose")
-        k = int(inside[0])
+        session = make_session(config, mech.task)
+        k = config.environment.for_task(mech.task).analysis_index(session)
+        if k is None:
+            where = "10 mm into the path" if config.environment.type == "urethra" else "1 mm into the environment"
+            raise LinearisationError(f"the session never goes {where}: give a pose")
         pose = session.pose[k]
         source = f"session sample at t = {session.time[k]:.3f} s"
     pose = np.asarray(pose, dtype=float)
-    if pose.shape != (5,) or not np.all(np.isfinite(pose)):
-        raise LinearisationError(f"a pose is five finite numbers x, y [m], rx, ry, rz [rad]; got {pose.tolist()}")
+    if pose.shape != (mech.task.n,) or not np.all(np.isfinite(pose)):
+        if mech.task.is_paper:
+            raise LinearisationError(f"a pose is five finite numbers x, y [m], rx, ry, rz [rad]; got {pose.tolist()}")
+        raise LinearisationError(
+            f"a pose is {mech.task.n} finite task coordinates ({', '.join(mech.task.axes)}); got {pose.tolist()}")
     try:
         q_ind = mech.inverse_kinematics(pose)
     except (LoopClosureError, WorkspaceError) as exc:
@@ -295,7 +299,8 @@ def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference) -> np.ndarr
     n = loop.n
     z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
     h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
-    P = np.empty((3 * n + 5, 3 * n))
+    m = len(loop.last_wrench) if getattr(loop, "last_wrench", None) is not None else loop.true_mech.task.n
+    P = np.empty((3 * n + m, 3 * n))
     for i in range(3 * n):
         out = []
         for sign in (1.0, -1.0):
@@ -315,7 +320,8 @@ def _plant_jacobian_exact(loop, x: np.ndarray, tau: np.ndarray, reference) -> np
     n = loop.n
     z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
     h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
-    out = np.empty((n + 5, 3 * n))  # [a; F_T] against [q, v, tau], continuous time
+    m = loop.true_mech.task.n
+    out = np.empty((n + m, 3 * n))  # [a; F_T] against [q, v, tau], continuous time
     for i in range(3 * n):
         res = []
         for sign in (1.0, -1.0):
@@ -329,7 +335,7 @@ def _plant_jacobian_exact(loop, x: np.ndarray, tau: np.ndarray, reference) -> np
     F[n : 2 * n] = out[:n]
     e = expm(F * loop.period)  # [[Phi, Gamma], [0, I]]
     qv = e[: 2 * n]
-    P = np.empty((3 * n + 5, 3 * n))
+    P = np.empty((3 * n + m, 3 * n))
     P[: 2 * n] = qv
     P[2 * n :] = out @ np.vstack((qv, np.hstack((np.zeros((n, 2 * n)), np.eye(n)))))
     return P
@@ -345,7 +351,8 @@ def _compose(loop, T: np.ndarray, C: np.ndarray, P: np.ndarray) -> np.ndarray:
     A[: 3 * n] = device[: 3 * n]
     i = _offset(loop.state_layout(), "reading")
     alpha = loop.sensor.alpha  # reading+ = alpha reading + (1 - alpha) (F_T + bias)
-    A[i : i + 5] = alpha * C[i : i + 5] + (1.0 - alpha) * device[3 * n :]
+    m = loop.true_mech.task.n
+    A[i : i + m] = alpha * C[i : i + m] + (1.0 - alpha) * device[3 * n :]
     return A
 
 
@@ -453,10 +460,10 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     mech = mech or Mechanism.default()
     small = _analysis_config(config)
     point = operating_point(small, mech, pose)
-    k0, b0 = float(config.environment.stiffness[0]), float(config.environment.damping[0])
+    k0, b0 = config.environment.translational_gains()
     loop, _ = _build_loop(small, mech, k0, b0, substeps)
     position, rotation = mech.tool_pose(point.q_ind)
-    reference = HandReference.still(position[:2].copy(), rotation.copy())
+    reference = _still_reference(mech, position, rotation)
     try:
         x_eq, at_equilibrium = _equilibrium(loop, point, reference)
         if at_equilibrium:
@@ -471,9 +478,7 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         law, env0 = loop.controller, loop.controller.environment
         tick_at = {}
         for name, (k, b) in {"k": (k0 + dk, b0), "b": (k0, b0 + db)}.items():
-            law.environment = dataclasses.replace(
-                env0, stiffness=(k, k) + tuple(env0.stiffness[2:]), damping=(b, b) + tuple(env0.damping[2:])
-            )
+            law.environment = env0.with_gains(k, b)
             tick_at[name] = _tick_jacobian(loop, x_eq)
         law.environment = env0
         Ak = (_compose(loop, *tick_at["k"], P) - A0) / dk
@@ -490,8 +495,24 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         "hand holding still at the pose" if at_equilibrium else
         "no equilibrium (the loop runs away): linearised at rest at the pose, |z| far above 1",
     )
-    lin = LinearisedLoop(A0, Ak, Ab, x_eq, loop.state_layout(), k0, b0, loop.period, assumptions)
+    lin = LinearisedLoop(A0, Ak, Ab, x_eq, loop.state_layout(), k0, b0, loop.period, assumptions,
+                         mech.task.wrench_axes, mech.task.full_scale)
     return lin, point
+
+
+def _still_reference(mech, position, rotation):
+    """The hand holding still at a tool pose (its translation coordinates and orientation)."""
+    from ..simulation.coupled import HandReference
+
+    task = mech.task
+    if task.is_paper:
+        return HandReference.still(position[:2].copy(), rotation.copy())
+    return HandReference.still(task.translation_coordinates(position).copy(), rotation.copy(), task.n)
+
+
+def _with_stiffness(config, k: float):
+    """The config with the environment's translational stiffness k [N/m]."""
+    return dataclasses.replace(config, environment=config.environment.with_gains(k))
 
 
 def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 120) -> float | None:
@@ -535,9 +556,7 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     lin, point = linearise(config, mech, pose, substeps, exact_zoh)
     k_max = _first_unstable(lin, k_lo, k_hi)
     if refine and k_max is not None and k_max > k_lo:
-        stiffness = [k_max, k_max] + list(config.environment.stiffness[2:])
-        lin_at = linearise(config.replace({"environment": {"stiffness": stiffness}}), mech, point.pose, substeps,
-                           exact_zoh)[0]
+        lin_at = linearise(_with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh)[0]
         k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max))
         k_max = k_ref if k_ref is not None else k_max
     k_conf = lin.k0

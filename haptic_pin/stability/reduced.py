@@ -233,12 +233,20 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
 
     mech = mech or Mechanism.default()
     point = operating_point(config, mech, pose)
-    path = config.environment.path
-    if axis is None:
-        _, s = path.closest(point.pose[:2])
-        axis = path.normal_at(s)
-    e = np.zeros(5)
-    e[:2] = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    task = mech.task
+    if task.is_paper:
+        path = config.environment.path
+        if axis is None:
+            _, s = path.closest(point.pose[:2])
+            axis = path.normal_at(s)
+        e = np.zeros(5)
+        e[:2] = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    else:  # the environment's normal at the tool point, on the task's translation rows
+        env = config.environment.for_task(task)
+        normal = env.contact_normal(mech.tool_pose(point.q_ind)[0]) if axis is None else np.asarray(axis, float)
+        e = np.zeros(task.n)
+        e[task.translation] = task.translation_axes @ normal
+        e /= np.linalg.norm(e)
     true = mech.with_mass_scale(config.device.mass_scale)
     zero = np.zeros(mech.n_ind)
 
@@ -266,6 +274,6 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
         alpha_v=None if exact else alpha(config.encoder.velocity_cutoff),
         alpha_a=None if exact else alpha(config.encoder.acceleration_cutoff),
         alpha_s=0.0 if not np.isfinite(config.sensor.bandwidth) else alpha(config.sensor.bandwidth),
-        period=T, delay=int(getattr(config.device, "delay", 0)), axis=tuple(e[:2]),
+        period=T, delay=int(getattr(config.device, "delay", 0)), axis=tuple(e[:2] if task.is_paper else e),
         feed_forward=g.inertia == "full",
     )
