@@ -190,7 +190,7 @@ def simulate_cmd(
         else:
             result = simulate(config, mech, session, **extra)
         plots = not no_plots and mech.task.is_paper  # (the figures are the paper's five-axis ones)
-        if not no_plots and not plots:
+        if folder is not None and not no_plots and not plots:
             click.echo("note: the figures are drawn for the paper's five task axes only; none drawn", err=True)
         written = [] if folder is None else write_results(result, folder, mech.independent_joints, plots=plots)
     if as_json:
