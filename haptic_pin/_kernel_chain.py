@@ -118,15 +118,15 @@ class KernelChain(ClosedChain):
             ]
         ).reshape(model.njoints - 1, 13)
         loops = []
-        for loop in self.loops:
-            c = loop.constraint
+        for loop in self.loops:  # kind 0: a point loop, 1: a frame loop
+            joint1, placement1, joint2, placement2 = loop.sides
             loops.append(
                 (
-                    int(c.joint1_id),
-                    np.ascontiguousarray(c.joint1_placement.homogeneous),
-                    int(c.joint2_id),
-                    np.ascontiguousarray(c.joint2_placement.homogeneous),
-                    np.ascontiguousarray(loop.rows, dtype=np.float64),
+                    0 if loop.size == 3 else 1,
+                    int(joint1),
+                    np.ascontiguousarray(placement1.homogeneous),
+                    int(joint2),
+                    np.ascontiguousarray(placement2.homogeneous),
                 )
             )
         warm = None if self._kernel is None else self._kernel.get_warm()
@@ -137,6 +137,7 @@ class KernelChain(ClosedChain):
                 np.ascontiguousarray(model.armature, dtype=np.float64),
                 np.ascontiguousarray(inertias),
                 loops,
+                np.ascontiguousarray(self.rows, dtype=np.float64).reshape(self.n_rows, self.n_constraints),
                 [int(i) for i in self.idx_ind],
                 int(self.tool_frame),
                 np.ascontiguousarray(self._q_warm, dtype=np.float64),

@@ -27,6 +27,38 @@ class ModelError(HapticError, ValueError):
         self.path = path
 
 
+class LoopError(ModelError):
+    """A loop of the loop-closure file is malformed: an unknown kind, a side that is not a link
+    or frame of the URDF, both sides on one body, redundant rows that cannot be dropped.
+
+    Attributes:
+        path: the file at fault, or None.
+        index: the loop's position in the file (0-based), or None (the loops together).
+    """
+
+    def __init__(self, message: str, path: str | None = None, index: int | None = None):
+        super().__init__(message, path)
+        self.index = index
+
+
+class MobilityError(ModelError):
+    """The declared independent joints do not match the mechanism's mobility: too few, too many,
+    or as many but not a valid set (the loops cannot solve the other joints from them).
+
+    Attributes:
+        path: the file at fault, or None.
+        mobility: nv minus the loops' independent constraint rows.
+        declared: the independent joints declared.
+        unsolvable: for an invalid set, the passive joints the loops cannot solve (else ()).
+    """
+
+    def __init__(self, message: str, mobility: int, declared: tuple[str, ...], unsolvable=(), path=None):
+        super().__init__(message, path)
+        self.mobility = mobility
+        self.declared = tuple(declared)
+        self.unsolvable = tuple(unsolvable)
+
+
 class InputError(HapticError, ValueError):
     """An array argument has the wrong shape or non-finite entries.
 

@@ -4,7 +4,11 @@ Notation (all arrays float64):
     q, v, a     configuration, velocity, acceleration of the whole URDF tree, Pinocchio order,
                 shape (nv,) (one-dof joints only, so nq == nv).
     q_ind ...   the independent coordinates, in the sidecar's order, shape (n_ind,).
-    J_c         constraint Jacobian of the loops' independent rows, shape (n_c, nv): J_c v = 0.
+    r, J        all rows of all loops: residual (n_rows,) and its Jacobian (n_rows, nv), loop after
+                loop (3 rows [m] per point loop; 6 [m; rad] per frame loop: log6 of the relative
+                placement, see haptic_pin.model.FrameLoop).
+    J_c         constraint Jacobian of the loops' independent rows, rows^T J, shape (n_c, nv):
+                J_c v = 0 (rows from haptic_pin.model.constraint_rows; mobility nv - n_c).
     S           velocity map, v = S v_ind, shape (nv, n_ind), with J_c S = 0.
     drift       Sdot v_ind, shape (nv,): the accelerations a = S a_ind + Sdot v_ind satisfy
                 J_c a + Jdot_c v = 0.
@@ -22,8 +26,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg.lapack import dgesv as _dgesv
 
-from .exceptions import AssemblyModeError, LoopClosureError, ModelError
-from .model import PointLoop
+from .exceptions import AssemblyModeError, LoopClosureError, MobilityError, ModelError
+from .model import FrameLoop, PointLoop, constraint_rows
 
 __all__ = ["ChainState", "ChainStates", "ClosedChain", "JointState", "euler_zyx", "rotation_zyx"]
 
@@ -129,7 +133,7 @@ class ChainStates(NamedTuple):
 
 
 class ClosedChain:
-    """Loop closure and velocity/acceleration maps of a tree with point-constraint loops.
+    """Loop closure and velocity/acceleration maps of a tree with point and frame loops.
 
     The passive coordinates are solved by Newton's method on the loops' residual, warm-started
     from the last solution. The assembly mode is fixed at construction by ``passive_seed`` (the
@@ -138,18 +142,22 @@ class ClosedChain:
 
     Args:
         model: the Pinocchio model of the tree.
-        loops: the point loops (from :func:`haptic_pin.model.build_loops`).
+        loops: the point and frame loops (from :func:`haptic_pin.model.build_loops`).
         independent_joints: names of the independent joints.
         tool_frame: frame id of the task frame.
         passive_seed: initial values of passive joints {name: value}, choosing the assembly mode.
-        tolerance: loop residual accepted [m].
+        tolerance: loop residual accepted [m, rad].
         max_iterations: Newton iterations before giving up.
+
+    Raises:
+        MobilityError: the independent joints are not as many as the mobility (nv minus the
+            independent constraint rows), or the loops cannot solve the other joints from them.
     """
 
     def __init__(
         self,
         model: pin.Model,
-        loops: list[PointLoop],
+        loops: list[PointLoop | FrameLoop],
         independent_joints: tuple[str, ...],
         tool_frame: int,
         passive_seed: dict[str, float] | None = None,
@@ -166,13 +174,11 @@ class ClosedChain:
         if len(set(self.idx_ind)) != len(self.idx_ind):
             raise ModelError("independent joints are listed twice")
         self.idx_pas = np.array([i for i in range(model.nv) if i not in set(self.idx_ind)], dtype=int)
-        self.n_constraints = sum(loop.rows.shape[1] for loop in loops)
-        if self.n_constraints != len(self.idx_pas):
-            raise ModelError(
-                f"the loops give {self.n_constraints} independent constraints but there are "
-                f"{len(self.idx_pas)} passive joints: choose the independent joints so that "
-                "nv = n_independent + n_constraints"
-            )
+        self.rows, samples = constraint_rows(model, loops)
+        self.n_rows, self.n_constraints = self.rows.shape
+        self.mobility = model.nv - self.n_constraints
+        """Degrees of freedom of the closed mechanism: nv minus the independent constraint rows."""
+        self._check_independent(independent_joints, samples)
         self.n_ind = len(self.idx_ind)
         self._q_warm = pin.neutral(model)
         lower, upper = model.lowerPositionLimit, model.upperPositionLimit
@@ -186,12 +192,19 @@ class ClosedChain:
             self._q_warm[model.joints[model.getJointId(name)].idx_q] = value
         self._residual = np.zeros(self.n_constraints)
         self._jacobian_c = np.zeros((self.n_constraints, model.nv))
-        self._loop_rows = []  # (loop, rows^T contiguous, slice of the stacked rows)
+        self._rows_t = np.ascontiguousarray(self.rows.T)
+        # the rows kept as indices of the stacked rows when they are coordinate rows (else None)
+        selection = np.flatnonzero(self.rows.any(axis=1))
+        is_selection = np.array_equal(self.rows, np.eye(self.n_rows)[:, selection])
+        self._selection = selection if is_selection else None
+        self._full_residual = np.zeros(self.n_rows)
+        self._full_jacobian = np.zeros((self.n_rows, model.nv))
+        self._full_drift = np.zeros(self.n_rows)
+        self._spans = []  # (loop, slice of the stacked rows)
         row = 0
         for loop in loops:
-            r = loop.rows.shape[1]
-            self._loop_rows.append((loop, np.ascontiguousarray(loop.rows.T), slice(row, row + r)))
-            row += r
+            self._spans.append((loop, slice(row, row + loop.size)))
+            row += loop.size
         self._S_template = np.zeros((model.nv, self.n_ind))
         self._S_template[self.idx_ind, np.arange(self.n_ind)] = 1.0
         self._zeros_nv = np.zeros(model.nv)
@@ -202,6 +215,49 @@ class ClosedChain:
         self._mode_sign = 0.0  # fixed by the first successful closure
         self._q_seed = self._q_warm.copy()
         self._q_home = None  # set by the owner once the home pose is known
+
+    def _check_independent(self, names: tuple[str, ...], samples: np.ndarray) -> None:
+        """The declared independent joints against the mobility, and as a valid set: the block of
+        J_c over the passive joints must be invertible at the sampled configurations (generic
+        rank n_pas), else the loops cannot solve them.
+
+        Raises:
+            MobilityError: too few, too many, or an invalid set.
+        """
+        model, n_pas, mobility = self.model, len(self.idx_pas), self.mobility
+        by_v = {model.joints[i].idx_v: model.names[i] for i in range(1, model.njoints)}
+        if len(names) != mobility:
+            kind = "too few" if len(names) < mobility else "too many"
+            raise MobilityError(
+                f"{kind} independent joints: {len(names)} declared ({', '.join(names)}) but the mechanism's mobility is "
+                f"{mobility} (nv {model.nv} minus the loops' {self.n_constraints} independent constraints)",
+                mobility,
+                names,
+            )
+        if not n_pas:
+            return
+        blocks = (self.rows.T @ samples)[:, :, self.idx_pas]  # (K, n_c, n_pas)
+        sing = np.linalg.svd(blocks, compute_uv=False)
+        ranks = (sing > 1e-9 * np.maximum(sing[:, :1], 1e-300)).sum(axis=1)
+        if ranks.max() == n_pas:
+            return
+        # the passive joints whose columns add nothing at the best sample (greedy, in order)
+        block, kept, unsolvable = blocks[int(ranks.argmax())], [], []
+        for j in range(n_pas):
+            trial = block[:, kept + [j]]
+            s_trial = np.linalg.svd(trial, compute_uv=False)
+            if int(np.sum(s_trial > 1e-9 * max(s_trial[0], 1e-300))) == len(kept) + 1:
+                kept.append(j)
+            else:
+                unsolvable.append(by_v[int(self.idx_pas[j])])
+        raise MobilityError(
+            f"the independent joints {', '.join(names)} are not a valid set: the loops cannot solve the passive "
+            f"joint(s) {', '.join(unsolvable)} from them (the passive block of the constraint Jacobian is singular); "
+            "declare another set",
+            mobility,
+            names,
+            unsolvable,
+        )
 
     backend = "python"
     """Which implementation computes the closure and the states ("python": this module)."""
@@ -239,16 +295,27 @@ class ClosedChain:
 
     # ------------------------------------------------------------------ loop closure
     def _update_constraints(self, q: np.ndarray) -> None:
-        """Fill the residual (n_c,) [m] and J_c (n_c, nv) at q (also leaves oMi and the joint
-        Jacobians of q in self.data)."""
+        """Fill the residual (n_c,) [m, rad] and J_c (n_c, nv) at q, the rows kept of the stacked
+        r and J (also left in ``_full_residual``, ``_full_jacobian``), and leave oMi and the joint
+        Jacobians of q in self.data."""
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
-        self._residual = np.empty(self.n_constraints)  # fresh arrays: callers may keep them
-        self._jacobian_c = np.empty((self.n_constraints, model.nv))
-        for loop, rows_t, span in self._loop_rows:
-            loop.constraint.calc(model, data, loop.data)
-            np.dot(rows_t, loop.data.constraint_position_error, out=self._residual[span])
-            np.dot(rows_t, loop.constraint.jacobian(model, data, loop.data), out=self._jacobian_c[span])
+        full_r, full_j = self._full_residual, self._full_jacobian
+        for loop, span in self._spans:
+            loop.residual_jacobian(model, data, full_r[span], full_j[span])
+        # fresh arrays: callers may keep them
+        if self._selection is not None:
+            self._residual, self._jacobian_c = full_r[self._selection], full_j[self._selection]
+        else:
+            self._residual, self._jacobian_c = self._rows_t @ full_r, self._rows_t @ full_j
+
+    def dropped_residual(self, q: np.ndarray) -> float:
+        """Norm of the part of the stacked residual r at q along the rows dropped as constant
+        [m, rad]: zero when the loops' frames can coincide at all (e.g. a planar loop's two
+        points in one plane)."""
+        self._update_constraints(np.asarray(q, dtype=np.float64))
+        full = self._full_residual
+        return float(np.linalg.norm(full - self.rows @ (self._rows_t @ full)))
 
     def residual(self, q: np.ndarray) -> np.ndarray:
         """Loop-closure residual at the full configuration q [m], shape (n_c,)."""
@@ -385,11 +452,10 @@ class ClosedChain:
         pin.forwardKinematics(model, data, q, v, self._zeros_nv)
         if not self._n_pas:
             return None
-        jdot_v = np.empty(self.n_constraints)
-        for loop, rows_t, span in self._loop_rows:
-            loop.constraint.calc(model, data, loop.data)
-            np.dot(rows_t, loop.data.constraint_acceleration_error, out=jdot_v[span])
-        return jdot_v
+        full = self._full_drift
+        for loop, span in self._spans:
+            loop.drift(model, data, full[span])
+        return full[self._selection] if self._selection is not None else self._rows_t @ full
 
     def _tool_jacobians(self) -> tuple[np.ndarray, np.ndarray]:
         """The tool frame's Jacobians over the tree at the configuration just closed, in

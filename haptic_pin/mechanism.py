@@ -26,7 +26,7 @@ from scipy.linalg.lapack import dgesv
 from . import dynamics
 from ._kernel_chain import KernelChain
 from ._validation import as_vector
-from .exceptions import LoopClosureError, ModelError, WorkspaceError
+from .exceptions import LoopClosureError, LoopError, ModelError, WorkspaceError
 from .kinematics import ChainState, ClosedChain, euler_zyx, rotation_zyx
 from .model import (
     Actuator,
@@ -56,7 +56,11 @@ class Mechanism:
         urdf_path: the URDF file used.
         spec: the sidecar declarations (:class:`haptic_pin.model.MechanismSpec`).
         model: the ``pinocchio.Model`` of the URDF tree (gravity and armature applied).
-        loop_links: [(link_a, link_b), ...], one pair per loop.
+        loop_links: [(side_a, side_b), ...], one pair of link (or frame) names per loop.
+        loop_kinds: ["point" or "frame", ...], one per loop.
+        mobility: degrees of freedom of the closed mechanism, nv minus the loops' independent
+            constraint rows (the rows that constrain nothing are dropped, see
+            :func:`haptic_pin.model.constraint_rows`); equal to the number of independent joints.
         independent_joints: names of the independent joints; the order of every *_ind array.
         passive_joints: names of the other joints, solved by loop closure.
         actuators: one :class:`Actuator` per independent joint (unit drive if not declared).
@@ -81,6 +85,7 @@ class Mechanism:
         self.model = build_model(self.urdf_path, spec)
         self.data = self.model.createData()
         self.loop_links = [(loop.link_a, loop.link_b) for loop in spec.loops]
+        self.loop_kinds = [loop.kind for loop in spec.loops]
         self.independent_joints = tuple(spec.independent_joints)
         tool = spec.tool_frame or self._last_link()
         self.tool_frame = tool
@@ -109,8 +114,17 @@ class Mechanism:
         """Lower limits of q_ind [rad or m], shape (n_ind,) (-inf where the URDF sets none)."""
         self.upper_limits = np.where(unset, np.inf, upper)
         """Upper limits of q_ind, shape (n_ind,)."""
+        self.mobility = self.chain.mobility
         self.home = self._find_home()
         self.chain.set_home(self.chain.close(self.home))
+        offset = self.chain.dropped_residual(self.chain.home_configuration) if self.chain.n_rows else 0.0
+        if offset > 1e-9:
+            raise LoopError(
+                f"the loops close only in the directions the mechanism moves: their frames stay {offset:.3g} (m, rad) "
+                "apart along the rows dropped as constant (e.g. a planar loop's points in two parallel planes): "
+                "check the loops' links or frames",
+                spec.path,
+            )
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -131,8 +145,9 @@ class Mechanism:
         Args:
             urdf_path: the URDF; None takes the ``urdf`` entry of the loop-closure file
                 (relative to that file).
-            loops: the loop-closure sidecar (TOML path) or a :class:`MechanismSpec`; None for a
-                plain tree, whose joints are then all independent.
+            loops: the loop-closure sidecar (a TOML path, or a Gepetto ``robot.yaml``, see
+                :func:`haptic_pin.model.load_gepetto_yaml`) or a :class:`MechanismSpec`; None for
+                a plain tree, whose joints are then all independent.
             backend: "kernel" (compiled, the default) or "python" (the reference).
 
         Raises:

@@ -1,18 +1,29 @@
 """Mechanism description: a URDF tree plus a loop-closure file, turned into Pinocchio objects.
 
 URDF can only describe a tree. A closed-chain mechanism is described here by its spanning tree
-(the URDF, cut at one joint of each loop) and a small TOML sidecar that declares, for each loop,
-two URDF links whose origins must coincide. Each such loop becomes a
-``pinocchio.PointAnchorConstraintModel`` (a 3-D point constraint). The sidecar also names the
-independent joints (actuated or measured; they parameterise the configuration), the tool frame,
-gravity and the actuators' drive parameters.
+(the URDF, cut at one joint of each loop) and a small sidecar that declares, for each loop, two
+frames that must coincide: a ``"point"`` loop (the default) makes their origins coincide (3-D,
+a ``pinocchio.PointAnchorConstraintModel``), a ``"frame"`` loop makes the whole frames coincide,
+position and orientation (6-D, :class:`FrameLoop`). The sidecar also names the independent
+joints (actuated or measured; they parameterise the configuration), the tool frame, gravity and
+the actuators' drive parameters.
+
+Two sidecar formats are read: this package's TOML (below) and the ``robot.yaml`` of Gepetto's
+example-parallel-robots (:func:`load_gepetto_yaml`: ``closed_loop``, ``type``, ``name_mot``).
+
+Rows that constrain nothing (a planar loop's out-of-plane rows) are found numerically over the
+stack of all loops and dropped (:func:`constraint_rows`); the mechanism's mobility is then
+nv minus the number of rows kept.
 
 Sidecar format (all keys but ``independent.joints`` optional)::
 
     urdf = "my_robot.urdf"                  # relative to the sidecar; the CLI may override it
     gravity = [0.0, -9.81, 0.0]             # [m/s^2] in world (default: Pinocchio's -z)
     [[loops]]
-    links = ["link_a", "link_b"]            # their origins coincide
+    links = ["link_a", "link_b"]            # URDF links (BODY frames) ...
+    # frames = ["frame_a", "frame_b"]       # ... or any Pinocchio frames by name (joint frames too)
+    kind = "point"                          # "point": origins coincide (3-D, the default);
+                                            # "frame": the frames coincide (6-D)
     [independent]
     joints = ["j1", "j2"]                   # order of every *_ind array
     passive_seed = { j3 = 0.5 }             # [rad] or [m]; picks the assembly mode
@@ -42,7 +53,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import ModelError
+from .exceptions import LoopError, ModelError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -51,13 +62,17 @@ else:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "Actuator",
+    "FrameLoop",
+    "LOOP_KINDS",
     "LoopSpec",
     "MechanismSpec",
     "PointLoop",
     "build_loops",
     "build_model",
+    "constraint_rows",
     "check_urdf_physics",
     "default_spec_path",
+    "load_gepetto_yaml",
     "load_spec",
     "parse_urdf",
 ]
@@ -99,12 +114,24 @@ class Actuator:
         return self.rotor_inertia * self.ratio**2
 
 
+LOOP_KINDS = ("point", "frame")
+"""The loop kinds: "point", the origins of two frames coincide (3 rows); "frame", the two frames
+coincide, position and orientation (6 rows)."""
+
+
 @dataclass(frozen=True)
 class LoopSpec:
-    """One loop closure: the origins of two URDF links coincide."""
+    """One loop closure: two frames that coincide (their origins, or the whole frames)."""
 
     link_a: str
+    """The first side: a URDF link (``frames`` False) or any Pinocchio frame's name."""
     link_b: str
+    """The second side (same lookup)."""
+    kind: str = "point"
+    """"point" (3-D: the origins coincide) or "frame" (6-D: the frames coincide)."""
+    frames: bool = False
+    """False: the sides are URDF links (BODY frames); True: any Pinocchio frame by name, the
+    first of that name (the robot.yaml convention, whose loop frames are often joints' frames)."""
 
 
 @dataclass(frozen=True)
@@ -148,7 +175,8 @@ _ACTUATOR_KEYS = set(Actuator.__dataclass_fields__)
 
 
 def load_spec(path: str | Path) -> MechanismSpec:
-    """Read a loop-closure sidecar file (TOML).
+    """Read a loop-closure sidecar file: TOML, or a Gepetto ``robot.yaml`` (by its suffix
+    ``.yaml``/``.yml``, see :func:`load_gepetto_yaml`).
 
     Args:
         path: the sidecar file.
@@ -157,6 +185,8 @@ def load_spec(path: str | Path) -> MechanismSpec:
         ModelError: the file is missing, is not TOML, or has unknown or malformed keys.
     """
     path = str(path)
+    if Path(path).suffix.lower() in (".yaml", ".yml"):
+        return load_gepetto_yaml(path)
     try:
         with open(path, "rb") as stream:
             raw = tomllib.load(stream)
@@ -181,10 +211,21 @@ def load_spec(path: str | Path) -> MechanismSpec:
         raise ModelError(f"{path}: [independent] joints must list joint names", path)
     loops = []
     for i, loop in enumerate(raw.get("loops", [])):
-        links = loop.get("links") if isinstance(loop, dict) else None
-        if not (isinstance(links, list) and len(links) == 2 and all(isinstance(x, str) for x in links)):
-            raise ModelError(f"{path}: loops[{i}].links must be two link names", path)
-        loops.append(LoopSpec(*links))
+        if not isinstance(loop, dict):
+            raise LoopError(f"{path}: loops[{i}] must be a table with 'links' or 'frames'", path, i)
+        bad = set(loop) - {"links", "frames", "kind"}
+        if bad:
+            raise LoopError(f"{path}: loops[{i}] has unknown keys {sorted(bad)}", path, i)
+        if ("links" in loop) == ("frames" in loop):
+            raise LoopError(f"{path}: loops[{i}] needs either 'links' or 'frames' (two names)", path, i)
+        key = "links" if "links" in loop else "frames"
+        names = loop[key]
+        if not (isinstance(names, list) and len(names) == 2 and all(isinstance(x, str) for x in names)):
+            raise LoopError(f"{path}: loops[{i}].{key} must be two {key[:-1]} names", path, i)
+        kind = loop.get("kind", "point")
+        if kind not in LOOP_KINDS:
+            raise LoopError(f"{path}: loops[{i}].kind must be \"point\" or \"frame\", got {kind!r}", path, i)
+        loops.append(LoopSpec(*names, kind=kind, frames=key == "frames"))
     tool = raw.get("tool", {})
     actuators = {}
     for name, params in raw.get("actuators", {}).items():
@@ -219,6 +260,71 @@ def load_spec(path: str | Path) -> MechanismSpec:
         actuators=actuators,
         path=path,
     )
+
+
+_GEPETTO_KEYS = {"closed_loop", "type", "name_mot", "joint_name", "joint_type"}
+_GEPETTO_KINDS = {"3d": "point", "6d": "frame"}
+
+
+def load_gepetto_yaml(path: str | Path) -> MechanismSpec:
+    """Read the ``robot.yaml`` of Gepetto's example-parallel-robots collection.
+
+    Its keys: ``closed_loop``, pairs of Pinocchio FRAME names (often the frames of joints or of
+    fixed joints, not links) that coincide; ``type``, one per pair, ``'3d'`` (a point loop) or
+    ``'6d'`` (a frame loop; case ignored; the collection's loader takes a missing ``type`` as 6-D);
+    ``name_mot``, the actuated joints, here the independent joints. ``joint_name``/``joint_type``,
+    the collection's replacement of URDF joints by spherical or cardan joints, must be empty: only
+    one-dof joints are supported. The URDF is given separately (no ``urdf`` key); gravity is
+    Pinocchio's default (-9.81 m/s^2 along world z).
+
+    Raises:
+        ModelError: the file is missing, is not YAML, or has unknown or malformed keys;
+            LoopError (a ModelError) for a malformed loop or an unknown loop type.
+    """
+    import yaml
+
+    path = str(path)
+    try:
+        with open(path, encoding="utf-8") as stream:
+            raw = yaml.safe_load(stream)
+    except OSError as exc:
+        raise ModelError(f"cannot read loop-closure file {path}: {exc.strerror}", path) from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        line = f" (line {where.line + 1})" if where is not None else ""
+        raise ModelError(f"{path} is not valid YAML{line}: {getattr(exc, 'problem', None) or exc}", path) from None
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"{path} is not UTF-8 text (byte {exc.start}): not a loop-closure file", path) from None
+    if not isinstance(raw, dict):
+        raise ModelError(f"{path}: a robot.yaml must be a mapping with closed_loop, type and name_mot", path)
+    unknown = set(raw) - _GEPETTO_KEYS
+    if unknown:
+        raise ModelError(f"{path}: unknown keys {sorted(unknown)} (a robot.yaml has {sorted(_GEPETTO_KEYS)})", path)
+    motors = raw.get("name_mot")
+    if not (isinstance(motors, list) and motors and all(isinstance(j, str) for j in motors)):
+        raise ModelError(f"{path}: name_mot must list the actuated (independent) joints' names", path)
+    if raw.get("joint_name") or raw.get("joint_type"):
+        raise ModelError(
+            f"{path}: joint_name/joint_type (replacing URDF joints by {', '.join(map(str, raw.get('joint_type') or []))}"
+            " joints) are not supported: only one-dof joints",
+            path,
+        )
+    pairs = raw.get("closed_loop") or []
+    kinds = raw.get("type")
+    if not isinstance(pairs, list):
+        raise ModelError(f"{path}: closed_loop must be a list of frame-name pairs", path)
+    if kinds is None:
+        kinds = ["6d"] * len(pairs)
+    if not isinstance(kinds, list) or len(kinds) != len(pairs):
+        raise ModelError(f"{path}: type must list one loop type per closed_loop pair ({len(pairs)})", path)
+    loops = []
+    for i, (pair, kind) in enumerate(zip(pairs, kinds)):
+        if not (isinstance(pair, list) and len(pair) == 2 and all(isinstance(x, str) for x in pair)):
+            raise LoopError(f"{path}: closed_loop[{i}] must be two frame names", path, i)
+        if not isinstance(kind, str) or kind.lower() not in _GEPETTO_KINDS:
+            raise LoopError(f"{path}: type[{i}] must be '3d' or '6d', got {kind!r}", path, i)
+        loops.append(LoopSpec(*pair, kind=_GEPETTO_KINDS[kind.lower()], frames=True))
+    return MechanismSpec(independent_joints=tuple(motors), loops=tuple(loops), path=path)
 
 
 def parse_urdf(urdf_path: str | Path) -> pin.Model:
@@ -370,69 +476,203 @@ def body_frame_id(model: pin.Model, link: str, source: str | None) -> int:
     return model.getFrameId(link, pin.FrameType.BODY)
 
 
+def _loop_frame(model: pin.Model, loop: LoopSpec, name: str, index: int, source: str | None) -> pin.Frame:
+    """The Pinocchio frame of one side of a loop (a link, or any frame by name)."""
+    if not loop.frames:
+        try:
+            return model.frames[body_frame_id(model, name, source)]
+        except ModelError as exc:
+            raise LoopError(f"loop {index} ({loop.link_a} = {loop.link_b}): {exc}", source, index) from None
+    if not model.existFrame(name):
+        raise LoopError(
+            f"loop {index} ({loop.link_a} = {loop.link_b}): '{name}' is not a frame of the URDF "
+            f"(frames: {', '.join(f.name for f in model.frames[1:])})",
+            source,
+            index,
+        )
+    return model.frames[model.getFrameId(name)]
+
+
 @dataclass
 class PointLoop:
-    """One loop closure as a Pinocchio point-anchor constraint with its independent rows.
+    """A point loop (3 rows) as a Pinocchio point-anchor constraint.
 
-    ``constraint`` keeps ``residual`` = position of link b's origin minus link a's, expressed in
-    link a's frame [m], shape (3,). ``rows`` (3, r) is an orthonormal basis of the directions of
-    that residual that actually constrain the mechanism: for a planar loop the component along the
-    plane normal and its Jacobian row are identically zero, so r = 2 and the row is dropped.
+    Its residual is the position of side b's origin minus side a's, expressed in side a's frame
+    [m], shape (3,); its Jacobian (3, nv) is Pinocchio's (exact: the derivative of the residual).
     """
 
     spec: LoopSpec
     constraint: object  # pinocchio.PointAnchorConstraintModel
     data: object  # its constraint data
-    rows: np.ndarray
+    size = 3
 
     @property
-    def selection(self) -> slice | None:
-        """The rows as a slice of the residual's components when they are consecutive
-        coordinate axes (the usual planar loop: slice(0, 2)), else None."""
-        r = self.rows.shape[1]
-        for start in range(4 - r):
-            if np.array_equal(self.rows, np.eye(3)[:, start : start + r]):
-                return slice(start, start + r)
-        return None
+    def sides(self) -> tuple[int, pin.SE3, int, pin.SE3]:
+        """(joint of side a, placement of a in that joint, joint of side b, placement of b)."""
+        c = self.constraint
+        return int(c.joint1_id), c.joint1_placement, int(c.joint2_id), c.joint2_placement
+
+    def residual_jacobian(self, model, data, residual: np.ndarray, jacobian: np.ndarray) -> None:
+        """Fill residual (3,) [m] and Jacobian (3, nv) at the configuration whose placements and
+        joint Jacobians are in ``data`` (after ``computeJointJacobians``)."""
+        self.constraint.calc(model, data, self.data)
+        residual[:] = self.data.constraint_position_error
+        jacobian[:] = self.constraint.jacobian(model, data, self.data)
+
+    def drift(self, model, data, out: np.ndarray) -> None:
+        """Jdot v (3,) [m/s^2] after ``forwardKinematics(q, v, 0)`` (v tangent to the loop)."""
+        self.constraint.calc(model, data, self.data)
+        out[:] = self.data.constraint_acceleration_error
 
 
-def build_loops(model: pin.Model, spec: MechanismSpec, n_samples: int = 8, seed: int = 0) -> list[PointLoop]:
-    """Create the point-anchor constraints of ``spec.loops`` and find each loop's independent rows.
+@dataclass
+class FrameLoop:
+    """A frame loop (6 rows): frames a and b coincide, position and orientation.
 
-    The redundant rows are found once, from the singular values of the constraint Jacobian
-    stacked over ``n_samples`` random configurations (seeded): directions of frame a in which the
-    Jacobian is zero at every sample carry no constraint (e.g. the normal of a planar loop).
+    Residual: r = log6(aMb) [m; rad], shape (6,), with aMb = (oMa)^-1 oMb the placement of
+    frame b in frame a; linear part first (close to the position of b's origin in a, as for a
+    point loop), then the rotation vector of aMb. The value of Pinocchio's
+    ``FrameAnchorConstraintModel.constraint_position_error`` (and of its CONTACT_6D constraint).
+
+    Jacobian (6, nv), exact at every q (Pinocchio's anchor Jacobian omits Jlog6):
+        dr/dq = Jlog6(aMb) (J_b - bXa J_a),
+    with J_a, J_b the LOCAL Jacobians of frames a and b (twists in their own frames) and bXa the
+    action matrix of bMa: the velocity of b relative to a in frame b's LOCAL coordinates (at
+    closure frame b is frame a). Drift, after ``forwardKinematics(q, v, 0)`` with J v = 0:
+        Jdot v = Jlog6(aMb) (a_b - bXa a_a),
+    the LOCAL spatial accelerations of the frames (the terms in the relative twist vanish).
+    """
+
+    spec: LoopSpec
+    joint1_id: int
+    joint1_placement: pin.SE3
+    joint2_id: int
+    joint2_placement: pin.SE3
+    size = 6
+
+    @property
+    def sides(self) -> tuple[int, pin.SE3, int, pin.SE3]:
+        """(joint of side a, placement of a in that joint, joint of side b, placement of b)."""
+        return self.joint1_id, self.joint1_placement, self.joint2_id, self.joint2_placement
+
+    def _relative(self, data) -> pin.SE3:
+        """aMb from the joint placements in ``data``."""
+        oMa = data.oMi[self.joint1_id] * self.joint1_placement
+        oMb = data.oMi[self.joint2_id] * self.joint2_placement
+        return oMa.actInv(oMb)
+
+    def residual_jacobian(self, model, data, residual: np.ndarray, jacobian: np.ndarray) -> None:
+        """Fill residual (6,) [m; rad] and Jacobian (6, nv) (after ``computeJointJacobians``)."""
+        aMb = self._relative(data)
+        residual[:] = pin.log6(aMb).vector
+        local = pin.ReferenceFrame.LOCAL
+        jac_b = np.zeros((6, model.nv))
+        if self.joint2_id:
+            jac_b = self.joint2_placement.inverse().action @ pin.getJointJacobian(model, data, self.joint2_id, local)
+        if self.joint1_id:
+            jac_a = self.joint1_placement.inverse().action @ pin.getJointJacobian(model, data, self.joint1_id, local)
+            jac_b = jac_b - aMb.inverse().action @ jac_a
+        jacobian[:] = pin.Jlog6(aMb) @ jac_b
+
+    def drift(self, model, data, out: np.ndarray) -> None:
+        """Jdot v (6,) after ``forwardKinematics(q, v, 0)`` (v tangent to the loop)."""
+        aMb = self._relative(data)
+        acc_a = self.joint1_placement.actInv(data.a[self.joint1_id])
+        acc_b = self.joint2_placement.actInv(data.a[self.joint2_id])
+        out[:] = pin.Jlog6(aMb) @ (acc_b.vector - aMb.actInv(acc_a).vector)
+
+
+ROW_TOLERANCE = 1e-9
+"""Rank tolerance of the loop constraints: singular values below ROW_TOLERANCE times the largest
+(of the Jacobians stacked over the sampled configurations) count as zero."""
+
+
+def build_loops(model: pin.Model, spec: MechanismSpec) -> list[PointLoop | FrameLoop]:
+    """Create the loops of ``spec.loops``: a :class:`PointLoop` or a :class:`FrameLoop` each.
 
     Raises:
-        ModelError: a loop names a link that does not exist, or both links are on one body.
+        LoopError (a ModelError): a loop names a link or frame that does not exist, or both of its
+            sides are on one rigid body.
     """
     loops = []
+    for index, loop in enumerate(spec.loops):
+        if loop.kind not in LOOP_KINDS:
+            raise LoopError(f"loop {index}: kind must be \"point\" or \"frame\", got {loop.kind!r}", spec.path, index)
+        frame_a = _loop_frame(model, loop, loop.link_a, index, spec.path)
+        frame_b = _loop_frame(model, loop, loop.link_b, index, spec.path)
+        if frame_a.parentJoint == frame_b.parentJoint:
+            raise LoopError(f"loop {loop.link_a} = {loop.link_b}: both sides are on one rigid body", spec.path, index)
+        sides = (frame_a.parentJoint, frame_a.placement, frame_b.parentJoint, frame_b.placement)
+        if loop.kind == "point":
+            constraint = pin.PointAnchorConstraintModel(model, *sides)
+            loops.append(PointLoop(loop, constraint, constraint.createData()))
+        else:
+            loops.append(FrameLoop(loop, int(sides[0]), pin.SE3(sides[1]), int(sides[2]), pin.SE3(sides[3])))
+    return loops
+
+
+def stacked_residual_jacobian(model, data, loops) -> tuple[np.ndarray, np.ndarray]:
+    """All rows of all loops: residual (n_rows,) and Jacobian (n_rows, nv), loop after loop, at
+    the configuration whose joint Jacobians are in ``data``."""
+    n_rows = sum(loop.size for loop in loops)
+    residual, jacobian = np.empty(n_rows), np.empty((n_rows, model.nv))
+    row = 0
+    for loop in loops:
+        loop.residual_jacobian(model, data, residual[row : row + loop.size], jacobian[row : row + loop.size])
+        row += loop.size
+    return residual, jacobian
+
+
+def constraint_rows(
+    model: pin.Model, loops, n_samples: int = 8, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray]:
+    """The independent rows of the stack of all loops' constraints, found numerically.
+
+    The Jacobians of all loops' rows (3 per point loop, 6 per frame loop; n_rows in all) are
+    stacked over ``n_samples`` random configurations (seeded, each joint in [-pi, pi]). The
+    directions w of the stacked residual with w^T J(q) = 0 at every sample (singular values of
+    [J(q_1) ... J(q_K)] below :data:`ROW_TOLERANCE` times the largest) constrain nothing: w^T r is
+    constant (e.g. a planar loop's out-of-plane rows). The rows kept are an orthonormal basis of
+    the others, the coordinate rows themselves when they span them (the usual planar loop: its
+    in-plane rows). Then n_c = rank and the mobility is nv - n_c.
+
+    Returns:
+        rows (n_rows, n_c), orthonormal columns: the residual used is rows^T r, the Jacobian
+        rows^T J; and the sampled Jacobians (n_samples, n_rows, nv).
+
+    Raises:
+        LoopError (a ModelError): the loops are redundant only configuration by configuration
+            (each sample's Jacobian has a lower rank than the rows kept): an overconstrained
+            declaration that no fixed choice of rows can reduce.
+    """
+    n_rows = sum(loop.size for loop in loops)
+    if n_rows == 0:
+        return np.zeros((0, 0)), np.zeros((n_samples, 0, model.nv))
     rng = np.random.default_rng(seed)
     data = model.createData()
-    for loop in spec.loops:
-        frame_a = model.frames[body_frame_id(model, loop.link_a, spec.path)]
-        frame_b = model.frames[body_frame_id(model, loop.link_b, spec.path)]
-        if frame_a.parentJoint == frame_b.parentJoint:
-            raise ModelError(f"loop {loop.link_a} = {loop.link_b}: both links are on one rigid body", spec.path)
-        constraint = pin.PointAnchorConstraintModel(
-            model, frame_a.parentJoint, frame_a.placement, frame_b.parentJoint, frame_b.placement
+    samples = np.empty((n_samples, n_rows, model.nv))
+    for k in range(n_samples):
+        q = rng.uniform(-np.pi, np.pi, model.nq)
+        pin.computeJointJacobians(model, data, q)
+        samples[k] = stacked_residual_jacobian(model, data, loops)[1]
+    u, sing, _ = np.linalg.svd(np.hstack(list(samples)))
+    rank = int(np.sum(sing > ROW_TOLERANCE * max(sing[0], 1e-300)))
+    rows = u[:, :rank].copy()
+    # prefer the coordinate rows when they span the same directions: then the rows are a
+    # selection of the residual's components, not a product
+    axes = [i for i in range(n_rows) if np.linalg.norm(rows[i]) > 1.0 - 1e-9]
+    if len(axes) == rank:
+        rows = np.eye(n_rows)[:, axes]
+    per_sample = max(
+        (int(np.sum(s > ROW_TOLERANCE * max(s[0], 1e-300))) for s in np.linalg.svd(rows.T @ samples, compute_uv=False)),
+        default=0,
+    )
+    if rank and per_sample < rank:
+        raise LoopError(
+            f"the loops' {rank} independent constraint rows have rank {per_sample} at every sampled configuration: "
+            "they are redundant in a configuration-dependent way (an overconstrained loop declaration); "
+            "declare fewer loops or point loops instead of frame loops",
+            None,
+            None,
         )
-        cdata = constraint.createData()
-        stacked = []
-        for _ in range(n_samples):
-            q = rng.uniform(-np.pi, np.pi, model.nq)
-            pin.forwardKinematics(model, data, q)
-            pin.computeJointJacobians(model, data, q)
-            constraint.calc(model, data, cdata)
-            stacked.append(constraint.jacobian(model, data, cdata).copy())
-        # 3 x (n_samples * nv): the residual directions that the mechanism can move
-        u, sing, _ = np.linalg.svd(np.hstack(stacked))
-        rank = int(np.sum(sing > 1e-9 * max(sing[0], 1e-300)))
-        rows = u[:, :rank].copy()
-        # prefer the coordinate axes of frame a when they span the same directions (a planar
-        # loop drawn in its frame's x-y plane): then the rows are a selection, not a product
-        axes = [i for i in range(3) if np.linalg.norm(rows.T[:, i]) > 1.0 - 1e-9]
-        if len(axes) == rank:
-            rows = np.eye(3)[:, axes]
-        loops.append(PointLoop(loop, constraint, cdata, rows))
-    return loops
+    return rows, samples

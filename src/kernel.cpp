@@ -69,11 +69,17 @@ void need(size_t got, size_t expected, const char *name) {
                                 " entries, got " + std::to_string(got));
 }
 
+// One loop (haptic_pin.model.PointLoop / FrameLoop): kind 0, a point loop (3 rows: the origins
+// coincide, Pinocchio's point anchor); kind 1, a frame loop (6 rows: r = log6(aMb), J = Jlog6(aMb)
+// (J_b - bXa J_a) with LOCAL frame Jacobians). Its rows start at `offset` of the stacked rows.
 struct Loop {
-  pin::PointAnchorConstraintModel model;
+  int kind;
+  pin::JointIndex j1, j2;
+  pin::SE3 m1, m2;                        // placements of side a in joint j1, side b in joint j2
+  Eigen::Matrix<double, 6, 6> x1_inv, x2_inv;  // action matrices of m1^-1, m2^-1
+  pin::PointAnchorConstraintModel model;  // (used by point loops)
   pin::PointAnchorConstraintData data;
-  MatrixXd rows_t;  // (r, 3): the independent rows of the residual
-  Eigen::Index offset;
+  Eigen::Index offset, size;
 };
 
 // What went wrong in the last call that returned a non-zero status.
@@ -87,7 +93,7 @@ struct Failure {
 class Chain {
  public:
   Chain(const std::string &urdf_xml, CArr gravity, CArr armature, CArr inertias,
-        const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &loops, const std::vector<int> &idx_ind,
+        const std::vector<std::tuple<int, int, CArr, int, CArr>> &loops, CArr rows, const std::vector<int> &idx_ind,
         int tool_frame, CArr q_warm, double tolerance, int max_iterations)
       : tol_(tolerance), max_it_(max_iterations) {
     pin::urdf::buildModelFromXML(urdf_xml, model_);
@@ -107,19 +113,44 @@ class Chain {
       model_.inertias[i] = pin::Inertia(p[0], Eigen::Vector3d(p[1], p[2], p[3]), rot);
     }
     tool_ = pin::FrameIndex(tool_frame);
-    for (const auto &[j1, m1, j2, m2, rows] : loops) {
+    Eigen::Index n_rows = 0;
+    for (const auto &[kind, j1, m1, j2, m2] : loops) {
       need(m1.size(), 16, "placement");
       need(m2.size(), 16, "placement");
-      if (rows.ndim() != 2 || rows.shape(0) != 3) throw std::invalid_argument("loop rows must be (3, r)");
+      if (kind != 0 && kind != 1) throw std::invalid_argument("loop kind must be 0 (point) or 1 (frame)");
       Eigen::Matrix4d h1 = CMapRow(m1.data(), 4, 4), h2 = CMapRow(m2.data(), 4, 4);
       if (j1 < 0 || j1 >= int(model_.njoints) || j2 < 0 || j2 >= int(model_.njoints))
         throw std::invalid_argument("loop joint out of range");
-      pin::PointAnchorConstraintModel cm(model_, pin::JointIndex(j1), pin::SE3(h1), pin::JointIndex(j2),
-                                         pin::SE3(h2));
-      Loop loop{cm, cm.createData(), CMapRow(rows.data(), 3, rows.shape(1)).transpose(), n_c_};
-      n_c_ += loop.rows_t.rows();
+      const pin::SE3 s1(h1), s2(h2);
+      pin::PointAnchorConstraintModel cm(model_, pin::JointIndex(j1), s1, pin::JointIndex(j2), s2);
+      const Eigen::Index size = kind == 0 ? 3 : 6;
+      Loop loop{kind, pin::JointIndex(j1), pin::JointIndex(j2), s1, s2, s1.inverse().toActionMatrix(),
+                s2.inverse().toActionMatrix(), cm, cm.createData(), n_rows, size};
+      n_rows += size;
       loops_.push_back(std::move(loop));
     }
+    // the rows kept of the stacked rows (haptic_pin.model.constraint_rows): (n_rows, n_c)
+    if (rows.ndim() != 2 || Eigen::Index(rows.shape(0)) != n_rows) throw std::invalid_argument("rows must be (n_rows, n_c)");
+    n_c_ = Eigen::Index(rows.shape(1));
+    rows_t_ = n_c_ ? MatrixXd(CMapRow(rows.data(), n_rows, n_c_).transpose()) : MatrixXd::Zero(0, n_rows);
+    // a selection of the stacked rows (each kept row a coordinate row) is applied by indexing
+    for (Eigen::Index i = 0; i < n_c_; ++i) {
+      Eigen::Index at = -1;
+      bool unit = true;
+      for (Eigen::Index k = 0; k < n_rows && unit; ++k) {
+        const double x = rows_t_(i, k);
+        if (x == 1.0 && at < 0) at = k;
+        else if (x != 0.0) unit = false;
+      }
+      if (!unit || at < 0) {
+        selection_.clear();
+        break;
+      }
+      selection_.push_back(at);
+    }
+    full_r_ = VectorXd::Zero(n_rows);
+    full_j_ = MatrixXd::Zero(n_rows, nv_);
+    full_d_ = VectorXd::Zero(n_rows);
     std::vector<bool> is_ind(nv_, false);
     for (int i : idx_ind) {
       if (i < 0 || i >= nv_ || is_ind[i]) throw std::invalid_argument("bad independent index");
@@ -135,6 +166,9 @@ class Chain {
     residual_ = VectorXd::Zero(n_c_);
     jac_c_ = MatrixXd::Zero(n_c_, nv_);
     jac_loop_ = MatrixXd::Zero(3, nv_);
+    jac_joint_ = pin::Data::Matrix6x::Zero(6, nv_);
+    jac_a6_ = pin::Data::Matrix6x::Zero(6, nv_);
+    jac_b6_ = pin::Data::Matrix6x::Zero(6, nv_);
     q_warm_ = CMapVec(q_warm.data(), nv_);
     q_seed_ = q_warm_;
     q_warm_ind_ = take(q_warm_, idx_ind_);
@@ -604,12 +638,61 @@ class Chain {
   void update_constraints(const VectorXd &q) {
     pin::computeJointJacobians(model_, data_, q);
     for (auto &loop : loops_) {
-      loop.model.calc(model_, data_, loop.data);
-      jac_loop_.setZero();
-      loop.model.jacobian(model_, data_, loop.data, jac_loop_);
-      const Eigen::Index r = loop.rows_t.rows();
-      residual_.segment(loop.offset, r).noalias() = loop.rows_t * loop.data.constraint_position_error;
-      jac_c_.middleRows(loop.offset, r).noalias() = loop.rows_t * jac_loop_;
+      if (loop.kind == 0) {
+        loop.model.calc(model_, data_, loop.data);
+        jac_loop_.setZero();
+        loop.model.jacobian(model_, data_, loop.data, jac_loop_);
+        full_r_.segment<3>(loop.offset) = loop.data.constraint_position_error;
+        full_j_.middleRows(loop.offset, 3) = jac_loop_;
+        continue;
+      }
+      // frame loop (FrameLoop.residual_jacobian): r = log6(aMb), J = Jlog6(aMb) (J_b - bXa J_a)
+      const pin::SE3 a_m_b = (data_.oMi[loop.j1] * loop.m1).actInv(data_.oMi[loop.j2] * loop.m2);
+      full_r_.segment<6>(loop.offset) = pin::log6(a_m_b).toVector();
+      jac_b6_.setZero();
+      if (loop.j2) {
+        jac_joint_.setZero();
+        pin::getJointJacobian(model_, data_, loop.j2, pin::LOCAL, jac_joint_);
+        jac_b6_.noalias() = loop.x2_inv * jac_joint_;
+      }
+      if (loop.j1) {
+        jac_joint_.setZero();
+        pin::getJointJacobian(model_, data_, loop.j1, pin::LOCAL, jac_joint_);
+        jac_a6_.noalias() = loop.x1_inv * jac_joint_;
+        jac_b6_.noalias() -= a_m_b.inverse().toActionMatrix() * jac_a6_;
+      }
+      pin::Jlog6(a_m_b, jlog6_);
+      full_j_.middleRows(loop.offset, 6).noalias() = jlog6_ * jac_b6_;
+    }
+    select_rows(full_r_, residual_);
+    if (!selection_.empty() || !n_c_) {
+      for (Eigen::Index i = 0; i < n_c_; ++i) jac_c_.row(i) = full_j_.row(selection_[i]);
+    } else {
+      jac_c_.noalias() = rows_t_ * full_j_;
+    }
+  }
+
+  // The rows kept of a stacked vector (rows^T full, by indexing for a selection).
+  void select_rows(const VectorXd &full, VectorXd &out) const {
+    if (!selection_.empty() || !n_c_) {
+      for (Eigen::Index i = 0; i < n_c_; ++i) out[i] = full[selection_[i]];
+    } else {
+      out.noalias() = rows_t_ * full;
+    }
+  }
+
+  // Jdot v of every loop into full_d_ after forwardKinematics(q, v, 0) (PointLoop/FrameLoop.drift).
+  void loop_drifts() {
+    for (auto &loop : loops_) {
+      if (loop.kind == 0) {
+        loop.model.calc(model_, data_, loop.data);
+        full_d_.segment<3>(loop.offset) = loop.data.constraint_acceleration_error;
+        continue;
+      }
+      const pin::SE3 a_m_b = (data_.oMi[loop.j1] * loop.m1).actInv(data_.oMi[loop.j2] * loop.m2);
+      const pin::Motion acc_a = loop.m1.actInv(data_.a[loop.j1]), acc_b = loop.m2.actInv(data_.a[loop.j2]);
+      pin::Jlog6(a_m_b, jlog6_);
+      full_d_.segment<6>(loop.offset).noalias() = jlog6_ * (acc_b.toVector() - a_m_b.actInv(acc_a).toVector());
     }
   }
 
@@ -753,11 +836,8 @@ class Chain {
     pin::forwardKinematics(model_, data_, qv, vv, zeros_);
     dv.setZero();
     if (n_pas_) {
-      for (auto &loop : loops_) {
-        loop.model.calc(model_, data_, loop.data);
-        jdot_v_.segment(loop.offset, loop.rows_t.rows()).noalias() =
-            loop.rows_t * loop.data.constraint_acceleration_error;
-      }
+      loop_drifts();
+      select_rows(full_d_, jdot_v_);
       shift_.noalias() = *neg_inv * jdot_v_;
       for (int j = 0; j < n_pas_; ++j) dv[idx_pas_[j]] = shift_[j];
     }
@@ -810,6 +890,12 @@ class Chain {
   double mode_sign_ = 0.0;
   VectorXd residual_;
   MatrixXd jac_c_, jac_loop_;
+  MatrixXd rows_t_;                    // (n_c, n_rows): the rows kept of the stacked loop rows
+  std::vector<Eigen::Index> selection_;  // the same as indices, when they are coordinate rows
+  VectorXd full_r_, full_d_;
+  MatrixXd full_j_;
+  pin::Data::Matrix6x jac_joint_, jac_a6_, jac_b6_;
+  Eigen::Matrix<double, 6, 6> jlog6_;
   pin::Data::Matrix6x jac_world_, jac_local_;
   VectorXd qs_, vs_, drift_;
   RowMat s_;
@@ -830,8 +916,8 @@ NB_MODULE(_kernel, m) {
   m.doc() = "Closed-chain kinematics and dynamics of haptic_pin in C++ (see haptic_pin._kernel_chain).";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   nb::class_<Chain>(m, "Chain")
-      .def(nb::init<const std::string &, CArr, CArr, CArr, const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &,
-                    const std::vector<int> &, int, CArr, double, int>())
+      .def(nb::init<const std::string &, CArr, CArr, CArr, const std::vector<std::tuple<int, int, CArr, int, CArr>> &,
+                    CArr, const std::vector<int> &, int, CArr, double, int>())
       .def_prop_ro("nv", &Chain::nv)
       .def_prop_ro("n_ind", &Chain::n_ind)
       .def_prop_ro("n_constraints", &Chain::n_constraints)
