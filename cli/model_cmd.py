@@ -12,7 +12,11 @@ from ._common import backend_option, load_mechanism, to_json
 
 @click.command()
 @click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of the tree (default: built-in device).")
-@click.option("--loops", type=click.Path(dir_okay=False), help="Loop-closure TOML file declaring loops and joints.")
+@click.option(
+    "--loops",
+    type=click.Path(dir_okay=False),
+    help="Loop-closure file declaring loops and joints: TOML, or a Gepetto robot.yaml.",
+)
 @click.option(
     "--points",
     default=5,
@@ -49,6 +53,9 @@ def model(urdf, loops, points, as_json, backend):
     summary = {
         "urdf": mech.urdf_path,
         "loops": [list(pair) for pair in mech.loop_links],
+        "loop_kinds": list(mech.loop_kinds),
+        "constraint_rows": int(mech.chain.n_constraints),
+        "mobility": int(mech.mobility),
         "tool_frame": mech.tool_frame,
         "joints": joints,
         "bodies": bodies,
@@ -77,7 +84,12 @@ def model(urdf, loops, points, as_json, backend):
         click.echo(to_json(summary))
         return
     click.echo(f"Mechanism  {mech.urdf_path}")
-    click.echo(f"Loops      {', '.join(' = '.join(p) for p in mech.loop_links) or 'none (a tree)'}")
+    loops = [f"{' = '.join(p)} ({kind})" for p, kind in zip(mech.loop_links, mech.loop_kinds)]
+    click.echo(f"Loops      {', '.join(loops) or 'none (a tree)'}")
+    click.echo(
+        f"Mobility   {mech.mobility} (nv {m.nv} minus {mech.chain.n_constraints} independent loop constraints; "
+        f"{mech.chain.n_rows - mech.chain.n_constraints} redundant row(s) dropped)"
+    )
     click.echo(f"Tool frame {mech.tool_frame}")
     click.echo("")
     click.echo(f"{'joint':<14}{'role':<13}{'limits [rad]':>20}{'armature [kg m^2]':>20}{'body mass [kg]':>16}")

@@ -229,8 +229,8 @@ class ClosedChain:
         if len(names) != mobility:
             kind = "too few" if len(names) < mobility else "too many"
             raise MobilityError(
-                f"{kind} independent joints: {len(names)} declared ({', '.join(names)}) but the mechanism's mobility is "
-                f"{mobility} (nv {model.nv} minus the loops' {self.n_constraints} independent constraints)",
+                f"{kind} independent joints: {len(names)} declared ({', '.join(names)}) but the mechanism's "
+                f"mobility is {mobility} (nv {model.nv} minus the loops' {self.n_constraints} independent constraints)",
                 mobility,
                 names,
             )

@@ -224,7 +224,7 @@ def load_spec(path: str | Path) -> MechanismSpec:
             raise LoopError(f"{path}: loops[{i}].{key} must be two {key[:-1]} names", path, i)
         kind = loop.get("kind", "point")
         if kind not in LOOP_KINDS:
-            raise LoopError(f"{path}: loops[{i}].kind must be \"point\" or \"frame\", got {kind!r}", path, i)
+            raise LoopError(f'{path}: loops[{i}].kind must be "point" or "frame", got {kind!r}', path, i)
         loops.append(LoopSpec(*names, kind=kind, frames=key == "frames"))
     tool = raw.get("tool", {})
     actuators = {}
@@ -304,9 +304,10 @@ def load_gepetto_yaml(path: str | Path) -> MechanismSpec:
     if not (isinstance(motors, list) and motors and all(isinstance(j, str) for j in motors)):
         raise ModelError(f"{path}: name_mot must list the actuated (independent) joints' names", path)
     if raw.get("joint_name") or raw.get("joint_type"):
+        replaced = ", ".join(map(str, raw.get("joint_type") or []))
         raise ModelError(
-            f"{path}: joint_name/joint_type (replacing URDF joints by {', '.join(map(str, raw.get('joint_type') or []))}"
-            " joints) are not supported: only one-dof joints",
+            f"{path}: joint_name/joint_type (replacing URDF joints by {replaced} joints) are not supported: "
+            "only one-dof joints",
             path,
         )
     pairs = raw.get("closed_loop") or []
@@ -597,7 +598,7 @@ def build_loops(model: pin.Model, spec: MechanismSpec) -> list[PointLoop | Frame
     loops = []
     for index, loop in enumerate(spec.loops):
         if loop.kind not in LOOP_KINDS:
-            raise LoopError(f"loop {index}: kind must be \"point\" or \"frame\", got {loop.kind!r}", spec.path, index)
+            raise LoopError(f'loop {index}: kind must be "point" or "frame", got {loop.kind!r}', spec.path, index)
         frame_a = _loop_frame(model, loop, loop.link_a, index, spec.path)
         frame_b = _loop_frame(model, loop, loop.link_b, index, spec.path)
         if frame_a.parentJoint == frame_b.parentJoint:
@@ -623,9 +624,7 @@ def stacked_residual_jacobian(model, data, loops) -> tuple[np.ndarray, np.ndarra
     return residual, jacobian
 
 
-def constraint_rows(
-    model: pin.Model, loops, n_samples: int = 8, seed: int = 0
-) -> tuple[np.ndarray, np.ndarray]:
+def constraint_rows(model: pin.Model, loops, n_samples: int = 8, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """The independent rows of the stack of all loops' constraints, found numerically.
 
     The Jacobians of all loops' rows (3 per point loop, 6 per frame loop; n_rows in all) are
