@@ -386,3 +386,14 @@ def test_cli_bad_loops_is_one_line_exit_1(tmp_path):
     with_joints = _write(tmp_path, "j.yaml", YAML_GOOD + "joint_name: ['free1']\njoint_type: ['SPHERICAL']\n")
     with pytest.raises(ModelError):
         Mechanism.from_urdf(DATA / "fivebar_frame.urdf", loops=with_joints)
+
+
+def test_frame_loop_mechanism_pickles_and_clones():
+    import pickle
+
+    mech = load("two_loops", "kernel")
+    q_ind, v_ind, a_ind = random_states(mech, n=1)[0]
+    tau = mech.inverse_dynamics(q_ind, v_ind, a_ind)
+    for copy in (pickle.loads(pickle.dumps(mech)), mech.clone(), mech.clone(backend="python")):
+        assert copy.loop_kinds == ["frame", "point"] and copy.mobility == 2
+        assert_rel(copy.inverse_dynamics(q_ind, v_ind, a_ind), tau, KERNEL_TOL)
