@@ -5,8 +5,13 @@ python benchmarks/bench_identification.py
 1. noise-free data (default device, ideal encoders and F/T sensor): base parameters against the
    true device's, max relative error (|error| / |true|, over parameters with |true| > 1e-9) and
    max absolute error of the others;
-2. default device: validation torque error per motor, relative RMS (`identify` defaults), and
-   the range over that and two more validation trajectories;
+2. default device: validation torque error per motor, relative RMS, of `identify` as it is
+   (friction feed-forward in the tracking law, pre-processing chosen on a held-out estimation
+   run) and, beside it, of the earlier pipeline (friction-blind law, a fixed 4 Hz cut-off); the
+   range over that and two more validation trajectories (seeds 2, 3), and over five fresh
+   trajectories (seeds 11 to 15) run only here, after every choice was made; and the final
+   model's error on friction-blind runs of the three validation trajectories (what the stick-slip
+   of a friction-blind law costs any model); the identified friction against the configured one;
 3. open-loop force error, default session, replay: CAD model against the identified model
    (with its friction and drive-gain compensation);
 4. `identify` end to end (design, runs, fit; the CLI adds start-up and writing).
@@ -14,6 +19,7 @@ python benchmarks/bench_identification.py
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -57,23 +63,67 @@ def main():
     rows.append(
         ("noise-free base parameters, max relative error", f"{rel:.2e} (others: abs {absolute:.1e})", "<= 1e-6")
     )
-    # 2 and 4: the default device
+    # 2 and 4: the default device, as `identify` runs it and as it ran before
     t0 = time.perf_counter()
     out = identify(SimulationConfig(), mech)
     wall = time.perf_counter() - t0
-    for joint, error in zip(mech.independent_joints, out.validation_error):
-        rows.append((f"validation torque error, {joint}", f"{100 * error:.2f} %", "<= 5 %"))
-    # the same model on two more validation trajectories (seeds 2 and 3): how much the number
-    # depends on the trajectory
-    errors = [out.validation_error]
-    for seed in (2, 3):
-        raw = run_excitation(SimulationConfig(), mech, random_excitation(out.fit.base, seed=seed), 10.0)
-        d = preprocess(raw, mech, ideal.device.friction_velocity)
-        predicted = predict_torques(out.fit.base, out.fit.theta_base_consistent, d, out.model.gain)
-        errors.append(relative_rms(predicted, d.tau))
-    low, high = np.min(errors, axis=0), np.max(errors, axis=0)
-    for joint, lo, hi in zip(mech.independent_joints, low, high):
-        rows.append((f"  over 3 validation trajectories, {joint}", f"{100 * lo:.2f} - {100 * hi:.2f} %", "<= 5 %"))
+    old = identify(SimulationConfig(), mech, feedforward=False, cutoff=4.0)
+
+    def errors_on(result, seeds, law):
+        """The result's model on validation runs of random_excitation(seed) under ``law``."""
+        options = {"cutoff": result.cutoff, "sign_velocity": result.sign_velocity}
+        errors = []
+        for seed in seeds:
+            raw = run_excitation(
+                SimulationConfig(), mech, random_excitation(result.fit.base, seed=seed), 10.0, friction=law
+            )
+            d = preprocess(raw, mech, ideal.device.friction_velocity, **options)
+            predicted = predict_torques(result.fit.base, result.fit.theta_base_consistent, d, result.model.gain)
+            errors.append(relative_rms(predicted, d.tau))
+        return np.array(errors)
+
+    law = out.tracking_friction
+    now3 = np.vstack((out.validation_error, errors_on(out, (2, 3), law)))
+    old3 = np.vstack((old.validation_error, errors_on(old, (2, 3), None)))
+    fresh = errors_on(out, range(11, 16), law)
+    blind = errors_on(out, (1, 2, 3), None)
+    rows.append(
+        (
+            "pre-processing chosen (held-out estimation run)",
+            f"cut-off {out.cutoff:g} Hz, sign width {1e3 * out.sign_velocity:g} mrad/s (before: 4 Hz, 3 mrad/s)",
+            "-",
+        )
+    )
+
+    def span(e):
+        return f"{100 * e.min():.2f} - {100 * e.max():.2f} %"
+
+    for i, joint in enumerate(mech.independent_joints):
+        rows.append(
+            (
+                f"validation torque error, {joint}",
+                f"{100 * out.validation_error[i]:.2f} % (before {100 * old.validation_error[i]:.2f} %)",
+                "<= 5 %",
+            )
+        )
+        rows.append(
+            (f"  over 3 validation trajectories, {joint}", f"{span(now3[:, i])} (before {span(old3[:, i])})", "<= 5 %")
+        )
+        rows.append((f"  over 5 fresh trajectories, {joint}", span(fresh[:, i]), "<= 5 %"))
+        rows.append((f"  the 3 run friction-blind, {joint}", span(blind[:, i]), "-"))
+    drives = Drives(mech.actuators, SimulationConfig().device)
+    for name, got, true in (
+        ("Coulomb", out.model.coulomb, drives.coulomb),
+        ("viscous", out.model.viscous, drives.viscous),
+    ):
+        rel = (got - true) / true
+        rows.append(
+            (
+                f"identified {name} friction against the configured, per joint",
+                " ".join(f"{100 * r:+.1f}" for r in rel) + " %",
+                "-",
+            )
+        )
     rows.append(
         (
             "excitation cond (unit columns) before -> after",
@@ -109,7 +159,7 @@ def main():
             "identify end to end (library call)",
             f"{wall:.1f} s "
             f"(design {out.wall_time['design']:.1f}, runs {out.wall_time['experiments']:.1f}, "
-            f"fit {out.wall_time['fit']:.1f})",
+            f"choice and fits {out.wall_time['fit']:.1f}; load {os.getloadavg()[0]:.1f})",
             "<= 60 s",
         )
     )

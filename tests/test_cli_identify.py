@@ -37,6 +37,14 @@ def test_writes_the_model_and_the_report(folder):
     report = json.loads((out / "report.json").read_text())
     assert report["rank"] == 40 and len(report["base_parameters"]) == 40
     assert report["excitation"]["cond_after"] <= report["excitation"]["cond_before"]
+    # the pre-processing chosen on a held-out estimation run, among its candidates, and the
+    # friction feed-forward of the tracking law reported
+    chosen = report["preprocessing"]
+    assert "held-out estimation run" in chosen["method"] and "pre-processing" in text
+    assert {"cutoff_hz": chosen["cutoff_hz"], "sign_velocity": chosen["sign_velocity"]} in [
+        {k: c[k] for k in ("cutoff_hz", "sign_velocity")} for c in chosen["candidates"]
+    ]
+    assert set(report["tracking_law_friction_feedforward"]["coulomb"]) == set(report["drive_gain"])
     model = load_identified_model(out)
     assert model.mechanism().model.nv == 7
     for gain in report["drive_gain"].values():  # the default device's 0.95 x 1.02
@@ -57,6 +65,7 @@ def test_identify_from_a_device_log(folder, tmp_path):
     report = json.loads(result.stdout)
     assert report["source"].endswith("excitation.csv") and "excitation" not in report
     assert set(report["drive_gain"].values()) == {1.0}  # no fixture data: gains taken as 1
+    assert "fold" in report["preprocessing"]["method"] and "tracking_law_friction_feedforward" not in report
     assert not any(tmp_path.iterdir())
     result = run("identify", "--data", str(out / "excitation.csv"), "--fixture", str(out / "fixture.csv"), "--json")
     assert result.exit_code == 0, result.output

@@ -13,6 +13,7 @@ from haptic_pin.identification import (
     FourierTrajectory,
     ProcessedData,
     base_parameters,
+    blocked_folds,
     consistency_violations,
     design_excitation,
     drive_gains,
@@ -294,3 +295,127 @@ def test_fixture_csv_round_trip_and_a_moved_pose(mech, tmp_path):
     with pytest.raises(DataError) as info:
         read_fixture_csv(moved, mech)
     assert info.value.line == 4 and "pose" in str(info.value)
+
+
+# ---------------------------------------------------------------------- friction law and the choice
+def _stuck(data, traj, joint, speed):
+    """Fraction of the run after its first 0.5 s in which the joint is slower than ``speed``
+    [rad/s] (true v) while the desired motion is faster than twice that."""
+    _, v_d, _ = traj.evaluate(data.time)
+    stuck = (np.abs(data.v[:, joint]) < speed) & (np.abs(v_d[:, joint]) > 2 * speed)
+    return float(np.mean(stuck[data.time > 0.5]))
+
+
+def test_friction_feed_forward_removes_the_stick_slip(mech, base, ideal_config):
+    """The friction-blind tracking law leaves the wrist roll (torque nearly all Coulomb) stuck at
+    each reversal while the desired motion goes on, until the PD error reaches the Coulomb level;
+    with the TRUE friction fed forward from the desired velocity it is never stuck. True
+    velocities (ideal encoders); one period of the trajectory."""
+    from haptic_pin.identification.model import DriveCompensation
+
+    drives = Drives(mech.actuators, ideal_config.device)
+    law = DriveCompensation(drives._demand_gain, drives.coulomb, drives.viscous, V_S)
+    traj = random_excitation(base, seed=1)
+    blind = run_excitation(ideal_config, mech, traj, traj.period)
+    fed = run_excitation(ideal_config, mech, traj, traj.period, friction=law)
+    roll = mech.independent_joints.index("wrist_roll")
+    slow = 10 * V_S  # [rad/s]
+    assert _stuck(blind, traj, roll, slow) > 0.05  # ~0.15 s at each of its reversals
+    assert _stuck(fed, traj, roll, slow) < 1e-3
+    # the law's command is the friction-blind one plus the feed-forward of the desired velocity
+    _, v_d, _ = traj.evaluate(fed.time[:1])
+    assert np.allclose(fed.tau[0] - blind.tau[0], law.friction(v_d[0]) / law.gain, rtol=0, atol=1e-15)
+
+
+def test_blocked_folds_partition_and_keep_the_guard():
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.005, 0.015, 700))  # [s], uneven sampling
+    guard = 0.3  # [s]
+    folds = blocked_folds(t, 5, guard)
+    tests = np.concatenate([test for test, _ in folds])
+    assert np.array_equal(np.sort(tests), np.arange(len(t)))  # a partition, contiguous blocks
+    for test, train in folds:
+        assert np.all(np.diff(test) == 1) and len(train) > 0
+        gap = np.abs(t[train][:, None] - t[test][None, :]).min()
+        assert gap > guard
+        near = np.setdiff1d(np.arange(len(t)), np.concatenate((test, train)))
+        assert np.all(np.abs(t[near][:, None] - t[test][None, :]).min(axis=1) <= guard)
+    with pytest.raises(IdentificationError):
+        blocked_folds(t, 1, guard)
+
+
+SHORT = dict(duration=5.0, validation_duration=5.0, max_evaluations=30)  # one 5 s period per run
+
+
+@pytest.fixture(scope="module")
+def identified(mech):
+    from haptic_pin.identification.pipeline import identify
+
+    return identify(SimulationConfig(), mech, **SHORT)
+
+
+def test_identified_friction_matches_the_configured_device(mech, identified):
+    """The default device (quantised encoders, noisy F/T sensor, current limit): the Coulomb
+    friction of every drive within 3 % of DeviceConfig's (x the ratio), the wrist roll's viscous
+    friction within 5 %, the drive gains within 2e-3 of the true ones; the pre-processing was
+    chosen (not given) and the validation error of every joint is within the issue's 5 %."""
+    drives = Drives(mech.actuators, SimulationConfig().device)
+    model = identified.model
+    assert np.all(np.abs(model.coulomb / drives.coulomb - 1.0) < 0.03), model.coulomb / drives.coulomb
+    roll = mech.independent_joints.index("wrist_roll")
+    assert abs(model.viscous[roll] / drives.viscous[roll] - 1.0) < 0.05
+    assert np.abs(model.gain - drives._demand_gain).max() < 2e-3
+    assert identified.selection is not None and identified.tracking_friction is not None
+    assert np.all(identified.validation_error < 0.05), identified.validation_error
+
+
+def _corrupting(monkeypatch, pipeline, trajectory):
+    """Make pipeline.run_excitation return noise for the torques of ``trajectory``'s runs."""
+    real = pipeline.run_excitation
+    hits = []
+
+    def fake(config, mech, traj, duration, *args, **kwargs):
+        out = real(config, mech, traj, duration, *args, **kwargs)
+        if np.array_equal(traj.a, trajectory.a) and np.array_equal(traj.b, trajectory.b):
+            hits.append(duration)
+            noise = np.random.default_rng(0).normal(0.0, 1e-2, out.tau.shape)
+            return type(out)(out.time, out.q, noise, out.v, out.a, out.saturated, out.source)
+        return out
+
+    monkeypatch.setattr(pipeline, "run_excitation", fake)
+    return hits
+
+
+def test_the_choice_never_reads_the_validation_run(mech, identified, monkeypatch):
+    """The validation run's torques replaced by noise: the same pre-processing is chosen (the
+    same scores) and the same model fitted, bit for bit; only the validation error changes."""
+    from haptic_pin.identification import pipeline
+
+    validation_traj = random_excitation(identified.fit.base, 1.0 / 5.0, 4, 0 + 1)  # identify's seed + 1
+    hits = _corrupting(monkeypatch, pipeline, validation_traj)
+    again = pipeline.identify(SimulationConfig(), mech, base=identified.fit.base, **SHORT)
+    assert hits == [SHORT["validation_duration"]]  # the validation run, and only it, was corrupted
+    assert (again.cutoff, again.sign_velocity) == (identified.cutoff, identified.sign_velocity)
+    assert np.array_equal(again.selection.scores, identified.selection.scores)
+    assert np.array_equal(again.model.theta, identified.model.theta)
+    assert np.all(again.validation_error > 0.5)  # (noise is not predicted)
+
+
+def test_a_logs_choice_reads_only_its_fitted_part(mech, base, identified):
+    """A device log (the simulated estimation run's record): the pre-processing is chosen by
+    k-fold cross-validation of its first 70 %; the last 30 % replaced by noise changes neither
+    the choice nor the model."""
+    from haptic_pin.identification import ExperimentData
+    from haptic_pin.identification.pipeline import identify
+
+    raw = identified.data
+    log = ExperimentData(raw.time, raw.q, raw.tau, source="log")
+    cut = int(round(0.7 * len(log.time)))
+    tau = log.tau.copy()
+    tau[cut:] = np.random.default_rng(1).normal(0.0, 1e-2, tau[cut:].shape)
+    spoiled = ExperimentData(log.time, log.q, tau, source="log")
+    clean, bad = (identify(SimulationConfig(), mech, data=d, base=base) for d in (log, spoiled))
+    assert "fold" in clean.selection.method
+    assert (bad.cutoff, bad.sign_velocity) == (clean.cutoff, clean.sign_velocity)
+    assert np.array_equal(bad.model.theta, clean.model.theta)
+    assert np.all(bad.validation_error > 0.5) and np.all(clean.validation_error < 0.5)

@@ -2,7 +2,8 @@
 
 regressor (tau = W theta on the closed chain) -> base parameters (QR with pivoting) -> excitation
 (optimised Fourier series) -> experiment (the simulated device, a fixture push, or a CSV log) ->
-estimation (filtering, WLS, physical consistency, drive gains) -> model (export and reuse).
+estimation (filtering, its hyper-parameters chosen on estimation data, WLS, physical consistency,
+drive gains) -> model (export and reuse).
 """
 
 from .base import BaseParameters, base_parameters, random_states
@@ -19,11 +20,13 @@ from .experiment import (
     write_log_csv,
 )
 from .regressor import INERTIAL_NAMES, ClosedChainRegressor
+from .selection import CrossValidation, blocked_folds, select_preprocessing
 
 __all__ = [
     "INERTIAL_NAMES",
     "BaseParameters",
     "ClosedChainRegressor",
+    "CrossValidation",
     "ExcitationDesign",
     "ExperimentData",
     "FitResult",
@@ -31,6 +34,7 @@ __all__ = [
     "FourierTrajectory",
     "ProcessedData",
     "base_parameters",
+    "blocked_folds",
     "consistency_violations",
     "design_excitation",
     "drive_gains",
@@ -44,6 +48,7 @@ __all__ = [
     "read_log_csv",
     "run_excitation",
     "run_fixture_push",
+    "select_preprocessing",
     "write_fixture_csv",
     "write_log_csv",
 ]

@@ -97,10 +97,11 @@ def preprocess(
             [rad/s]: a sign sharper than the filtered velocity's uncertainty flickers where the
             joint dwells at rest (where the friction torque is whatever stiction holds, not +-c);
             a wider one misses the step at a clean reversal.
-        cutoff: Butterworth (4th order, zero phase) cut-off [Hz]; about 5 times the excitation's
-            highest harmonic (0.8 Hz by default) keeps the motion and drops the quantisation noise
-            (on the default device, 2 to 6 Hz change the roll's validation error between 5 and
-            28 %, the other joints' little).
+        cutoff: Butterworth (4th order, zero phase) cut-off [Hz]; a few times the excitation's
+            highest harmonic (0.8 Hz by default) keeps the motion and drops the quantisation
+            noise. Choose both on estimation data
+            (:func:`~haptic_pin.identification.selection.select_preprocessing`): on a joint whose
+            torque is mostly friction they move the error a lot.
         decimate: keep every ``decimate``-th sample.
         window: Savitzky-Golay window [s] (polynomial order 4).
         trim: seconds dropped at both ends (filter edges).
@@ -180,9 +181,11 @@ class FitResult:
         return self.base.from_standard(self.theta)
 
 
-def _stack(base: BaseParameters, d: ProcessedData):
+def _stack(base: BaseParameters, d: ProcessedData, W: np.ndarray | None = None):
+    """The base regressor along processed data, shape (M, n_ind, r); ``W`` the full regressor
+    along the same (q, v, a) if already computed (its Coulomb columns are overwritten)."""
     reg = base.regressor
-    W = reg.along(d.q, d.v, d.a)
+    W = reg.along(d.q, d.v, d.a) if W is None else W
     if d.coulomb is not None:
         n = reg.n_ind
         diag = np.arange(n)
@@ -352,6 +355,30 @@ def _consistent_fit(base, R, z, theta_start, theta0, scale, prior_weight):
     return theta_of(sol.x)
 
 
+def _least_squares(Wb: np.ndarray, y: np.ndarray, weighted: bool = True):
+    """OLS, then (``weighted``) WLS with each joint's rows divided by its OLS residual's std
+    (module docstring), of y = Wb theta, Wb shape (M, n_ind, r), y (M, n_ind) [N m].
+
+    Returns:
+        (theta_b, theta_ols, joint_sigma [N m] shape (n_ind,), the weighted rows (M n_ind, r)
+        and right-hand side (M n_ind,)).
+    """
+    M, n, r = Wb.shape
+    W, y_flat = Wb.reshape(-1, r), y.reshape(-1)
+    theta_ols, *_ = np.linalg.lstsq(W, y_flat, rcond=None)
+    res = (y_flat - W @ theta_ols).reshape(M, n)
+    dof = max(1, M - int(np.ceil(r / n)))
+    joint_sigma = np.sqrt(np.sum(res**2, axis=0) / dof)
+    if weighted:  # (sigma floored at 1e-9 of each joint's rms torque: noise-free data stay well scaled)
+        floor = 1e-9 * np.sqrt(np.mean(y**2, axis=0)) + 1e-300
+        weights = np.tile(1.0 / np.maximum(joint_sigma, floor), M)
+    else:
+        weights = np.ones(M * n)
+    Ww, yw = W * weights[:, None], y_flat * weights
+    theta_b = np.linalg.lstsq(Ww, yw, rcond=None)[0] if weighted else theta_ols
+    return theta_b, theta_ols, joint_sigma, Ww, yw
+
+
 def fit(
     base: BaseParameters,
     data: ProcessedData,
@@ -360,6 +387,7 @@ def fit(
     weighted: bool = True,
     force_consistent: bool = False,
     prior_weight: float = 0.1,
+    consistent: bool = True,
 ) -> FitResult:
     """Identify the base parameters from processed data (module docstring).
 
@@ -372,6 +400,8 @@ def fit(
             parameters come out divided by the gain).
         weighted: WLS after OLS.
         force_consistent: run the consistent fit even when the plain one is consistent.
+        consistent: False skips the consistent fit (``theta`` is then the plain fit's completion,
+            consistent or not: a first look, e.g. for a friction estimate).
         prior_weight: weight of the prior on the log-Cholesky coordinates (order 1 each), per
             standard deviation of the weighted residual.
 
@@ -379,29 +409,17 @@ def fit(
         IdentificationError: the data leave base parameters undetermined (names them).
     """
     with single_blas_thread():
-        return _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weight)
+        return _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weight, consistent)
 
 
-def _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weight) -> FitResult:
+def _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weight, consistent) -> FitResult:
     reg = base.regressor
     n = reg.n_ind
     gain = np.ones(n) if gain is None else np.asarray(gain, dtype=float)
     Wb = _stack(base, data)  # (M, n, r)
     M = Wb.shape[0]
-    y = (data.tau * gain).reshape(-1)
-    W = Wb.reshape(-1, base.rank)
-    cond = _identifiability(base, W)
-    theta_ols, *_ = np.linalg.lstsq(W, y, rcond=None)
-    res = (y - W @ theta_ols).reshape(M, n)
-    dof = max(1, M - int(np.ceil(base.rank / n)))
-    joint_sigma = np.sqrt(np.sum(res**2, axis=0) / dof)
-    if weighted:  # (sigma floored at 1e-9 of each joint's rms torque: noise-free data stay well scaled)
-        floor = 1e-9 * np.sqrt(np.mean((data.tau * gain) ** 2, axis=0)) + 1e-300
-        weights = np.tile(1.0 / np.maximum(joint_sigma, floor), M)
-    else:
-        weights = np.ones(M * n)
-    Ww, yw = W * weights[:, None], y * weights
-    theta_b, *_ = np.linalg.lstsq(Ww, yw, rcond=None) if weighted else (theta_ols,)
+    cond = _identifiability(base, Wb.reshape(-1, base.rank))
+    theta_b, theta_ols, joint_sigma, Ww, yw = _least_squares(Wb, data.tau * gain, weighted)
     rw = yw - Ww @ theta_b
     s2 = float(rw @ rw) / max(1, len(yw) - base.rank)
     Q, R = np.linalg.qr(Ww)
@@ -412,7 +430,7 @@ def _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weig
     completed = _complete(base, theta_b, theta_nominal, scale)
     violations = consistency_violations(reg, completed)
     theta = completed
-    if violations or force_consistent:
+    if (violations and consistent) or force_consistent:
         theta = _consistent_fit(base, R, Q.T @ yw, completed, theta_nominal, scale, prior_weight * np.sqrt(s2))
     return FitResult(base, theta_b, sigma_pct, theta_ols, theta, not violations, violations, gain, cond, joint_sigma, M)
 

@@ -9,7 +9,12 @@ computed torque plus PD on the encoder estimates,
     tau_cmd = M_nom(q_e) (a_d + K_p (q_d - q_e) + K_d (v_d - v_e)) + h_nom(q_e, v_e)
             = S^T rnea_nom(q_e, v_e, S a_cmd + Sdot v_e),
 
-with no hand on the tool. Its constrained dynamics are integrated as the coupled mode of
+with no hand on the tool, plus, optionally, a friction feed-forward of the desired velocity,
+f_ff(v_d) / G = (c tanh(v_d / v_s) + b v_d) / G (``friction``: a model of the drives, e.g. a
+first fit's, :class:`~haptic_pin.identification.model.DriveCompensation`). Without it the law is
+friction-blind, and a joint whose torque is mostly friction sticks at each reversal until the PD
+error has grown to the Coulomb level (see :mod:`haptic_pin.identification.pipeline`). Its
+constrained dynamics are integrated as the coupled mode of
 :func:`haptic_pin.simulation.simulate` does (semi-implicit Euler, ``config.substeps`` per
 control period, the command held over the period, the friction's steep slope near zero speed
 taken implicitly, linearised): (M_ind + dt df/dv) a = tau_drive - f(v) - h_ind. Recorded at the
@@ -105,6 +110,7 @@ def run_excitation(
     duration: float,
     bandwidth: float = 15.0,
     progress=None,
+    friction=None,
 ) -> ExperimentData:
     """Run ``trajectory`` for ``duration`` [s] on the simulated true device (module docstring).
 
@@ -113,6 +119,8 @@ def run_excitation(
         mech: the controller's nominal model; the true device is ``mech.with_mass_scale``.
         bandwidth: of the PD tracking loop [Hz] (K_p = w^2, K_d = 2 w, critically damped).
         progress: optional callable(n_samples_done_since_last_call).
+        friction: the tracking law's friction feed-forward (``.friction(v_d)`` [N m] of the
+            desired velocities, divided by ``.gain``), added to the recorded command; None: none.
 
     Raises:
         WorkspaceError: the device left its joint limits or the loops failed to close.
@@ -129,6 +137,7 @@ def run_excitation(
     n = int(math.floor(duration * config.rate + 1e-9)) + 1
     time = np.arange(n) * period
     q_d, v_d, a_d = trajectory.evaluate(time)
+    feedforward = np.zeros_like(v_d) if friction is None else friction.friction(v_d) / friction.gain
     n_ind = mech.n_ind
     q_rec, tau_rec = np.empty((n, n_ind)), np.empty((n, n_ind))
     v_rec, a_rec = (np.empty((n, n_ind)), np.empty((n, n_ind))) if exact else (None, None)
@@ -142,7 +151,7 @@ def run_excitation(
             q_e, v_e, _ = estimator.update(q, v, a)
             st_c = ctrl.chain.joint_state(q_e, v_e)
             a_cmd = a_d[k] + kp * (q_d[k] - q_e) + kd * (v_d[k] - v_e)
-            tau_cmd = dynamics.inverse_dynamics(ctrl.model, ctrl.data, st_c, a_cmd)
+            tau_cmd = dynamics.inverse_dynamics(ctrl.model, ctrl.data, st_c, a_cmd) + feedforward[k]
             tau_drive, sat = drives.apply(tau_cmd)
             for j in range(substeps):
                 st = true_mech.chain.joint_state(q, v)

@@ -1,12 +1,35 @@
 """The whole identification in one call: :func:`identify`.
 
-Simulated device: design an excitation (:func:`design_excitation`), run it on the true device
-(:func:`run_excitation`), push against a fixture for the drive gains (:func:`run_fixture_push`),
-fit (:func:`fit`), then run a second, different trajectory (:func:`random_excitation` with
-another seed) and compare the torques the model predicts with those commanded. A real device's
-log (``data``): the first ``fit_fraction`` of it is fitted and the rest validates; without
-fixture data the drive gains are taken as 1 (then the identified parameters are the true ones
-divided by the gains, which the open-loop law's torque demand absorbs, but not its J^T F term).
+Simulated device: design an excitation (:func:`design_excitation`), push against a fixture for
+the drive gains (:func:`run_fixture_push`), then two runs of the excitation on the true device
+(:func:`run_excitation`):
+
+1. with the friction-blind tracking law: a joint whose torque is mostly friction (the wrist
+   roll) sticks at each reversal while the desired motion goes on, until the PD error has grown
+   to the Coulomb level (notebook 06 measures it). While it sticks, the friction torque is
+   whatever the law commands, set by a velocity below v_s (far below what the encoders resolve),
+   so no model of the measured motion predicts it. This run's fit gives a first friction
+   estimate;
+2. with that estimate as the tracking law's friction feed-forward, c tanh(v_d / v_s) + b v_d of
+   the desired velocity: the joints reverse when the desired motion does, through |v| < v_s in
+   a fraction of a millisecond, and the record is one in which the friction model holds sample
+   by sample, except where the desired motion itself stops (v_d = a_d = 0 at each period
+   boundary: the excitation starts at rest). The final model is fitted on this run alone.
+
+The final fit's pre-processing (the filter cut-off, the Coulomb sign width) is chosen on
+estimation data alone (:func:`select_preprocessing`): each candidate's fit of the estimation run
+predicts a held-out estimation run, another trajectory (:func:`random_excitation` of ``seed`` +
+:data:`HELD_OUT_SEED`) under the same law, recorded for this choice only (the first pass's, whose
+only use is the feed-forward, by blocked k-fold cross-validation of its own record). Only then is
+a third trajectory (``seed`` + 1) run under the same law, the validation run, and the torques the
+model predicts compared with those commanded: nothing of it enters a choice.
+
+A real device's log (``data``): the pre-processing is chosen by blocked k-fold cross-validation
+of its first ``fit_fraction``, which is fitted, and the rest validates; without fixture data the
+drive gains are taken as 1 (then the identified parameters are the true ones divided by the
+gains, which the open-loop law's torque demand absorbs, but not its J^T F term). A log's
+tracking law is the user's: record it with friction feed-forward (the identified model's
+:meth:`IdentifiedModel.compensation` of a first pass) for the same effect.
 """
 
 from __future__ import annotations
@@ -21,10 +44,16 @@ from .base import BaseParameters, base_parameters
 from .estimation import FitResult, ProcessedData, drive_gains, fit, predict_torques, preprocess
 from .excitation import ExcitationDesign, design_excitation, random_excitation
 from .experiment import ExperimentData, FixtureData, run_excitation, run_fixture_push
-from .model import IdentifiedModel
+from .model import DriveCompensation, IdentifiedModel
 from .regressor import ClosedChainRegressor
+from .selection import CrossValidation, select_preprocessing
 
-__all__ = ["IdentificationResult", "identify", "relative_rms"]
+__all__ = ["HELD_OUT_SEED", "IdentificationResult", "identify", "relative_rms"]
+
+HELD_OUT_SEED = 1000
+"""The held-out estimation run's trajectory is :func:`random_excitation` of ``seed`` + this
+(the validation run's is ``seed`` + 1): a different trajectory, used for the pre-processing's
+choice only."""
 
 
 def relative_rms(predicted: np.ndarray, measured: np.ndarray) -> np.ndarray:
@@ -49,6 +78,15 @@ class IdentificationResult:
     wall_time: dict
     fixture: FixtureData | None = None
     """The fixture pushes the drive gains came from (None: gains taken as 1)."""
+    selection: CrossValidation | None = None
+    """How the final fit's cut-off and sign width were chosen (None: given)."""
+    cutoff: float = 4.0
+    """The filter cut-off used [Hz]."""
+    sign_velocity: float = 3e-3
+    """The Coulomb columns' sign width used [rad/s]."""
+    tracking_friction: DriveCompensation | None = None
+    """The friction feed-forward of the tracking law in the final and validation runs (the first
+    run's fit; None: friction-blind law or a log)."""
 
     def summary(self) -> dict:
         f, m = self.fit, self.model
@@ -63,12 +101,24 @@ class IdentificationResult:
             "drive_gain": dict(zip(m.joints, m.gain.tolist())),
             "drive_gain_sigma": dict(zip(m.joints, m.gain_sigma.tolist())),
             "validation_relative_rms": dict(zip(m.joints, self.validation_error.tolist())),
+            "preprocessing": (
+                self.selection.to_dict(m.joints)
+                if self.selection is not None
+                else {"method": "given", "cutoff_hz": self.cutoff, "sign_velocity": self.sign_velocity}
+            ),
             "base_parameters": [
                 {"name": n, "value": float(v), "sigma_percent": float(s), "consistent_value": float(c)}
                 for n, v, s, c in zip(f.base.names, f.theta_base, f.sigma_percent, f.theta_base_consistent)
             ],
             "wall_time": self.wall_time,
         }
+        if self.tracking_friction is not None:
+            tf = self.tracking_friction
+            out["tracking_law_friction_feedforward"] = {
+                "coulomb": dict(zip(m.joints, tf.coulomb.tolist())),
+                "viscous": dict(zip(m.joints, tf.viscous.tolist())),
+                "velocity": tf.velocity,
+            }
         if self.design is not None:
             out["excitation"] = {
                 "cond_before": self.design.cond_before,
@@ -100,6 +150,10 @@ def identify(
     fit_fraction: float = 0.7,
     base: BaseParameters | None = None,
     progress=None,
+    cutoff: float | None = None,
+    sign_velocity: float | None = None,
+    feedforward: bool = True,
+    folds: int = 5,
 ) -> IdentificationResult:
     """Identify the device (module docstring).
 
@@ -109,9 +163,16 @@ def identify(
         mech: the nominal model (default: the paper's device).
         data: a real device's log (:func:`read_log_csv`); None simulates.
         fixture: fixture pushes of that device (for the drive gains); None with ``data``: gains 1.
-        duration, validation_duration: [s] of the simulated runs.
+        duration, validation_duration: [s] of the simulated runs (each excitation run lasts
+            ``duration``).
         harmonics, f0 [Hz], seed, max_evaluations: of the excitation design.
         progress: optional callable(message) called at each stage.
+        cutoff [Hz], sign_velocity [rad/s]: of :func:`preprocess`; both None: chosen on the
+            estimation data (module docstring; :func:`select_preprocessing`, ``folds`` blocks
+            where k-fold); given, used as they are (None for one of them: its default), and
+            no held-out run is made.
+        feedforward: the simulated device's second run with the first fit's friction as the
+            tracking law's feed-forward (module docstring); False: one friction-blind run.
 
     Raises:
         IdentificationError: the data leave parameters unidentified. WorkspaceError: a run left
@@ -122,12 +183,32 @@ def identify(
     config = config or SimulationConfig()
     mech = mech or Mechanism.default()
     say = progress or (lambda message: None)
-    wall = {}
+    wall = {"design": 0.0, "experiments": 0.0, "fit": 0.0}
     t0 = _time.perf_counter()
     v_s = config.device.friction_velocity
     reg = ClosedChainRegressor(mech, v_s)
     base = base or base_parameters(reg)
-    design = None
+    theta_nominal = reg.parameters(mech)
+    given = cutoff is not None or sign_velocity is not None
+    fixed = {"cutoff": 4.0 if cutoff is None else float(cutoff), "sign_velocity": sign_velocity or 3e-3}
+
+    def fit_record(record, gain, label, held_out=None, consistent=True):
+        """Pre-processing chosen on ``record`` (and the held-out estimation run), then the fit:
+        (FitResult, selection, options)."""
+        t = _time.perf_counter()
+        selection = None
+        options = dict(fixed)
+        if not given and record.v is None:  # (exact v, a skip the filters: nothing to choose)
+            how = "a held-out estimation run" if held_out is not None else f"{folds}-fold cross-validation"
+            say(f"choosing the pre-processing of the {label} by {how}")
+            selection = select_preprocessing(base, record, mech, gain, v_s, held_out, folds=folds)
+            options = {"cutoff": selection.cutoff, "sign_velocity": selection.sign_velocity}
+        say(f"fitting the {label} (cut-off {options['cutoff']:g} Hz, sign width {options['sign_velocity']:g} rad/s)")
+        result = fit(base, preprocess(record, mech, v_s, **options), theta_nominal, gain, consistent=consistent)
+        wall["fit"] += _time.perf_counter() - t
+        return result, selection, options
+
+    design = law = None
     if data is None:
         say(f"designing the excitation ({harmonics} harmonics, {1.0 / f0:g} s period)")
         design = design_excitation(base, f0, harmonics, seed, max_evaluations=max_evaluations)
@@ -137,30 +218,44 @@ def identify(
             f"{design.cond_after:.4g})"
         )
         t1 = _time.perf_counter()
-        data = run_excitation(config, mech, design.trajectory, duration)
         fixture = run_fixture_push(config, mech, seed=seed)
+        gain, gain_sigma = drive_gains(fixture, mech)
+        fit_raw = run_excitation(config, mech, design.trajectory, duration)
+        wall["experiments"] += _time.perf_counter() - t1
+        if feedforward:
+            first, _, _ = fit_record(fit_raw, gain, "friction-blind run", consistent=False)  # (its friction only)
+            law = _friction_law(reg, first.theta, gain, v_s)
+            say(f"running it again for {duration:g} s with that friction as the tracking law's feed-forward")
+            t1 = _time.perf_counter()
+            fit_raw = run_excitation(config, mech, design.trajectory, duration, friction=law)
+            wall["experiments"] += _time.perf_counter() - t1
+        held_out = None
+        if not given and fit_raw.v is None:
+            say(f"held-out estimation run of {validation_duration:g} s (for the pre-processing's choice)")
+            t1 = _time.perf_counter()
+            held_out_traj = random_excitation(base, f0, harmonics, seed + HELD_OUT_SEED)
+            held_out = run_excitation(config, mech, held_out_traj, validation_duration, friction=law)
+            wall["experiments"] += _time.perf_counter() - t1
+        result, selection, options = fit_record(fit_raw, gain, "estimation run", held_out)
+        # the validation run: after every choice, never an input to one
         say(f"validation run of {validation_duration:g} s")
+        t1 = _time.perf_counter()
         validation_traj = random_excitation(base, f0, harmonics, seed + 1)
-        validation_raw = run_excitation(config, mech, validation_traj, validation_duration)
-        fit_raw = data
-        wall["experiments"] = _time.perf_counter() - t1
+        validation_raw = run_excitation(config, mech, validation_traj, validation_duration, friction=law)
+        wall["experiments"] += _time.perf_counter() - t1
     else:
         cut = int(round(fit_fraction * len(data.time)))
         fit_raw, validation_raw = _slice(data, slice(0, cut)), _slice(data, slice(cut, None))
-    if fixture is not None:
-        gain, gain_sigma = drive_gains(fixture, mech)
-    else:
-        gain, gain_sigma = np.ones(mech.n_ind), np.zeros(mech.n_ind)
-    say("fitting")
+        if fixture is not None:
+            gain, gain_sigma = drive_gains(fixture, mech)
+        else:
+            gain, gain_sigma = np.ones(mech.n_ind), np.zeros(mech.n_ind)
+        result, selection, options = fit_record(fit_raw, gain, f"first {100 * fit_fraction:g} % of the log")
     t2 = _time.perf_counter()
-    # the filter's cut-off: 5 x the highest harmonic of the excitation (4 Hz for a log)
-    cutoff = 5.0 * harmonics * f0 if design is not None else 4.0
-    processed = preprocess(fit_raw, mech, v_s, cutoff=cutoff)
-    result = fit(base, processed, reg.parameters(mech), gain)
-    validation = preprocess(validation_raw, mech, v_s, cutoff=cutoff)
+    validation = preprocess(validation_raw, mech, v_s, **options)
     predicted = predict_torques(base, result.theta_base_consistent, validation, gain)
     error = relative_rms(predicted, validation.tau)
-    wall["fit"] = _time.perf_counter() - t2
+    wall["fit"] += _time.perf_counter() - t2
     wall["total"] = _time.perf_counter() - t0
     spec_path = mech.spec.path
     model = IdentifiedModel(
@@ -175,6 +270,34 @@ def identify(
         sigma_percent=result.sigma_percent,
         urdf=str(mech.urdf_path),
         loops=None if spec_path is None else str(spec_path),
-        info={"source": data.source, "validation_relative_rms": error.tolist(), "cond_data": result.cond},
+        info={
+            "source": fit_raw.source,
+            "validation_relative_rms": error.tolist(),
+            "cond_data": result.cond,
+            "cutoff_hz": options["cutoff"],
+            "sign_velocity": options["sign_velocity"],
+        },
     )
-    return IdentificationResult(model, result, design, data, validation, predicted, error, wall, fixture)
+    return IdentificationResult(
+        model,
+        result,
+        design,
+        fit_raw if data is None else data,
+        validation,
+        predicted,
+        error,
+        wall,
+        fixture,
+        selection,
+        options["cutoff"],
+        options["sign_velocity"],
+        law,
+    )
+
+
+def _friction_law(reg: ClosedChainRegressor, theta: np.ndarray, gain: np.ndarray, v_s: float) -> DriveCompensation:
+    """The friction of standard parameters ``theta`` as a tracking law's feed-forward (>= 0)."""
+    n0, n = reg.n_inertial, reg.n_ind
+    coulomb = np.maximum(theta[n0 + n : n0 + 2 * n], 0.0)
+    viscous = np.maximum(theta[n0 + 2 * n : n0 + 3 * n], 0.0)
+    return DriveCompensation(np.asarray(gain, dtype=float).copy(), coulomb, viscous, v_s)

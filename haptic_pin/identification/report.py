@@ -32,6 +32,19 @@ def report_table(result) -> str:
             else f"inconsistent ({len(f.violations_plain)} issues): consistent log-Cholesky fit used"
         )
     )
+    sel = result.selection
+    lines.append(
+        f"pre-processing: cut-off {result.cutoff:g} Hz, Coulomb sign width {result.sign_velocity:g} rad/s "
+        + (
+            "(given)"
+            if sel is None
+            else f"(chosen on estimation data only: {sel.method}; worst joint {100 * sel.score.max():.2f} %)"
+        )
+    )
+    if result.tracking_friction is not None:
+        lines.append(
+            "tracking law: friction feed-forward of the desired velocity from a first, friction-blind run's fit"
+        )
     lines.append("")
     lines.append(f"{'base parameter':<60}{'WLS':>13}{'%sigma':>9}{'consistent':>13}")
     for name, value, sigma, cons in zip(f.base.names, f.theta_base, f.sigma_percent, f.theta_base_consistent):
