@@ -134,6 +134,20 @@ def test_design_lowers_cond_and_stays_feasible(base):
     assert viol == 0.0 and cond == pytest.approx(design.cond_after, rel=1e-9)
 
 
+def test_singularity_margin_is_the_same_on_both_backends():
+    """The excitation's distance-to-singularity threshold, a fraction of |det| of the passive
+    loop Jacobian at home, is positive and the same on the compiled and the Python closure (the
+    compiled one once left it 0: the constraint never acted)."""
+    from haptic_pin import Mechanism
+    from haptic_pin.identification.excitation import _Checker
+
+    margins = []
+    for backend in ("kernel", "python"):
+        mech = Mechanism.default(backend=backend)
+        margins.append(_Checker(base_parameters(ClosedChainRegressor(mech, V_S)), 10, 0.1, 3.0, 0.5, 0.3).det_min)
+    assert margins[0] > 0 and margins[0] == pytest.approx(margins[1], rel=1e-9)
+
+
 @pytest.fixture(scope="module")
 def ideal_config():
     """The default device (heavier links, friction, gain errors, current limit) with ideal

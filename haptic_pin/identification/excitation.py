@@ -110,8 +110,11 @@ class _Checker:
         self.max_velocity = np.minimum(max_velocity, model.velocityLimit[mech.chain.idx_ind])
         self.max_torque = torque_fraction * np.array([a.peak_joint_torque for a in mech.actuators])
         chain = mech.chain
-        chain.close(mech.home)
-        self.det_min = det_fraction * abs(np.linalg.det(chain._jacobian_c[:, chain.idx_pas])) if chain._n_pas else 0.0
+        q_home = chain.close(mech.home)
+        # (the loop Jacobian at home from its own call: the compiled closure leaves the chain's
+        # cached one unset, which made this 0 and the singularity constraint inactive)
+        jac_home = chain.constraint_jacobian(q_home)[:, chain.idx_pas]
+        self.det_min = det_fraction * abs(np.linalg.det(jac_home)) if chain._n_pas else 0.0
 
     def evaluate(self, traj: FourierTrajectory):
         """(violation >= 0 [-], cond); violation 0 means feasible; cond inf when the loops fail."""
