@@ -64,14 +64,14 @@ def main():
         ("noise-free base parameters, max relative error", f"{rel:.2e} (others: abs {absolute:.1e})", "<= 1e-6")
     )
     # 2 and 4: the default device, as `identify` runs it and as it ran before
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     out = identify(SimulationConfig(), mech)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     old = identify(SimulationConfig(), mech, feedforward=False, cutoff=4.0)
 
     def errors_on(result, seeds, law):
         """The result's model on validation runs of random_excitation(seed) under ``law``."""
-        options = {"cutoff": result.cutoff, "sign_velocity": result.sign_velocity}
+        options = {"cutoff": result.cutoff, "sign_velocity": result.sign_velocity}  # (the rows: all scored)
         errors = []
         for seed in seeds:
             raw = run_excitation(
@@ -90,7 +90,8 @@ def main():
     rows.append(
         (
             "pre-processing chosen (held-out estimation run)",
-            f"cut-off {out.cutoff:g} Hz, sign width {1e3 * out.sign_velocity:g} mrad/s (before: 4 Hz, 3 mrad/s)",
+            f"cut-off {out.cutoff:g} Hz, sign width {1e3 * out.sign_velocity:g} mrad/s, rows near |v| < "
+            f"{1e3 * out.stiction_speed:g} mrad/s unfitted (before: 4 Hz, 3 mrad/s, all)",
             "-",
         )
     )
@@ -157,7 +158,7 @@ def main():
     rows.append(
         (
             "identify end to end (library call)",
-            f"{wall:.1f} s "
+            f"{wall:.1f} s, CPU {cpu:.1f} s "
             f"(design {out.wall_time['design']:.1f}, runs {out.wall_time['experiments']:.1f}, "
             f"choice and fits {out.wall_time['fit']:.1f}; load {os.getloadavg()[0]:.1f})",
             "<= 60 s",

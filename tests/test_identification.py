@@ -341,6 +341,31 @@ def test_friction_feed_forward_removes_the_stick_slip(mech, base, ideal_config):
     assert np.allclose(fed.tau[0] - blind.tau[0], law.friction(v_d[0]) / law.gain, rtol=0, atol=1e-15)
 
 
+def test_coulomb_level_from_the_rows_away_from_sticking(mech, reg, base):
+    """A friction-blind run of the default device (quantised encoders): fitted on every row, the
+    roll's Coulomb level is off (its sticking samples hold anything between -c and c); leaving
+    out the rows within the filter's reach of a joint slower than 10 v_s, every drive's Coulomb
+    level is within 1 % of DeviceConfig's. The rows left out are exactly those (decimation 1)."""
+    config = SimulationConfig()
+    drives = Drives(mech.actuators, config.device)
+    blind = run_excitation(config, mech, random_excitation(base, seed=1), 5.0)
+    gain = drives._demand_gain
+    coulomb = {}
+    for speed in (0.0, 10 * V_S):
+        d = preprocess(blind, mech, V_S, cutoff=4.0, stiction_speed=speed, decimate=1)
+        theta = fit(base, d, reg.parameters(mech), gain, consistent=False).theta
+        coulomb[speed] = theta[reg.n_inertial + 5 : reg.n_inertial + 10]
+    roll = mech.independent_joints.index("wrist_roll")
+    assert np.all(np.abs(coulomb[10 * V_S] / drives.coulomb - 1.0) < 0.01), coulomb[10 * V_S] / drives.coulomb
+    error = {k: abs(c[roll] / drives.coulomb[roll] - 1.0) for k, c in coulomb.items()}
+    assert error[0.0] > 0.01 and error[0.0] > 2 * error[10 * V_S], error
+    reach = int(round(blind.rate / 4.0))  # [samples]
+    slow = np.abs(d.v) < 10 * V_S
+    inner = slice(reach, len(d.time) - reach)  # (slow samples in the trimmed ends count too)
+    near = np.array([slow[max(0, k - reach) : k + reach + 1].any(axis=0) for k in range(len(d.time))])
+    assert d.rows is not None and np.array_equal(d.rows[inner], ~near[inner])
+
+
 def test_blocked_folds_partition_and_keep_the_guard():
     rng = np.random.default_rng(0)
     t = np.cumsum(rng.uniform(0.005, 0.015, 700))  # [s], uneven sampling
@@ -370,12 +395,15 @@ def identified(mech):
 
 def test_identified_friction_matches_the_configured_device(mech, identified):
     """The default device (quantised encoders, noisy F/T sensor, current limit): the Coulomb
-    friction of every drive within 3 % of DeviceConfig's (x the ratio), the wrist roll's viscous
+    friction of every drive, in the tracking law's feed-forward (the friction-blind run's fit)
+    and in the model, within 1 % of DeviceConfig's (x the ratio), the wrist roll's viscous
     friction within 5 %, the drive gains within 2e-3 of the true ones; the pre-processing was
     chosen (not given) and the validation error of every joint is within the issue's 5 %."""
     drives = Drives(mech.actuators, SimulationConfig().device)
     model = identified.model
-    assert np.all(np.abs(model.coulomb / drives.coulomb - 1.0) < 0.03), model.coulomb / drives.coulomb
+    assert np.all(np.abs(model.coulomb / drives.coulomb - 1.0) < 0.01), model.coulomb / drives.coulomb
+    law = identified.tracking_friction.coulomb
+    assert np.all(np.abs(law / drives.coulomb - 1.0) < 0.01), law / drives.coulomb
     roll = mech.independent_joints.index("wrist_roll")
     assert abs(model.viscous[roll] / drives.viscous[roll] - 1.0) < 0.05
     assert np.abs(model.gain - drives._demand_gain).max() < 2e-3

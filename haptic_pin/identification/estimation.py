@@ -76,6 +76,9 @@ class ProcessedData:
     """The Coulomb columns tanh(v / v_s) passed through the same zero-phase filter as the torques,
     shape (M, n_ind) (None: computed from v). The friction torque steps at each reversal; the
     filtered torque holds the filtered step, not the step of the filtered velocity."""
+    rows: np.ndarray | None = None
+    """Which (sample, joint) rows the fit uses, shape (M, n_ind) bool (None: all): see
+    ``stiction_speed`` of :func:`preprocess`. Predictions and errors are of every row."""
 
 
 def preprocess(
@@ -88,6 +91,7 @@ def preprocess(
     window: float = 0.025,
     trim: float = 0.5,
     saturation_fraction: float = 0.95,
+    stiction_speed: float = 0.0,
 ) -> ProcessedData:
     """Filter, differentiate and decimate a recording (module docstring).
 
@@ -107,6 +111,10 @@ def preprocess(
         trim: seconds dropped at both ends (filter edges).
         saturation_fraction: samples with |tau_cmd| above this fraction of a drive's peak joint
             torque (or flagged saturated), and 20 ms around them, are dropped.
+        stiction_speed: [rad/s]; a joint's rows within the filter's reach, 1/cutoff [s], of a
+            sample where its estimated |v| is below this are left out of the fit
+            (:attr:`ProcessedData.rows`): where a joint may stick, its friction is whatever holds
+            it, not +-c, and the zero-phase filter spreads that over its neighbours. 0: every row.
 
     Raises:
         IdentificationError: too few samples remain.
@@ -118,6 +126,7 @@ def preprocess(
         v, a = np.asarray(data.v, float), np.asarray(data.a, float)
         coulomb = None
         keep = np.ones(len(q), dtype=bool)
+        reach = 0  # (nothing filtered)
     else:
         nyquist = 0.5 * rate
         if cutoff >= nyquist:
@@ -132,6 +141,7 @@ def preprocess(
         a = scipy.signal.savgol_filter(q, n_win, 4, deriv=2, delta=dt, axis=0)
         coulomb = scipy.signal.filtfilt(b, a_coef, np.tanh(v / max(friction_velocity, sign_velocity)), axis=0)
         n_trim = int(round(trim * rate))
+        reach = int(round(rate / cutoff))
         keep = np.zeros(len(q), dtype=bool)
         keep[n_trim : len(q) - n_trim] = True
     peak = np.array([act.peak_joint_torque for act in mech.actuators])
@@ -145,8 +155,18 @@ def preprocess(
     index = np.flatnonzero(keep)[:: max(1, int(decimate))]
     if len(index) < 20:
         raise IdentificationError(f"only {len(index)} usable samples remain after filtering and trimming")
+    rows = None
+    if stiction_speed > 0:
+        slow = (np.abs(v) < stiction_speed).astype(float)
+        rows = scipy.signal.oaconvolve(slow, np.ones((2 * reach + 1, 1)), mode="same", axes=0)[index] < 0.5
     return ProcessedData(
-        data.time[index], q[index], v[index], a[index], tau[index], None if coulomb is None else coulomb[index]
+        data.time[index],
+        q[index],
+        v[index],
+        a[index],
+        tau[index],
+        None if coulomb is None else coulomb[index],
+        rows,
     )
 
 
@@ -355,25 +375,29 @@ def _consistent_fit(base, R, z, theta_start, theta0, scale, prior_weight):
     return theta_of(sol.x)
 
 
-def _least_squares(Wb: np.ndarray, y: np.ndarray, weighted: bool = True):
+def _least_squares(Wb: np.ndarray, y: np.ndarray, weighted: bool = True, rows: np.ndarray | None = None):
     """OLS, then (``weighted``) WLS with each joint's rows divided by its OLS residual's std
-    (module docstring), of y = Wb theta, Wb shape (M, n_ind, r), y (M, n_ind) [N m].
+    (module docstring), of y = Wb theta, Wb shape (M, n_ind, r), y (M, n_ind) [N m], on the
+    rows ``rows`` (shape (M, n_ind) bool; None: all).
 
     Returns:
-        (theta_b, theta_ols, joint_sigma [N m] shape (n_ind,), the weighted rows (M n_ind, r)
-        and right-hand side (M n_ind,)).
+        (theta_b, theta_ols, joint_sigma [N m] shape (n_ind,), the weighted rows used (R, r)
+        and their right-hand side (R,)).
     """
     M, n, r = Wb.shape
-    W, y_flat = Wb.reshape(-1, r), y.reshape(-1)
+    used = np.ones(M * n, dtype=bool) if rows is None else np.asarray(rows, dtype=bool).reshape(-1)
+    joint = np.tile(np.arange(n), M)[used]
+    W, y_flat = Wb.reshape(-1, r)[used], y.reshape(-1)[used]
     theta_ols, *_ = np.linalg.lstsq(W, y_flat, rcond=None)
-    res = (y_flat - W @ theta_ols).reshape(M, n)
-    dof = max(1, M - int(np.ceil(r / n)))
-    joint_sigma = np.sqrt(np.sum(res**2, axis=0) / dof)
+    res = y_flat - W @ theta_ols
+    count = np.bincount(joint, minlength=n)
+    dof = np.maximum(1, count - int(np.ceil(r / n)))
+    joint_sigma = np.sqrt(np.bincount(joint, res**2, minlength=n) / dof)
     if weighted:  # (sigma floored at 1e-9 of each joint's rms torque: noise-free data stay well scaled)
-        floor = 1e-9 * np.sqrt(np.mean(y**2, axis=0)) + 1e-300
-        weights = np.tile(1.0 / np.maximum(joint_sigma, floor), M)
+        rms = np.sqrt(np.bincount(joint, y_flat**2, minlength=n) / np.maximum(count, 1))
+        weights = 1.0 / np.maximum(joint_sigma, 1e-9 * rms + 1e-300)[joint]
     else:
-        weights = np.ones(M * n)
+        weights = np.ones(len(y_flat))
     Ww, yw = W * weights[:, None], y_flat * weights
     theta_b = np.linalg.lstsq(Ww, yw, rcond=None)[0] if weighted else theta_ols
     return theta_b, theta_ols, joint_sigma, Ww, yw
@@ -418,8 +442,9 @@ def _fit(base, data, theta_nominal, gain, weighted, force_consistent, prior_weig
     gain = np.ones(n) if gain is None else np.asarray(gain, dtype=float)
     Wb = _stack(base, data)  # (M, n, r)
     M = Wb.shape[0]
-    cond = _identifiability(base, Wb.reshape(-1, base.rank))
-    theta_b, theta_ols, joint_sigma, Ww, yw = _least_squares(Wb, data.tau * gain, weighted)
+    rows = np.ones(Wb.shape[:2], dtype=bool) if data.rows is None else data.rows
+    cond = _identifiability(base, Wb[rows])
+    theta_b, theta_ols, joint_sigma, Ww, yw = _least_squares(Wb, data.tau * gain, weighted, rows)
     rw = yw - Ww @ theta_b
     s2 = float(rw @ rw) / max(1, len(yw) - base.rank)
     Q, R = np.linalg.qr(Ww)

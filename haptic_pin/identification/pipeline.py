@@ -8,15 +8,16 @@ the drive gains (:func:`run_fixture_push`), then two runs of the excitation on t
    roll) sticks at each reversal while the desired motion goes on, until the PD error has grown
    to the Coulomb level (notebook 06 measures it). While it sticks, the friction torque is
    whatever the law commands, set by a velocity below v_s (far below what the encoders resolve),
-   so no model of the measured motion predicts it. This run's fit gives a first friction
-   estimate;
+   so no model of the measured motion predicts it. This run's fit, of the rows away from
+   where a joint may stick (:data:`FIRST_PASS_STICTION`), gives a first friction estimate;
 2. with that estimate as the tracking law's friction feed-forward, c tanh(v_d / v_s) + b v_d of
    the desired velocity: the joints reverse when the desired motion does, through |v| < v_s in
    a fraction of a millisecond, and the record is one in which the friction model holds sample
    by sample, except where the desired motion itself stops (v_d = a_d = 0 at each period
    boundary: the excitation starts at rest). The final model is fitted on this run alone.
 
-The final fit's pre-processing (the filter cut-off, the Coulomb sign width) is chosen on
+The final fit's pre-processing (the filter cut-off, the Coulomb sign width, whether rows near a
+slow joint are left out) is chosen on
 estimation data alone (:func:`select_preprocessing`): each candidate's fit of the estimation run
 predicts a held-out estimation run, another trajectory (:func:`random_excitation` of ``seed`` +
 :data:`HELD_OUT_SEED`) under the same law, recorded for this choice only (the first pass's, whose
@@ -46,9 +47,15 @@ from .excitation import ExcitationDesign, design_excitation, random_excitation
 from .experiment import ExperimentData, FixtureData, run_excitation, run_fixture_push
 from .model import DriveCompensation, IdentifiedModel
 from .regressor import ClosedChainRegressor
-from .selection import CrossValidation, select_preprocessing
+from .selection import STICTION_SPEEDS, CrossValidation, select_preprocessing
 
 __all__ = ["HELD_OUT_SEED", "IdentificationResult", "identify", "relative_rms"]
+
+FIRST_PASS_STICTION = 1e-2
+"""``stiction_speed`` [rad/s] of the friction-blind run's fit: 10 v_s of the default device. Its
+joints stick at the reversals, where the friction is anything between -c and c; fitted there
+too, the Coulomb levels come out off by a few percent, and a feed-forward short of the friction
+leaves the joint to stick-slip after each reversal."""
 
 HELD_OUT_SEED = 1000
 """The held-out estimation run's trajectory is :func:`random_excitation` of ``seed`` + this
@@ -79,14 +86,28 @@ class IdentificationResult:
     fixture: FixtureData | None = None
     """The fixture pushes the drive gains came from (None: gains taken as 1)."""
     selection: CrossValidation | None = None
-    """How the final fit's cut-off and sign width were chosen (None: given)."""
-    cutoff: float = 4.0
-    """The filter cut-off used [Hz]."""
-    sign_velocity: float = 3e-3
-    """The Coulomb columns' sign width used [rad/s]."""
+    """How the final fit's pre-processing was chosen (None: given)."""
+    preprocessing: dict | None = None
+    """The pre-processing of the final fit and the validation: keywords ``cutoff`` [Hz],
+    ``sign_velocity`` [rad/s], ``stiction_speed`` [rad/s] of :func:`preprocess`."""
     tracking_friction: DriveCompensation | None = None
     """The friction feed-forward of the tracking law in the final and validation runs (the first
     run's fit; None: friction-blind law or a log)."""
+
+    @property
+    def cutoff(self) -> float:
+        """The filter cut-off used [Hz]."""
+        return self.preprocessing["cutoff"]
+
+    @property
+    def sign_velocity(self) -> float:
+        """The Coulomb columns' sign width used [rad/s]."""
+        return self.preprocessing["sign_velocity"]
+
+    @property
+    def stiction_speed(self) -> float:
+        """Rows near a joint slower than this were left out of the fit [rad/s] (0: none)."""
+        return self.preprocessing["stiction_speed"]
 
     def summary(self) -> dict:
         f, m = self.fit, self.model
@@ -104,7 +125,12 @@ class IdentificationResult:
             "preprocessing": (
                 self.selection.to_dict(m.joints)
                 if self.selection is not None
-                else {"method": "given", "cutoff_hz": self.cutoff, "sign_velocity": self.sign_velocity}
+                else {
+                    "method": "given",
+                    "cutoff_hz": self.cutoff,
+                    "sign_velocity": self.sign_velocity,
+                    "stiction_speed": self.stiction_speed,
+                }
             ),
             "base_parameters": [
                 {"name": n, "value": float(v), "sigma_percent": float(s), "consistent_value": float(c)}
@@ -152,6 +178,7 @@ def identify(
     progress=None,
     cutoff: float | None = None,
     sign_velocity: float | None = None,
+    stiction_speed: float | None = None,
     feedforward: bool = True,
     folds: int = 5,
 ) -> IdentificationResult:
@@ -167,10 +194,10 @@ def identify(
             ``duration``).
         harmonics, f0 [Hz], seed, max_evaluations: of the excitation design.
         progress: optional callable(message) called at each stage.
-        cutoff [Hz], sign_velocity [rad/s]: of :func:`preprocess`; both None: chosen on the
-            estimation data (module docstring; :func:`select_preprocessing`, ``folds`` blocks
-            where k-fold); given, used as they are (None for one of them: its default), and
-            no held-out run is made.
+        cutoff [Hz], sign_velocity [rad/s], stiction_speed [rad/s]: of :func:`preprocess`; all
+            None: chosen on the estimation data (module docstring; :func:`select_preprocessing`,
+            ``folds`` blocks where k-fold); any given: used as they are (the others their
+            defaults, 4 Hz, 3 mrad/s, 0), and no held-out run is made.
         feedforward: the simulated device's second run with the first fit's friction as the
             tracking law's feed-forward (module docstring); False: one friction-blind run.
 
@@ -189,10 +216,14 @@ def identify(
     reg = ClosedChainRegressor(mech, v_s)
     base = base or base_parameters(reg)
     theta_nominal = reg.parameters(mech)
-    given = cutoff is not None or sign_velocity is not None
-    fixed = {"cutoff": 4.0 if cutoff is None else float(cutoff), "sign_velocity": sign_velocity or 3e-3}
+    given = not (cutoff is None and sign_velocity is None and stiction_speed is None)
+    fixed = {
+        "cutoff": 4.0 if cutoff is None else float(cutoff),
+        "sign_velocity": 3e-3 if sign_velocity is None else float(sign_velocity),
+        "stiction_speed": 0.0 if stiction_speed is None else float(stiction_speed),
+    }
 
-    def fit_record(record, gain, label, held_out=None, consistent=True):
+    def fit_record(record, gain, label, held_out=None, consistent=True, stiction_speeds=STICTION_SPEEDS):
         """Pre-processing chosen on ``record`` (and the held-out estimation run), then the fit:
         (FitResult, selection, options)."""
         t = _time.perf_counter()
@@ -201,9 +232,14 @@ def identify(
         if not given and record.v is None:  # (exact v, a skip the filters: nothing to choose)
             how = "a held-out estimation run" if held_out is not None else f"{folds}-fold cross-validation"
             say(f"choosing the pre-processing of the {label} by {how}")
-            selection = select_preprocessing(base, record, mech, gain, v_s, held_out, folds=folds)
-            options = {"cutoff": selection.cutoff, "sign_velocity": selection.sign_velocity}
-        say(f"fitting the {label} (cut-off {options['cutoff']:g} Hz, sign width {options['sign_velocity']:g} rad/s)")
+            selection = select_preprocessing(
+                base, record, mech, gain, v_s, held_out, stiction_speeds=stiction_speeds, folds=folds
+            )
+            options = dict(selection.options)
+        say(
+            f"fitting the {label} (cut-off {options['cutoff']:g} Hz, sign width {options['sign_velocity']:g} rad/s, "
+            f"rows near |v| < {options['stiction_speed']:g} rad/s left out)"
+        )
         result = fit(base, preprocess(record, mech, v_s, **options), theta_nominal, gain, consistent=consistent)
         wall["fit"] += _time.perf_counter() - t
         return result, selection, options
@@ -223,7 +259,10 @@ def identify(
         fit_raw = run_excitation(config, mech, design.trajectory, duration)
         wall["experiments"] += _time.perf_counter() - t1
         if feedforward:
-            first, _, _ = fit_record(fit_raw, gain, "friction-blind run", consistent=False)  # (its friction only)
+            # its friction only, from the rows where no joint may stick (there, friction is not +-c)
+            first, _, _ = fit_record(
+                fit_raw, gain, "friction-blind run", consistent=False, stiction_speeds=(FIRST_PASS_STICTION,)
+            )
             law = _friction_law(reg, first.theta, gain, v_s)
             say(f"running it again for {duration:g} s with that friction as the tracking law's feed-forward")
             t1 = _time.perf_counter()
@@ -274,8 +313,7 @@ def identify(
             "source": fit_raw.source,
             "validation_relative_rms": error.tolist(),
             "cond_data": result.cond,
-            "cutoff_hz": options["cutoff"],
-            "sign_velocity": options["sign_velocity"],
+            "preprocessing": options,
         },
     )
     return IdentificationResult(
@@ -289,8 +327,7 @@ def identify(
         wall,
         fixture,
         selection,
-        options["cutoff"],
-        options["sign_velocity"],
+        options,
         law,
     )
 

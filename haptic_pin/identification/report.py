@@ -34,7 +34,12 @@ def report_table(result) -> str:
     )
     sel = result.selection
     lines.append(
-        f"pre-processing: cut-off {result.cutoff:g} Hz, Coulomb sign width {result.sign_velocity:g} rad/s "
+        f"pre-processing: cut-off {result.cutoff:g} Hz, Coulomb sign width {result.sign_velocity:g} rad/s, "
+        + (
+            f"rows near |v| < {result.stiction_speed:g} rad/s left out of the fit "
+            if result.stiction_speed > 0
+            else "every row fitted "
+        )
         + (
             "(given)"
             if sel is None

@@ -1,7 +1,8 @@
 """Choosing the pre-processing's hyper-parameters on the estimation data alone.
 
-The filter cut-off and the width of the Coulomb columns' sign (``cutoff`` and ``sign_velocity``
-of :func:`~haptic_pin.identification.estimation.preprocess`) change what the fit sees; choosing
+The filter cut-off, the width of the Coulomb columns' sign and the speed below which a joint's
+rows are left out as possibly stuck (``cutoff``, ``sign_velocity``, ``stiction_speed`` of
+:func:`~haptic_pin.identification.estimation.preprocess`) change what the fit sees; choosing
 them on the validation runs would make the validation error a training error. Here each
 candidate pair is scored by how well the model it fits predicts torques it was not fitted to,
 with the same measure as the validation error (per joint, the relative RMS of the prediction
@@ -37,7 +38,7 @@ from .base import BaseParameters
 from .estimation import _identifiability, _least_squares, _stack, preprocess
 from .experiment import ExperimentData
 
-__all__ = ["CUTOFFS", "SIGN_VELOCITIES", "CrossValidation", "blocked_folds", "select_preprocessing"]
+__all__ = ["CUTOFFS", "SIGN_VELOCITIES", "STICTION_SPEEDS", "CrossValidation", "blocked_folds", "select_preprocessing"]
 
 CUTOFFS = (2.0, 3.0, 4.0, 6.0, 8.0, 12.0)
 """Candidate Butterworth cut-offs [Hz]: 2.5 to 15 times the default excitation's highest
@@ -46,41 +47,57 @@ harmonic (0.8 Hz), from barely above the motion to well into the quantisation no
 SIGN_VELOCITIES = (1e-3, 3e-3, 1e-2)
 """Candidate widths of the Coulomb columns' sign [rad/s] (at least the model's v_s)."""
 
+STICTION_SPEEDS = (0.0, 1e-2)
+"""Candidate ``stiction_speed`` of :func:`preprocess` [rad/s]: every row fitted, or the rows
+near a joint slower than 10 v_s of the default device left out."""
+
 
 @dataclass(frozen=True)
 class CrossValidation:
     """What :func:`select_preprocessing` tried and chose."""
 
-    cutoff: float
-    """Chosen cut-off [Hz]."""
-    sign_velocity: float
-    """Chosen sign width [rad/s]."""
-    cutoffs: tuple[float, ...]
-    sign_velocities: tuple[float, ...]
+    options: dict
+    """The chosen pre-processing: ``cutoff`` [Hz], ``sign_velocity`` [rad/s], ``stiction_speed``
+    [rad/s] (keywords of :func:`preprocess`)."""
+    grid: dict
+    """The candidates: the same keys, each a tuple of values (the scores' first three axes)."""
     scores: np.ndarray
     """Held-out relative RMS torque error per candidate and joint [-], shape
-    (len(cutoffs), len(sign_velocities), n_ind)."""
+    (len(cutoffs), len(sign_velocities), len(stiction_speeds), n_ind)."""
     method: str
     """How the held-out torques were had (a held-out run, or k-fold blocks in time)."""
     samples: int
     """Processed estimation samples fitted (at the chosen cut-off)."""
 
     @property
+    def cutoff(self) -> float:
+        return self.options["cutoff"]
+
+    @property
+    def sign_velocity(self) -> float:
+        return self.options["sign_velocity"]
+
+    @property
+    def stiction_speed(self) -> float:
+        return self.options["stiction_speed"]
+
+    @property
     def score(self) -> np.ndarray:
         """The chosen candidate's held-out error per joint [-], shape (n_ind,)."""
-        i, j = self.cutoffs.index(self.cutoff), self.sign_velocities.index(self.sign_velocity)
-        return self.scores[i, j]
+        return self.scores[tuple(self.grid[k].index(v) for k, v in self.options.items())]
 
     def to_dict(self, joints) -> dict:
+        keys = tuple(self.grid)
         return {
             "method": self.method,
-            "cutoff_hz": self.cutoff,
-            "sign_velocity": self.sign_velocity,
+            **{f"{k}{'_hz' if k == 'cutoff' else ''}": v for k, v in self.options.items()},
             "held_out_relative_rms": dict(zip(joints, self.score.tolist())),
             "candidates": [
-                {"cutoff_hz": c, "sign_velocity": s, "worst_joint_relative_rms": float(self.scores[i, j].max())}
-                for i, c in enumerate(self.cutoffs)
-                for j, s in enumerate(self.sign_velocities)
+                {
+                    **{f"{k}{'_hz' if k == 'cutoff' else ''}": self.grid[k][i] for k, i in zip(keys, index)},
+                    "worst_joint_relative_rms": float(self.scores[index].max()),
+                }
+                for index in np.ndindex(self.scores.shape[:-1])
             ],
         }
 
@@ -115,11 +132,12 @@ def select_preprocessing(
     held_out: ExperimentData | None = None,
     cutoffs=CUTOFFS,
     sign_velocities=SIGN_VELOCITIES,
+    stiction_speeds=STICTION_SPEEDS,
     folds: int = 5,
     guard: float = 0.5,
     **preprocess_options,
 ) -> CrossValidation:
-    """The cut-off and sign width whose fit of ``data`` best predicts held-out torques (module
+    """The pre-processing whose fit of ``data`` best predicts held-out torques (module
     docstring): those of ``held_out``, or of the blocks of ``data`` in k-fold cross-validation.
 
     Args:
@@ -129,85 +147,86 @@ def select_preprocessing(
         friction_velocity: the model's v_s [rad/s].
         held_out: a held-out estimation run (another trajectory, same law; never a validation
             run); None: blocked k-fold cross-validation of ``data``.
-        cutoffs [Hz], sign_velocities [rad/s]: the candidates (cut-offs at or above the data's
-            Nyquist frequency are skipped).
+        cutoffs [Hz], sign_velocities [rad/s], stiction_speeds [rad/s]: the candidates, every
+            combination (cut-offs at or above the data's Nyquist frequency are skipped). The
+            held-out torques are scored on every row, whatever rows the fit left out.
         folds, guard [s]: of :func:`blocked_folds` (k-fold only).
         preprocess_options: passed on to :func:`preprocess` (decimation, window, trim).
 
     Raises:
         IdentificationError: the record leaves base parameters undetermined (names them, as
-            :func:`~haptic_pin.identification.estimation.fit`); no
-            candidate could be evaluated (record too short for the folds).
+            :func:`~haptic_pin.identification.estimation.fit`); no candidate could be
+            evaluated (record too short for the folds).
     """
-    with single_blas_thread():
-        return _select(
-            base,
-            data,
-            mech,
-            gain,
-            friction_velocity,
-            held_out,
-            cutoffs,
-            sign_velocities,
-            folds,
-            guard,
-            preprocess_options,
-        )
-
-
-def _select(base, data, mech, gain, v_s, held_out, cutoffs, sign_velocities, folds, guard, options):
     n = base.regressor.n_ind
     gain = np.ones(n) if gain is None else np.asarray(gain, dtype=float)
     nyquist = 0.5 * min(data.rate, np.inf if held_out is None else held_out.rate)
-    cutoffs = tuple(float(c) for c in cutoffs if c < nyquist)
-    sign_velocities = tuple(float(s) for s in sign_velocities)
-    if not cutoffs or not sign_velocities:
-        raise IdentificationError("no cut-off candidate below the data's Nyquist frequency")
-    scores = np.full((len(cutoffs), len(sign_velocities), n), np.inf)
-    samples = {}
-    for i, cutoff in enumerate(cutoffs):
-        W = W_out = None
-        for j, sign in enumerate(sign_velocities):
-            d = preprocess(data, mech, v_s, sign_velocity=sign, cutoff=cutoff, **options)
-            if W is None:  # q, v, a do not depend on the sign width: one regressor per cut-off
-                W = base.regressor.along(d.q, d.v, d.a)
-            Wb, y = _stack(base, d, W.copy()), d.tau * gain
-            if not samples:  # a record that cannot identify the model says so, naming parameters
-                _identifiability(base, Wb.reshape(-1, base.rank))
-            samples[cutoff] = len(d.time)
-            if held_out is not None:
-                h = preprocess(held_out, mech, v_s, sign_velocity=sign, cutoff=cutoff, **options)
-                if W_out is None:
-                    W_out = base.regressor.along(h.q, h.v, h.a)
-                theta = _least_squares(Wb, y)[0]
-                err2 = np.sum((_stack(base, h, W_out.copy()) @ theta - h.tau * gain) ** 2, axis=0)
-                ref2 = np.sum((h.tau * gain) ** 2, axis=0)
-            else:
-                err2, ref2 = _k_fold(base, Wb, y, d.time, folds, guard)
-            scores[i, j] = np.sqrt(err2 / np.maximum(ref2, 1e-300))
-    worst = scores.max(axis=2)
-    i, j = np.unravel_index(np.argmin(worst), worst.shape)
+    grid = {
+        "cutoff": tuple(float(c) for c in cutoffs if c < nyquist),
+        "sign_velocity": tuple(float(x) for x in sign_velocities),
+        "stiction_speed": tuple(float(x) for x in stiction_speeds),
+    }
+    if not all(grid.values()):
+        raise IdentificationError("no pre-processing candidate (or no cut-off below the data's Nyquist frequency)")
+    with single_blas_thread():
+        scores, samples = _scores(
+            base, data, mech, gain, friction_velocity, held_out, grid, folds, guard, preprocess_options
+        )
+    best = np.unravel_index(np.argmin(scores.max(axis=-1)), scores.shape[:-1])
+    options = {k: grid[k][i] for k, i in zip(grid, best)}
     method = (
         "fit on the estimation run, scored on a held-out estimation run"
         if held_out is not None
         else f"blocked {folds}-fold cross-validation of the estimation record (blocks in time, guard {guard:g} s)"
     )
-    return CrossValidation(
-        cutoffs[i], sign_velocities[j], cutoffs, sign_velocities, scores, method, samples[cutoffs[i]]
-    )
+    return CrossValidation(options, grid, scores, method, samples[options["cutoff"]])
 
 
-def _k_fold(base, Wb, y, time, folds, guard):
-    """Held-out squared errors and squared torques per joint, summed over the blocks."""
+def _scores(base, data, mech, gain, v_s, held_out, grid, folds, guard, options):
+    """Held-out relative RMS error per candidate and joint, and the samples per cut-off."""
+    n = base.regressor.n_ind
+    scores = np.full(tuple(len(v) for v in grid.values()) + (n,), np.inf)
+    samples = {}
+    for i, cutoff in enumerate(grid["cutoff"]):
+        W = W_out = None
+        for j, sign in enumerate(grid["sign_velocity"]):
+            h = Wh = None
+            for k, stiction in enumerate(grid["stiction_speed"]):
+                d = preprocess(data, mech, v_s, sign_velocity=sign, cutoff=cutoff, stiction_speed=stiction, **options)
+                if W is None:  # q, v, a depend on the cut-off only: one regressor per cut-off
+                    W = base.regressor.along(d.q, d.v, d.a)
+                Wb, y = _stack(base, d, W.copy()), d.tau * gain
+                rows = np.ones(y.shape, dtype=bool) if d.rows is None else d.rows
+                if not samples:  # a record that cannot identify the model says so, naming parameters
+                    _identifiability(base, Wb[rows])
+                samples[cutoff] = len(d.time)
+                if held_out is not None:
+                    if h is None:
+                        h = preprocess(held_out, mech, v_s, sign_velocity=sign, cutoff=cutoff, **options)
+                        if W_out is None:
+                            W_out = base.regressor.along(h.q, h.v, h.a)
+                        Wh = _stack(base, h, W_out.copy())
+                    theta = _least_squares(Wb, y, rows=rows)[0]
+                    err2 = np.sum((Wh @ theta - h.tau * gain) ** 2, axis=0)
+                    ref2 = np.sum((h.tau * gain) ** 2, axis=0)
+                else:
+                    err2, ref2 = _k_fold(base, Wb, y, rows, d.time, folds, guard)
+                scores[i, j, k] = np.sqrt(err2 / np.maximum(ref2, 1e-300))
+    return scores, samples
+
+
+def _k_fold(base, Wb, y, rows, time, folds, guard):
+    """Held-out squared errors and squared torques per joint, summed over the blocks (every row
+    of a block scored; the training rows those of ``rows``)."""
     n = Wb.shape[1]
     err2, ref2 = np.zeros(n), np.zeros(n)
     for test, train in blocked_folds(time, folds, guard):
-        if len(train) * n < 2 * base.rank:
+        if rows[train].sum() < 2 * base.rank:
             raise IdentificationError(
                 f"the estimation record is too short for {folds}-fold cross-validation "
                 f"({len(time)} samples, guard {guard:g} s)"
             )
-        theta = _least_squares(Wb[train], y[train])[0]
+        theta = _least_squares(Wb[train], y[train], rows=rows[train])[0]
         err2 += np.sum((Wb[test] @ theta - y[test]) ** 2, axis=0)
         ref2 += np.sum(y[test] ** 2, axis=0)
     return err2, ref2
