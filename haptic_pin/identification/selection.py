@@ -4,10 +4,11 @@ The filter cut-off, the width of the Coulomb columns' sign and the speed below w
 rows are left out as possibly stuck (``cutoff``, ``sign_velocity``, ``stiction_speed`` of
 :func:`~haptic_pin.identification.estimation.preprocess`) change what the fit sees; choosing
 them on the validation runs would make the validation error a training error. Here each
-candidate pair is scored by how well the model it fits predicts torques it was not fitted to,
-with the same measure as the validation error (per joint, the relative RMS of the prediction
-against the filtered commanded torque, sqrt(sum e^2 / sum y^2)), and the pair whose worst joint
-scores lowest is chosen (the targets are per joint). The held-out torques are either
+combination of candidates is scored by how well the model it fits predicts torques it was not
+fitted to, with the same measure as the validation error (per joint, the relative RMS of the
+prediction against the filtered commanded torque, sqrt(sum e^2 / sum y^2), over every row), and
+the one whose worst joint scores lowest is chosen (the targets are per joint). The held-out
+torques are either
 
 - a held-out estimation run (``held_out``): a different trajectory recorded for this purpose
   only, run under the same law; the fit is the whole estimation record's, the score the held-out
@@ -21,7 +22,10 @@ scores lowest is chosen (the targets are per joint). The held-out torques are ei
   filter spreads a sample over ~1/cutoff: the gap keeps the block's information out of its
   training set). On a periodic excitation a block's motion recurs in the other periods, so the
   score is closer to a training error: it cannot see an artefact that repeats with the motion
-  (the stick-slip of a friction-blind tracking law, notebook 06), which a held-out run does.
+  (the stick-slip of a friction-blind tracking law, notebook 06), which a held-out run does. (The
+  alternative for a periodic record, blocks of the phase held out in every period at once, left
+  the held-out motion outside the training set's and scored mostly the extrapolation: its
+  choices jumped with the number of folds.)
 
 Nothing but estimation data enters: the validation runs are made, or cut from a log, apart.
 """
