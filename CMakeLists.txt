@@ -38,7 +38,7 @@ find_package(nanobind CONFIG REQUIRED)
 
 # NOMINSIZE: nanobind would build with -Os. No host flags (-march=native): the shipped Pinocchio
 # libraries are built for plain x86-64, and a different Eigen alignment crashes.
-nanobind_add_module(_kernel NOMINSIZE src/kernel.cpp)
+nanobind_add_module(_kernel NOMINSIZE src/kernel.cpp src/loop.cpp)
 target_compile_options(_kernel PRIVATE -O2)
 target_link_libraries(_kernel PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_parsers)
 set_target_properties(_kernel PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH OFF)

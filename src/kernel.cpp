@@ -33,6 +33,8 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+#include "chain_api.hpp"
+
 namespace nb = nanobind;
 namespace pin = pinocchio;
 
@@ -84,7 +86,7 @@ struct Failure {
   int kind = 0;  // 0: cannot close or singular; 1: closed in the other assembly mode
 };
 
-class Chain {
+class Chain : public haptic::ChainApi {
  public:
   Chain(const std::string &urdf_xml, CArr gravity, CArr armature, CArr inertias,
         const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &loops, const std::vector<int> &idx_ind,
@@ -509,6 +511,34 @@ class Chain {
                           G_m.data());
   }
 
+  // ---------------------------------------------------------------- haptic::ChainApi (src/loop.cpp)
+  int api_nv() const override { return nv_; }
+  int api_n_ind() const override { return n_ind_; }
+  int api_n_task() const override { return N_TASK; }
+  bool api_state(const double *q_ind, const double *v_ind, bool jacobian_dot_v, haptic::ChainState &st) override {
+    if (!close_warm(CMapVec(q_ind, n_ind_), qc_)) return false;
+    st.q.resize(nv_);
+    st.v.resize(nv_);
+    st.drift.resize(nv_);
+    st.jdv.resize(N_TASK);
+    st.S.resize(nv_, n_ind_);
+    st.jac.resize(N_TASK, n_ind_);
+    fill_state(qc_, CMapVec(v_ind, n_ind_), st.q.data(), st.v.data(), st.S.data(), st.drift.data(), st.jac.data(),
+               jacobian_dot_v ? st.jdv.data() : nullptr, st.position.data(), st.rotation.data());
+    return true;
+  }
+  void api_mass_and_bias(const haptic::ChainState &st, MatrixXd &M_ind, VectorXd &h_ind) override {
+    const MatrixXd &M = mass(st.q);
+    sm_.noalias() = st.S.transpose() * M;
+    M_ind.noalias() = sm_ * st.S;
+    h_ind.noalias() = st.S.transpose() * pin::rnea(model_, data_, st.q, st.v, st.drift);
+  }
+  void api_inverse_dynamics(const haptic::ChainState &st, const VectorXd &a_ind, VectorXd &tau) override {
+    a_.noalias() = st.S * a_ind;
+    a_ += st.drift;
+    tau.noalias() = st.S.transpose() * pin::rnea(model_, data_, st.q, st.v, a_);
+  }
+
  private:
   static VectorXd take(const VectorXd &x, const std::vector<int> &idx) {
     VectorXd out(idx.size());
@@ -819,17 +849,20 @@ class Chain {
   VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
   Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree_;
   VectorXd pose_residual_, pose_step_;
-  MatrixXd st_, y_, ym_;
+  MatrixXd st_, y_, ym_, sm_;
   MatrixXd pose_jacobian_;
   Eigen::PartialPivLU<MatrixXd> pose_lu_;
 };
 
 }  // namespace
 
+void bind_loop(nb::module_ &m);  // src/loop.cpp
+
 NB_MODULE(_kernel, m) {
   m.doc() = "Closed-chain kinematics and dynamics of haptic_pin in C++ (see haptic_pin._kernel_chain).";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
-  nb::class_<Chain>(m, "Chain")
+  nb::class_<haptic::ChainApi>(m, "ChainApi");
+  nb::class_<Chain, haptic::ChainApi>(m, "Chain")
       .def(nb::init<const std::string &, CArr, CArr, CArr, const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &,
                     const std::vector<int> &, int, CArr, double, int>())
       .def_prop_ro("nv", &Chain::nv)
@@ -879,4 +912,5 @@ NB_MODULE(_kernel, m) {
       .def("inverse_dynamics_ind", &Chain::inverse_dynamics_ind)
       .def("forward_dynamics_ind", &Chain::forward_dynamics_ind)
       .def("task_dynamics_ind", &Chain::task_dynamics_ind);
+  bind_loop(m);
 }

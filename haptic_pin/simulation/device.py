@@ -174,10 +174,27 @@ class ForceSensor:
     def _white(self) -> np.ndarray:
         """Next white-noise sample (drawn in blocks: the same stream, fewer calls)."""
         if self._next == len(self._draws):
-            self._draws = self.noise * self.rng.standard_normal((self._block, 5))
-            self._next = 0
+            self._refill()
         self._next += 1
         return self._draws[self._next - 1]
+
+    def _refill(self) -> None:
+        self._draws = self.noise * self.rng.standard_normal((self._block, 5))
+        self._next = 0
+
+    def white(self, n: int) -> np.ndarray:
+        """The next n white-noise samples [N, N m], shape (n, 5): those the next n :meth:`read`
+        calls would add (the same stream; the compiled loop takes them beforehand)."""
+        out = np.empty((n, 5))
+        done = 0
+        while done < n:
+            if self._next == len(self._draws):
+                self._refill()
+            take = min(n - done, len(self._draws) - self._next)
+            out[done : done + take] = self._draws[self._next : self._next + take]
+            self._next += take
+            done += take
+        return out
 
     def read(self, wrench: np.ndarray) -> np.ndarray:
         """The reading [N, N m], shape (5,), of the wrench the device applies to the hand."""

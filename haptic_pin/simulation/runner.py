@@ -45,6 +45,7 @@ from .checks import check_memory, warn_run
 from .config import SimulationConfig, laws_of
 from .coupled import CoupledLoop, Hand, HandReference
 from .device import Drives, ForceSensor, JointEstimator
+from .kernel_loop import compiled_loop
 from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
 
 __all__ = ["LoopResult", "SimulationResult", "simulate"]
@@ -375,6 +376,12 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
     loop.start(traj.q[0], traj.v[0], traj.a[0])
+    compiled = compiled_loop(loop, config.environment)  # (None: a law or option only the Python loop covers)
+    if compiled is not None:
+        out = compiled.run(ref_p, ref_r, ref_v, progress=progress)
+        diverged = None if out["diverged"] is None else float(traj.time[out["diverged"]])
+        return LoopResult(name, out["f_des"], out["f_user"], out["f_sensor"], out["tau"], out["q"], out["saturated"],
+                          diverged_at=diverged)
     diverged = None
     for k in range(n):
         kn = min(k + 1, n - 1)

@@ -1,0 +1,361 @@
+"""The coupled loop compiled: :class:`CompiledLoop`, the twin of a
+:class:`~haptic_pin.simulation.coupled.CoupledLoop` whose tick (encoders, the law's computed torque
+and force loop, the drives, the delay line) and physics (RK4 on device + hand with the torque
+held, the friction kick, the sensor at the period's end) run in C++ (``haptic_pin._kernel``,
+src/loop.cpp), step for step the Python loop's (tested equal to it).
+
+Structure as MuJoCo's ``rollout``: Python checks the inputs, allocates the outputs and draws the
+sensor's white noise beforehand (the same stream the Python sensor reads, so both loops see the
+same numbers); :meth:`CompiledLoop.run` then runs a whole session in one call, and
+:meth:`CompiledLoop.tick_at` is the per-tick entry of a real-time loop.
+
+Covered (:func:`unsupported` returns None): both models on the compiled backend; the laws
+:class:`~haptic_pin.control.OpenLoopController` (Eq. 9) and
+:class:`~haptic_pin.control.ClosedLoopController` (PI(D), Eq. 12, anti-windup and the integral
+clamp, ``rotation_scale``), inertia "full" or "none"; the drives, the encoders (quantised or
+exact, filtered), the sensor (bias, white noise, low-pass) and the command delay of
+:mod:`.device`; the :class:`~haptic_pin.simulation.coupled.Hand`; the
+:class:`~haptic_pin.environment.VirtualEnvironment` on the paper's task axes. Anything else runs
+the Python loop (:func:`unsupported` says why): the Python backend, a passivity layer, inertia
+"observer", a torque compensation, a law, environment or instrument of another class, other task
+axes.
+
+Threads: a CompiledLoop holds the two chains' compiled objects (their warm starts move with
+every tick); do not share one between threads.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .._kernel_chain import KernelChain
+from .._kernel_chain import _kernel as _compiled
+from .._validation import as_vector
+from ..control import ClosedLoopController, OpenLoopController
+from ..environment import VirtualEnvironment
+from ..exceptions import LoopClosureError
+from ..taskspace import TASK_AXES
+from .coupled import CoupledLoop, Hand
+from .device import Drives, ForceSensor, JointEstimator
+
+__all__ = ["CompiledLoop", "compiled_loop", "unsupported"]
+
+# the kernel's statuses (src/loop.cpp)
+_CONTROLLER_CLOSURE, _PLANT_CLOSURE, _LIMITS, _SINGULAR = 1, 2, 3, 4
+_LIN_AXES = [0, 1]  # the task's translations: world x, y (TASK_AXES), then the three rotations
+
+
+def unsupported(loop: CoupledLoop, environment) -> str | None:
+    """Why ``loop`` (with this virtual environment) cannot run compiled, or None when it can."""
+    controller = loop.controller
+    if _compiled is None:
+        return "the compiled kernel is not available"
+    if not isinstance(controller.mech.chain, KernelChain) or not isinstance(loop.true_mech.chain, KernelChain):
+        return "the Python backend"
+    if type(controller) not in (OpenLoopController, ClosedLoopController):
+        return f"the law {type(controller).__name__}"
+    if controller.passivity is not None:
+        return "the passivity layer"
+    if controller.observer is not None or controller.gains.inertia not in ("full", "none"):
+        return f'inertia "{controller.gains.inertia}"'
+    if controller.torque_compensation is not None:
+        return "a torque compensation"
+    if type(environment) is not VirtualEnvironment or controller.environment is not environment:
+        return "an environment other than the law's VirtualEnvironment"
+    for obj, cls in ((loop.drives, Drives), (loop.estimator, JointEstimator), (loop.sensor, ForceSensor),
+                     (loop.hand, Hand)):
+        if type(obj) is not cls:
+            return f"the instrument {type(obj).__name__}"
+    if tuple(TASK_AXES) != ("x", "y", "rx", "ry", "rz") or controller.mech.n_ind != len(TASK_AXES):
+        return "task axes other than the paper's"
+    return None
+
+
+def compiled_loop(loop: CoupledLoop, environment) -> CompiledLoop | None:
+    """The :class:`CompiledLoop` of ``loop`` at its current state, or None when
+    :func:`unsupported` gives a reason (then run ``loop`` itself)."""
+    if unsupported(loop, environment) is not None:
+        return None
+    return CompiledLoop(loop, environment)
+
+
+class CompiledLoop:
+    """The compiled twin of a :class:`~haptic_pin.simulation.coupled.CoupledLoop` (see the module
+    docstring): the same instruments, law, hand and models, its own copy of the loop's state
+    (:meth:`pull` takes the Python loop's, :meth:`push` gives it back).
+
+    Args:
+        loop: the Python loop (covered: :func:`unsupported` is None).
+        environment: the virtual environment of F_des (the law's).
+    """
+
+    def __init__(self, loop: CoupledLoop, environment: VirtualEnvironment):
+        reason = unsupported(loop, environment)
+        if reason is not None:
+            raise ValueError(f"this loop runs in Python only: {reason}")
+        self.loop = loop
+        controller, drives, est, sensor, hand = loop.controller, loop.drives, loop.estimator, loop.sensor, loop.hand
+        closed = isinstance(controller, ClosedLoopController)
+        n, m = loop.n, len(TASK_AXES)
+        if closed:
+            kp, ki, kd = controller._kp, controller._ki, controller._kd
+            limit = controller.limit
+        else:
+            kp = ki = kd = limit = np.zeros(m)
+        path = environment.path
+        geometry = list(path._geometry) + [float(path.angles[1])]
+        scalars = {
+            "period": loop.period,
+            "substeps": loop.substeps,
+            "delay": loop.delay,
+            "friction_velocity": drives.friction_velocity,
+            "alpha_v": est.alpha_v,
+            "alpha_a": est.alpha_a,
+            "gain_v": est._gain_v,
+            "gain_a": est._gain_a,
+            "sensor_alpha": sensor.alpha,
+        }
+        arrays = {
+            "peak_demand": drives._peak_demand,
+            "demand_gain": drives._demand_gain,
+            "coulomb": drives.coulomb,
+            "viscous": drives.viscous,
+            "counts_per_rad": est._counts_per_rad,
+            "rad_per_count": est._rad_per_count,
+            "resolution": est.resolution,
+            "lower": loop.true_mech.lower_limits,
+            "upper": loop.true_mech.upper_limits,
+            "sensor_bias": np.broadcast_to(sensor.bias, (m,)),
+            "hand_mass": hand.mass,
+            "hand_stiffness": hand.stiffness,
+            "hand_damping": hand.damping,
+            "kp": kp,
+            "ki": ki,
+            "kd": kd,
+            "integral_limit": np.broadcast_to(limit, (m,)),
+            "env_stiffness": environment._gains[0],
+            "env_damping": environment._gains[1],
+            "path": geometry,
+        }
+        arrays = {k: [float(x) for x in np.ravel(v)] for k, v in arrays.items()}
+        flags = [
+            est.exact,
+            est.quantised,
+            est._partly_exact,
+            closed,
+            closed and controller.gains.anti_windup,
+            closed and bool(controller.gains.kd),
+            controller.gains.inertia == "full",
+            drives.has_friction,
+        ]
+        self._kernel = _compiled.CoupledLoop(
+            controller.mech.chain._kernel, loop.true_mech.chain._kernel, scalars, arrays, _LIN_AXES,
+            [int(bool(f)) for f in flags],
+        )
+        self.n_ind, self.n_task, self.closed = n, m, closed
+        self._tau = np.empty(n)
+        self.pull()
+
+    # ------------------------------------------------------------------ the loop's state
+    def pull(self) -> None:
+        """Take the Python loop's state (device, encoders, reading, sensor, delay line, law)."""
+        loop, n, m = self.loop, self.n_ind, self.n_task
+        est, sensor, controller = loop.estimator, loop.sensor, loop.controller
+        zeros_n, zeros_m = np.zeros(n), np.zeros(m)
+        started = not est.exact and est.q is not None
+        closed = self.closed
+        previous = getattr(controller, "previous_error", None) if closed else None
+
+        def vec(x, size):
+            return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (size,)))
+
+        self._kernel.set_state(
+            vec(zeros_n if loop.q is None else loop.q, n),
+            vec(zeros_n if loop.v is None else loop.v, n),
+            vec(zeros_n if loop.a is None else loop.a, n),
+            started,
+            vec(est.q if started else zeros_n, n),
+            vec(est.v if started else zeros_n, n),
+            vec(est.a if started else zeros_n, n),
+            loop.reading is not None,
+            vec(zeros_m if loop.reading is None else loop.reading, m),
+            sensor.state is not None,
+            vec(zeros_m if sensor.state is None else sensor.state, m),
+            bool(loop.saturated),
+            bool(loop._pending),
+            np.ascontiguousarray(np.ravel(loop._pending) if loop._pending else np.zeros(loop.delay * n)),
+            vec(controller.integral if closed else zeros_m, m),
+            previous is not None,
+            vec(zeros_m if previous is None else previous, m),
+        )
+
+    def push(self) -> None:
+        """Give the state back to the Python loop (which can then step on, or report its
+        :meth:`~haptic_pin.simulation.coupled.CoupledLoop.state_vector`)."""
+        loop, n = self.loop, self.n_ind
+        (q, v, a, started, est_q, est_v, est_a, has_reading, reading, has_sensor, sensor_state, saturated, primed,
+         pending, integral, has_previous, previous) = self._kernel.get_state()
+        loop.q, loop.v, loop.a = np.array(q), np.array(v), np.array(a)
+        loop._cached = None
+        est = loop.estimator
+        if not est.exact:
+            est.q, est.v, est.a = (np.array(x) if started else None for x in (est_q, est_v, est_a))
+        loop.reading = np.array(reading) if has_reading else None
+        loop.sensor.state = np.array(sensor_state) if has_sensor else None
+        loop.saturated = bool(saturated)
+        pending = np.array(pending).reshape(loop.delay, n)
+        loop._pending = [row.copy() for row in pending] if primed else []
+        if self.closed:
+            loop.controller.integral = np.array(integral)
+            loop.controller.previous_error = np.array(previous) if has_previous else None
+
+    # ------------------------------------------------------------------ one tick
+    @property
+    def saturated(self) -> bool:
+        """Whether a drive hit its current limit at the last tick."""
+        return bool(self._kernel.saturated)
+
+    def tick(self) -> np.ndarray:
+        """:meth:`CoupledLoop.tick <haptic_pin.simulation.coupled.CoupledLoop.tick>` on this
+        loop's state: the torque the drives apply over the next period [N m], shape (n_ind,).
+
+        Raises:
+            LoopClosureError: the controller's model cannot close at the encoders' angles.
+        """
+        tau = np.empty(self.n_ind)
+        self._raise(self._kernel.tick(tau))
+        return tau
+
+    def tick_at(self, q_ind, v_ind, a_ind, reading, out: np.ndarray | None = None) -> np.ndarray:
+        """The per-tick entry of a real-time loop: the device's joints (q [rad], v [rad/s], a
+        [rad/s^2], shapes (n_ind,), through the encoders' quantisation and filters) and the F/T
+        sensor's reading ([N, N m], shape (5,), task axes) in, the torque the drives apply [N m]
+        (shape (n_ind,), into ``out`` when given) out. The encoders' filters, the law's memory,
+        the saturation flag and the delay line carry over from tick to tick.
+
+        Raises:
+            InputError: an argument of the wrong shape or with NaN/inf entries.
+            LoopClosureError: the controller's model cannot close at the encoders' angles.
+        """
+        out = self._tau.copy() if out is None else out
+        status = -1
+        if _fast(q_ind, v_ind, a_ind, reading):
+            try:
+                status = self._kernel.tick_at(q_ind, v_ind, a_ind, reading, out)
+            except (TypeError, ValueError):  # (a size the kernel refuses: the checks below say which)
+                status = -1
+        if status == -1:  # (the slow path: check, convert, call again)
+            n = self.n_ind
+            args = (as_vector(q_ind, n, "q_ind"), as_vector(v_ind, n, "v_ind"), as_vector(a_ind, n, "a_ind"),
+                    as_vector(reading, self.n_task, "reading"))
+            if not (type(out) is np.ndarray and out.dtype == np.float64 and out.shape == (n,)
+                    and out.flags.c_contiguous):
+                raise ValueError(f"out must be a C-contiguous float64 array of shape ({n},)")
+            status = self._kernel.tick_at(*args, out)
+        self._raise(status)
+        return out
+
+    def physics(self, tau_applied, reference, noise=None):
+        """:meth:`CoupledLoop.physics <haptic_pin.simulation.coupled.CoupledLoop.physics>`
+        with the drive torque held [N m] (n_ind,) and the hand's
+        :class:`~haptic_pin.simulation.coupled.HandReference`; ``noise`` the sensor's white
+        noise of this reading (5,) (default: the next of the sensor's stream).
+
+        Returns:
+            (F_T at the period's start (5,), F_des of the true state there (5,)).
+        """
+        sensor = self.loop.sensor
+        noisy = sensor._noisy
+        if noise is None:
+            noise = sensor.white(1)[0] if noisy else np.zeros(self.n_task)
+        f_user, f_des = np.empty(self.n_task), np.empty(self.n_task)
+        c = np.ascontiguousarray
+        self._raise(
+            self._kernel.physics(
+                c(tau_applied, dtype=np.float64), c(reference.position, dtype=np.float64),
+                c(reference.position_next, dtype=np.float64), c(reference.rotation, dtype=np.float64),
+                c(reference.velocity, dtype=np.float64), c(reference.velocity_next, dtype=np.float64),
+                c(noise, dtype=np.float64), noisy, f_user, f_des,
+            )
+        )
+        return f_user, f_des
+
+    # ------------------------------------------------------------------ a session
+    def run(self, positions, rotations, velocities, noise=None, progress=None, chunk: int = 500) -> dict:
+        """N periods of a session (``runner._run_coupled``): period k ticks, then moves device
+        and hand on with the hand's reference from sample k to sample min(k + 1, N - 1).
+
+        Args:
+            positions: the hand's reference tool point [m], shape (N, 2); rotations: its
+                orientation (tool -> world), shape (N, 3, 3); velocities: its task velocity, shape (N, 5).
+            noise: the sensor's white noise per period [N, N m], shape (N, 5) (default: the
+                next N of the sensor's stream, as the Python loop would read them).
+            progress: optional callable(samples done since the last call), every ``chunk`` periods.
+
+        Returns:
+            {"tau" (N, n_ind) applied [N m], "f_user" (N, 5) F_T at t_k, "f_des" (N, 5) at the
+            true state at t_k, "f_sensor" (N, 5) the reading after period k, "q" (N, n_ind) at t_k,
+            "saturated" (N,) bool, "diverged" the first period that failed (None if none),
+            "error" the exception that ended it (None)}; rows from the failed period on are NaN.
+        """
+        c = np.ascontiguousarray
+        positions, rotations, velocities = (c(x, dtype=np.float64) for x in (positions, rotations, velocities))
+        n = len(positions)
+        if positions.shape != (n, 2) or rotations.shape != (n, 3, 3) or velocities.shape != (n, self.n_task):
+            raise ValueError("the reference arrays must have shapes (N, 2), (N, 3, 3), (N, 5)")
+        sensor = self.loop.sensor
+        noisy = sensor._noisy
+        if noise is None:
+            noise = sensor.white(n) if noisy else np.zeros((n, self.n_task))
+        noise = c(noise, dtype=np.float64)
+        if noise.shape != (n, self.n_task):
+            raise ValueError(f"noise must have shape ({n}, {self.n_task})")
+        out = {key: np.full((n, size), np.nan) for key, size in
+               (("tau", self.n_ind), ("f_user", self.n_task), ("f_des", self.n_task), ("f_sensor", self.n_task),
+                ("q", self.n_ind))}
+        saturated = np.zeros(n, dtype=bool)
+        done, status, step = 0, 0, n if progress is None else max(int(chunk), 1)
+        while done < n and not status:
+            stop = min(done + step, n)
+            reached, status = self._kernel.run(
+                positions, rotations, velocities, noise, noisy, done, stop, out["tau"], out["f_user"], out["f_des"],
+                out["f_sensor"], out["q"], saturated,
+            )
+            if progress is not None:
+                progress(reached - done)
+            done = reached
+        out["saturated"] = saturated
+        out["diverged"], out["error"] = (done, self._error(status)) if status else (None, None)
+        return out
+
+    # ------------------------------------------------------------------ failures
+    def _error(self, status: int) -> Exception | None:
+        """The exception the Python loop raises for a kernel status."""
+        if status == _CONTROLLER_CLOSURE:
+            return self.loop.controller.mech.chain._failure()
+        if status == _PLANT_CLOSURE:
+            return self.loop.true_mech.chain._failure()
+        if status == _LIMITS:
+            return LoopClosureError("the device left its joint limits", float("nan"), 0)
+        if status == _SINGULAR:
+            return np.linalg.LinAlgError("singular mass matrix")
+        return None
+
+    def _raise(self, status: int) -> None:
+        if status:
+            raise self._error(status)
+
+
+_FLOAT64 = np.dtype(np.float64)
+
+
+def _fast(*arrays) -> bool:
+    """True when every argument is a finite float64 numpy vector (C-contiguous): the kernel's
+    call can take it as it is (sizes it checks itself)."""
+    for x in arrays:
+        if not (type(x) is np.ndarray and x.dtype is _FLOAT64 and x.ndim == 1 and x.flags.c_contiguous
+                and math.isfinite(np.add.reduce(x))):
+            return False
+    return True

@@ -1,0 +1,588 @@
+// haptic_pin._kernel.CoupledLoop: the coupled control loop of haptic_pin.simulation.coupled in C++,
+// the control tick (encoders, the law's computed torque and force loop, the drives) and the
+// physics of device + hand over a period (RK4 with the torque held, the friction as an implicit
+// kick, the sensor at the period's end). Every step follows one of the Python reference (named
+// in its comment) and is tested equal to it; the Python wrapper
+// (haptic_pin/simulation/kernel_loop.py) checks the inputs, allocates the outputs and decides
+// whether a loop is covered here (else the Python loop runs).
+//
+// Sizes come from the arrays and the chains: n independent joints, m task axes. The task axes
+// are n_lin translations of the tool point along world axes (``lin_axes``) followed by either
+// none or the three rotations about the tool axes (the paper: [x, y] then X', Y', Z').
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <Eigen/Dense>
+#include <pinocchio/spatial/explog.hpp>
+
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/map.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include "chain_api.hpp"
+
+namespace nb = nanobind;
+
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using haptic::ChainApi;
+using haptic::ChainState;
+using Mat3 = Eigen::Matrix3d;
+using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+using CMapVec = Eigen::Map<const VectorXd>;
+using MapVec = Eigen::Map<VectorXd>;
+using Arr = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
+using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+using BoolArr = nb::ndarray<bool, nb::c_contig, nb::device::cpu>;
+using Arrays = std::map<std::string, std::vector<double>>;
+using Scalars = std::map<std::string, double>;
+
+// Status of a tick or a period (the wrapper raises or reports divergence).
+constexpr int OK = 0;
+constexpr int CONTROLLER_CLOSURE = 1;  // the controller's model cannot close at the estimated angles
+constexpr int PLANT_CLOSURE = 2;       // the device's loops cannot close (it left its workspace)
+constexpr int LIMITS = 3;              // the device left its joint limits or its state is not finite
+constexpr int SINGULAR = 4;            // singular mass matrix
+
+const std::vector<double> &get(const Arrays &arrays, const std::string &key, size_t size) {
+  const auto it = arrays.find(key);
+  if (it == arrays.end()) throw std::invalid_argument("missing array " + key);
+  if (it->second.size() != size)
+    throw std::invalid_argument(key + ": expected " + std::to_string(size) + " entries, got " +
+                                std::to_string(it->second.size()));
+  return it->second;
+}
+
+double get(const Scalars &scalars, const std::string &key) {
+  const auto it = scalars.find(key);
+  if (it == scalars.end()) throw std::invalid_argument("missing scalar " + key);
+  return it->second;
+}
+
+VectorXd vec(const std::vector<double> &x) { return CMapVec(x.data(), Eigen::Index(x.size())); }
+
+void need(size_t got, size_t expected, const char *name) {
+  if (got != expected)
+    throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(expected) + " entries, got " +
+                                std::to_string(got));
+}
+
+// The urethra path's closest point and tangent (environment.UrethraPath._closest_xy and
+// tangent_angle) and the tissue wrench of Eq. 8 (VirtualEnvironment.wrench).
+struct Environment {
+  VectorXd stiffness, damping;
+  double ax, ay, ux, uy, bx, by, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total, phi_bc;
+
+  void closest(double x, double y, double &px, double &py, double &s) const {
+    double t = std::min(std::max((x - ax) * ux + (y - ay) * uy, 0.0), s1);
+    px = ax + t * ux, py = ay + t * uy, s = t;
+    double cand[3][3];
+    int n = 0;
+    t = std::min(std::max((x - bx) * wx + (y - by) * wy, 0.0), total - s2);
+    cand[n][0] = bx + t * wx, cand[n][1] = by + t * wy, cand[n][2] = s2 + t, ++n;
+    if (s2 > s1) {
+      const double rx = x - cx, ry = y - cy;
+      double phi = turn > 0 ? std::atan2(rx, -ry) : std::atan2(-rx, ry);
+      const double frac = std::min(std::max(std::remainder(phi - phi_ab, 2.0 * M_PI) / turn, 0.0), 1.0);
+      phi = phi_ab + frac * turn;
+      cand[n][0] = cx + radius * std::sin(phi), cand[n][1] = cy - radius * std::cos(phi);
+      cand[n][2] = s1 + frac * (s2 - s1), ++n;
+    }
+    for (int i = 0; i < n; ++i) {
+      const double dx = cand[i][0] - x, dy = cand[i][1] - y, ex = px - x, ey = py - y;
+      if (dx * dx + dy * dy < ex * ex + ey * ey) px = cand[i][0], py = cand[i][1], s = cand[i][2];
+    }
+  }
+
+  double tangent_angle(double s) const {
+    if (s2 > s1) return phi_ab + std::min(std::max((s - s1) / (s2 - s1), 0.0), 1.0) * turn;
+    return s <= s1 ? phi_ab : phi_bc;
+  }
+
+  // F_r = -K_r x_e - B_r v, x_e = [p - p_c; log3(R_d^T R)] (m = 5: x, y and the rotations).
+  void wrench(const Eigen::Vector3d &position, const RowMat3 &rotation, const VectorXd &velocity,
+              VectorXd &out) const {
+    const double x = position[0], y = position[1];
+    double px, py, s;
+    closest(x, y, px, py, s);
+    const double phi = tangent_angle(s), c = std::cos(phi), n = std::sin(phi);
+    Mat3 rd_t;  // R_d^T
+    rd_t << c, n, 0.0, -n, c, 0.0, 0.0, 0.0, 1.0;
+    const Mat3 relative = rd_t * rotation;
+    const Eigen::Vector3d r = pinocchio::log3(relative);
+    out.resize(5);
+    const double error[5] = {x - px, y - py, r[0], r[1], r[2]};
+    for (int i = 0; i < 5; ++i) out[i] = -(stiffness[i] * error[i] + damping[i] * velocity[i]);
+  }
+};
+
+class CoupledLoop {
+ public:
+  CoupledLoop(ChainApi &controller, ChainApi &plant, const Scalars &scalars, const Arrays &arrays,
+              const std::vector<int> &lin_axes, const std::vector<int> &flags)
+      : ctrl_(controller), plant_(plant), lin_(lin_axes) {
+    n_ = controller.api_n_ind();
+    m_ = controller.api_n_task();
+    if (plant.api_n_ind() != n_ || plant.api_n_task() != m_)
+      throw std::invalid_argument("the controller's model and the device differ in size");
+    n_lin_ = int(lin_.size());
+    n_rot_ = m_ - n_lin_;
+    if (n_rot_ != 0 && n_rot_ != 3) throw std::invalid_argument("the task axes must be translations, then 0 or 3 rotations");
+    for (int axis : lin_)
+      if (axis < 0 || axis > 2) throw std::invalid_argument("lin_axes must be world axes 0, 1, 2");
+    need(flags.size(), 8, "flags");
+    exact_ = flags[0], quantised_ = flags[1], partly_exact_ = flags[2], closed_ = flags[3];
+    anti_windup_ = flags[4], derivative_ = flags[5], inertia_full_ = flags[6], has_friction_ = flags[7];
+    period_ = get(scalars, "period");
+    substeps_ = int(get(scalars, "substeps"));
+    if (!(period_ > 0.0) || substeps_ < 1) throw std::invalid_argument("bad period or substeps");
+    dt_ = period_ / substeps_;
+    delay_ = int(get(scalars, "delay"));
+    if (delay_ < 0) throw std::invalid_argument("delay must be >= 0");
+    friction_velocity_ = get(scalars, "friction_velocity");
+    inverse_velocity_ = 1.0 / friction_velocity_;
+    alpha_v_ = get(scalars, "alpha_v"), alpha_a_ = get(scalars, "alpha_a");
+    gain_v_ = get(scalars, "gain_v"), gain_a_ = get(scalars, "gain_a");
+    sensor_alpha_ = get(scalars, "sensor_alpha");
+    const size_t n = size_t(n_), m = size_t(m_);
+    peak_ = vec(get(arrays, "peak_demand", n));
+    demand_gain_ = vec(get(arrays, "demand_gain", n));
+    coulomb_ = vec(get(arrays, "coulomb", n));
+    viscous_ = vec(get(arrays, "viscous", n));
+    counts_per_rad_ = vec(get(arrays, "counts_per_rad", n));
+    rad_per_count_ = vec(get(arrays, "rad_per_count", n));
+    resolution_ = vec(get(arrays, "resolution", n));
+    lower_ = vec(get(arrays, "lower", n));
+    upper_ = vec(get(arrays, "upper", n));
+    bias_ = vec(get(arrays, "sensor_bias", m));
+    hand_mass_ = vec(get(arrays, "hand_mass", m));
+    hand_k_ = vec(get(arrays, "hand_stiffness", m));
+    hand_b_ = vec(get(arrays, "hand_damping", m));
+    kp_ = vec(get(arrays, "kp", m));
+    ki_ = vec(get(arrays, "ki", m));
+    kd_ = vec(get(arrays, "kd", m));
+    limit_ = vec(get(arrays, "integral_limit", m));
+    env_.stiffness = vec(get(arrays, "env_stiffness", m));
+    env_.damping = vec(get(arrays, "env_damping", m));
+    if (m_ != 5 || n_lin_ != 2 || lin_[0] != 0 || lin_[1] != 1)
+      throw std::invalid_argument("the virtual environment needs the task axes x, y and three rotations");
+    const std::vector<double> &path = get(arrays, "path", 17);
+    double *fields[17] = {&env_.ax, &env_.ay, &env_.ux, &env_.uy, &env_.bx, &env_.by, &env_.wx, &env_.wy, &env_.cx,
+                          &env_.cy, &env_.radius, &env_.phi_ab, &env_.turn, &env_.s1, &env_.s2, &env_.total,
+                          &env_.phi_bc};
+    for (int i = 0; i < 17; ++i) *fields[i] = path[i];
+    // state and work buffers
+    q_ = v_ = a_ = est_q_ = est_v_ = est_a_ = VectorXd::Zero(n_);
+    reading_ = sensor_ = integral_ = previous_ = VectorXd::Zero(m_);
+    pending_ = MatrixXd::Zero(std::max(delay_, 1), n_);
+    lhs_ = MatrixXd::Zero(n_, n_);
+    reset_law();
+  }
+
+  int n_ind() const { return n_; }
+  int n_task() const { return m_; }
+  int delay() const { return delay_; }
+  bool saturated() const { return saturated_; }
+
+  // CoupledLoop.start: the device at (q, v, a), the law and the sensor's reading fresh (the
+  // encoders' filters are not reset, as in Python).
+  void start(CArr q, CArr v, CArr a) {
+    need(q.size(), n_, "q");
+    need(v.size(), n_, "v");
+    need(a.size(), n_, "a");
+    q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
+    reset_law();
+    has_reading_ = saturated_ = pending_primed_ = false;
+    cached_ = false;
+  }
+
+  // The loop's state as the Python CoupledLoop keeps it (see kernel_loop.py): (q, v, a,
+  // estimator started, its q, v, a, has reading, reading, has sensor state, sensor state,
+  // saturated, pending primed, pending (delay * n), integral, has previous error, previous error).
+  nb::tuple get_state() const {
+    return nb::make_tuple(list(q_), list(v_), list(a_), est_started_, list(est_q_), list(est_v_), list(est_a_),
+                          has_reading_, list(reading_), has_sensor_, list(sensor_), saturated_, pending_primed_,
+                          list(pending_flat()), list(integral_), has_previous_, list(previous_));
+  }
+
+  void set_state(CArr q, CArr v, CArr a, bool est_started, CArr est_q, CArr est_v, CArr est_a, bool has_reading,
+                 CArr reading, bool has_sensor, CArr sensor, bool saturated, bool pending_primed, CArr pending,
+                 CArr integral, bool has_previous, CArr previous) {
+    for (const CArr *x : {&q, &v, &a, &est_q, &est_v, &est_a}) need(x->size(), n_, "joint state");
+    for (const CArr *x : {&reading, &sensor, &integral, &previous}) need(x->size(), m_, "task state");
+    need(pending.size(), size_t(delay_ * n_), "pending");
+    q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
+    est_started_ = est_started;
+    est_q_ = CMapVec(est_q.data(), n_), est_v_ = CMapVec(est_v.data(), n_), est_a_ = CMapVec(est_a.data(), n_);
+    has_reading_ = has_reading;
+    reading_ = CMapVec(reading.data(), m_);
+    has_sensor_ = has_sensor;
+    sensor_ = CMapVec(sensor.data(), m_);
+    saturated_ = saturated;
+    pending_primed_ = pending_primed;
+    for (int i = 0; i < delay_; ++i) pending_.row(i) = CMapVec(pending.data() + i * n_, n_).transpose();
+    integral_ = CMapVec(integral.data(), m_);
+    has_previous_ = has_previous;
+    previous_ = CMapVec(previous.data(), m_);
+    cached_ = false;
+  }
+
+  // CoupledLoop.tick on the loop's state: the applied torque into tau (n) and the status.
+  int tick_state(Arr tau) {
+    need(tau.size(), n_, "tau");
+    const int status = tick();
+    if (status == OK) MapVec(tau.data(), n_) = tau_applied_;
+    return status;
+  }
+
+  // The per-tick entry of a real-time loop: the device's (q, v, a) [rad, rad/s, rad/s^2] through
+  // the encoders, the sensor's reading [N, N m] (m) -> the torque the drives apply (n); the
+  // encoders' filters, the law's memory, the saturation flag and the delay line carry over.
+  // The arrays are checked for size only (the caller checks them once).
+  int tick_at(CArr q, CArr v, CArr a, CArr reading, Arr tau) {
+    need(q.size(), n_, "q");
+    need(v.size(), n_, "v");
+    need(a.size(), n_, "a");
+    need(reading.size(), m_, "reading");
+    need(tau.size(), n_, "tau");
+    q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
+    reading_ = CMapVec(reading.data(), m_);
+    has_reading_ = true;
+    cached_ = false;
+    const int status = tick();
+    if (status == OK) MapVec(tau.data(), n_) = tau_applied_;
+    return status;
+  }
+
+  // CoupledLoop.physics with the torque held (n), the hand's reference of the period (position
+  // (n_lin) and its next, rotation (3, 3) row-major, velocity (m) and its next), the sensor's
+  // white noise of this reading (m, used when noisy): the wrench at the period's start and F_des
+  // of the true state there into f_user, f_des (m).
+  int physics_at(CArr tau, CArr p, CArr p_next, CArr rotation, CArr vel, CArr vel_next, CArr noise, bool noisy,
+                 Arr f_user, Arr f_des) {
+    need(tau.size(), n_, "tau");
+    need(p.size(), n_lin_, "position");
+    need(p_next.size(), n_lin_, "position_next");
+    need(rotation.size(), 9, "rotation");
+    need(vel.size(), m_, "velocity");
+    need(vel_next.size(), m_, "velocity_next");
+    need(noise.size(), m_, "noise");
+    need(f_user.size(), m_, "f_user");
+    need(f_des.size(), m_, "f_des");
+    tau_applied_ = CMapVec(tau.data(), n_);
+    set_reference(p.data(), p_next.data(), rotation.data(), vel.data(), vel_next.data());
+    const int status = physics(noisy ? noise.data() : nullptr);
+    if (status == OK) {
+      MapVec(f_user.data(), m_) = f_user_;
+      MapVec(f_des.data(), m_) = f_des_;
+    }
+    return status;
+  }
+
+  // runner._run_coupled: periods [start, stop) of a session, each a tick then the physics, the
+  // hand's reference of period k from sample k to min(k + 1, N - 1). Fills row k of tau (N, n),
+  // f_user, f_des, reading (N, m), q (N, n) (the device at t_k), saturated (N) for every period
+  // that completes; returns (the first period not completed, status).
+  std::tuple<int, int> run(CArr ref_p, CArr ref_r, CArr ref_v, CArr noise, bool noisy, int start, int stop, Arr tau,
+                           Arr f_user, Arr f_des, Arr reading, Arr q_out, BoolArr saturated) {
+    const size_t n = ref_p.ndim() ? ref_p.shape(0) : 0;
+    need(ref_p.size(), n * n_lin_, "reference positions");
+    need(ref_r.size(), n * 9, "reference rotations");
+    need(ref_v.size(), n * m_, "reference velocities");
+    need(noise.size(), n * m_, "noise");
+    need(tau.size(), n * n_, "tau");
+    need(q_out.size(), n * n_, "q");
+    need(f_user.size(), n * m_, "f_user");
+    need(f_des.size(), n * m_, "f_des");
+    need(reading.size(), n * m_, "reading");
+    need(saturated.size(), n, "saturated");
+    if (start < 0 || stop < start || size_t(stop) > n) throw std::invalid_argument("bad period range");
+    for (int k = start; k < stop; ++k) {
+      const size_t kn = std::min(size_t(k) + 1, n - 1);
+      const VectorXd q_start = q_;
+      int status = tick();
+      if (status == OK) {
+        set_reference(ref_p.data() + k * n_lin_, ref_p.data() + kn * n_lin_, ref_r.data() + 9 * k,
+                      ref_v.data() + k * m_, ref_v.data() + kn * m_);
+        status = physics(noisy ? noise.data() + k * m_ : nullptr);
+      }
+      if (status != OK) return {k, status};
+      MapVec(tau.data() + k * n_, n_) = tau_applied_;
+      MapVec(q_out.data() + k * n_, n_) = q_start;
+      MapVec(f_user.data() + k * m_, m_) = f_user_;
+      MapVec(f_des.data() + k * m_, m_) = f_des_;
+      MapVec(reading.data() + k * m_, m_) = reading_;
+      saturated.data()[k] = saturated_;
+    }
+    return {stop, OK};
+  }
+
+ private:
+  static std::vector<double> list(const VectorXd &x) { return std::vector<double>(x.data(), x.data() + x.size()); }
+  VectorXd pending_flat() const {
+    VectorXd out(delay_ * n_);
+    for (int i = 0; i < delay_; ++i) out.segment(i * n_, n_) = pending_.row(i).transpose();
+    return out;
+  }
+
+  void reset_law() {  // ClosedLoopController.reset
+    integral_.setZero(m_);
+    has_previous_ = false;
+  }
+
+  // JointEstimator.update: the encoders' (q, v, a) of the device's (q_, v_, a_) into q_e_, v_e_, a_e_.
+  void estimate() {
+    if (exact_) {
+      q_e_ = q_, v_e_ = v_, a_e_ = a_;
+      return;
+    }
+    q_meas_ = q_;
+    if (quantised_)
+      for (int i = 0; i < n_; ++i) {  // np.round: to the nearest, ties to even
+        const double measured = std::nearbyint(q_[i] * counts_per_rad_[i]) * rad_per_count_[i];
+        q_meas_[i] = (partly_exact_ && !(resolution_[i] > 0.0)) ? q_[i] : measured;
+      }
+    if (!est_started_) {
+      est_started_ = true;
+      est_q_ = q_meas_, est_v_.setZero(n_), est_a_.setZero(n_);
+    } else {
+      v_new_ = alpha_v_ * est_v_ + gain_v_ * (q_meas_ - est_q_);
+      est_a_ = alpha_a_ * est_a_ + gain_a_ * (v_new_ - est_v_);
+      est_q_ = q_meas_, est_v_ = v_new_;
+    }
+    q_e_ = est_q_, v_e_ = est_v_, a_e_ = est_a_;
+  }
+
+  // CoupledLoop.tick: encoders, the controller's state, the law (OpenLoopController.command /
+  // ClosedLoopController.force_command), the drives (Drives.apply) and the delay line.
+  int tick() {
+    estimate();
+    if (!ctrl_.api_state(q_e_.data(), v_e_.data(), false, cst_)) return CONTROLLER_CLOSURE;
+    v_task_.noalias() = cst_.jac * v_e_;
+    env_.wrench(cst_.position, cst_.rotation, v_task_, f_cmd_des_);
+    if (!has_reading_) {  // first tick: no reading yet, no error
+      reading_ = f_cmd_des_;
+      has_reading_ = true;
+    }
+    if (closed_) {
+      error_ = f_cmd_des_ - reading_;
+      if (!(anti_windup_ && saturated_))
+        for (int i = 0; i < m_; ++i)
+          integral_[i] = std::min(std::max(integral_[i] + ki_[i] * period_ * error_[i], -limit_[i]), limit_[i]);
+      f_in_ = f_cmd_des_ + kp_.cwiseProduct(error_) + integral_;
+      if (derivative_) {
+        const VectorXd &previous = has_previous_ ? previous_ : error_;
+        for (int i = 0; i < m_; ++i) f_in_[i] += kd_[i] * (error_[i] - previous[i]) / period_;
+      }
+      previous_ = error_;
+      has_previous_ = true;
+    } else {
+      f_in_ = f_cmd_des_;
+    }
+    if (inertia_full_)
+      a_ff_ = a_e_;
+    else
+      a_ff_.setZero(n_);
+    ctrl_.api_inverse_dynamics(cst_, a_ff_, tau_cmd_);
+    tau_cmd_.noalias() += cst_.jac.transpose() * f_in_;
+    bool hit = false;
+    for (int i = 0; i < n_; ++i) {
+      const double clipped = std::min(std::max(tau_cmd_[i], -peak_[i]), peak_[i]);
+      hit = hit || clipped != tau_cmd_[i];
+      tau_cmd_[i] = demand_gain_[i] * clipped;
+    }
+    saturated_ = hit;
+    if (delay_) {  // the drives apply the command of ``delay`` ticks before (the first until then)
+      if (!pending_primed_) {
+        for (int i = 0; i < delay_; ++i) pending_.row(i) = tau_cmd_.transpose();
+        pending_primed_ = true;
+      }
+      tau_applied_ = pending_.row(0).transpose();
+      for (int i = 0; i + 1 < delay_; ++i) pending_.row(i) = pending_.row(i + 1);
+      pending_.row(delay_ - 1) = tau_cmd_.transpose();
+    } else {
+      tau_applied_ = tau_cmd_;
+    }
+    return OK;
+  }
+
+  void set_reference(const double *p, const double *p_next, const double *rotation, const double *vel,
+                     const double *vel_next) {
+    ref_p_ = CMapVec(p, n_lin_), ref_p_next_ = CMapVec(p_next, n_lin_);
+    ref_r_ = Eigen::Map<const RowMat3>(rotation);
+    ref_v_ = CMapVec(vel, m_), ref_v_next_ = CMapVec(vel_next, m_);
+  }
+
+  // The device's chain state, M_ind, h_ind at (q, v) into pst_, mass_, h_, kept for the next
+  // call at the same (q, v) (CoupledLoop._terms).
+  bool terms(const VectorXd &q, const VectorXd &v) {
+    if (cached_ && cache_q_ == q && cache_v_ == v) return true;
+    cached_ = false;
+    if (!plant_.api_state(q.data(), v.data(), true, pst_)) return false;
+    plant_.api_mass_and_bias(pst_, mass_, h_);
+    cached_ = true, cache_q_ = q, cache_v_ = v;
+    return true;
+  }
+
+  // CoupledLoop.acceleration at time t [s] into the period, the terms at the state in pst_:
+  // a (n), the wrench F_T on the hand (m) and the mass M_ind + J^T M_h J into lhs_.
+  int acceleration(const VectorXd &v, double t, bool friction, VectorXd &acc, VectorXd *wrench) {
+    const auto &jac = pst_.jac;
+    const auto &jdv = pst_.jdv;
+    v_task_.noalias() = jac * v;
+    const double frac = t / period_;
+    x_err_.resize(m_);
+    for (int i = 0; i < n_lin_; ++i)
+      x_err_[i] = (ref_p_[i] + frac * (ref_p_next_[i] - ref_p_[i])) - pst_.position[lin_[i]];
+    if (n_rot_) {
+      const Eigen::Vector3d turn = ref_v_.segment<3>(n_lin_) * t;
+      const Mat3 r_ref = ref_r_ * pinocchio::exp3(turn);
+      const Mat3 relative = pst_.rotation.transpose() * r_ref;
+      x_err_.tail<3>() = pinocchio::log3(relative);
+    }
+    v_ref_ = ref_v_ + frac * (ref_v_next_ - ref_v_);
+    spring_ = hand_k_.cwiseProduct(x_err_) + hand_b_.cwiseProduct(v_ref_ - v_task_);
+    gyro_.setZero(m_);
+    if (n_rot_) {  // Hand.gyroscopic: omega x (I_h omega)
+      const int r = n_lin_;
+      const double wx = v_task_[r], wy = v_task_[r + 1], wz = v_task_[r + 2];
+      const double ix = hand_mass_[r], iy = hand_mass_[r + 1], iz = hand_mass_[r + 2];
+      gyro_[r] = (iz - iy) * wy * wz, gyro_[r + 1] = (ix - iz) * wz * wx, gyro_[r + 2] = (iy - ix) * wx * wy;
+    }
+    force_ = spring_ - hand_mass_.cwiseProduct(jdv) - gyro_;
+    rhs_ = tau_applied_ - h_;
+    rhs_.noalias() += jac.transpose() * force_;
+    if (friction && has_friction_) rhs_ -= friction_of(v);
+    hand_lhs();
+    lu_.compute(lhs_);
+    if (!(std::abs(lu_.determinant()) > 0.0)) return SINGULAR;
+    acc = lu_.solve(rhs_);
+    if (wrench) {
+      *wrench = hand_mass_.cwiseProduct(jac * acc + jdv) + gyro_ - spring_;
+    }
+    return OK;
+  }
+
+  void hand_lhs() {  // M_ind + J^T M_h J
+    lhs_ = mass_;
+    lhs_.noalias() += pst_.jac.transpose() * hand_mass_.asDiagonal() * pst_.jac;
+  }
+
+  VectorXd friction_of(const VectorXd &v) const {  // Drives.friction
+    VectorXd f(n_);
+    for (int i = 0; i < n_; ++i) f[i] = coulomb_[i] * std::tanh(v[i] * inverse_velocity_) + viscous_[i] * v[i];
+    return f;
+  }
+
+  // CoupledLoop.physics: substeps of RK4 (no friction) + the implicit friction kick, the limits,
+  // then the acceleration, the wrench and the sensor's reading at the period's end.
+  int physics(const double *white) {
+    VectorXd q = q_, v = v_;
+    if (!terms(q, v)) return PLANT_CLOSURE;
+    int status = acceleration(v, 0.0, true, acc_, &f_user_);
+    if (status) return status;
+    v_task_.noalias() = pst_.jac * v;
+    env_.wrench(pst_.position, pst_.rotation, v_task_, f_des_);
+    const double dt = dt_, half = 0.5 * dt;
+    VectorXd a1, a2, a3, a4, q2, v2, q3, v3, q4, v4;
+    for (int j = 0; j < substeps_; ++j) {  // integrators.rk4_step
+      const double t = j * dt;
+      if (!terms(q, v) || (status = acceleration(v, t + 0.0, false, a1, nullptr))) return status ? status : PLANT_CLOSURE;
+      q2 = q + half * v, v2 = v + half * a1;
+      if (!terms(q2, v2) || (status = acceleration(v2, t + 0.5 * dt, false, a2, nullptr)))
+        return status ? status : PLANT_CLOSURE;
+      q3 = q + half * v2, v3 = v + half * a2;
+      if (!terms(q3, v3) || (status = acceleration(v3, t + 0.5 * dt, false, a3, nullptr)))
+        return status ? status : PLANT_CLOSURE;
+      q4 = q + dt * v3, v4 = v + dt * a3;
+      if (!terms(q4, v4) || (status = acceleration(v4, t + dt, false, a4, nullptr)))
+        return status ? status : PLANT_CLOSURE;
+      q = q + dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
+      v = v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+      if (has_friction_) {  // (M + dt f'(v)) dv = -dt f(v)
+        if (!terms(q, v)) return PLANT_CLOSURE;
+        hand_lhs();
+        for (int i = 0; i < n_; ++i) {
+          const double x = std::min(std::abs(v[i]) / friction_velocity_, 350.0), c = std::cosh(x);
+          lhs_(i, i) += dt * (coulomb_[i] / friction_velocity_ / (c * c) + viscous_[i]);
+        }
+        lu_.compute(lhs_);
+        if (!(std::abs(lu_.determinant()) > 0.0)) return SINGULAR;
+        const VectorXd dv = lu_.solve(-dt * friction_of(v));
+        v = v + dv;
+      }
+    }
+    for (int i = 0; i < n_; ++i)
+      if (!std::isfinite(q[i]) || !(q[i] >= lower_[i]) || !(q[i] <= upper_[i])) return LIMITS;
+    if (!terms(q, v)) return PLANT_CLOSURE;
+    if ((status = acceleration(v, period_, true, acc_, &wrench_))) return status;
+    q_ = q, v_ = v, a_ = acc_;
+    // ForceSensor.read (its filter state is apart from the law's reading, which the first tick
+    // sets to F_des)
+    raw_ = wrench_ + bias_;
+    if (white) raw_ += CMapVec(white, m_);
+    if (!has_sensor_ || sensor_alpha_ == 0.0)
+      sensor_ = raw_;
+    else
+      sensor_ = sensor_alpha_ * (sensor_ - raw_) + raw_;
+    has_sensor_ = has_reading_ = true;
+    reading_ = sensor_;
+    return OK;
+  }
+
+  ChainApi &ctrl_, &plant_;
+  std::vector<int> lin_;
+  int n_ = 0, m_ = 0, n_lin_ = 0, n_rot_ = 0, substeps_ = 1, delay_ = 0;
+  bool exact_ = true, quantised_ = true, partly_exact_ = false, closed_ = false, anti_windup_ = true;
+  bool derivative_ = false, inertia_full_ = true, has_friction_ = false;
+  double period_ = 0, dt_ = 0, friction_velocity_ = 1, inverse_velocity_ = 1;
+  double alpha_v_ = 0, alpha_a_ = 0, gain_v_ = 0, gain_a_ = 0, sensor_alpha_ = 0;
+  VectorXd peak_, demand_gain_, coulomb_, viscous_, counts_per_rad_, rad_per_count_, resolution_, lower_, upper_;
+  VectorXd bias_, hand_mass_, hand_k_, hand_b_, kp_, ki_, kd_, limit_;
+  Environment env_;
+  // the loop's state
+  VectorXd q_, v_, a_, est_q_, est_v_, est_a_, reading_, sensor_, integral_, previous_;
+  MatrixXd pending_;
+  bool est_started_ = false, has_reading_ = false, has_sensor_ = false, saturated_ = false, pending_primed_ = false;
+  bool has_previous_ = false;
+  // work
+  ChainState cst_, pst_;
+  bool cached_ = false;
+  VectorXd cache_q_, cache_v_;
+  VectorXd q_meas_, v_new_, q_e_, v_e_, a_e_, v_task_, f_cmd_des_, error_, f_in_, a_ff_, tau_cmd_, tau_applied_;
+  VectorXd ref_p_, ref_p_next_, ref_v_, ref_v_next_, x_err_, v_ref_, spring_, gyro_, force_, rhs_, acc_, raw_;
+  VectorXd f_user_, f_des_, wrench_, h_;
+  RowMat3 ref_r_;
+  MatrixXd mass_, lhs_;
+  Eigen::PartialPivLU<MatrixXd> lu_;
+};
+
+}  // namespace
+
+void bind_loop(nb::module_ &m) {
+  nb::class_<CoupledLoop>(m, "CoupledLoop")
+      .def(nb::init<ChainApi &, ChainApi &, const Scalars &, const Arrays &, const std::vector<int> &,
+                    const std::vector<int> &>(),
+           nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>())
+      .def_prop_ro("n_ind", &CoupledLoop::n_ind)
+      .def_prop_ro("n_task", &CoupledLoop::n_task)
+      .def_prop_ro("delay", &CoupledLoop::delay)
+      .def_prop_ro("saturated", &CoupledLoop::saturated)
+      .def("start", &CoupledLoop::start)
+      .def("get_state", &CoupledLoop::get_state)
+      .def("set_state", &CoupledLoop::set_state)
+      .def("tick", &CoupledLoop::tick_state)
+      .def("tick_at", &CoupledLoop::tick_at)
+      .def("physics", &CoupledLoop::physics_at)
+      .def("run", &CoupledLoop::run);
+}
