@@ -28,8 +28,9 @@ class ChainApi {
   // ClosedChain.state(q_ind, v_ind, jacobian_dot_v): the loop closed from the warm start (which
   // moves to the new closure); false when it cannot close (the chain's failure() says why).
   virtual bool api_state(const double *q_ind, const double *v_ind, bool jacobian_dot_v, ChainState &st) = 0;
-  // dynamics.mass_and_bias: M_ind = S^T M S (n_ind, n_ind), h_ind = S^T rnea(q, v, drift) (n_ind).
-  virtual void api_mass_and_bias(const ChainState &st, Eigen::MatrixXd &M_ind, Eigen::VectorXd &h_ind) = 0;
+  // dynamics.mass_and_bias, in two: M_ind = S^T M S (n_ind, n_ind), h_ind = S^T rnea(q, v, drift) (n_ind).
+  virtual void api_mass(const ChainState &st, Eigen::MatrixXd &M_ind) = 0;
+  virtual void api_bias(const ChainState &st, Eigen::VectorXd &h_ind) = 0;
   // dynamics.inverse_dynamics: S^T rnea(q, v, S a_ind + drift) (n_ind).
   virtual void api_inverse_dynamics(const ChainState &st, const Eigen::VectorXd &a_ind, Eigen::VectorXd &tau) = 0;
 };

@@ -527,10 +527,12 @@ class Chain : public haptic::ChainApi {
                jacobian_dot_v ? st.jdv.data() : nullptr, st.position.data(), st.rotation.data());
     return true;
   }
-  void api_mass_and_bias(const haptic::ChainState &st, MatrixXd &M_ind, VectorXd &h_ind) override {
+  void api_mass(const haptic::ChainState &st, MatrixXd &M_ind) override {
     const MatrixXd &M = mass(st.q);
     sm_.noalias() = st.S.transpose() * M;
     M_ind.noalias() = sm_ * st.S;
+  }
+  void api_bias(const haptic::ChainState &st, VectorXd &h_ind) override {
     h_ind.noalias() = st.S.transpose() * pin::rnea(model_, data_, st.q, st.v, st.drift);
   }
   void api_inverse_dynamics(const haptic::ChainState &st, const VectorXd &a_ind, VectorXd &tau) override {

@@ -53,6 +53,16 @@ constexpr int CONTROLLER_CLOSURE = 1;  // the controller's model cannot close at
 constexpr int PLANT_CLOSURE = 2;       // the device's loops cannot close (it left its workspace)
 constexpr int LIMITS = 3;              // the device left its joint limits or its state is not finite
 constexpr int SINGULAR = 4;            // singular mass matrix
+constexpr int BAD_INPUT = 5;           // an input of the wrong size or with NaN/inf
+
+using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+
+bool finite_of_size(const CVec &x, int n) {
+  if (x.size() != size_t(n)) return false;
+  for (int i = 0; i < n; ++i)
+    if (!std::isfinite(x.data()[i])) return false;
+  return true;
+}
 
 const std::vector<double> &get(const Arrays &arrays, const std::string &key, size_t size) {
   const auto it = arrays.find(key);
@@ -203,7 +213,7 @@ class CoupledLoop {
     q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
     reset_law();
     has_reading_ = saturated_ = pending_primed_ = false;
-    cached_ = false;
+    cached_ = mass_valid_ = false;
   }
 
   // The loop's state as the Python CoupledLoop keeps it (see kernel_loop.py): (q, v, a,
@@ -234,7 +244,7 @@ class CoupledLoop {
     integral_ = CMapVec(integral.data(), m_);
     has_previous_ = has_previous;
     previous_ = CMapVec(previous.data(), m_);
-    cached_ = false;
+    cached_ = mass_valid_ = false;
   }
 
   // CoupledLoop.tick on the loop's state: the applied torque into tau (n) and the status.
@@ -248,12 +258,11 @@ class CoupledLoop {
   // The per-tick entry of a real-time loop: the device's (q, v, a) [rad, rad/s, rad/s^2] through
   // the encoders, the sensor's reading [N, N m] (m) -> the torque the drives apply (n); the
   // encoders' filters, the law's memory, the saturation flag and the delay line carry over.
-  // The arrays are checked for size only (the caller checks them once).
-  int tick_at(CArr q, CArr v, CArr a, CArr reading, Arr tau) {
-    need(q.size(), n_, "q");
-    need(v.size(), n_, "v");
-    need(a.size(), n_, "a");
-    need(reading.size(), m_, "reading");
+  // Inputs of the wrong size or with NaN/inf: status BAD_INPUT, nothing changed (the wrapper then
+  // runs its checks, which raise the InputError).
+  int tick_at(CVec q, CVec v, CVec a, CVec reading, Arr tau) {
+    if (!finite_of_size(q, n_) || !finite_of_size(v, n_) || !finite_of_size(a, n_) || !finite_of_size(reading, m_))
+      return BAD_INPUT;
     need(tau.size(), n_, "tau");
     q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
     reading_ = CMapVec(reading.data(), m_);
@@ -423,14 +432,22 @@ class CoupledLoop {
     ref_v_ = CMapVec(vel, m_), ref_v_next_ = CMapVec(vel_next, m_);
   }
 
-  // The device's chain state, M_ind, h_ind at (q, v) into pst_, mass_, h_, kept for the next
-  // call at the same (q, v) (CoupledLoop._terms).
-  bool terms(const VectorXd &q, const VectorXd &v) {
+  // The device's chain state, M_ind, h_ind at (q, v) into pst_, mass_, h_ (CoupledLoop._terms),
+  // kept for the next call at the same (q, v); M_ind is kept for the next call at the same q
+  // (the closure there is the same: it starts from it). ``dynamics`` false: the state without
+  // Jdot v and M_ind only (the friction kick).
+  bool terms(const VectorXd &q, const VectorXd &v, bool dynamics = true) {
     if (cached_ && cache_q_ == q && cache_v_ == v) return true;
     cached_ = false;
-    if (!plant_.api_state(q.data(), v.data(), true, pst_)) return false;
-    plant_.api_mass_and_bias(pst_, mass_, h_);
-    cached_ = true, cache_q_ = q, cache_v_ = v;
+    if (!plant_.api_state(q.data(), v.data(), dynamics, pst_)) return false;
+    if (!(mass_valid_ && mass_q_ == q)) {
+      plant_.api_mass(pst_, mass_);
+      mass_valid_ = true, mass_q_ = q;
+    }
+    if (dynamics) {
+      plant_.api_bias(pst_, h_);
+      cached_ = true, cache_q_ = q, cache_v_ = v;
+    }
     return true;
   }
 
@@ -510,7 +527,7 @@ class CoupledLoop {
       q = q + dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
       v = v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
       if (has_friction_) {  // (M + dt f'(v)) dv = -dt f(v)
-        if (!terms(q, v)) return PLANT_CLOSURE;
+        if (!terms(q, v, false)) return PLANT_CLOSURE;
         hand_lhs();
         for (int i = 0; i < n_; ++i) {
           const double x = std::min(std::abs(v[i]) / friction_velocity_, 350.0), c = std::cosh(x);
@@ -557,8 +574,8 @@ class CoupledLoop {
   bool has_previous_ = false;
   // work
   ChainState cst_, pst_;
-  bool cached_ = false;
-  VectorXd cache_q_, cache_v_;
+  bool cached_ = false, mass_valid_ = false;
+  VectorXd cache_q_, cache_v_, mass_q_;
   VectorXd q_meas_, v_new_, q_e_, v_e_, a_e_, v_task_, f_cmd_des_, error_, f_in_, a_ff_, tau_cmd_, tau_applied_;
   VectorXd ref_p_, ref_p_next_, ref_v_, ref_v_next_, x_err_, v_ref_, spring_, gyro_, force_, rhs_, acc_, raw_;
   VectorXd f_user_, f_des_, wrench_, h_;

@@ -26,8 +26,6 @@ every tick); do not share one between threads.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from .._kernel_chain import KernelChain
@@ -35,7 +33,7 @@ from .._kernel_chain import _kernel as _compiled
 from .._validation import as_vector
 from ..control import ClosedLoopController, OpenLoopController
 from ..environment import VirtualEnvironment
-from ..exceptions import LoopClosureError
+from ..exceptions import InputError, LoopClosureError
 from ..taskspace import TASK_AXES
 from .coupled import CoupledLoop, Hand
 from .device import Drives, ForceSensor, JointEstimator
@@ -43,7 +41,7 @@ from .device import Drives, ForceSensor, JointEstimator
 __all__ = ["CompiledLoop", "compiled_loop", "unsupported"]
 
 # the kernel's statuses (src/loop.cpp)
-_CONTROLLER_CLOSURE, _PLANT_CLOSURE, _LIMITS, _SINGULAR = 1, 2, 3, 4
+_CONTROLLER_CLOSURE, _PLANT_CLOSURE, _LIMITS, _SINGULAR, _BAD_INPUT = 1, 2, 3, 4, 5
 _LIN_AXES = [0, 1]  # the task's translations: world x, y (TASK_AXES), then the three rotations
 
 
@@ -155,13 +153,14 @@ class CompiledLoop:
             [int(bool(f)) for f in flags],
         )
         self.n_ind, self.n_task, self.closed = n, m, closed
-        self._tau = np.empty(n)
         self.pull()
 
     # ------------------------------------------------------------------ the loop's state
-    def pull(self) -> None:
-        """Take the Python loop's state (device, encoders, reading, sensor, delay line, law)."""
-        loop, n, m = self.loop, self.n_ind, self.n_task
+    def pull(self, loop: CoupledLoop | None = None) -> None:
+        """Take the Python loop's state (device, encoders, reading, sensor, delay line, law):
+        this one's, or that of ``loop`` (another loop of the same models and instruments)."""
+        loop = self.loop if loop is None else loop
+        n, m = self.n_ind, self.n_task
         est, sensor, controller = loop.estimator, loop.sensor, loop.controller
         zeros_n, zeros_m = np.zeros(n), np.zeros(m)
         started = not est.exact and est.q is not None
@@ -239,20 +238,18 @@ class CompiledLoop:
             InputError: an argument of the wrong shape or with NaN/inf entries.
             LoopClosureError: the controller's model cannot close at the encoders' angles.
         """
-        out = self._tau.copy() if out is None else out
-        status = -1
-        if _fast(q_ind, v_ind, a_ind, reading):
-            try:
-                status = self._kernel.tick_at(q_ind, v_ind, a_ind, reading, out)
-            except (TypeError, ValueError):  # (a size the kernel refuses: the checks below say which)
-                status = -1
-        if status == -1:  # (the slow path: check, convert, call again)
+        out = np.empty(self.n_ind) if out is None else out
+        try:  # (the kernel checks sizes and finiteness: status _BAD_INPUT)
+            status = self._kernel.tick_at(q_ind, v_ind, a_ind, reading, out)
+        except (TypeError, ValueError):  # (not a float64 vector: a list, another dtype, a bad out)
+            status = _BAD_INPUT
+        if status == _BAD_INPUT:  # the checks raise the InputError; converted inputs are taken
             n = self.n_ind
             args = (as_vector(q_ind, n, "q_ind"), as_vector(v_ind, n, "v_ind"), as_vector(a_ind, n, "a_ind"),
                     as_vector(reading, self.n_task, "reading"))
             if not (type(out) is np.ndarray and out.dtype == np.float64 and out.shape == (n,)
                     and out.flags.c_contiguous):
-                raise ValueError(f"out must be a C-contiguous float64 array of shape ({n},)")
+                raise InputError(f"out must be a C-contiguous float64 array of shape ({n},)", "out")
             status = self._kernel.tick_at(*args, out)
         self._raise(status)
         return out
@@ -346,16 +343,3 @@ class CompiledLoop:
     def _raise(self, status: int) -> None:
         if status:
             raise self._error(status)
-
-
-_FLOAT64 = np.dtype(np.float64)
-
-
-def _fast(*arrays) -> bool:
-    """True when every argument is a finite float64 numpy vector (C-contiguous): the kernel's
-    call can take it as it is (sizes it checks itself)."""
-    for x in arrays:
-        if not (type(x) is np.ndarray and x.dtype is _FLOAT64 and x.ndim == 1 and x.flags.c_contiguous
-                and math.isfinite(np.add.reduce(x))):
-            return False
-    return True
