@@ -136,6 +136,135 @@ struct Environment {
   }
 };
 
+// ClosedLoopController.force_command (Eq. 12: PI(D) with anti-windup and the integral clamp),
+// or OpenLoopController's (F_in = F_des). Its memory: the integral and the previous error.
+struct ForceLaw {
+  bool closed = false, anti_windup = true, derivative = false;
+  VectorXd kp, ki, kd, limit, integral, previous, error;
+  bool has_previous = false;
+
+  void load(const Arrays &arrays, size_t m, bool closed_law, bool windup, bool use_derivative) {
+    closed = closed_law, anti_windup = windup, derivative = use_derivative;
+    kp = vec(get(arrays, "kp", m)), ki = vec(get(arrays, "ki", m)), kd = vec(get(arrays, "kd", m));
+    limit = vec(get(arrays, "integral_limit", m));
+    previous = VectorXd::Zero(Eigen::Index(m));
+    reset();
+  }
+  void reset() {
+    integral.setZero(kp.size());
+    has_previous = false;
+  }
+  // F_in [N, N m] (m) for F_des now, F_des of the reading's instant, the reading, whether a drive
+  // saturated at the last tick, the period T [s].
+  void command(const VectorXd &f_des, const VectorXd &f_des_of_reading, const VectorXd &reading, bool saturated,
+               double period, VectorXd &f_in) {
+    if (!closed) {
+      f_in = f_des;
+      return;
+    }
+    const Eigen::Index m = f_des.size();
+    error = f_des_of_reading - reading;
+    if (!(anti_windup && saturated))
+      for (Eigen::Index i = 0; i < m; ++i)
+        integral[i] = std::min(std::max(integral[i] + ki[i] * period * error[i], -limit[i]), limit[i]);
+    f_in = f_des + kp.cwiseProduct(error) + integral;
+    if (derivative) {
+      const VectorXd &before = has_previous ? previous : error;
+      for (Eigen::Index i = 0; i < m; ++i) f_in[i] += kd[i] * (error[i] - before[i]) / period;
+    }
+    previous = error;
+    has_previous = true;
+  }
+};
+
+// Drives.apply: the demand clipped at the current limit, through the true gains (in place);
+// true when a drive saturated.
+struct DriveModel {
+  VectorXd peak, gain;
+  bool apply(VectorXd &tau) const {
+    bool hit = false;
+    for (Eigen::Index i = 0; i < tau.size(); ++i) {
+      const double clipped = std::min(std::max(tau[i], -peak[i]), peak[i]);
+      hit = hit || clipped != tau[i];
+      tau[i] = gain[i] * clipped;
+    }
+    return hit;
+  }
+};
+
+// ForceSensor.read: bias, white noise (given), first-order low-pass; its state is the last reading.
+struct SensorModel {
+  VectorXd bias, state, raw;
+  double alpha = 0.0;
+  bool started = false;
+  const VectorXd &read(const VectorXd &wrench, const double *white) {
+    raw = wrench + bias;
+    if (white) raw += CMapVec(white, raw.size());
+    if (!started || alpha == 0.0)
+      state = raw;
+    else
+      state = alpha * (state - raw) + raw;
+    started = true;
+    return state;
+  }
+};
+
+// JointEstimator: quantised angles (np.round: to the nearest, ties to even), velocity and
+// acceleration by first-order-filtered backward differences; exact: the true state through.
+struct Encoders {
+  bool exact = true, quantised = true, partly_exact = false;
+  VectorXd counts_per_rad, rad_per_count, resolution;
+  double alpha_v = 0, alpha_a = 0, gain_v = 0, gain_a = 0;
+  bool started = false;
+  VectorXd q, v, a, q_meas, v_new;  // the estimate (when not exact)
+
+  void load(const Scalars &scalars, const Arrays &arrays, size_t n, bool is_exact, bool is_quantised, bool partly) {
+    exact = is_exact, quantised = is_quantised, partly_exact = partly;
+    counts_per_rad = vec(get(arrays, "counts_per_rad", n));
+    rad_per_count = vec(get(arrays, "rad_per_count", n));
+    resolution = vec(get(arrays, "resolution", n));
+    alpha_v = get(scalars, "alpha_v"), alpha_a = get(scalars, "alpha_a");
+    gain_v = get(scalars, "gain_v"), gain_a = get(scalars, "gain_a");
+    q = v = a = VectorXd::Zero(Eigen::Index(n));
+  }
+  // JointEstimator.update (not exact): one sample of the true angles in, (q, v, a) updated.
+  void update(const Eigen::Ref<const VectorXd> &q_true) {
+    q_meas = q_true;
+    if (quantised)
+      for (Eigen::Index i = 0; i < q_true.size(); ++i) {
+        const double measured = std::nearbyint(q_true[i] * counts_per_rad[i]) * rad_per_count[i];
+        q_meas[i] = (partly_exact && !(resolution[i] > 0.0)) ? q_true[i] : measured;
+      }
+    if (!started) {  // start at rest at the first reading
+      started = true;
+      q = q_meas, v.setZero(q_meas.size()), a.setZero(q_meas.size());
+      return;
+    }
+    v_new = alpha_v * v + gain_v * (q_meas - q);
+    a = alpha_a * a + gain_a * (v_new - v);
+    q = q_meas, v = v_new;
+  }
+};
+
+// The drives' command delay: the torque applied is the one commanded ``delay`` ticks before.
+struct DelayLine {
+  int delay = 0;
+  MatrixXd pending;  // (delay, n), oldest first
+  bool primed = false;
+  void prime(const VectorXd &tau) {  // (the first command fills the line)
+    for (int i = 0; i < delay; ++i) pending.row(i) = tau.transpose();
+    primed = true;
+  }
+  void pass(VectorXd &tau) {  // tau in: the new command; out: the one applied now
+    if (!delay) return;
+    if (!primed) prime(tau);
+    const VectorXd oldest = pending.row(0).transpose();
+    for (int i = 0; i + 1 < delay; ++i) pending.row(i) = pending.row(i + 1);
+    pending.row(delay - 1) = tau.transpose();
+    tau = oldest;
+  }
+};
+
 class CoupledLoop {
  public:
   CoupledLoop(ChainApi &controller, ChainApi &plant, const Scalars &scalars, const Arrays &arrays,
@@ -151,37 +280,30 @@ class CoupledLoop {
     for (int axis : lin_)
       if (axis < 0 || axis > 2) throw std::invalid_argument("lin_axes must be world axes 0, 1, 2");
     need(flags.size(), 8, "flags");
-    exact_ = flags[0], quantised_ = flags[1], partly_exact_ = flags[2], closed_ = flags[3];
-    anti_windup_ = flags[4], derivative_ = flags[5], inertia_full_ = flags[6], has_friction_ = flags[7];
+    inertia_full_ = flags[6], has_friction_ = flags[7];
     period_ = get(scalars, "period");
     substeps_ = int(get(scalars, "substeps"));
     if (!(period_ > 0.0) || substeps_ < 1) throw std::invalid_argument("bad period or substeps");
     dt_ = period_ / substeps_;
     delay_ = int(get(scalars, "delay"));
     if (delay_ < 0) throw std::invalid_argument("delay must be >= 0");
+    line_.delay = delay_;
     friction_velocity_ = get(scalars, "friction_velocity");
     inverse_velocity_ = 1.0 / friction_velocity_;
-    alpha_v_ = get(scalars, "alpha_v"), alpha_a_ = get(scalars, "alpha_a");
-    gain_v_ = get(scalars, "gain_v"), gain_a_ = get(scalars, "gain_a");
-    sensor_alpha_ = get(scalars, "sensor_alpha");
+    sensor_.alpha = get(scalars, "sensor_alpha");
     const size_t n = size_t(n_), m = size_t(m_);
-    peak_ = vec(get(arrays, "peak_demand", n));
-    demand_gain_ = vec(get(arrays, "demand_gain", n));
+    drives_.peak = vec(get(arrays, "peak_demand", n));
+    drives_.gain = vec(get(arrays, "demand_gain", n));
     coulomb_ = vec(get(arrays, "coulomb", n));
     viscous_ = vec(get(arrays, "viscous", n));
-    counts_per_rad_ = vec(get(arrays, "counts_per_rad", n));
-    rad_per_count_ = vec(get(arrays, "rad_per_count", n));
-    resolution_ = vec(get(arrays, "resolution", n));
+    enc_.load(scalars, arrays, n, flags[0], flags[1], flags[2]);
     lower_ = vec(get(arrays, "lower", n));
     upper_ = vec(get(arrays, "upper", n));
-    bias_ = vec(get(arrays, "sensor_bias", m));
+    sensor_.bias = vec(get(arrays, "sensor_bias", m));
     hand_mass_ = vec(get(arrays, "hand_mass", m));
     hand_k_ = vec(get(arrays, "hand_stiffness", m));
     hand_b_ = vec(get(arrays, "hand_damping", m));
-    kp_ = vec(get(arrays, "kp", m));
-    ki_ = vec(get(arrays, "ki", m));
-    kd_ = vec(get(arrays, "kd", m));
-    limit_ = vec(get(arrays, "integral_limit", m));
+    law_.load(arrays, m, flags[3], flags[4], flags[5]);
     env_.stiffness = vec(get(arrays, "env_stiffness", m));
     env_.damping = vec(get(arrays, "env_damping", m));
     if (m_ != 5 || n_lin_ != 2 || lin_[0] != 0 || lin_[1] != 1)
@@ -192,11 +314,10 @@ class CoupledLoop {
                           &env_.phi_bc};
     for (int i = 0; i < 17; ++i) *fields[i] = path[i];
     // state and work buffers
-    q_ = v_ = a_ = est_q_ = est_v_ = est_a_ = VectorXd::Zero(n_);
-    reading_ = sensor_ = integral_ = previous_ = VectorXd::Zero(m_);
-    pending_ = MatrixXd::Zero(std::max(delay_, 1), n_);
+    q_ = v_ = a_ = VectorXd::Zero(n_);
+    reading_ = sensor_.state = VectorXd::Zero(m_);
+    line_.pending = MatrixXd::Zero(delay_, n_);
     lhs_ = MatrixXd::Zero(n_, n_);
-    reset_law();
   }
 
   int n_ind() const { return n_; }
@@ -211,8 +332,8 @@ class CoupledLoop {
     need(v.size(), n_, "v");
     need(a.size(), n_, "a");
     q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
-    reset_law();
-    has_reading_ = saturated_ = pending_primed_ = false;
+    law_.reset();
+    has_reading_ = saturated_ = line_.primed = false;
     cached_ = mass_valid_ = false;
   }
 
@@ -220,9 +341,10 @@ class CoupledLoop {
   // estimator started, its q, v, a, has reading, reading, has sensor state, sensor state,
   // saturated, pending primed, pending (delay * n), integral, has previous error, previous error).
   nb::tuple get_state() const {
-    return nb::make_tuple(list(q_), list(v_), list(a_), est_started_, list(est_q_), list(est_v_), list(est_a_),
-                          has_reading_, list(reading_), has_sensor_, list(sensor_), saturated_, pending_primed_,
-                          list(pending_flat()), list(integral_), has_previous_, list(previous_));
+    return nb::make_tuple(list(q_), list(v_), list(a_), enc_.started, list(enc_.q), list(enc_.v), list(enc_.a),
+                          has_reading_, list(reading_), sensor_.started, list(sensor_.state), saturated_,
+                          line_.primed, list(pending_flat()), list(law_.integral), law_.has_previous,
+                          list(law_.previous));
   }
 
   void set_state(CArr q, CArr v, CArr a, bool est_started, CArr est_q, CArr est_v, CArr est_a, bool has_reading,
@@ -232,18 +354,18 @@ class CoupledLoop {
     for (const CArr *x : {&reading, &sensor, &integral, &previous}) need(x->size(), m_, "task state");
     need(pending.size(), size_t(delay_ * n_), "pending");
     q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
-    est_started_ = est_started;
-    est_q_ = CMapVec(est_q.data(), n_), est_v_ = CMapVec(est_v.data(), n_), est_a_ = CMapVec(est_a.data(), n_);
+    enc_.started = est_started;
+    enc_.q = CMapVec(est_q.data(), n_), enc_.v = CMapVec(est_v.data(), n_), enc_.a = CMapVec(est_a.data(), n_);
     has_reading_ = has_reading;
     reading_ = CMapVec(reading.data(), m_);
-    has_sensor_ = has_sensor;
-    sensor_ = CMapVec(sensor.data(), m_);
+    sensor_.started = has_sensor;
+    sensor_.state = CMapVec(sensor.data(), m_);
     saturated_ = saturated;
-    pending_primed_ = pending_primed;
-    for (int i = 0; i < delay_; ++i) pending_.row(i) = CMapVec(pending.data() + i * n_, n_).transpose();
-    integral_ = CMapVec(integral.data(), m_);
-    has_previous_ = has_previous;
-    previous_ = CMapVec(previous.data(), m_);
+    line_.primed = pending_primed;
+    for (int i = 0; i < delay_; ++i) line_.pending.row(i) = CMapVec(pending.data() + i * n_, n_).transpose();
+    law_.integral = CMapVec(integral.data(), m_);
+    law_.has_previous = has_previous;
+    law_.previous = CMapVec(previous.data(), m_);
     cached_ = mass_valid_ = false;
   }
 
@@ -340,36 +462,18 @@ class CoupledLoop {
   static std::vector<double> list(const VectorXd &x) { return std::vector<double>(x.data(), x.data() + x.size()); }
   VectorXd pending_flat() const {
     VectorXd out(delay_ * n_);
-    for (int i = 0; i < delay_; ++i) out.segment(i * n_, n_) = pending_.row(i).transpose();
+    for (int i = 0; i < delay_; ++i) out.segment(i * n_, n_) = line_.pending.row(i).transpose();
     return out;
-  }
-
-  void reset_law() {  // ClosedLoopController.reset
-    integral_.setZero(m_);
-    has_previous_ = false;
   }
 
   // JointEstimator.update: the encoders' (q, v, a) of the device's (q_, v_, a_) into q_e_, v_e_, a_e_.
   void estimate() {
-    if (exact_) {
+    if (enc_.exact) {
       q_e_ = q_, v_e_ = v_, a_e_ = a_;
       return;
     }
-    q_meas_ = q_;
-    if (quantised_)
-      for (int i = 0; i < n_; ++i) {  // np.round: to the nearest, ties to even
-        const double measured = std::nearbyint(q_[i] * counts_per_rad_[i]) * rad_per_count_[i];
-        q_meas_[i] = (partly_exact_ && !(resolution_[i] > 0.0)) ? q_[i] : measured;
-      }
-    if (!est_started_) {
-      est_started_ = true;
-      est_q_ = q_meas_, est_v_.setZero(n_), est_a_.setZero(n_);
-    } else {
-      v_new_ = alpha_v_ * est_v_ + gain_v_ * (q_meas_ - est_q_);
-      est_a_ = alpha_a_ * est_a_ + gain_a_ * (v_new_ - est_v_);
-      est_q_ = q_meas_, est_v_ = v_new_;
-    }
-    q_e_ = est_q_, v_e_ = est_v_, a_e_ = est_a_;
+    enc_.update(q_);
+    q_e_ = enc_.q, v_e_ = enc_.v, a_e_ = enc_.a;
   }
 
   // CoupledLoop.tick: encoders, the controller's state, the law (OpenLoopController.command /
@@ -383,45 +487,15 @@ class CoupledLoop {
       reading_ = f_cmd_des_;
       has_reading_ = true;
     }
-    if (closed_) {
-      error_ = f_cmd_des_ - reading_;
-      if (!(anti_windup_ && saturated_))
-        for (int i = 0; i < m_; ++i)
-          integral_[i] = std::min(std::max(integral_[i] + ki_[i] * period_ * error_[i], -limit_[i]), limit_[i]);
-      f_in_ = f_cmd_des_ + kp_.cwiseProduct(error_) + integral_;
-      if (derivative_) {
-        const VectorXd &previous = has_previous_ ? previous_ : error_;
-        for (int i = 0; i < m_; ++i) f_in_[i] += kd_[i] * (error_[i] - previous[i]) / period_;
-      }
-      previous_ = error_;
-      has_previous_ = true;
-    } else {
-      f_in_ = f_cmd_des_;
-    }
+    law_.command(f_cmd_des_, f_cmd_des_, reading_, saturated_, period_, f_in_);
     if (inertia_full_)
       a_ff_ = a_e_;
     else
       a_ff_.setZero(n_);
-    ctrl_.api_inverse_dynamics(cst_, a_ff_, tau_cmd_);
-    tau_cmd_.noalias() += cst_.jac.transpose() * f_in_;
-    bool hit = false;
-    for (int i = 0; i < n_; ++i) {
-      const double clipped = std::min(std::max(tau_cmd_[i], -peak_[i]), peak_[i]);
-      hit = hit || clipped != tau_cmd_[i];
-      tau_cmd_[i] = demand_gain_[i] * clipped;
-    }
-    saturated_ = hit;
-    if (delay_) {  // the drives apply the command of ``delay`` ticks before (the first until then)
-      if (!pending_primed_) {
-        for (int i = 0; i < delay_; ++i) pending_.row(i) = tau_cmd_.transpose();
-        pending_primed_ = true;
-      }
-      tau_applied_ = pending_.row(0).transpose();
-      for (int i = 0; i + 1 < delay_; ++i) pending_.row(i) = pending_.row(i + 1);
-      pending_.row(delay_ - 1) = tau_cmd_.transpose();
-    } else {
-      tau_applied_ = tau_cmd_;
-    }
+    ctrl_.api_inverse_dynamics(cst_, a_ff_, tau_applied_);
+    tau_applied_.noalias() += cst_.jac.transpose() * f_in_;
+    saturated_ = drives_.apply(tau_applied_);
+    line_.pass(tau_applied_);
     return OK;
   }
 
@@ -544,49 +618,138 @@ class CoupledLoop {
     if (!terms(q, v)) return PLANT_CLOSURE;
     if ((status = acceleration(v, period_, true, acc_, &wrench_))) return status;
     q_ = q, v_ = v, a_ = acc_;
-    // ForceSensor.read (its filter state is apart from the law's reading, which the first tick
-    // sets to F_des)
-    raw_ = wrench_ + bias_;
-    if (white) raw_ += CMapVec(white, m_);
-    if (!has_sensor_ || sensor_alpha_ == 0.0)
-      sensor_ = raw_;
-    else
-      sensor_ = sensor_alpha_ * (sensor_ - raw_) + raw_;
-    has_sensor_ = has_reading_ = true;
-    reading_ = sensor_;
+    // the sensor (its filter state is apart from the law's reading, which the first tick sets to F_des)
+    reading_ = sensor_.read(wrench_, white);
+    has_reading_ = true;
     return OK;
   }
 
   ChainApi &ctrl_, &plant_;
   std::vector<int> lin_;
   int n_ = 0, m_ = 0, n_lin_ = 0, n_rot_ = 0, substeps_ = 1, delay_ = 0;
-  bool exact_ = true, quantised_ = true, partly_exact_ = false, closed_ = false, anti_windup_ = true;
-  bool derivative_ = false, inertia_full_ = true, has_friction_ = false;
+  bool inertia_full_ = true, has_friction_ = false;
   double period_ = 0, dt_ = 0, friction_velocity_ = 1, inverse_velocity_ = 1;
-  double alpha_v_ = 0, alpha_a_ = 0, gain_v_ = 0, gain_a_ = 0, sensor_alpha_ = 0;
-  VectorXd peak_, demand_gain_, coulomb_, viscous_, counts_per_rad_, rad_per_count_, resolution_, lower_, upper_;
-  VectorXd bias_, hand_mass_, hand_k_, hand_b_, kp_, ki_, kd_, limit_;
+  VectorXd coulomb_, viscous_, lower_, upper_;
+  VectorXd hand_mass_, hand_k_, hand_b_;
   Environment env_;
+  ForceLaw law_;
+  DriveModel drives_;
+  SensorModel sensor_;
+  DelayLine line_;
+  Encoders enc_;
   // the loop's state
-  VectorXd q_, v_, a_, est_q_, est_v_, est_a_, reading_, sensor_, integral_, previous_;
-  MatrixXd pending_;
-  bool est_started_ = false, has_reading_ = false, has_sensor_ = false, saturated_ = false, pending_primed_ = false;
-  bool has_previous_ = false;
+  VectorXd q_, v_, a_, reading_;
+  bool has_reading_ = false, saturated_ = false;
   // work
   ChainState cst_, pst_;
   bool cached_ = false, mass_valid_ = false;
   VectorXd cache_q_, cache_v_, mass_q_;
-  VectorXd q_meas_, v_new_, q_e_, v_e_, a_e_, v_task_, f_cmd_des_, error_, f_in_, a_ff_, tau_cmd_, tau_applied_;
-  VectorXd ref_p_, ref_p_next_, ref_v_, ref_v_next_, x_err_, v_ref_, spring_, gyro_, force_, rhs_, acc_, raw_;
+  VectorXd q_e_, v_e_, a_e_, v_task_, f_cmd_des_, f_in_, a_ff_, tau_applied_;
+  VectorXd ref_p_, ref_p_next_, ref_v_, ref_v_next_, x_err_, v_ref_, spring_, gyro_, force_, rhs_, acc_;
   VectorXd f_user_, f_des_, wrench_, h_;
   RowMat3 ref_r_;
   MatrixXd mass_, lhs_;
   Eigen::PartialPivLU<MatrixXd> lu_;
 };
 
+// runner._run_replay's force loop, tick by tick, on the terms precomputed along the replayed
+// motion (N samples, n joints, m task axes): J^-T of the device (N, m, n), the torque its own
+// dynamics and friction take (N, n), the law's model torque M_ind a + h_ind (N, n), its J^T
+// (N, n, m) and F_des at the estimates (N, m); the sensor's white noise per reading (N + 1, m:
+// the last is unused with the hold). Fills F_T, the reading (N, m), the applied torque (N, n)
+// and the saturation (N).
+void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, CArr noise, bool noisy,
+            const Scalars &scalars, const Arrays &arrays, const std::vector<int> &flags, Arr f_user, Arr f_sensor,
+            Arr tau_out, BoolArr saturated) {
+  if (tau_model.ndim() != 2 || f_des.ndim() != 2) throw std::invalid_argument("tau_model and f_des must be 2-D");
+  const size_t N = tau_model.shape(0), n = tau_model.shape(1), m = f_des.shape(1);
+  need(f_des.shape(0), N, "f_des");
+  need(jac_inv_t.size(), N * m * n, "jac_inv_t");
+  need(taken.size(), N * n, "taken");
+  need(jac_t.size(), N * n * m, "jac_t");
+  need(noise.size(), (N + 1) * m, "noise");
+  need(f_user.size(), N * m, "f_user");
+  need(f_sensor.size(), N * m, "f_sensor");
+  need(tau_out.size(), N * n, "tau");
+  need(saturated.size(), N, "saturated");
+  need(flags.size(), 4, "flags");
+  if (N == 0) return;
+  ForceLaw law;
+  law.load(arrays, m, flags[0], flags[1], flags[2]);
+  const bool hold = flags[3];
+  DriveModel drives{vec(get(arrays, "peak_demand", n)), vec(get(arrays, "demand_gain", n))};
+  SensorModel sensor;
+  sensor.bias = vec(get(arrays, "sensor_bias", m));
+  sensor.alpha = get(scalars, "sensor_alpha");
+  DelayLine line;
+  line.delay = int(get(scalars, "delay"));
+  line.pending = MatrixXd::Zero(line.delay, Eigen::Index(n));
+  const double period = get(scalars, "period");
+  using CRow = Eigen::Map<const haptic::RowMatrix>;
+  const Eigen::Index ni = Eigen::Index(n), mi = Eigen::Index(m);
+  auto row = [](const CArr &x, size_t k, Eigen::Index size) { return CMapVec(x.data() + k * size, size); };
+  auto jit = [&](size_t k) { return CRow(jac_inv_t.data() + k * m * n, mi, ni); };
+  size_t draw = 0;
+  auto white = [&]() { return noisy ? noise.data() + (draw++) * m : nullptr; };
+  VectorXd tau(ni), wrench(mi), reading(mi), f_in(mi);
+  // the device starts with the open-loop command of the first sample (no error yet); without the
+  // hold, the first tick's reading (the previous sample's) is of that command too
+  tau = row(tau_model, 0, ni);
+  tau.noalias() += CRow(jac_t.data(), ni, mi) * row(f_des, 0, mi);
+  bool sat = drives.apply(tau);
+  if (!hold) {
+    wrench.noalias() = jit(0) * (tau - row(taken, 0, ni));
+    reading = sensor.read(wrench, white());
+  }
+  line.prime(tau);
+  for (size_t k = 0; k < N; ++k) {
+    const VectorXd fd = row(f_des, k, mi);
+    if (hold) {  // the wrench at t_k comes from the command held since t_(k-1)
+      wrench.noalias() = jit(k) * (tau - row(taken, k, ni));
+      reading = sensor.read(wrench, white());
+      law.command(fd, fd, reading, sat, period, f_in);
+    } else {  // the reading is the previous sample's: compare it with that sample's F_des
+      law.command(fd, row(f_des, k ? k - 1 : 0, mi), reading, sat, period, f_in);
+    }
+    tau = row(tau_model, k, ni);
+    tau.noalias() += CRow(jac_t.data() + k * n * m, ni, mi) * f_in;
+    sat = drives.apply(tau);
+    line.pass(tau);
+    if (!hold) {
+      wrench.noalias() = jit(k) * (tau - row(taken, k, ni));
+      reading = sensor.read(wrench, white());
+    }
+    MapVec(f_user.data() + k * m, mi) = wrench;
+    MapVec(f_sensor.data() + k * m, mi) = reading;
+    MapVec(tau_out.data() + k * n, ni) = tau;
+    saturated.data()[k] = sat;
+  }
+}
+
+// JointEstimator.along (not exact): the encoders' estimates along N samples of the true angles
+// (N, n) from a fresh start into q_out, v_out, a_out (N, n).
+void estimate_along(CArr q_true, const Scalars &scalars, const Arrays &arrays, const std::vector<int> &flags, Arr q_out,
+                    Arr v_out, Arr a_out) {
+  if (q_true.ndim() != 2) throw std::invalid_argument("q must be (N, n)");
+  const size_t N = q_true.shape(0), n = q_true.shape(1);
+  need(flags.size(), 2, "flags");
+  for (const Arr *x : {&q_out, &v_out, &a_out}) need(x->size(), N * n, "estimate");
+  Encoders enc;
+  enc.load(scalars, arrays, n, false, flags[0], flags[1]);
+  const Eigen::Index ni = Eigen::Index(n);
+  for (size_t k = 0; k < N; ++k) {
+    enc.update(CMapVec(q_true.data() + k * n, ni));
+    MapVec(q_out.data() + k * n, ni) = enc.q;
+    MapVec(v_out.data() + k * n, ni) = enc.v;
+    MapVec(a_out.data() + k * n, ni) = enc.a;
+  }
+}
+
 }  // namespace
 
 void bind_loop(nb::module_ &m) {
+  m.def("estimate_along", &estimate_along);
+  m.def("replay", &replay);
   nb::class_<CoupledLoop>(m, "CoupledLoop")
       .def(nb::init<ChainApi &, ChainApi &, const Scalars &, const Arrays &, const std::vector<int> &,
                     const std::vector<int> &>(),

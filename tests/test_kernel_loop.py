@@ -266,3 +266,51 @@ def test_options_the_kernel_does_not_cover_run_the_python_loop(monkeypatch):
     monkeypatch.setattr(CoupledLoop, "step", refuse)
     result = simulate(SimulationConfig().replace(base))
     assert np.all(np.isfinite(result.loops["closed_loop"].f_user))
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{}, {"device": {"zero_order_hold": False, "delay": 2}, "controller": {"kd": 2e-4, "integral_limit": 0.05}},
+     {"sensor": {"noise": [0.0] * 5, "bandwidth": float("inf")}, "device": {"saturation": False}}],
+    ids=["defaults", "no hold, delay 2, PID, clamp", "ideal sensor"],
+)
+def test_replay_force_loop_equals_the_python_loop(overrides, monkeypatch):
+    """A 2 s replay of both laws: the compiled force loop gives the Python loop's wrenches,
+    readings, torques and saturation."""
+    config = SimulationConfig().replace({"session": {"duration": 2.0}, **overrides})
+    compiled = simulate(config, mech=Mechanism.default())
+    monkeypatch.setattr(runner, "replay_force_loop", lambda *args: None)
+    reference = simulate(config, mech=Mechanism.default())
+    for name, loop in compiled.loops.items():
+        ref = reference.loops[name]
+        for field in ("f_des", "f_user", "f_sensor"):
+            np.testing.assert_allclose(getattr(loop, field), getattr(ref, field), rtol=0, atol=1e-12,
+                                       err_msg=f"{name} {field}")
+        np.testing.assert_allclose(loop.tau, ref.tau, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(loop.saturated, ref.saturated)
+    assert np.abs(reference.loops["closed_loop"].f_user).max() > 0.1
+
+
+@pytest.mark.parametrize("counts", [(2000.0, 2000.0, 4096.0, 4096.0, 4096.0), (2000.0, 0.0, 4096.0, 0.0, 4096.0)])
+@pytest.mark.parametrize("quantise", [True, False])
+def test_compiled_encoder_estimates_equal_the_python_filters(counts, quantise):
+    """estimates_along (the compiled JointEstimator.update recursion) against JointEstimator.along
+    (scipy's lfilter) and against update() sample by sample, quantised or not, partly exact."""
+    from haptic_pin.simulation.config import EncoderConfig
+    from haptic_pin.simulation.device import JointEstimator
+    from haptic_pin.simulation.kernel_loop import estimates_along
+
+    traj = _Setup(_config({"session": {"duration": 0.5}})).traj
+    ratio = np.array([10.0, 10.0, 5.0, 5.0, 5.0])
+    make = lambda: JointEstimator(EncoderConfig(counts_per_rev=counts), ratio, 1e-3, quantise)  # noqa: E731
+    compiled, lfilter, stepped = make(), make(), make()
+    got = estimates_along(compiled, traj.q, traj.v, traj.a)
+    want = lfilter.along(traj.q, traj.v, traj.a)
+    steps = np.array([np.concatenate(stepped.update(*x)) for x in zip(traj.q, traj.v, traj.a)])
+    for i, (x, y) in enumerate(zip(got, want)):
+        scale = np.abs(y).max()
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-14 * scale)
+        np.testing.assert_allclose(x, steps[:, 5 * i : 5 * i + 5], rtol=0, atol=1e-14 * scale)
+    for name in ("q", "v", "a"):
+        np.testing.assert_array_equal(getattr(compiled, name), getattr(stepped, name))
+    assert np.abs(got[2]).max() > 0.1

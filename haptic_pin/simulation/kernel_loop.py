@@ -38,7 +38,7 @@ from ..taskspace import TASK_AXES
 from .coupled import CoupledLoop, Hand
 from .device import Drives, ForceSensor, JointEstimator
 
-__all__ = ["CompiledLoop", "compiled_loop", "unsupported"]
+__all__ = ["CompiledLoop", "compiled_loop", "estimates_along", "replay_force_loop", "unsupported"]
 
 # the kernel's statuses (src/loop.cpp)
 _CONTROLLER_CLOSURE, _PLANT_CLOSURE, _LIMITS, _SINGULAR, _BAD_INPUT = 1, 2, 3, 4, 5
@@ -48,14 +48,11 @@ _LIN_AXES = [0, 1]  # the task's translations: world x, y (TASK_AXES), then the 
 def unsupported(loop: CoupledLoop, environment) -> str | None:
     """Why ``loop`` (with this virtual environment) cannot run compiled, or None when it can."""
     controller = loop.controller
-    if _compiled is None:
-        return "the compiled kernel is not available"
-    if not isinstance(controller.mech.chain, KernelChain) or not isinstance(loop.true_mech.chain, KernelChain):
+    reason = _unsupported_law(controller)
+    if reason is not None:
+        return reason
+    if not isinstance(loop.true_mech.chain, KernelChain):
         return "the Python backend"
-    if type(controller) not in (OpenLoopController, ClosedLoopController):
-        return f"the law {type(controller).__name__}"
-    if controller.passivity is not None:
-        return "the passivity layer"
     if controller.observer is not None or controller.gains.inertia not in ("full", "none"):
         return f'inertia "{controller.gains.inertia}"'
     if controller.torque_compensation is not None:
@@ -69,6 +66,92 @@ def unsupported(loop: CoupledLoop, environment) -> str | None:
     if tuple(TASK_AXES) != ("x", "y", "rx", "ry", "rz") or controller.mech.n_ind != len(TASK_AXES):
         return "task axes other than the paper's"
     return None
+
+
+def _unsupported_law(controller) -> str | None:
+    """Why the law's force loop cannot run compiled (None: it can)."""
+    if _compiled is None:
+        return "the compiled kernel is not available"
+    if not isinstance(controller.mech.chain, KernelChain):
+        return "the Python backend"
+    if type(controller) not in (OpenLoopController, ClosedLoopController):
+        return f"the law {type(controller).__name__}"
+    if controller.passivity is not None:
+        return "the passivity layer"
+    return None
+
+
+def _law_arrays(controller, m: int) -> tuple[dict, list]:
+    """The law's gains for the kernel ({name: list}) and its flags [closed, anti-windup, derivative]."""
+    closed = isinstance(controller, ClosedLoopController)
+    if closed:
+        kp, ki, kd, limit = controller._kp, controller._ki, controller._kd, controller.limit
+    else:
+        kp = ki = kd = limit = np.zeros(m)
+    arrays = {"kp": kp, "ki": ki, "kd": kd, "integral_limit": np.broadcast_to(limit, (m,))}
+    flags = [closed, closed and controller.gains.anti_windup, closed and bool(controller.gains.kd)]
+    return arrays, flags
+
+
+def _lists(arrays: dict) -> dict:
+    return {k: [float(x) for x in np.ravel(v)] for k, v in arrays.items()}
+
+
+def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: float, hold: bool, plant, estimates):
+    """``runner._run_replay``'s force loop in one compiled call, on the terms precomputed along
+    the motion (``plant``: J^-T, the torque the device takes, F_des; ``estimates``: the law's
+    model torque, J^T, F_des): (F_T (N, 5), the readings (N, 5), the applied torque (N, n_ind),
+    saturated (N,)), or None when the law is not covered (a passivity layer, a law of another
+    class, the Python backend: the Python loop runs). The sensor's noise is drawn from ``sensor``
+    beforehand (the stream the Python loop reads)."""
+    if _unsupported_law(controller) is not None or type(drives) is not Drives or type(sensor) is not ForceSensor:
+        return None
+    c = np.ascontiguousarray
+    tau_model, f_des = c(estimates.tau_model, dtype=np.float64), c(estimates.f_des, dtype=np.float64)
+    n, m = tau_model.shape[0], f_des.shape[1]
+    draws = n + (not hold)
+    noise = np.zeros((n + 1, m))
+    if sensor._noisy:
+        noise[:draws] = sensor.white(draws)
+    law, flags = _law_arrays(controller, m)
+    arrays = _lists({"peak_demand": drives._peak_demand, "demand_gain": drives._demand_gain,
+                     "sensor_bias": np.broadcast_to(sensor.bias, (m,)), **law})
+    scalars = {"period": period, "delay": drives.delay, "sensor_alpha": sensor.alpha}
+    f_user, f_sensor = np.empty((n, m)), np.empty((n, m))
+    tau, saturated = np.empty_like(tau_model), np.zeros(n, dtype=bool)
+    controller.reset()
+    _compiled.replay(
+        c(plant.jac_inv_t, dtype=np.float64), c(plant.tau_taken, dtype=np.float64), tau_model,
+        c(estimates.jac_t, dtype=np.float64), f_des, noise, sensor._noisy, scalars, arrays,
+        [int(bool(x)) for x in (*flags, hold)], f_user, f_sensor, tau, saturated,
+    )
+    return f_user, f_sensor, tau, saturated
+
+
+def _encoder_arrays(est: JointEstimator) -> tuple[dict, dict]:
+    """The encoders' constants for the kernel: ({name: value}, {name: list})."""
+    scalars = {"alpha_v": est.alpha_v, "alpha_a": est.alpha_a, "gain_v": est._gain_v, "gain_a": est._gain_a}
+    arrays = {"counts_per_rad": est._counts_per_rad, "rad_per_count": est._rad_per_count,
+              "resolution": est.resolution}
+    return scalars, _lists(arrays)
+
+
+def estimates_along(estimator: JointEstimator, q: np.ndarray, v: np.ndarray, a: np.ndarray):
+    """:meth:`JointEstimator.along <haptic_pin.simulation.device.JointEstimator.along>` compiled
+    (the same recursion as its ``update``, without importing scipy.signal): the estimates (q, v,
+    a) along the motion (shapes (N, n_ind)), the estimator left as after the last sample; None
+    without the compiled kernel."""
+    if _compiled is None or type(estimator) is not JointEstimator:
+        return None
+    if estimator.exact:
+        return q, v, a
+    q = np.ascontiguousarray(q, dtype=np.float64)
+    out = tuple(np.empty_like(q) for _ in range(3))
+    scalars, arrays = _encoder_arrays(estimator)
+    _compiled.estimate_along(q, scalars, arrays, [int(estimator.quantised), int(estimator._partly_exact)], *out)
+    if len(q):
+        estimator.q, estimator.v, estimator.a = (x[-1].copy() for x in out)
+    return out
 
 
 def compiled_loop(loop: CoupledLoop, environment) -> CompiledLoop | None:
@@ -95,56 +178,43 @@ class CompiledLoop:
             raise ValueError(f"this loop runs in Python only: {reason}")
         self.loop = loop
         controller, drives, est, sensor, hand = loop.controller, loop.drives, loop.estimator, loop.sensor, loop.hand
-        closed = isinstance(controller, ClosedLoopController)
         n, m = loop.n, len(TASK_AXES)
-        if closed:
-            kp, ki, kd = controller._kp, controller._ki, controller._kd
-            limit = controller.limit
-        else:
-            kp = ki = kd = limit = np.zeros(m)
+        law, law_flags = _law_arrays(controller, m)
+        closed = law_flags[0]
         path = environment.path
         geometry = list(path._geometry) + [float(path.angles[1])]
+        encoder_scalars, encoder_arrays = _encoder_arrays(est)
         scalars = {
             "period": loop.period,
             "substeps": loop.substeps,
             "delay": loop.delay,
             "friction_velocity": drives.friction_velocity,
-            "alpha_v": est.alpha_v,
-            "alpha_a": est.alpha_a,
-            "gain_v": est._gain_v,
-            "gain_a": est._gain_a,
             "sensor_alpha": sensor.alpha,
+            **encoder_scalars,
         }
         arrays = {
             "peak_demand": drives._peak_demand,
             "demand_gain": drives._demand_gain,
             "coulomb": drives.coulomb,
             "viscous": drives.viscous,
-            "counts_per_rad": est._counts_per_rad,
-            "rad_per_count": est._rad_per_count,
-            "resolution": est.resolution,
+            **encoder_arrays,
             "lower": loop.true_mech.lower_limits,
             "upper": loop.true_mech.upper_limits,
             "sensor_bias": np.broadcast_to(sensor.bias, (m,)),
             "hand_mass": hand.mass,
             "hand_stiffness": hand.stiffness,
             "hand_damping": hand.damping,
-            "kp": kp,
-            "ki": ki,
-            "kd": kd,
-            "integral_limit": np.broadcast_to(limit, (m,)),
             "env_stiffness": environment._gains[0],
             "env_damping": environment._gains[1],
             "path": geometry,
+            **law,
         }
-        arrays = {k: [float(x) for x in np.ravel(v)] for k, v in arrays.items()}
+        arrays = _lists(arrays)
         flags = [
             est.exact,
             est.quantised,
             est._partly_exact,
-            closed,
-            closed and controller.gains.anti_windup,
-            closed and bool(controller.gains.kd),
+            *law_flags,
             controller.gains.inertia == "full",
             drives.has_friction,
         ]

@@ -45,7 +45,7 @@ from .checks import check_memory, warn_run
 from .config import SimulationConfig, laws_of
 from .coupled import CoupledLoop, Hand, HandReference
 from .device import Drives, ForceSensor, JointEstimator
-from .kernel_loop import compiled_loop
+from .kernel_loop import compiled_loop, estimates_along, replay_force_loop
 from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
 
 __all__ = ["LoopResult", "SimulationResult", "simulate"]
@@ -157,7 +157,8 @@ class _Estimates:
     def __init__(self, controller: OpenLoopController, config: SimulationConfig, plant: _Plant, traj, progress):
         mech = controller.mech
         estimator = JointEstimator(config.encoder, plant.drives.ratio, 1.0 / config.rate)
-        q_e, v_e, a_e = estimator.along(traj.q, traj.v, traj.a)
+        estimates = estimates_along(estimator, traj.q, traj.v, traj.a) if mech.backend == "kernel" else None
+        q_e, v_e, a_e = estimates if estimates is not None else estimator.along(traj.q, traj.v, traj.a)
         # what the law compensates the inertia for (its Kalman filter runs on the angles alone)
         a_ff = (
             controller.observer.along(q_e)
@@ -338,6 +339,12 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
     force_command = controller.force_command
     layer = controller.passivity
+    compiled = replay_force_loop(controller, drives, sensor, period, hold, plant, estimates)
+    if compiled is not None:  # (None: a law or option only the Python loop covers)
+        f_user, f_sensor, tau_out, saturated = compiled
+        if progress is not None:
+            progress(n)
+        return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet); without
     # the hold, the first tick's reading (the previous sample's) is of that command too
