@@ -37,6 +37,12 @@ def test_writes_every_file(folder):
     assert data["open_loop_f_user"].shape == (1501, 5)
     header = (folder / "timeseries_open_loop.csv").read_text().splitlines()[0]
     assert header.startswith("t,x,y,rx,ry,rz,q_motor_left")
+    table = np.loadtxt(folder / "timeseries_open_loop.csv", delimiter=",", skiprows=1)  # every number exact
+    columns = header.split(",")
+    assert table.shape == (1501, len(columns))
+    np.testing.assert_array_equal(table[:, columns.index("t")], data["time"])
+    f_user = table[:, [columns.index(f"f_user_{a}") for a in ("fx", "fy")]]
+    np.testing.assert_array_equal(f_user, data["open_loop_f_user"][:, :2])
 
 
 def test_summary_repeats_the_run(folder, tmp_path):

@@ -1,5 +1,6 @@
 """Figures of a force-control run, matching the paper's Figs. 5, 6, 7, 8 and 10 (matplotlib;
-each function returns a new Figure; nothing is shown)."""
+each function returns a new Figure; nothing is shown). The margins are fixed for the fixed
+figure sizes (``tight_layout`` measured every label again and took a third of the writing time)."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ def plot_path(result):
     ax.set_aspect("equal")
     ax.set_title("Testing session: tool path and desired path (Fig. 5)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.93)
     return fig
 
 
@@ -45,7 +46,7 @@ def plot_actuator_angles(result, joint_names):
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title("Actuator-space histories of the session (Fig. 6)")
-    fig.tight_layout()
+    _stacked_margins(fig)
     return fig
 
 
@@ -65,8 +66,14 @@ def _per_axis(time, series, title, ylabel_suffix="", bands=None, band_label=None
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(title)
-    fig.tight_layout()
+    _stacked_margins(fig)
     return fig
+
+
+def _stacked_margins(fig) -> None:
+    """Room for two-line axis labels on the left, the title on top, the time axis below."""
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.13, right=0.98, bottom=0.45 / height, top=1.0 - 0.35 / height, hspace=0.15)
 
 
 def plot_desired_forces(result):
