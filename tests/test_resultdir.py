@@ -187,7 +187,7 @@ def test_no_space_through_the_command(tmp_path, monkeypatch):
     def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(np, "savez_compressed", full)
+    monkeypatch.setattr(np, "savez", full)
     out = tmp_path / "run"
     result = invoke("simulate", "--duration", "0.6", "--no-plots", "--out", str(out))
     assert result.exit_code == 1
