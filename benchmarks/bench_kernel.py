@@ -1,16 +1,27 @@
-"""The compiled kernel against the Python backend, per call and per session (a table, not a test).
+"""The compiled kernel against the Python backend, per call, per tick, per session and for the
+whole ``haptic simulate`` (a table, not a test).
 
     python benchmarks/bench_kernel.py
 
 Targets (issue 10, kernel called from Python): inverse_dynamics along a 1 kHz path <= 4 us
 (<= 4 x one pin.rnea call from Python, timed in the same run); task_dynamics <= 6 us; a
 closed-loop tick one state at a time <= 10 us; a 10 s coupled session with preparation <= 0.5 s
-(<= 1/8 of the Python backend); a 10 s replay of both laws with preparation <= 0.3 s.
+(<= 1/8 of the Python backend); a 10 s replay of both laws with preparation <= 0.3 s;
+``haptic simulate`` (process start to exit, figures and files written) <= 2.5 s.
+
+The tick: the Python tick (encoders, chain state, law, drives, sensor model) on each backend, and
+the compiled per-tick entry (``CompiledLoop.tick_at``: encoders, state, law, drives; the reading
+is its input). Timings on a shared machine are noisy: the load average is printed beside them.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -18,56 +29,113 @@ from bench_mechanism import along_path, median_us
 from bench_simulation import tick_costs
 
 from haptic_pin import Mechanism
+from haptic_pin.control import ClosedLoopController
+from haptic_pin.environment import FULL_SCALE
+from haptic_pin.session import generate_session
 from haptic_pin.simulation import SimulationConfig, simulate
+from haptic_pin.simulation.coupled import CoupledLoop, Hand
+from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
+from haptic_pin.simulation.kernel_loop import CompiledLoop
 
 BACKENDS = ("kernel", "python")
+HAPTIC = Path(sys.executable).with_name("haptic")
 
 
 def per_call(backend: str) -> dict:
     """Median us per call along a 1 kHz path (each call at the next sample, warm-started)."""
     mech = Mechanism.default(backend=backend)
     q_ind, v_ind, a_ind, along = along_path(mech)
-
     return {
         "loop closure": median_us(along(lambda x: mech.chain.close(x))),
         "chain.state (no Jdot v)": median_us(along(lambda x: mech.chain.state(x, v_ind, False))),
         "inverse_dynamics": median_us(along(lambda x: mech.inverse_dynamics(x, v_ind, a_ind))),
         "task_dynamics": median_us(along(lambda x: mech.task_dynamics(x, v_ind))),
-        "closed-loop tick": tick_costs(2000, backend=backend)["tick"],
     }
 
 
-def session_seconds(mode: str, backend: str, repeat: int = 2) -> float:
-    """Best wall time [s] of a 10 s session (both laws in replay, closed loop coupled), with
+def compiled_tick_us(n: int = 3000) -> float:
+    """Median us of ``CompiledLoop.tick_at`` (the default closed loop, quantised encoders) along
+    a real session, one state at a time, the reading of the sensor given."""
+    config = SimulationConfig()
+    mech = Mechanism.default()
+    traj = generate_session(n / 1000.0 + 0.5, 1000.0, seed=0).joint_trajectory(mech.clone())
+    controller = ClosedLoopController(mech.clone(), config.environment, config.controller, FULL_SCALE)
+    drives = Drives(mech.actuators, config.device)
+    estimator = JointEstimator(config.encoder, drives.ratio, 1e-3)
+    sensor = ForceSensor(config.sensor, 1e-3, np.random.default_rng(0))
+    loop = CoupledLoop(controller, mech.with_mass_scale(1.1), drives, estimator, sensor, Hand.from_config(config.hand),
+                       1e-3, 1)
+    loop.start(traj.q[0], traj.v[0], traj.a[0])
+    compiled = CompiledLoop(loop, config.environment)
+    out, reading = np.empty(5), np.zeros(5)
+    clock, samples = time.perf_counter, []
+    for k in range(n):
+        q, v, a = traj.q[k], traj.v[k], traj.a[k]
+        t0 = clock()
+        compiled.tick_at(q, v, a, reading, out)
+        samples.append(clock() - t0)
+    return 1e6 * float(np.median(samples))
+
+
+def session_seconds(mode: str, backend: str, repeat: int = 3) -> float:
+    """Median wall time [s] of a 10 s session (both laws in replay, closed loop coupled), with
     the preparation (the mechanism built inside, as ``haptic simulate`` does)."""
     control = "both" if mode == "replay" else "closed"
     config = SimulationConfig().replace({"mode": mode, "control": control})
-    best = np.inf
+    times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
         simulate(config, mech=Mechanism.default(backend=backend))
-        best = min(best, time.perf_counter() - t0)
-    return best
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def command_seconds(args: list[str], repeat: int = 3) -> float:
+    """Median wall time [s] of ``haptic simulate ARGS`` from process start to exit."""
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(repeat):
+            extra = [] if "--json" in args else ["--out", os.path.join(tmp, f"run{i}")]
+            t0 = time.perf_counter()
+            subprocess.run([str(HAPTIC), "simulate", *args, *extra], check=True, capture_output=True)
+            times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def main() -> None:
+    print(f"load average at start: {os.getloadavg()[0]:.1f} ({os.cpu_count()} cores)")
     mech = Mechanism.default(backend="python")
     q = mech.full_configuration(mech.home)
     data = mech.model.createData()
     v, a = np.full(mech.model.nv, 0.3), np.full(mech.model.nv, 1.0)
     rnea_us = median_us(lambda: pin.rnea(mech.model, data, q, v, a))
     calls = {b: per_call(b) for b in BACKENDS}
-    print(f"{'per call [us], 1 kHz path':32s} {'kernel':>9s} {'python':>9s} {'ratio':>7s}")
+    ticks = {b: tick_costs(2000, backend=b)["tick"] for b in BACKENDS}
+    print(f"{'per call [us], 1 kHz path':40s} {'kernel':>9s} {'python':>9s} {'ratio':>7s} {'target':>7s}")
+    targets = {"inverse_dynamics": 4.0, "task_dynamics": 6.0}
     for name in calls["kernel"]:
         k, p = calls["kernel"][name], calls["python"][name]
-        print(f"{name:32s} {k:9.2f} {p:9.2f} {p / k:7.1f}")
-    print(f"{'pin.rnea alone (from Python)':32s} {rnea_us:9.2f}")
-    print(f"inverse_dynamics / pin.rnea (kernel): {calls['kernel']['inverse_dynamics'] / rnea_us:.1f}")
+        target = f"{targets[name]:.0f}" if name in targets else ""
+        print(f"{name:40s} {k:9.2f} {p:9.2f} {p / k:7.1f} {target:>7s}")
+    tick = compiled_tick_us()
+    print(f"{'closed-loop tick (compiled tick_at)':40s} {tick:9.2f} {ticks['python']:9.2f} "
+          f"{ticks['python'] / tick:7.1f} {'10':>7s}")
+    print(f"{'  (the Python tick on the kernel backend)':40s} {ticks['kernel']:9.2f}")
+    print(f"{'pin.rnea alone (from Python)':40s} {rnea_us:9.2f}")
+    print(f"inverse_dynamics / pin.rnea (kernel): {calls['kernel']['inverse_dynamics'] / rnea_us:.1f} (target <= 4)")
     print()
-    print(f"{'10 s session [s], with preparation':36s} {'kernel':>7s} {'python':>7s} {'ratio':>7s}")
-    for mode, label in (("coupled", "coupled, closed loop"), ("replay", "replay, both laws")):
+    print(f"{'10 s session [s], with preparation':40s} {'kernel':>9s} {'python':>9s} {'ratio':>7s} {'target':>7s}")
+    for mode, label, target in (("coupled", "coupled, closed loop", "0.5"), ("replay", "replay, both laws", "0.3")):
         k, p = session_seconds(mode, "kernel"), session_seconds(mode, "python", repeat=1)
-        print(f"{label:36s} {k:7.2f} {p:7.2f} {p / k:7.1f}")
+        print(f"{label:40s} {k:9.2f} {p:9.2f} {p / k:7.1f} {target:>7s}")
+    print()
+    print(f"{'haptic simulate, start to exit [s]':40s} {'kernel':>9s} {'python':>9s} {'ratio':>7s} {'target':>7s}")
+    for args, label, target in (([], "defaults (figures, CSV, npz)", "2.5"), (["--no-plots", "--json"],
+                                                                                "--no-plots --json", "")):
+        k = command_seconds(args)
+        p = command_seconds([*args, "--backend", "python"], repeat=1)
+        print(f"{label:40s} {k:9.2f} {p:9.2f} {p / k:7.1f} {target:>7s}")
+    print(f"load average at end: {os.getloadavg()[0]:.1f}")
 
 
 if __name__ == "__main__":

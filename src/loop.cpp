@@ -119,7 +119,9 @@ struct Environment {
     return s <= s1 ? phi_ab : phi_bc;
   }
 
-  // F_r = -K_r x_e - B_r v, x_e = [p - p_c; log3(R_d^T R)] (m = 5: x, y and the rotations).
+  // F_r = -K_r x_e - B_r v, x_e = [p - p_c; log3(R_d^T R)]: the path lies in the world x-y plane,
+  // so the task's translations are x, y (rows 0, 1), then the three rotations (rows 2..4), the
+  // sizes those of stiffness, damping and velocity (checked by the loop's constructor).
   void wrench(const Eigen::Vector3d &position, const RowMat3 &rotation, const VectorXd &velocity,
               VectorXd &out) const {
     const double x = position[0], y = position[1];
@@ -129,11 +131,12 @@ struct Environment {
     Mat3 rd_t;  // R_d^T
     rd_t << c, n, 0.0, -n, c, 0.0, 0.0, 0.0, 1.0;
     const Mat3 relative = rd_t * rotation;
-    const Eigen::Vector3d r = pinocchio::log3(relative);
-    out.resize(5);
-    const double error[5] = {x - px, y - py, r[0], r[1], r[2]};
-    for (int i = 0; i < 5; ++i) out[i] = -(stiffness[i] * error[i] + damping[i] * velocity[i]);
+    error.resize(stiffness.size());
+    error[0] = x - px, error[1] = y - py;
+    error.tail<3>() = pinocchio::log3(relative);
+    out = -(stiffness.cwiseProduct(error) + damping.cwiseProduct(velocity));
   }
+  mutable VectorXd error;
 };
 
 // ClosedLoopController.force_command (Eq. 12: PI(D) with anti-windup and the integral clamp),
@@ -306,7 +309,7 @@ class CoupledLoop {
     law_.load(arrays, m, flags[3], flags[4], flags[5]);
     env_.stiffness = vec(get(arrays, "env_stiffness", m));
     env_.damping = vec(get(arrays, "env_damping", m));
-    if (m_ != 5 || n_lin_ != 2 || lin_[0] != 0 || lin_[1] != 1)
+    if (n_lin_ != 2 || lin_[0] != 0 || lin_[1] != 1 || n_rot_ != 3)
       throw std::invalid_argument("the virtual environment needs the task axes x, y and three rotations");
     const std::vector<double> &path = get(arrays, "path", 17);
     double *fields[17] = {&env_.ax, &env_.ay, &env_.ux, &env_.uy, &env_.bx, &env_.by, &env_.wx, &env_.wy, &env_.cx,

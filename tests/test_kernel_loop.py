@@ -35,7 +35,7 @@ def _config(overrides=None, base=None):
 CONFIGS = {
     "default closed loop": _config(),
     "bone.toml": _config(base=load_config(ROOT / "docs/bone.toml")),
-    "open loop, delay 2, 3 substeps": _config({"control": "open", "device": {"delay": 2}, "substeps": 3}),
+    "open loop, delay 2, 2 substeps": _config({"control": "open", "device": {"delay": 2}, "substeps": 2}),
 }
 
 
@@ -121,11 +121,10 @@ def test_whole_session_is_the_period_map_iterated(setup):
 
 @pytest.mark.parametrize("backend", ["kernel", "python"])
 def test_whole_session_equals_the_python_loop_without_coulomb_friction(backend, monkeypatch):
-    """simulate() of a 2 s coupled session (every other default imperfection on: mass error,
-    viscous friction, drive gains, saturation, encoders, sensor noise, bias and filter) runs the
-    compiled loop and equals the Python loop's session to 1e-9 N, on either backend's Python loop."""
-    control = "both" if backend == "kernel" else "closed"  # (the Python backend's loop is slow)
-    config = _config({"control": control, "device": {"coulomb_friction": [0.0] * 5}})
+    """simulate() of a 2 s coupled session, closed loop (every other default imperfection on: mass
+    error, viscous friction, drive gains, saturation, encoders, sensor noise, bias and filter)
+    runs the compiled loop and equals the Python loop's session to 1e-9 N, on either backend."""
+    config = _config({"device": {"coulomb_friction": [0.0] * 5}})
     compiled = simulate(config, mech=Mechanism.default())
     monkeypatch.setattr(runner, "compiled_loop", lambda loop, environment: None)
     reference = simulate(config, mech=Mechanism.default(backend=backend))

@@ -18,6 +18,10 @@ instruments sample at the period's end: the sensor reads the wrench there, exact
 the acceleration there. :class:`CoupledLoop` keeps every state of this loop explicit
 (:meth:`~CoupledLoop.state_vector`), so the stability analysis linearises exactly the map that
 the simulation iterates (:mod:`haptic_pin.stability.predictive`).
+
+This is the reference; :mod:`.kernel_loop` is its compiled twin (the same tick and physics in
+C++, tested equal period by period), which :func:`~haptic_pin.simulation.simulate` runs when
+the law and its options are covered there.
 """
 
 from __future__ import annotations

@@ -19,6 +19,11 @@ Coupled: the hand is a mass-spring-damper that pulls the tool along the recorded
 device's constrained dynamics are integrated with the hand's mass moving with the tool
 (:mod:`.coupled`: the equations, the integrator and the loop with its states explicit).
 
+On the compiled backend the per-tick loops run in C++ (:mod:`.kernel_loop`: the replay's force
+loop, the encoders along the motion, the whole coupled loop) for the laws and options covered
+there; the rest (a passivity layer, inertia "observer" in coupled mode, a custom law) and the
+Python backend run the Python loops, which are the reference.
+
 Control tick (period T, both modes): encoders and the F/T sensor are sampled, the law computes
 tau, the drives apply it (saturated, true gains) and hold it for T (zero-order hold). With the
 hold switched off the plant sees the command of the same sample (the closed loop then uses the
