@@ -21,7 +21,9 @@ the Python loop (:func:`unsupported` says why): the Python backend, a passivity 
 axes.
 
 Threads: a CompiledLoop holds the two chains' compiled objects (their warm starts move with
-every tick); do not share one between threads.
+every tick); do not share one between threads. It copies the instruments', hand's, law's and
+environment's constants and holds the chains' compiled objects of the moment it is built: build
+it after the models are final (``Mechanism.sync_backend`` makes new compiled objects).
 """
 
 from __future__ import annotations
