@@ -20,6 +20,12 @@ the Python loop (:func:`unsupported` says why): the Python backend, a passivity 
 "observer", a torque compensation, a law, environment or instrument of another class, other task
 axes.
 
+Replay: :func:`replay_force_loop` runs ``runner._run_replay``'s force loop (the sensor, F_in,
+the drives, the delay line, with or without the hold) on the terms precomputed along the motion,
+for the same laws (any inertia option and torque compensation: those are in the precomputed
+terms), the passivity layer excepted; :func:`estimates_along` is the encoders' filters along a
+motion (``JointEstimator.along`` without importing scipy.signal).
+
 Threads: a CompiledLoop holds the two chains' compiled objects (their warm starts move with
 every tick); do not share one between threads. It copies the instruments', hand's, law's and
 environment's constants and holds the chains' compiled objects of the moment it is built: build
