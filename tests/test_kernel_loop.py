@@ -184,6 +184,17 @@ def test_bad_input_to_the_tick_raises_what_the_python_checks_raise():
                 assert info.value.name == name
     with pytest.raises(InputError, match="out"):
         compiled.tick_at(q, zero, zero, zero, np.zeros(4))
+    p, r, v = setup.reference
+    for args in ((p[:, :1], r, v), (p, r[:, :2], v), (p, r, np.where(v == v.max(), np.nan, v))):
+        with pytest.raises(InputError):
+            compiled.run(*args)
+    target = setup.target(0)
+    for bad in (dataclasses.replace(target, position=np.zeros(3)),
+                dataclasses.replace(target, velocity=np.full(5, np.inf))):
+        with pytest.raises(InputError):
+            compiled.physics(zero, bad)
+    with pytest.raises(InputError):
+        compiled.physics(np.zeros(4), target)
     # a list is taken as the checks convert it; the state is untouched by the refused calls
     tau = compiled.tick_at(list(q), [0.0] * 5, zero, zero)
     python = setup.loop()

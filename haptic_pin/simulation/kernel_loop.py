@@ -340,21 +340,28 @@ class CompiledLoop:
 
         Returns:
             (F_T at the period's start (5,), F_des of the true state there (5,)).
+
+        Raises:
+            InputError: an array of the wrong shape or with NaN/inf entries.
+            LoopClosureError: the device left its joint limits or its workspace.
+            numpy.linalg.LinAlgError: singular mass matrix.
         """
         sensor = self.loop.sensor
         noisy = sensor._noisy
         if noise is None:
             noise = sensor.white(1)[0] if noisy else np.zeros(self.n_task)
-        f_user, f_des = np.empty(self.n_task), np.empty(self.n_task)
-        c = np.ascontiguousarray
-        self._raise(
-            self._kernel.physics(
-                c(tau_applied, dtype=np.float64), c(reference.position, dtype=np.float64),
-                c(reference.position_next, dtype=np.float64), c(reference.rotation, dtype=np.float64),
-                c(reference.velocity, dtype=np.float64), c(reference.velocity_next, dtype=np.float64),
-                c(noise, dtype=np.float64), noisy, f_user, f_des,
-            )
+        n, m = self.n_ind, self.n_task
+        args = (
+            as_vector(tau_applied, n, "tau_applied"),
+            as_vector(reference.position, 2, "reference.position"),
+            as_vector(reference.position_next, 2, "reference.position_next"),
+            as_vector(np.ravel(reference.rotation), 9, "reference.rotation"),
+            as_vector(reference.velocity, m, "reference.velocity"),
+            as_vector(reference.velocity_next, m, "reference.velocity_next"),
+            as_vector(noise, m, "noise"),
         )
+        f_user, f_des = np.empty(m), np.empty(m)
+        self._raise(self._kernel.physics(*(np.ascontiguousarray(x) for x in args), noisy, f_user, f_des))
         return f_user, f_des
 
     # ------------------------------------------------------------------ a session
@@ -374,19 +381,24 @@ class CompiledLoop:
             true state at t_k, "f_sensor" (N, 5) the reading after period k, "q" (N, n_ind) at t_k,
             "saturated" (N,) bool, "diverged" the first period that failed (None if none),
             "error" the exception that ended it (None)}; rows from the failed period on are NaN.
+
+        Raises:
+            InputError: a reference or noise array of the wrong shape or with NaN/inf entries.
         """
         c = np.ascontiguousarray
         positions, rotations, velocities = (c(x, dtype=np.float64) for x in (positions, rotations, velocities))
         n = len(positions)
-        if positions.shape != (n, 2) or rotations.shape != (n, 3, 3) or velocities.shape != (n, self.n_task):
-            raise ValueError("the reference arrays must have shapes (N, 2), (N, 3, 3), (N, 5)")
+        for name, x, shape in (("positions", positions, (n, 2)), ("rotations", rotations, (n, 3, 3)),
+                               ("velocities", velocities, (n, self.n_task))):
+            if x.shape != shape or not np.all(np.isfinite(x)):
+                raise InputError(f"{name} must be finite, shape {shape}, got {x.shape}", name, shape, x.shape)
         sensor = self.loop.sensor
         noisy = sensor._noisy
         if noise is None:
             noise = sensor.white(n) if noisy else np.zeros((n, self.n_task))
         noise = c(noise, dtype=np.float64)
-        if noise.shape != (n, self.n_task):
-            raise ValueError(f"noise must have shape ({n}, {self.n_task})")
+        if noise.shape != (n, self.n_task) or not np.all(np.isfinite(noise)):
+            raise InputError(f"noise must be finite, shape ({n}, {self.n_task}), got {noise.shape}", "noise")
         out = {key: np.full((n, size), np.nan) for key, size in
                (("tau", self.n_ind), ("f_user", self.n_task), ("f_des", self.n_task), ("f_sensor", self.n_task),
                 ("q", self.n_ind))}
