@@ -19,6 +19,11 @@ Coupled: the hand is a mass-spring-damper that pulls the tool along the recorded
 device's constrained dynamics are integrated with the hand's mass moving with the tool
 (:mod:`.coupled`: the equations, the integrator and the loop with its states explicit).
 
+On the compiled backend the per-tick loops run in C++ (:mod:`.kernel_loop`: the replay's force
+loop, the encoders along the motion, the whole coupled loop) for the laws and options covered
+there; the rest (a passivity layer, inertia "observer" in coupled mode, a custom law) and the
+Python backend run the Python loops, which are the reference.
+
 Control tick (period T, both modes): encoders and the F/T sensor are sampled, the law computes
 tau, the drives apply it (saturated, true gains) and hold it for T (zero-order hold). With the
 hold switched off the plant sees the command of the same sample (the closed loop then uses the
@@ -45,6 +50,7 @@ from .checks import check_memory, warn_run
 from .config import SimulationConfig, laws_of
 from .coupled import CoupledLoop, Hand, HandReference
 from .device import Drives, ForceSensor, JointEstimator
+from .kernel_loop import compiled_loop, estimates_along, replay_force_loop
 from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
 
 __all__ = ["LoopResult", "SimulationResult", "simulate"]
@@ -207,7 +213,8 @@ class _Estimates:
     def __init__(self, controller: OpenLoopController, config: SimulationConfig, plant: _Plant, traj, progress):
         mech = controller.mech
         estimator = JointEstimator(config.encoder, plant.drives.ratio, 1.0 / config.rate)
-        q_e, v_e, a_e = estimator.along(traj.q, traj.v, traj.a)
+        estimates = estimates_along(estimator, traj.q, traj.v, traj.a) if mech.backend == "kernel" else None
+        q_e, v_e, a_e = estimates if estimates is not None else estimator.along(traj.q, traj.v, traj.a)
         # what the law compensates the inertia for (its Kalman filter runs on the angles alone)
         a_ff = (
             controller.observer.along(q_e)
@@ -404,6 +411,12 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
     force_command = controller.force_command
     layer = controller.passivity
+    compiled = replay_force_loop(controller, drives, sensor, period, hold, plant, estimates)
+    if compiled is not None:  # (None: a law or option only the Python loop covers)
+        f_user, f_sensor, tau_out, saturated = compiled
+        if progress is not None:
+            progress(n)
+        return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
     record = _PassivityRecord(n, layer)
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet); without
@@ -446,6 +459,12 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
     loop.start(traj.q[0], traj.v[0], traj.a[0])
+    compiled = compiled_loop(loop, config.environment)  # (None: a law or option only the Python loop covers)
+    if compiled is not None:
+        out = compiled.run(ref_p, ref_r, ref_v, progress=progress)
+        diverged = None if out["diverged"] is None else float(traj.time[out["diverged"]])
+        return LoopResult(name, out["f_des"], out["f_user"], out["f_sensor"], out["tau"], out["q"], out["saturated"],
+                          diverged_at=diverged)
     record = _PassivityRecord(n, controller.passivity)
     diverged = None
     for k in range(n):
