@@ -164,3 +164,96 @@ def test_with_coulomb_friction_the_describing_function_predicts_the_simulation(m
         _, swing = P.mode_response(DEFAULT, factor * ks[0], 1e-3, 2.0, mech)
         ratio = np.nanmax(np.abs(swing[-300:])) / np.nanmax(np.abs(swing[:300]))
         assert (ratio > 2.0) if grows else (ratio < 0.5), (factor, ratio)
+
+
+# ---------------------------------------------------------------------------- the fast numerics
+# ``fast`` (the default) takes the equilibrium's Newton chord by one-sided differences, the
+# environment's terms along the states that reach the estimate only, and scans the k grid at every
+# 4th point with Brent's root; ``fast=False`` is the former numerics (full central-difference
+# Jacobian, every column, the whole grid, bisection). Both linearise by central differences with
+# steps ~1e-6 whose rounding noise is ~1e-10 relative in A, which moves k_max where the spectral
+# radius crosses 1 slowly by up to ~1e-6 (measured): the tolerances below.
+FAST_CONFIGS = {
+    "default": DEFAULT,
+    "ideal": IDEAL,
+    "observer": DEFAULT.replace({"controller": {"inertia": "observer"}}),
+    "delay": DEFAULT.replace({"device": {"delay": 2}}),
+    **{f"kp{kp}-ki{ki}": DEFAULT.replace({"controller": {"kp": kp, "ki": ki}}) for kp, ki in
+       ((0.3, 400.0), (0.8, 50.0), (1.5, 400.0))},
+}
+
+
+def _bone():
+    from pathlib import Path
+
+    from haptic_pin.simulation import load_config
+
+    return load_config(Path(__file__).parents[1] / "docs" / "bone.toml")
+
+
+def _same_prediction(fast, slow):
+    if slow.k_max_sampled is None:
+        assert fast.k_max_sampled is None
+    else:
+        assert fast.k_max_sampled == pytest.approx(slow.k_max_sampled, rel=1e-5, abs=1e-9)
+    assert fast.spectral_radius == pytest.approx(slow.spectral_radius, abs=1e-8)
+    assert fast.stable == slow.stable
+    if slow.unstable_mode is not None:
+        assert fast.unstable_mode["abs_z"] == pytest.approx(slow.unstable_mode["abs_z"], abs=1e-8)
+        assert fast.unstable_mode["frequency"] == pytest.approx(slow.unstable_mode["frequency"], rel=1e-5)
+        assert fast.unstable_mode["axis"] == slow.unstable_mode["axis"]
+
+
+@pytest.mark.parametrize("name", [*FAST_CONFIGS, "bone"])
+def test_the_fast_numerics_give_the_former_answers(name, mech):
+    """k_max, spectral radius and the unstable mode of config_stability's path (no refinement),
+    fast against the former numerics, on a fresh copy of the mechanism each (as a sweep runs)."""
+    config = _bone() if name == "bone" else FAST_CONFIGS[name]
+    fast = P.predict(config, mech.clone(), refine=False)
+    slow = P.predict(config, mech.clone(), refine=False, fast=False)
+    _same_prediction(fast, slow)
+    assert np.allclose(fast.linearised.x_eq, slow.linearised.x_eq, rtol=1e-9, atol=1e-10)
+    report = P.config_stability(config, mech.clone())
+    assert report == {"k_max_sampled": fast.k_max_sampled, "stable": fast.stable,
+                      "spectral_radius": fast.spectral_radius}
+
+
+def test_the_fast_numerics_on_the_python_backend_and_refined():
+    python = Mechanism.default(backend="python")
+    for refine in (False, True):
+        _same_prediction(P.predict(DEFAULT, python.clone(), refine=refine),
+                         P.predict(DEFAULT, python.clone(), refine=refine, fast=False))
+
+
+def test_the_environment_terms_along_the_states_that_see_it(mech):
+    """A_k and A_b differentiated along the states that reach the estimated (q, v) only equal
+    those differentiated along every state; the law's memory, the reading and the delay line are
+    not among them (the law reads its environment at the estimate only)."""
+    for config in (DEFAULT, IDEAL, DEFAULT.replace({"device": {"delay": 1}})):
+        fast, _ = P.linearise(config, mech.clone())
+        slow, _ = P.linearise(config, mech.clone(), fast=False)
+        for name in ("Ak", "Ab"):
+            a, b = getattr(fast, name), getattr(slow, name)
+            assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max(), name
+        small = P._analysis_config(config)
+        loop, _ = P._build_loop(small, mech, 331.0, 0.4, None)
+        loop.set_state_vector(fast.x_eq)
+        columns = P._environment_columns(loop, P._tick_jacobian(loop, fast.x_eq)[1])
+        layout = fast.layout
+        seen = {name for name, size in layout.items() if P._offset(layout, name) in columns}
+        assert "q" in seen and not seen & {"reading", "law_integral", "pending_0", "a"}
+
+
+@pytest.mark.parametrize("name", ["default", "ideal", "bone"])
+def test_the_strided_scan_finds_the_full_scans_k_max(name, mech):
+    """_first_unstable over the Z-width's damping values and the refinement's narrow ranges: the
+    4-strided scan with Brent's root against the full scan with bisection (to 1e-8)."""
+    config = _bone() if name == "bone" else FAST_CONFIGS[name]
+    lin, _ = P.linearise(config, mech.clone())
+    for b in (None, 0.0, 2.0, 10.0, 20.0):
+        for lo, hi in ((0.0, 20000.0), (300.0, 900.0), (100.0, 5000.0), (0.0, 0.5)):
+            fast = P._first_unstable(lin, lo, hi, b=b)
+            slow = P._first_unstable(lin, lo, hi, b=b, fast=False)
+            assert (fast is None) == (slow is None), (b, lo, hi)
+            if slow is not None:
+                assert fast == pytest.approx(slow, rel=2e-8), (b, lo, hi)

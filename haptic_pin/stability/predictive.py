@@ -39,9 +39,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
+from scipy.optimize import brentq
 
 from ..environment import FULL_SCALE
 from ..exceptions import ConfigError, HapticError, LoopClosureError, WorkspaceError
+from ..identification._threads import single_blas_thread
 
 __all__ = [
     "LinearisedLoop",
@@ -271,40 +273,77 @@ def _steps(loop, x: np.ndarray) -> np.ndarray:
 _TAU_STEP = 1e-6  # [N m]
 
 
-def _tick_jacobian(loop, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _tick_jacobian(loop, x: np.ndarray, central: bool = True, columns=None, base=None) -> tuple[np.ndarray, np.ndarray]:
     """Linearised tick about x: d tau / d x (n_ind, n) and d x_after / d x (n, n), where x_after
-    is the state after the tick (encoder filters and the law's memory updated)."""
+    is the state after the tick (encoder filters and the law's memory updated). ``central``
+    False: one-sided differences (half the ticks, error O(h) instead of O(h^2): for Newton's
+    chord only, see :func:`_chord_jacobian`). ``columns``: differentiate along these state
+    indices only, the other columns copied from ``base`` = (T, C)."""
     n_x, h = len(x), _steps(loop, x)
-    T = np.empty((loop.n, n_x))
-    C = np.empty((n_x, n_x))
-    for i in range(n_x):
+    if columns is None:
+        T, C, columns = np.empty((loop.n, n_x)), np.empty((n_x, n_x)), range(n_x)
+    else:
+        T, C = base[0].copy(), base[1].copy()
+    if not central:
+        loop.set_state_vector(x)
+        low = (loop.tick(), loop.state_vector())
+    for i in columns:
         out = []
-        for sign in (1.0, -1.0):
+        for sign in (1.0, -1.0) if central else (1.0,):
             xx = x.copy()
             xx[i] += sign * h[i]
             loop.set_state_vector(xx)
             out.append((loop.tick(), loop.state_vector()))
-        T[:, i] = (out[0][0] - out[1][0]) / (2.0 * h[i])
-        C[:, i] = (out[0][1] - out[1][1]) / (2.0 * h[i])
+        if central:
+            low = out[1]
+        width = 2.0 * h[i] if central else h[i]
+        T[:, i] = (out[0][0] - low[0]) / width
+        C[:, i] = (out[0][1] - low[1]) / width
     return T, C
 
 
-def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference) -> np.ndarray:
+def _environment_columns(loop, C: np.ndarray):
+    """The state indices along which the law's virtual environment can change the tick's
+    Jacobian, or None (all): the environment is read only as F_des at the estimated (q, v)
+    (:meth:`~haptic_pin.control.OpenLoopController.desired_wrench`), so only the states that
+    reach the estimate matter; they are read off the tick's Jacobian C (the estimator's rows
+    after the tick hold the estimate; a column that does not reach it is exactly zero there).
+    None for a law of another class (it may read its environment elsewhere) or with a passivity
+    layer."""
+    from ..control import ClosedLoopController, OpenLoopController
+
+    law = loop.controller
+    if type(law) not in (OpenLoopController, ClosedLoopController) or law.passivity is not None:
+        return None
+    layout = loop.state_layout()
+    if loop.estimator.exact:  # the estimate is the true (q, v)
+        return np.arange(_offset(layout, "v") + loop.n)
+    rows = np.r_[_offset(layout, "estimator_q") : _offset(layout, "estimator_v") + loop.n]
+    return np.nonzero(np.any(C[rows] != 0.0, axis=0))[0]
+
+
+def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bool = True) -> np.ndarray:
     """The physics of one period by the simulator's substeps, linearised: d [q+, v+, a+, F_T]
-    / d [q, v, tau], shape (3 n_ind + 5, 3 n_ind) (F_T: the wrench the sensor reads)."""
+    / d [q, v, tau], shape (3 n_ind + 5, 3 n_ind) (F_T: the wrench the sensor reads).
+    ``central`` False: one-sided differences (for Newton's chord only)."""
     n = loop.n
     z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
     h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
     P = np.empty((3 * n + 5, 3 * n))
+
+    def outputs(z):
+        loop.set_state_vector(np.concatenate((z[: 2 * n], x[2 * n :])))
+        loop.physics(z[2 * n :], reference)
+        return np.concatenate((loop.q, loop.v, loop.a, loop.last_wrench))
+
+    base = None if central else outputs(z0)
     for i in range(3 * n):
         out = []
-        for sign in (1.0, -1.0):
+        for sign in (1.0, -1.0) if central else (1.0,):
             z = z0.copy()
             z[i] += sign * h[i]
-            loop.set_state_vector(np.concatenate((z[: 2 * n], x[2 * n :])))
-            loop.physics(z[2 * n :], reference)
-            out.append(np.concatenate((loop.q, loop.v, loop.a, loop.last_wrench)))
-        P[:, i] = (out[0] - out[1]) / (2.0 * h[i])
+            out.append(outputs(z))
+        P[:, i] = (out[0] - out[1]) / (2.0 * h[i]) if central else (out[0] - base) / h[i]
     return P
 
 
@@ -358,6 +397,19 @@ def _jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> np.nda
     return _compose(loop, T, C, plant(loop, x, tau, reference))
 
 
+def _chord_jacobian(loop, x: np.ndarray, reference) -> np.ndarray:
+    """:func:`_jacobian` by one-sided differences (relative error ~1e-6, half the cost), for the
+    equilibrium's Newton iterations only: the equilibrium is where the residual step(x) - x
+    vanishes, which this Jacobian does not enter; it only sets how fast the iterations get
+    there. (The exact zero-order hold of the linearised plant would be cheaper still, but it is
+    not the simulator's map when a stiff viscous friction meets its implicit friction step:
+    Newton then fails.)"""
+    loop.set_state_vector(x)
+    tau = loop.tick()
+    T, C = _tick_jacobian(loop, x, central=False)
+    return _compose(loop, T, C, _plant_jacobian(loop, x, tau, reference, central=False))
+
+
 def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     """A first guess of the equilibrium: at rest at the pose, the estimator there, the sensor
     reading F_des + bias, the law's memory zero."""
@@ -377,13 +429,13 @@ def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     return np.concatenate(list(parts.values()))
 
 
-def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60):
-    """The equilibrium x = step(x) by chord-Newton iterations (the Jacobian refreshed whenever
-    an iteration does not halve the residual; a step halved while it leaves the workspace), and
-    whether it was found (False: a loop that runs away from every start, returned at rest at the
-    pose)."""
+def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, jacobian=_chord_jacobian):
+    """The equilibrium x = step(x) by chord-Newton iterations on ``jacobian`` (refreshed whenever
+    an iteration does not halve the residual; a step halved while it leaves the workspace) to a
+    residual of 1e-12 relative or, when rounding stops it above that, the floor it reaches below
+    1e-9; and whether it was found (False: a loop that runs away from every start, returned at rest at the pose)."""
     x = _initial_state(loop, point)
-    A = _jacobian(loop, x, reference)
+    A = jacobian(loop, x, reference)
     eye = np.eye(len(x))
     r = _period(loop, x, reference) - x
     refreshes = 0
@@ -403,9 +455,11 @@ def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60):
             scale *= 0.5
         if r_trial is None:
             break  # every step leaves the workspace
+        if np.abs(r_trial).max() >= 0.5 * norm and np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
+            break  # the rounding floor: no further progress (the better of the two kept)
         x, r = trial, r_trial
         if np.abs(r).max() > 0.5 * norm and refreshes < 8:  # slow or growing: a fresh Jacobian
-            A, refreshes = _jacobian(loop, x, reference), refreshes + 1
+            A, refreshes = jacobian(loop, x, reference), refreshes + 1
     if not np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
         # a loop so unstable that no equilibrium is found: linearised at rest at the pose, the
         # verdict is certain only when |z| is far above 1
@@ -433,7 +487,7 @@ def _check_drives(loop, x, point) -> None:
 
 # ---------------------------------------------------------------------------- the analysis
 def linearise(config, mech=None, pose=None, substeps: int | None = None,
-              exact_zoh: bool = False) -> tuple[LinearisedLoop, OperatingPoint]:
+              exact_zoh: bool = False, fast: bool = True) -> tuple[LinearisedLoop, OperatingPoint]:
     """Linearise the simulated coupled loop about its equilibrium at an operating pose.
 
     Args:
@@ -443,14 +497,22 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         pose: task pose (5,) or None (see :func:`operating_point`).
         substeps: physics steps per period (default: the config's).
         exact_zoh: discretise the linearised plant exactly instead of the substep integrator.
+        fast: False finds the equilibrium by Newton on the full Jacobian (:func:`_jacobian`)
+            instead of its cheaper approximation (:func:`_chord_jacobian`): the former, slower
+            path that the tests compare the default with.
 
     Raises:
         LinearisationError: no equilibrium, a pose outside the workspace, saturated drives.
     """
     from ..mechanism import Mechanism
+
+    with single_blas_thread():  # small matrices: OpenBLAS's threads only spin (expm: 0.02 -> 16 ms loaded)
+        return _linearise(config, mech or Mechanism.default(), pose, substeps, exact_zoh, fast)
+
+
+def _linearise(config, mech, pose, substeps, exact_zoh, fast):
     from ..simulation.coupled import HandReference
 
-    mech = mech or Mechanism.default()
     small = _analysis_config(config)
     point = operating_point(small, mech, pose)
     k0, b0 = float(config.environment.stiffness[0]), float(config.environment.damping[0])
@@ -458,7 +520,7 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
     try:
-        x_eq, at_equilibrium = _equilibrium(loop, point, reference)
+        x_eq, at_equilibrium = _equilibrium(loop, point, reference, jacobian=_chord_jacobian if fast else _jacobian)
         if at_equilibrium:
             _check_drives(loop, x_eq, point)
         loop.set_state_vector(x_eq)
@@ -466,15 +528,18 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         plant = _plant_jacobian_exact if exact_zoh else _plant_jacobian
         P = plant(loop, x_eq, tau, reference)  # the plant does not see k or b
         dk, db = max(1.0, 0.05 * k0), max(0.1, 0.05 * b0)
-        A0 = _compose(loop, *_tick_jacobian(loop, x_eq), P)
+        tick0 = _tick_jacobian(loop, x_eq)
+        A0 = _compose(loop, *tick0, P)
         # k and b reach the map only through the law's environment: the same loop with it swapped
+        # (differentiated along the states that can see it only, unless ``fast`` is False)
+        columns = _environment_columns(loop, tick0[1]) if fast else None
         law, env0 = loop.controller, loop.controller.environment
         tick_at = {}
         for name, (k, b) in {"k": (k0 + dk, b0), "b": (k0, b0 + db)}.items():
             law.environment = dataclasses.replace(
                 env0, stiffness=(k, k) + tuple(env0.stiffness[2:]), damping=(b, b) + tuple(env0.damping[2:])
             )
-            tick_at[name] = _tick_jacobian(loop, x_eq)
+            tick_at[name] = _tick_jacobian(loop, x_eq, columns=columns, base=tick0)
         law.environment = env0
         Ak = (_compose(loop, *tick_at["k"], P) - A0) / dk
         Ab = (_compose(loop, *tick_at["b"], P) - A0) / db
@@ -494,11 +559,54 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     return lin, point
 
 
-def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 120) -> float | None:
-    """The lowest k in [k_lo, k_hi] with spectral radius >= 1 (grid, then bisection)."""
+def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 120,
+                    fast: bool = True) -> float | None:
+    """The lowest k in [k_lo, k_hi] with spectral radius >= 1: the first unstable k of a grid
+    (k_lo and ``points`` k geometric from 1 N/m to k_hi), then the root of radius = 1 in the
+    grid interval below it (Brent's method, 1e-10 relative).
+
+    The grid is scanned from below at every ``_STRIDE``-th k, a chunk at a time (no k above the
+    first unstable one is evaluated), then at the k between the last stable and the first
+    unstable of those: the grid interval of the full scan unless a whole unstable window lies
+    between two scanned k (a ratio k_hi^(_STRIDE / points), 1.39 for the defaults).
+    ``fast`` False: the full scan then bisection to 1e-8 relative (the former algorithm, which
+    the tests compare this one with)."""
     ks = np.concatenate(([k_lo], np.geomspace(max(k_lo, 1.0), k_hi, points))) if k_hi > 1 else np.linspace(
         k_lo, k_hi, points)
-    r = lin.radius(ks, None if b is None else np.full_like(ks, b))
+
+    def radius(k):
+        return lin.radius(k, None if b is None else np.full_like(k, b))
+
+    if not fast:
+        return _first_unstable_reference(radius, ks)
+    scanned = np.unique(np.append(np.arange(0, len(ks), _STRIDE), len(ks) - 1))
+    first = None
+    for start in range(0, len(scanned), _CHUNK):
+        chunk = scanned[start : start + _CHUNK]
+        bad = np.nonzero(radius(ks[chunk]) >= 1.0)[0]
+        if len(bad):
+            j = start + int(bad[0])
+            first, below = int(scanned[j]), int(scanned[j - 1]) if j else -1
+            break
+    if first is None:
+        return None
+    between = np.arange(below + 1, first)
+    if len(between):
+        bad = np.nonzero(radius(ks[between]) >= 1.0)[0]
+        first = int(between[bad[0]]) if len(bad) else first
+    if first == 0:
+        return float(ks[0])
+    lo, hi = float(ks[first - 1]), float(ks[first])
+    return float(brentq(lambda k: radius(np.array([k]))[0] - 1.0, lo, hi, xtol=1e-12 * hi, rtol=1e-10))
+
+
+_STRIDE = 4  # every 4th grid k scanned first (see _first_unstable)
+_CHUNK = 8  # scanned k per eigenvalue batch
+
+
+def _first_unstable_reference(radius, ks) -> float | None:
+    """:func:`_first_unstable` by the full scan of ``ks`` and bisection to 1e-8 relative."""
+    r = radius(ks)
     bad = np.nonzero(r >= 1.0)[0]
     if len(bad) == 0:
         return None
@@ -508,7 +616,7 @@ def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, point
     lo, hi = ks[i - 1], ks[i]
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if lin.radius(np.array([mid]), None if b is None else np.array([b]))[0] >= 1.0:
+        if radius(np.array([mid]))[0] >= 1.0:
             hi = mid
         else:
             lo = mid
@@ -518,13 +626,14 @@ def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, point
 
 
 def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int | None = None,
-            exact_zoh: bool = False, refine: bool = True) -> StabilityPrediction:
+            exact_zoh: bool = False, refine: bool = True, fast: bool = True) -> StabilityPrediction:
     """k_max [N/m] of the simulated coupled loop over a factor on its translational stiffness.
 
     The environment's x and y stiffness are set to one k swept over ``k_range`` (the rotational
     stiffness and all damping as configured); k_max is the first k at which the spectral radius
     reaches 1. With ``refine`` the equilibrium is re-solved at the k_max found and the search
-    repeated there (the equilibrium moves with k).
+    repeated there (the equilibrium moves with k). ``fast`` False: the former, slower numerics
+    (see :func:`linearise`, :func:`_first_unstable`), to compare with.
 
     Raises:
         LinearisationError, ConfigError.
@@ -532,13 +641,13 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     k_lo, k_hi = (float(k_range[0]), float(k_range[1]))
     if not (np.isfinite(k_lo) and np.isfinite(k_hi) and 0 <= k_lo < k_hi):
         raise ConfigError(f"the stiffness range must be finite with 0 <= k_min < k_max, got {k_range}", "k_range")
-    lin, point = linearise(config, mech, pose, substeps, exact_zoh)
-    k_max = _first_unstable(lin, k_lo, k_hi)
+    lin, point = linearise(config, mech, pose, substeps, exact_zoh, fast)
+    k_max = _first_unstable(lin, k_lo, k_hi, fast=fast)
     if refine and k_max is not None and k_max > k_lo:
         stiffness = [k_max, k_max] + list(config.environment.stiffness[2:])
         lin_at = linearise(config.replace({"environment": {"stiffness": stiffness}}), mech, point.pose, substeps,
-                           exact_zoh)[0]
-        k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max))
+                           exact_zoh, fast)[0]
+        k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max), fast=fast)
         k_max = k_ref if k_ref is not None else k_max
     k_conf = lin.k0
     radius = float(lin.radius(np.array([k_conf]))[0])
@@ -571,11 +680,11 @@ def k_max_config(config, **kwargs) -> float | None:
     return predict(config, **kwargs).k_max_sampled
 
 
-def config_stability(config, mech=None, pose=None) -> dict:
+def config_stability(config, mech=None, pose=None, fast: bool = True) -> dict:
     """The stability metrics of a configuration for sweeps: {"k_max_sampled": float | None,
     "stable": bool, "spectral_radius": float} (see :func:`predict`; k_max without the
     equilibrium's refinement at k_max, which moves it by < 0.1 % and doubles the cost)."""
-    p = predict(config, mech, pose, refine=False)
+    p = predict(config, mech, pose, refine=False, fast=fast)
     return {"k_max_sampled": p.k_max_sampled, "stable": p.stable, "spectral_radius": p.spectral_radius}
 
 
