@@ -1,6 +1,6 @@
 """Cost of ``haptic sweep`` on this machine (a table, not a test).
 
-    python benchmarks/bench_sweep.py [--quick]
+    python benchmarks/bench_sweep.py [--quick] [--stability-only] [--stability-points N]
 
 Targets (issue 13, 2-core machine): overhead per point <= 50 ms beyond the simulation itself
 (1-point tasks, local backend); two local workers run a 40-point coupled study >= 1.7x faster
@@ -16,8 +16,12 @@ What is timed:
 * speed-up: a 40-point coupled study (0.6 s sessions, closed loop: short sessions, so the
   per-point overhead weighs more than it would in a real 5-10 s study) on 1 then 2 warm workers,
   alternated three times, the best of each kept.
-* stability: points of the "stability" task (issue 11's predictive analysis) on 2 workers,
-  extrapolated to 1000.
+* stability: points of the "stability" task (issue 11's predictive analysis,
+  ``config_stability``): the cost of one point with the analysis' fast numerics and with the
+  former ones (``fast=False``), alternated in this process and in a warm loky worker (one BLAS
+  thread, as the sweep's workers), median per point (wall and CPU time); then the whole sweep
+  of ``--stability-points`` points (default 1000; 100 with --quick, extrapolated to 1000) on 2
+  workers.
 
 The machine is shared: the load average is printed with the table, and a loaded machine lowers
 the speed-up (two workers cannot get two free cores).
@@ -31,6 +35,8 @@ import tempfile
 import textwrap
 import time
 from pathlib import Path
+
+import numpy as np
 
 from haptic_pin.sweep import load_sweep, run_sweep
 
@@ -61,11 +67,68 @@ def _run(plan, folder: Path, workers: int):
     return wall, inside
 
 
-def main(quick: bool = False) -> None:
+def _point_costs(configs, repeats: int = 1) -> dict:
+    """{fast: (median wall [s], median CPU [s])} of ``config_stability`` over ``configs``, the
+    fast and the former numerics alternated point by point, each on a fresh copy of the
+    mechanism as a sweep's point runs (:func:`haptic_pin.sweep.tasks.stability_metrics`)."""
+    from haptic_pin.stability import config_stability
+    from haptic_pin.sweep.tasks import _mechanism
+
+    times = {True: ([], []), False: ([], [])}
+    config_stability(configs[0], _mechanism().clone())  # (warm: first-call imports and caches)
+    for _ in range(repeats):
+        for config in configs:
+            for fast in (True, False):
+                mech = _mechanism().clone()
+                wall, cpu = time.perf_counter(), time.process_time()
+                config_stability(config, mech, fast=fast)
+                times[fast][0].append(time.perf_counter() - wall)
+                times[fast][1].append(time.process_time() - cpu)
+    return {fast: (float(np.median(w)), float(np.median(c))) for fast, (w, c) in times.items()}
+
+
+def _stability_rows(work: Path, n_points: int, n_cost: int) -> list:
+    from joblib.externals.loky import get_reusable_executor
+
+    from haptic_pin.sweep.engine import _SINGLE_THREAD
+    from haptic_pin.sweep.tasks import warm_up
+
+    rows = []
+    try:
+        plan = _plan(work, "stab", n_points, task="stability")
+    except Exception as exc:  # the stability task needs issue 11's analysis
+        return [("stability points", "n/a", str(exc))]
+    configs = [p.config for p in plan.points[:n_cost]]
+    here = _point_costs(configs, repeats=2)
+    executor = get_reusable_executor(max_workers=1, env=_SINGLE_THREAD, initializer=warm_up)
+    there = executor.submit(_point_costs, configs, 2).result()
+    for where, cost in (("this process", here), ("a warm worker (1 BLAS thread)", there)):
+        for fast, label in ((False, "former numerics"), (True, "fast numerics")):
+            wall, cpu = cost[fast]
+            rows.append((f"stability point in {where}, {label}", f"{1e3 * wall:.1f} ms",
+                         f"CPU {1e3 * cpu:.1f} ms; median of {2 * len(configs)}"))
+        rows.append(("  fast / former", f"{cost[True][0] / cost[False][0]:.2f}", ""))
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    wall, inside = _run(plan, work / "stab", 2)
+    per_point = f"{1e3 * inside / n_points:.0f} ms a point in the worker; load before {load}"
+    rows.append((f"{n_points} stability points, 2 workers", f"{wall:.1f} s", per_point))
+    if n_points != 1000:
+        rows.append(("  extrapolated to 1000 points", f"{1000 * wall / n_points:.0f} s", "target <= 30 s"))
+    else:
+        rows.append(("  target", "<= 30 s", "met" if wall <= 30.0 else "NOT met"))
+    return rows
+
+
+def main(quick: bool = False, stability_only: bool = False, stability_points: int | None = None) -> None:
     work = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
-    n_over, n_coupled, n_stab = (10, 12, 6) if quick else (30, 40, 20)
+    n_over, n_coupled, n_stab = (10, 12, 100) if quick else (30, 40, 1000)
+    n_stab = stability_points or n_stab
     repeats = 1 if quick else 3
     rows = []
+    if stability_only:
+        rows += _stability_rows(work, n_stab, 10 if quick else 20)
+        _print(rows)
+        return
 
     cold_plan = _plan(work, "cold", 1)
     wall, inside = _run(cold_plan, work / "cold", 1)
@@ -95,16 +158,11 @@ def main(quick: bool = False) -> None:
     ideal = 2 * inside_one / inside_two
     rows.append(("  ideal on this load (2 x 1-worker point time / 2-worker point time)", f"{ideal:.2f}x", ""))
 
-    try:
-        plan = _plan(work, "stab", n_stab, task="stability")
-    except Exception as exc:  # the stability task needs issue 11's analysis
-        rows.append(("stability points", "n/a", str(exc)))
-    else:
-        wall, inside = _run(plan, work / "stab", 2)
-        per_point = f"{1e3 * inside / n_stab:.0f} ms a point in the worker"
-        rows.append((f"{n_stab} stability points, 2 workers", f"{wall:.1f} s", per_point))
-        rows.append(("  extrapolated to 1000 points", f"{1000 * wall / n_stab:.0f} s", "target <= 30 s"))
+    rows += _stability_rows(work, n_stab, 10 if quick else 20)
+    _print(rows)
 
+
+def _print(rows) -> None:
     width = max(len(r[0]) for r in rows)
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
     print(f"haptic sweep on {os.cpu_count()} CPUs (load average {load}); loky backend")
@@ -114,4 +172,7 @@ def main(quick: bool = False) -> None:
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv)
+    points = None
+    if "--stability-points" in sys.argv:
+        points = int(sys.argv[sys.argv.index("--stability-points") + 1])
+    main(quick="--quick" in sys.argv, stability_only="--stability-only" in sys.argv, stability_points=points)
