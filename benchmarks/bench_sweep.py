@@ -69,19 +69,18 @@ def _run(plan, folder: Path, workers: int):
 
 def _point_costs(configs, repeats: int = 1) -> dict:
     """{fast: (median wall [s], median CPU [s])} of ``config_stability`` over ``configs``, the
-    fast and the former numerics alternated point by point, each on a fresh copy of the
-    mechanism as a sweep's point runs (:func:`haptic_pin.sweep.tasks.stability_metrics`)."""
+    fast and the former numerics alternated point by point, called as a sweep's point calls it
+    (:func:`haptic_pin.sweep.tasks.stability_metrics`)."""
     from haptic_pin.stability import config_stability
     from haptic_pin.sweep.tasks import _mechanism
 
     times = {True: ([], []), False: ([], [])}
-    config_stability(configs[0], _mechanism().clone())  # (warm: first-call imports and caches)
+    config_stability(configs[0], _mechanism())  # (warm: first-call imports and caches)
     for _ in range(repeats):
         for config in configs:
             for fast in (True, False):
-                mech = _mechanism().clone()
                 wall, cpu = time.perf_counter(), time.process_time()
-                config_stability(config, mech, fast=fast)
+                config_stability(config, _mechanism(), fast=fast)
                 times[fast][0].append(time.perf_counter() - wall)
                 times[fast][1].append(time.process_time() - cpu)
     return {fast: (float(np.median(w)), float(np.median(c))) for fast, (w, c) in times.items()}

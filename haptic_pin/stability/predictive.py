@@ -194,8 +194,9 @@ def _analysis_config(config):
     return config.replace(changes)
 
 
-def _build_loop(config, mech, k: float, b: float, substeps: int | None):
-    """A :class:`CoupledLoop` of the small-signal config with translational (k, b)."""
+def _build_loop(config, mech, k: float, b: float, substeps: int | None, own: bool = False):
+    """A :class:`CoupledLoop` of the small-signal config with translational (k, b); the law's
+    model is a copy of ``mech``, or ``mech`` itself when ``own`` (a copy the caller made)."""
     from ..control import make_law
     from ..simulation.config import laws_of
     from ..simulation.coupled import CoupledLoop, Hand
@@ -208,7 +209,8 @@ def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     law = laws_of(config)[-1]  # "both": the closed loop
     from ..simulation.runner import _observer
 
-    controller = make_law(law, mech.clone(), env, config.controller, FULL_SCALE, observer=_observer(config, mech))
+    model = mech if own else mech.clone()
+    controller = make_law(law, model, env, config.controller, FULL_SCALE, observer=_observer(config, mech))
     # (no passivity layer)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     period = 1.0 / config.rate
@@ -506,8 +508,11 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     """
     from ..mechanism import Mechanism
 
+    # a fresh copy of the caller's mechanism: its closure solves warm-start from their last
+    # solution, and the caller's stays as it was (so the result does not depend on its history)
+    mech = Mechanism.default() if mech is None else mech.clone()
     with single_blas_thread():  # small matrices: OpenBLAS's threads only spin (expm: 0.02 -> 16 ms loaded)
-        return _linearise(config, mech or Mechanism.default(), pose, substeps, exact_zoh, fast)
+        return _linearise(config, mech, pose, substeps, exact_zoh, fast)
 
 
 def _linearise(config, mech, pose, substeps, exact_zoh, fast):
@@ -516,7 +521,7 @@ def _linearise(config, mech, pose, substeps, exact_zoh, fast):
     small = _analysis_config(config)
     point = operating_point(small, mech, pose)
     k0, b0 = float(config.environment.stiffness[0]), float(config.environment.damping[0])
-    loop, _ = _build_loop(small, mech, k0, b0, substeps)
+    loop, _ = _build_loop(small, mech, k0, b0, substeps, own=True)
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
     try:

@@ -121,9 +121,10 @@ def stability_metrics(config: SimulationConfig) -> dict:
     :func:`haptic_pin.stability.config_stability`): ``k_max_sampled`` [N/m] (None:
     stable to the top of its range), ``stable`` (at the configured stiffness) and
     ``spectral_radius`` [-] of the sampled closed-loop map."""
-    # a fresh copy: the analysis' Newton solves warm-start from the mechanism's last state, which
-    # would make a point's result depend (at ~1e-10) on the points its worker ran before
-    report = _config_stability()(config, _mechanism().clone())
+    # (the analysis works on a fresh copy of the mechanism: its Newton solves warm-start from the
+    # mechanism's last state, which would make a point's result depend, at ~1e-10, on the points
+    # its worker ran before)
+    report = _config_stability()(config, _mechanism())
     k = report["k_max_sampled"]
     return {
         "k_max_sampled": None if k is None else float(k),
