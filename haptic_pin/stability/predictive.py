@@ -431,11 +431,14 @@ def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     return np.concatenate(list(parts.values()))
 
 
-def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, jacobian=_chord_jacobian):
-    """The equilibrium x = step(x) by chord-Newton iterations on ``jacobian`` (refreshed whenever
-    an iteration does not halve the residual; a step halved while it leaves the workspace) to a
-    residual of 1e-12 relative or, when rounding stops it above that, the floor it reaches below
-    1e-9; and whether it was found (False: a loop that runs away from every start, returned at rest at the pose)."""
+def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, fast: bool = True):
+    """The equilibrium x = step(x) by chord-Newton iterations (a step halved while it leaves the
+    workspace) to a residual of 1e-12 relative or, when rounding stops it above that, the floor
+    it reaches below 1e-9; and whether it was found (False: a loop that runs away from every
+    start, returned at rest at the pose). The chord is :func:`_chord_jacobian` given Broyden's
+    rank-one update along each step (``fast`` False: :func:`_jacobian`, as it is), refreshed
+    whenever an iteration does not halve the residual."""
+    jacobian = _chord_jacobian if fast else _jacobian
     x = _initial_state(loop, point)
     A = jacobian(loop, x, reference)
     eye = np.eye(len(x))
@@ -459,9 +462,12 @@ def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, j
             break  # every step leaves the workspace
         if np.abs(r_trial).max() >= 0.5 * norm and np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
             break  # the rounding floor: no further progress (the better of the two kept)
+        step, change = trial - x, r_trial - r
         x, r = trial, r_trial
         if np.abs(r).max() > 0.5 * norm and refreshes < 8:  # slow or growing: a fresh Jacobian
             A, refreshes = jacobian(loop, x, reference), refreshes + 1
+        elif fast:  # Broyden's update: the chord made exact along the step just taken
+            A += np.outer(change - (A - eye) @ step, step) / (step @ step)
     if not np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
         # a loop so unstable that no equilibrium is found: linearised at rest at the pose, the
         # verdict is certain only when |z| is far above 1
@@ -525,7 +531,7 @@ def _linearise(config, mech, pose, substeps, exact_zoh, fast):
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
     try:
-        x_eq, at_equilibrium = _equilibrium(loop, point, reference, jacobian=_chord_jacobian if fast else _jacobian)
+        x_eq, at_equilibrium = _equilibrium(loop, point, reference, fast=fast)
         if at_equilibrium:
             _check_drives(loop, x_eq, point)
         loop.set_state_vector(x_eq)
