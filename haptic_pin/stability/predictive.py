@@ -35,6 +35,7 @@ result does not depend on the integrator).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -399,17 +400,19 @@ def _jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> np.nda
     return _compose(loop, T, C, plant(loop, x, tau, reference))
 
 
-def _chord_jacobian(loop, x: np.ndarray, reference) -> np.ndarray:
-    """:func:`_jacobian` by one-sided differences (relative error ~1e-6, half the cost), for the
-    equilibrium's Newton iterations only: the equilibrium is where the residual step(x) - x
-    vanishes, which this Jacobian does not enter; it only sets how fast the iterations get
-    there. (The exact zero-order hold of the linearised plant would be cheaper still, but it is
-    not the simulator's map when a stiff viscous friction meets its implicit friction step:
-    Newton then fails.)"""
+def _chord_jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> np.ndarray:
+    """An approximation of :func:`_jacobian` for the equilibrium's Newton iterations only
+    (:func:`_equilibrium`): one-sided differences (half the cost), and with ``exact_zoh`` the
+    plant by the exact zero-order hold of its linearisation (no substep integration per column:
+    a fifth of the cost, but not the simulator's map where a stiff viscous friction meets its
+    implicit friction step). The equilibrium is where the residual step(x) - x vanishes, which
+    this Jacobian does not enter; it only sets how fast the iterations get there."""
     loop.set_state_vector(x)
     tau = loop.tick()
     T, C = _tick_jacobian(loop, x, central=False)
-    return _compose(loop, T, C, _plant_jacobian(loop, x, tau, reference, central=False))
+    plant = _plant_jacobian_exact(loop, x, tau, reference) if exact_zoh else _plant_jacobian(
+        loop, x, tau, reference, central=False)
+    return _compose(loop, T, C, plant)
 
 
 def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
@@ -435,12 +438,14 @@ def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, f
     """The equilibrium x = step(x) by chord-Newton iterations (a step halved while it leaves the
     workspace) to a residual of 1e-12 relative or, when rounding stops it above that, the floor
     it reaches below 1e-9; and whether it was found (False: a loop that runs away from every
-    start, returned at rest at the pose). The chord is :func:`_chord_jacobian` given Broyden's
-    rank-one update along each step (``fast`` False: :func:`_jacobian`, as it is), refreshed
-    whenever an iteration does not halve the residual."""
-    jacobian = _chord_jacobian if fast else _jacobian
+    start, returned at rest at the pose). The chord is refreshed whenever an iteration does not
+    halve the residual, else given Broyden's rank-one update along the step taken; it is
+    :func:`_chord_jacobian` with the exact-ZOH plant, then (once a fresh one fails to halve the
+    residual) with the simulator's plant; ``fast`` False: :func:`_jacobian`, no update."""
+    chords = [functools.partial(_chord_jacobian, exact_zoh=True), _chord_jacobian] if fast else [_jacobian]
+    level, fresh = 0, True
     x = _initial_state(loop, point)
-    A = jacobian(loop, x, reference)
+    A = chords[0](loop, x, reference)
     eye = np.eye(len(x))
     r = _period(loop, x, reference) - x
     refreshes = 0
@@ -465,9 +470,12 @@ def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, f
         step, change = trial - x, r_trial - r
         x, r = trial, r_trial
         if np.abs(r).max() > 0.5 * norm and refreshes < 8:  # slow or growing: a fresh Jacobian
-            A, refreshes = jacobian(loop, x, reference), refreshes + 1
-        elif fast:  # Broyden's update: the chord made exact along the step just taken
-            A += np.outer(change - (A - eye) @ step, step) / (step @ step)
+            level = min(level + fresh, len(chords) - 1)  # (a fresh one that failed: the closer one)
+            A, refreshes, fresh = chords[level](loop, x, reference), refreshes + 1, True
+        else:
+            fresh = False
+            if fast:  # Broyden's update: the chord made exact along the step just taken
+                A += np.outer(change - (A - eye) @ step, step) / (step @ step)
     if not np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
         # a loop so unstable that no equilibrium is found: linearised at rest at the pose, the
         # verdict is certain only when |z| is far above 1
