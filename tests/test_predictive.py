@@ -257,3 +257,26 @@ def test_the_strided_scan_finds_the_full_scans_k_max(name, mech):
             assert (fast is None) == (slow is None), (b, lo, hi)
             if slow is not None:
                 assert fast == pytest.approx(slow, rel=2e-8), (b, lo, hi)
+
+
+def test_a_stiff_viscous_friction_falls_back_to_the_simulators_plant(mech, monkeypatch):
+    """0.5 N m s/rad of viscous friction on the light last joint: the simulator's implicit
+    friction step is then far from the exact ZOH of the continuous plant, Newton's first chord
+    fails to halve the residual and the closer one takes over; the same answers as the former
+    numerics."""
+    from haptic_pin.simulation.device import Drives
+
+    ratio = Drives(mech.actuators, DEFAULT.device).ratio
+    viscous = np.array(DEFAULT.device.viscous_friction, dtype=float)
+    viscous[4] += 0.5 / ratio[4] ** 2  # (the config's viscous friction is at the motor shaft)
+    config = DEFAULT.replace({"device": {"viscous_friction": viscous.tolist()}})
+    chords, chord = [], P._chord_jacobian
+
+    def spy(*args, exact_zoh=False):
+        chords.append(exact_zoh)
+        return chord(*args, exact_zoh=exact_zoh)
+
+    monkeypatch.setattr(P, "_chord_jacobian", spy)
+    fast = P.predict(config, mech.clone(), refine=False)
+    assert chords[0] and not chords[-1]
+    _same_prediction(fast, P.predict(config, mech.clone(), refine=False, fast=False))
