@@ -167,7 +167,8 @@ def test_with_coulomb_friction_the_describing_function_predicts_the_simulation(m
 
 
 # ---------------------------------------------------------------------------- the fast numerics
-# ``fast`` (the default) takes the equilibrium's Newton chord by one-sided differences, the
+# ``fast`` (the default) takes the equilibrium's Newton chord by one-sided differences (the plant
+# by its exact ZOH first) with Broyden's updates, the plant's torque columns one-sided, the
 # environment's terms along the states that reach the estimate only, and scans the k grid at every
 # 4th point with Brent's root; ``fast=False`` is the former numerics (full central-difference
 # Jacobian, every column, the whole grid, bisection). Both linearise by central differences with
@@ -178,6 +179,7 @@ FAST_CONFIGS = {
     "ideal": IDEAL,
     "observer": DEFAULT.replace({"controller": {"inertia": "observer"}}),
     "delay": DEFAULT.replace({"device": {"delay": 2}}),
+    "exact encoders": DEFAULT.replace({"encoder": {"counts_per_rev": [0.0] * 5}}),
     **{f"kp{kp}-ki{ki}": DEFAULT.replace({"controller": {"kp": kp, "ki": ki}}) for kp, ki in
        ((0.3, 400.0), (0.8, 50.0), (1.5, 400.0))},
 }

@@ -325,10 +325,14 @@ def _environment_columns(loop, C: np.ndarray):
     return np.nonzero(np.any(C[rows] != 0.0, axis=0))[0]
 
 
-def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bool = True) -> np.ndarray:
+def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bool = True,
+                    torque_one_sided: bool = False) -> np.ndarray:
     """The physics of one period by the simulator's substeps, linearised: d [q+, v+, a+, F_T]
     / d [q, v, tau], shape (3 n_ind + 5, 3 n_ind) (F_T: the wrench the sensor reads).
-    ``central`` False: one-sided differences (for Newton's chord only)."""
+    ``central`` False: one-sided differences (for Newton's chord only). ``torque_one_sided``:
+    one-sided along the held torque only, where the period is affine up to the mass matrix's
+    change over the period's O(T^2) motion (one-sided and central columns agree to ~1e-11
+    relative, the rounding of either)."""
     n = loop.n
     z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
     h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
@@ -339,14 +343,15 @@ def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bo
         loop.physics(z[2 * n :], reference)
         return np.concatenate((loop.q, loop.v, loop.a, loop.last_wrench))
 
-    base = None if central else outputs(z0)
+    base = None if central and not torque_one_sided else outputs(z0)
     for i in range(3 * n):
+        both = central and not (torque_one_sided and i >= 2 * n)
         out = []
-        for sign in (1.0, -1.0) if central else (1.0,):
+        for sign in (1.0, -1.0) if both else (1.0,):
             z = z0.copy()
             z[i] += sign * h[i]
             out.append(outputs(z))
-        P[:, i] = (out[0] - out[1]) / (2.0 * h[i]) if central else (out[0] - base) / h[i]
+        P[:, i] = (out[0] - out[1]) / (2.0 * h[i]) if both else (out[0] - base) / h[i]
     return P
 
 
@@ -544,8 +549,10 @@ def _linearise(config, mech, pose, substeps, exact_zoh, fast):
             _check_drives(loop, x_eq, point)
         loop.set_state_vector(x_eq)
         tau = loop.tick()
-        plant = _plant_jacobian_exact if exact_zoh else _plant_jacobian
-        P = plant(loop, x_eq, tau, reference)  # the plant does not see k or b
+        if exact_zoh:
+            P = _plant_jacobian_exact(loop, x_eq, tau, reference)  # the plant does not see k or b
+        else:
+            P = _plant_jacobian(loop, x_eq, tau, reference, torque_one_sided=fast)
         dk, db = max(1.0, 0.05 * k0), max(0.1, 0.05 * b0)
         tick0 = _tick_jacobian(loop, x_eq)
         A0 = _compose(loop, *tick0, P)
