@@ -30,6 +30,15 @@ the stiffness found (the equilibrium moves with k by the sag of the unmodelled w
 ``exact_zoh=True`` replaces the substep integrator by the exact zero-order-hold discretisation
 of the linearised continuous plant (a second derivation of the same map, used to show that the
 result does not depend on the integrator).
+
+Cost (a sweep runs thousands of these): the map's Jacobian is taken by central differences at
+the equilibrium, but the equilibrium's Newton iterations run on a cheaper chord (one-sided, the
+plant by its exact ZOH, Broyden-updated: the chord sets the speed, not the answer), the plant is
+one-sided along the held torque (affine in it to ~1e-11), the environment's k and b terms are
+differentiated only along the states that reach the law's estimate (the others are exactly
+zero), and the k grid is scanned at every 4th point, then Brent. ``fast=False`` runs the former
+numerics (full Jacobian Newton, every column, the whole grid, bisection), which the tests
+compare with: k_max to 1e-5 relative (measured: ~1e-6, the rounding of the differences).
 """
 
 from __future__ import annotations
