@@ -114,7 +114,11 @@ def _stability_rows(work: Path, n_points: int, n_cost: int) -> list:
     if n_points != 1000:
         rows.append(("  extrapolated to 1000 points", f"{1000 * wall / n_points:.0f} s", "target <= 30 s"))
     else:
-        rows.append(("  target", "<= 30 s", "met" if wall <= 30.0 else "NOT met"))
+        rows.append(("  target", "<= 30 s", "met" if wall <= 30.0 else "NOT met (on this load)"))
+    # (not a measurement: what the sweep would take with two free cores, from the CPU time of a
+    # point in a worker above and the sweep's own overhead per point measured at the top)
+    rows.append(("  projected on 2 free cores: 1000 x worker CPU per point / 2", f"{500 * there[True][1]:.0f} s",
+                 "plus the sweep's overhead per point / 2"))
     return rows
 
 
