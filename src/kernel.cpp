@@ -50,7 +50,7 @@ using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cp
 
 namespace {
 
-constexpr int N_TASK = 5;  // [xdot, ydot] in world, angular velocity in LOCAL
+// The task rows (haptic_pin.taskspace): v_task = P [pdot in world; omega in LOCAL], P (n_task, 6).
 
 // Status 4: an input of a checked entry point has the wrong size or a NaN/inf (the Python wrapper
 // then runs its full input checks, which raise the InputError).
@@ -69,11 +69,17 @@ void need(size_t got, size_t expected, const char *name) {
                                 " entries, got " + std::to_string(got));
 }
 
+// One loop (haptic_pin.model.PointLoop / FrameLoop): kind 0, a point loop (3 rows: the origins
+// coincide, Pinocchio's point anchor); kind 1, a frame loop (6 rows: r = log6(aMb), J = Jlog6(aMb)
+// (J_b - bXa J_a) with LOCAL frame Jacobians). Its rows start at `offset` of the stacked rows.
 struct Loop {
-  pin::PointAnchorConstraintModel model;
+  int kind;
+  pin::JointIndex j1, j2;
+  pin::SE3 m1, m2;                        // placements of side a in joint j1, side b in joint j2
+  Eigen::Matrix<double, 6, 6> x1_inv, x2_inv;  // action matrices of m1^-1, m2^-1
+  pin::PointAnchorConstraintModel model;  // (used by point loops)
   pin::PointAnchorConstraintData data;
-  MatrixXd rows_t;  // (r, 3): the independent rows of the residual
-  Eigen::Index offset;
+  Eigen::Index offset, size;
 };
 
 // What went wrong in the last call that returned a non-zero status.
@@ -87,8 +93,8 @@ struct Failure {
 class Chain {
  public:
   Chain(const std::string &urdf_xml, CArr gravity, CArr armature, CArr inertias,
-        const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &loops, const std::vector<int> &idx_ind,
-        int tool_frame, CArr q_warm, double tolerance, int max_iterations)
+        const std::vector<std::tuple<int, int, CArr, int, CArr>> &loops, CArr rows, const std::vector<int> &idx_ind,
+        int tool_frame, CArr task_rows, CArr q_warm, double tolerance, int max_iterations)
       : tol_(tolerance), max_it_(max_iterations) {
     pin::urdf::buildModelFromXML(urdf_xml, model_);
     nv_ = model_.nv;
@@ -107,19 +113,48 @@ class Chain {
       model_.inertias[i] = pin::Inertia(p[0], Eigen::Vector3d(p[1], p[2], p[3]), rot);
     }
     tool_ = pin::FrameIndex(tool_frame);
-    for (const auto &[j1, m1, j2, m2, rows] : loops) {
+    if (task_rows.ndim() != 2 || task_rows.shape(1) != 6 || task_rows.shape(0) < 1)
+      throw std::invalid_argument("task rows must be (n_task, 6)");
+    n_task_ = int(task_rows.shape(0));
+    task_p_ = CMapRow(task_rows.data(), n_task_, 6);
+    Eigen::Index n_rows = 0;
+    for (const auto &[kind, j1, m1, j2, m2] : loops) {
       need(m1.size(), 16, "placement");
       need(m2.size(), 16, "placement");
-      if (rows.ndim() != 2 || rows.shape(0) != 3) throw std::invalid_argument("loop rows must be (3, r)");
+      if (kind != 0 && kind != 1) throw std::invalid_argument("loop kind must be 0 (point) or 1 (frame)");
       Eigen::Matrix4d h1 = CMapRow(m1.data(), 4, 4), h2 = CMapRow(m2.data(), 4, 4);
       if (j1 < 0 || j1 >= int(model_.njoints) || j2 < 0 || j2 >= int(model_.njoints))
         throw std::invalid_argument("loop joint out of range");
-      pin::PointAnchorConstraintModel cm(model_, pin::JointIndex(j1), pin::SE3(h1), pin::JointIndex(j2),
-                                         pin::SE3(h2));
-      Loop loop{cm, cm.createData(), CMapRow(rows.data(), 3, rows.shape(1)).transpose(), n_c_};
-      n_c_ += loop.rows_t.rows();
+      const pin::SE3 s1(h1), s2(h2);
+      pin::PointAnchorConstraintModel cm(model_, pin::JointIndex(j1), s1, pin::JointIndex(j2), s2);
+      const Eigen::Index size = kind == 0 ? 3 : 6;
+      Loop loop{kind, pin::JointIndex(j1), pin::JointIndex(j2), s1, s2, s1.inverse().toActionMatrix(),
+                s2.inverse().toActionMatrix(), cm, cm.createData(), n_rows, size};
+      n_rows += size;
       loops_.push_back(std::move(loop));
     }
+    // the rows kept of the stacked rows (haptic_pin.model.constraint_rows): (n_rows, n_c)
+    if (rows.ndim() != 2 || Eigen::Index(rows.shape(0)) != n_rows) throw std::invalid_argument("rows must be (n_rows, n_c)");
+    n_c_ = Eigen::Index(rows.shape(1));
+    rows_t_ = n_c_ ? MatrixXd(CMapRow(rows.data(), n_rows, n_c_).transpose()) : MatrixXd::Zero(0, n_rows);
+    // a selection of the stacked rows (each kept row a coordinate row) is applied by indexing
+    for (Eigen::Index i = 0; i < n_c_; ++i) {
+      Eigen::Index at = -1;
+      bool unit = true;
+      for (Eigen::Index k = 0; k < n_rows && unit; ++k) {
+        const double x = rows_t_(i, k);
+        if (x == 1.0 && at < 0) at = k;
+        else if (x != 0.0) unit = false;
+      }
+      if (!unit || at < 0) {
+        selection_.clear();
+        break;
+      }
+      selection_.push_back(at);
+    }
+    full_r_ = VectorXd::Zero(n_rows);
+    full_j_ = MatrixXd::Zero(n_rows, nv_);
+    full_d_ = VectorXd::Zero(n_rows);
     std::vector<bool> is_ind(nv_, false);
     for (int i : idx_ind) {
       if (i < 0 || i >= nv_ || is_ind[i]) throw std::invalid_argument("bad independent index");
@@ -135,6 +170,9 @@ class Chain {
     residual_ = VectorXd::Zero(n_c_);
     jac_c_ = MatrixXd::Zero(n_c_, nv_);
     jac_loop_ = MatrixXd::Zero(3, nv_);
+    jac_joint_ = pin::Data::Matrix6x::Zero(6, nv_);
+    jac_a6_ = pin::Data::Matrix6x::Zero(6, nv_);
+    jac_b6_ = pin::Data::Matrix6x::Zero(6, nv_);
     q_warm_ = CMapVec(q_warm.data(), nv_);
     q_seed_ = q_warm_;
     q_warm_ind_ = take(q_warm_, idx_ind_);
@@ -154,16 +192,18 @@ class Chain {
     first_ = q_warm_;
     qc_ = q_warm_;
     a_ = VectorXd::Zero(nv_);
-    jac_tree_ = Eigen::Matrix<double, N_TASK, Eigen::Dynamic>::Zero(N_TASK, nv_);
+    jac_tree_ = MatrixXd::Zero(n_task_, nv_);
+    jac_six_ = MatrixXd::Zero(6, nv_);
     st_ = MatrixXd::Zero(n_ind_, nv_);
-    y_ = MatrixXd::Zero(N_TASK, nv_);
-    ym_ = MatrixXd::Zero(N_TASK, nv_);
+    y_ = MatrixXd::Zero(n_task_, nv_);
+    ym_ = MatrixXd::Zero(n_task_, nv_);
   }
 
   // ---------------------------------------------------------------- sizes and warm start
   int nv() const { return nv_; }
   int n_ind() const { return n_ind_; }
   int n_constraints() const { return n_c_; }
+  int n_task() const { return n_task_; }
   int njoints() const { return int(model_.njoints); }
   const Failure &failure() const { return failure_; }
 
@@ -217,46 +257,50 @@ class Chain {
     return 0;
   }
 
-  // Newton on [loop residual; tool x, y - target; log3(R_target^T R)] over the whole q (the
-  // inverse kinematics' Mechanism._solve_pose): 0 converged (q_out, not wrapped), 1 failed.
-  int solve_pose(CArr target_xy, CArr target_rotation, CArr q_start, double tolerance, int max_iterations,
+  // Newton on [loop residual; P_lin p + P_ang log3(R_target^T R) - target] over the whole q (the
+  // inverse kinematics' Mechanism._solve_pose; target: the translation coordinates, 0 on the
+  // rotation rows): 0 converged (q_out, not wrapped), 1 failed.
+  int solve_pose(CArr target, CArr target_rotation, CArr q_start, double tolerance, int max_iterations,
                  Arr q_out) {
-    need(target_xy.size(), 2, "target_xy");
+    need(target.size(), n_task_, "target");
     need(target_rotation.size(), 9, "target_rotation");
     need(q_start.size(), nv_, "q_start");
     need(q_out.size(), nv_, "q");
-    const Eigen::Vector2d xy(target_xy.data()[0], target_xy.data()[1]);
+    const VectorXd x = CMapVec(target.data(), n_task_);
     const Eigen::Matrix3d r_target = CMapRow(target_rotation.data(), 3, 3);
     VectorXd q(nv_);
-    if (!pose_newton(xy, r_target, CMapVec(q_start.data(), nv_), tolerance, max_iterations, q)) return 1;
+    if (!pose_newton(x, r_target, CMapVec(q_start.data(), nv_), tolerance, max_iterations, q)) return 1;
     MapVec(q_out.data(), nv_) = q;
     return 0;
   }
 
   // The inverse kinematics along a session (Session.joint_trajectory with
-  // Mechanism.closed_inverse_kinematics): per pose [x, y, theta_x, theta_y, theta_z], from the
+  // Mechanism.closed_inverse_kinematics): per pose (its translation targets, shape (n_task,),
+  // and the ZYX angles of its tool orientation, angles (N, 3)), from the
   // warm start moved along the loop to the guess extrapolated from the last three solutions,
   // then from home; wrapped, inside the limits, assembly mode checked, adopted. Returns the
   // number of samples done: fewer than N when a sample needs the Python path (which then
   // reports the failure with its message).
-  int ik_along(CArr poses, CArr lower, CArr upper, CArr wrap_lower, nb::ndarray<const bool, nb::c_contig> revolute,
-               double tolerance, int max_iterations, Arr q_ind_out, Arr q_out) {
+  int ik_along(CArr poses, CArr angles, CArr lower, CArr upper, CArr wrap_lower,
+               nb::ndarray<const bool, nb::c_contig> revolute, double tolerance, int max_iterations, Arr q_ind_out,
+               Arr q_out) {
     const size_t n = poses.ndim() ? poses.shape(0) : 0;
-    need(poses.size(), n * N_TASK, "poses");
+    need(poses.size(), n * n_task_, "poses");
+    need(angles.size(), n * 3, "angles");
     need(lower.size(), n_ind_, "lower");
     need(upper.size(), n_ind_, "upper");
     need(wrap_lower.size(), nv_, "wrap_lower");
     need(revolute.size(), nv_, "revolute");
     need(q_ind_out.size(), n * n_ind_, "q_ind");
     need(q_out.size(), n * nv_, "q");
-    if (n_ind_ != N_TASK) throw std::invalid_argument("the inverse kinematics needs 5 independent joints");
+    if (n_ind_ != n_task_) throw std::invalid_argument("the inverse kinematics needs n_task independent joints");
     MapRow qi_all(q_ind_out.data(), n, n_ind_), q_all(q_out.data(), n, nv_);
     VectorXd guess(n_ind_), start(nv_), q(nv_);
     const double two_pi = 2.0 * M_PI;
     for (size_t k = 0; k < n; ++k) {
-      const double *x = poses.data() + k * N_TASK;
-      const Eigen::Vector2d xy(x[0], x[1]);
-      const Eigen::Matrix3d target = rotation_zyx(x[2], x[3], x[4]);
+      const VectorXd xy = CMapVec(poses.data() + k * n_task_, n_task_);
+      const double *angle = angles.data() + 3 * k;
+      const Eigen::Matrix3d target = rotation_zyx(angle[0], angle[1], angle[2]);
       const bool has_guess = k >= 1;  // (the last solution at k = 1)
       if (k >= 3)
         guess = 3.0 * (qi_all.row(k - 1) - qi_all.row(k - 2)).transpose() + qi_all.row(k - 3).transpose();
@@ -336,10 +380,10 @@ class Chain {
     need(S.size(), size_t(nv_ * n_ind_), "S");
     need(drift.size(), nv_, "drift");
     if (want_task) {
-      need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
+      need(jac.size(), size_t(n_task_ * n_ind_), "jacobian");
       need(pos.size(), 3, "position");
       need(rot.size(), 9, "rotation");
-      if (want_jdv) need(jdv.size(), N_TASK, "jacobian_dot_v");
+      if (want_jdv) need(jdv.size(), n_task_, "jacobian_dot_v");
     }
     VectorXd &qc = qc_;
     if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc)) return 1;
@@ -362,7 +406,7 @@ class Chain {
     need(v.size(), n * nv_, "v");
     need(S.size(), n * nv_ * n_ind_, "S");
     need(drift.size(), n * nv_, "drift");
-    need(jac.size(), n * N_TASK * n_ind_, "jacobian");
+    need(jac.size(), n * n_task_ * n_ind_, "jacobian");
     need(pos.size(), n * 3, "position");
     need(rot.size(), n * 9, "rotation");
     if (n == 0) return 0;
@@ -397,7 +441,7 @@ class Chain {
         }
       }
       fill_state(qc, CMapVec(v_ind.data() + k * n_ind_, n_ind_), q.data() + k * nv_, v.data() + k * nv_,
-                 S.data() + k * nv_ * n_ind_, drift.data() + k * nv_, jac.data() + k * N_TASK * n_ind_, nullptr,
+                 S.data() + k * nv_ * n_ind_, drift.data() + k * nv_, jac.data() + k * n_task_ * n_ind_, nullptr,
                  pos.data() + 3 * k, rot.data() + 9 * k);
     }
     if (use_guess) {  // the last sample becomes the warm start (and fixes the mode if unset)
@@ -448,15 +492,15 @@ class Chain {
   // M_m, V_m, G_m of Eq. 3-5 (status 2: singular task Jacobian).
   int task_terms(CArr q, CArr v, CArr S, CArr drift, CArr jac, CArr jdv, Arr M_m, Arr V_m, Arr G_m) {
     check_state(q, v, S, drift, 1);
-    need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
-    need(jdv.size(), N_TASK, "jacobian_dot_v");
-    need(M_m.size(), N_TASK * N_TASK, "M_m");
-    need(V_m.size(), N_TASK, "V_m");
-    need(G_m.size(), N_TASK, "G_m");
-    if (n_ind_ != N_TASK) throw std::invalid_argument("task terms need 5 independent joints");
+    need(jac.size(), size_t(n_task_ * n_ind_), "jacobian");
+    need(jdv.size(), n_task_, "jacobian_dot_v");
+    need(M_m.size(), n_task_ * n_task_, "M_m");
+    need(V_m.size(), n_task_, "V_m");
+    need(G_m.size(), n_task_, "G_m");
+    if (n_ind_ != n_task_) throw std::invalid_argument("task terms need as many independent joints as task rows");
     return task_terms_raw(CMapVec(q.data(), nv_), CMapVec(v.data(), nv_), CMapRow(S.data(), nv_, n_ind_),
-                          CMapVec(drift.data(), nv_), CMapRow(jac.data(), N_TASK, n_ind_), CMapVec(jdv.data(), N_TASK),
-                          M_m.data(), V_m.data(), G_m.data());
+                          CMapVec(drift.data(), nv_), CMapRow(jac.data(), n_task_, n_ind_),
+                          CMapVec(jdv.data(), n_task_), M_m.data(), V_m.data(), G_m.data());
   }
 
   // ---------------------------------------------------------------- one call from q_ind
@@ -490,22 +534,22 @@ class Chain {
   // task_dynamics with the loop closure: 0 ok, 1 closure failed, 2 singular J.
   int task_dynamics_ind(CVec q_ind, CVec v_ind, Arr M_m, Arr V_m, Arr G_m, Arr jac) {
     if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_)) return BAD_INPUT;
-    need(M_m.size(), N_TASK * N_TASK, "M_m");
-    need(V_m.size(), N_TASK, "V_m");
-    need(G_m.size(), N_TASK, "G_m");
-    need(jac.size(), size_t(N_TASK * n_ind_), "jacobian");
-    if (n_ind_ != N_TASK) throw std::invalid_argument("task terms need 5 independent joints");
+    need(M_m.size(), n_task_ * n_task_, "M_m");
+    need(V_m.size(), n_task_, "V_m");
+    need(G_m.size(), n_task_, "G_m");
+    need(jac.size(), size_t(n_task_ * n_ind_), "jacobian");
+    if (n_ind_ != n_task_) throw std::invalid_argument("task terms need as many independent joints as task rows");
     if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc_)) return 1;
     qs_.resize(nv_);
     vs_.resize(nv_);
     drift_.resize(nv_);
     s_.resize(nv_, n_ind_);
-    Eigen::Matrix<double, N_TASK, 1> jdv;
+    VectorXd jdv(n_task_);
     Eigen::Vector3d pos;
     Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot;
     fill_state(qc_, CMapVec(v_ind.data(), n_ind_), qs_.data(), vs_.data(), s_.data(), drift_.data(), jac.data(),
                jdv.data(), pos.data(), rot.data());
-    return task_terms_raw(qs_, vs_, s_, drift_, CMapRow(jac.data(), N_TASK, n_ind_), jdv, M_m.data(), V_m.data(),
+    return task_terms_raw(qs_, vs_, s_, drift_, CMapRow(jac.data(), n_task_, n_ind_), jdv, M_m.data(), V_m.data(),
                           G_m.data());
   }
 
@@ -532,13 +576,13 @@ class Chain {
   template <typename Q, typename V, typename SM, typename D, typename JM, typename JD>
   int task_terms_raw(const Q &q, const V &v, const SM &S, const D &drift, const JM &jac, const JD &jdv, double *M_m,
                      double *V_m, double *G_m) {
-    Eigen::Matrix<double, N_TASK, N_TASK> jt = jac.transpose();
-    Eigen::PartialPivLU<Eigen::Matrix<double, N_TASK, N_TASK>> lu(jt);
+    MatrixXd jt = jac.transpose();
+    Eigen::PartialPivLU<MatrixXd> lu(jt);
     if (!(std::abs(lu.determinant()) > 0.0)) return 2;
     st_ = S.transpose();
-    y_.noalias() = lu.solve(st_);  // J^-T S^T, (5, nv)
-    Eigen::Map<Eigen::Matrix<double, N_TASK, N_TASK, Eigen::RowMajor>> Mm(M_m);
-    Eigen::Map<Eigen::Matrix<double, N_TASK, 1>> Vm(V_m), Gm(G_m);
+    y_.noalias() = lu.solve(st_);  // J^-T S^T, (n_task, nv)
+    MapRow Mm(M_m, n_task_, n_task_);
+    MapVec Vm(V_m, n_task_), Gm(G_m, n_task_);
     const MatrixXd &M = mass(q);
     ym_.noalias() = y_ * M;
     Mm.noalias() = ym_ * y_.transpose();
@@ -558,11 +602,11 @@ class Chain {
     return r;
   }
 
-  // Newton on [loop residual; tool x, y - target; log3(R_target^T R)] over the whole q from
+  // Newton on [loop residual; P_lin p + P_ang log3(R_target^T R) - target] over the whole q from
   // start (Mechanism._solve_pose); false (failure_ set) when it does not converge.
-  bool pose_newton(const Eigen::Vector2d &xy, const Eigen::Matrix3d &r_target, const Eigen::Ref<const VectorXd> &start,
+  bool pose_newton(const VectorXd &xy, const Eigen::Matrix3d &r_target, const Eigen::Ref<const VectorXd> &start,
                    double tolerance, int max_iterations, VectorXd &q) {
-    const Eigen::Index n = n_c_ + N_TASK;
+    const Eigen::Index n = n_c_ + n_task_;
     q = start;
     pose_residual_.resize(n);
     pose_jacobian_.resize(n, nv_);
@@ -574,8 +618,9 @@ class Chain {
       const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
       const Eigen::Matrix3d rot_rel = r_target.transpose() * placement.rotation();
       pose_residual_.head(n_c_) = residual_;
-      pose_residual_.segment<2>(n_c_) = placement.translation().head<2>() - xy;
-      pose_residual_.tail<3>() = pin::log3(rot_rel);
+      pose_residual_.tail(n_task_).noalias() = task_p_.leftCols<3>() * placement.translation();
+      pose_residual_.tail(n_task_).noalias() += task_p_.rightCols<3>() * pin::log3(rot_rel);
+      pose_residual_.tail(n_task_) -= xy;
       norm = pose_residual_.norm();
       if (norm < tolerance) return true;
       if (iteration == max_iterations || !std::isfinite(norm)) break;
@@ -583,8 +628,9 @@ class Chain {
       pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
       pin::Jlog3(rot_rel, jlog);
       pose_jacobian_.topRows(n_c_) = jac_c_;
-      pose_jacobian_.middleRows(n_c_, 2).noalias() = placement.rotation().topRows<2>() * jac_local_.topRows<3>();
-      pose_jacobian_.bottomRows(3).noalias() = jlog * jac_local_.bottomRows<3>();
+      jac_six_.topRows<3>().noalias() = placement.rotation() * jac_local_.topRows<3>();
+      jac_six_.bottomRows<3>().noalias() = jlog * jac_local_.bottomRows<3>();
+      pose_jacobian_.bottomRows(n_task_).noalias() = task_p_ * jac_six_;
       bool solved = false;
       if (n == nv_) {
         pose_lu_.compute(pose_jacobian_);
@@ -604,12 +650,61 @@ class Chain {
   void update_constraints(const VectorXd &q) {
     pin::computeJointJacobians(model_, data_, q);
     for (auto &loop : loops_) {
-      loop.model.calc(model_, data_, loop.data);
-      jac_loop_.setZero();
-      loop.model.jacobian(model_, data_, loop.data, jac_loop_);
-      const Eigen::Index r = loop.rows_t.rows();
-      residual_.segment(loop.offset, r).noalias() = loop.rows_t * loop.data.constraint_position_error;
-      jac_c_.middleRows(loop.offset, r).noalias() = loop.rows_t * jac_loop_;
+      if (loop.kind == 0) {
+        loop.model.calc(model_, data_, loop.data);
+        jac_loop_.setZero();
+        loop.model.jacobian(model_, data_, loop.data, jac_loop_);
+        full_r_.segment<3>(loop.offset) = loop.data.constraint_position_error;
+        full_j_.middleRows(loop.offset, 3) = jac_loop_;
+        continue;
+      }
+      // frame loop (FrameLoop.residual_jacobian): r = log6(aMb), J = Jlog6(aMb) (J_b - bXa J_a)
+      const pin::SE3 a_m_b = (data_.oMi[loop.j1] * loop.m1).actInv(data_.oMi[loop.j2] * loop.m2);
+      full_r_.segment<6>(loop.offset) = pin::log6(a_m_b).toVector();
+      jac_b6_.setZero();
+      if (loop.j2) {
+        jac_joint_.setZero();
+        pin::getJointJacobian(model_, data_, loop.j2, pin::LOCAL, jac_joint_);
+        jac_b6_.noalias() = loop.x2_inv * jac_joint_;
+      }
+      if (loop.j1) {
+        jac_joint_.setZero();
+        pin::getJointJacobian(model_, data_, loop.j1, pin::LOCAL, jac_joint_);
+        jac_a6_.noalias() = loop.x1_inv * jac_joint_;
+        jac_b6_.noalias() -= a_m_b.inverse().toActionMatrix() * jac_a6_;
+      }
+      pin::Jlog6(a_m_b, jlog6_);
+      full_j_.middleRows(loop.offset, 6).noalias() = jlog6_ * jac_b6_;
+    }
+    select_rows(full_r_, residual_);
+    if (!selection_.empty() || !n_c_) {
+      for (Eigen::Index i = 0; i < n_c_; ++i) jac_c_.row(i) = full_j_.row(selection_[i]);
+    } else {
+      jac_c_.noalias() = rows_t_ * full_j_;
+    }
+  }
+
+  // The rows kept of a stacked vector (rows^T full, by indexing for a selection).
+  void select_rows(const VectorXd &full, VectorXd &out) const {
+    if (!selection_.empty() || !n_c_) {
+      for (Eigen::Index i = 0; i < n_c_; ++i) out[i] = full[selection_[i]];
+    } else {
+      out.noalias() = rows_t_ * full;
+    }
+  }
+
+  // Jdot v of every loop into full_d_ after forwardKinematics(q, v, 0) (PointLoop/FrameLoop.drift).
+  void loop_drifts() {
+    for (auto &loop : loops_) {
+      if (loop.kind == 0) {
+        loop.model.calc(model_, data_, loop.data);
+        full_d_.segment<3>(loop.offset) = loop.data.constraint_acceleration_error;
+        continue;
+      }
+      const pin::SE3 a_m_b = (data_.oMi[loop.j1] * loop.m1).actInv(data_.oMi[loop.j2] * loop.m2);
+      const pin::Motion acc_a = loop.m1.actInv(data_.a[loop.j1]), acc_b = loop.m2.actInv(data_.a[loop.j2]);
+      pin::Jlog6(a_m_b, jlog6_);
+      full_d_.segment<6>(loop.offset).noalias() = jlog6_ * (acc_b.toVector() - a_m_b.actInv(acc_a).toVector());
     }
   }
 
@@ -747,28 +842,28 @@ class Chain {
       pin::getFrameJacobian(model_, data_, tool_, pin::LOCAL, jac_local_);
       // LOCAL_WORLD_ALIGNED linear rows = R_tool LOCAL linear rows
       const pin::SE3 &oMtool = pin::updateFramePlacement(model_, data_, tool_);
-      jac_tree.topRows(2).noalias() = oMtool.rotation().topRows<2>() * jac_local_.topRows<3>();
-      jac_tree.bottomRows(3) = jac_local_.bottomRows(3);
+      jac_six_.topRows<3>().noalias() = oMtool.rotation() * jac_local_.topRows<3>();
+      jac_six_.bottomRows<3>() = jac_local_.bottomRows<3>();
+      jac_tree.noalias() = task_p_ * jac_six_;
     }
     pin::forwardKinematics(model_, data_, qv, vv, zeros_);
     dv.setZero();
     if (n_pas_) {
-      for (auto &loop : loops_) {
-        loop.model.calc(model_, data_, loop.data);
-        jdot_v_.segment(loop.offset, loop.rows_t.rows()).noalias() =
-            loop.rows_t * loop.data.constraint_acceleration_error;
-      }
+      loop_drifts();
+      select_rows(full_d_, jdot_v_);
       shift_.noalias() = *neg_inv * jdot_v_;
       for (int j = 0; j < n_pas_; ++j) dv[idx_pas_[j]] = shift_[j];
     }
     if (!jac) return;
-    MapRow(jac, N_TASK, n_ind_).noalias() = jac_tree * Sm;
+    MapRow(jac, n_task_, n_ind_).noalias() = jac_tree * Sm;
     if (jdv) {
-      Eigen::Map<Eigen::Matrix<double, N_TASK, 1>> jd(jdv);
+      MapVec jd(jdv, n_task_);
       const pin::Motion acc_point = pin::getFrameClassicalAcceleration(model_, data_, tool_, pin::LOCAL_WORLD_ALIGNED);
       const pin::Motion acc_local = pin::getFrameAcceleration(model_, data_, tool_, pin::LOCAL);
-      jd.head<2>() = acc_point.linear().head<2>();
-      jd.tail<3>() = acc_local.angular();
+      Eigen::Matrix<double, 6, 1> six;
+      six.head<3>() = acc_point.linear();
+      six.tail<3>() = acc_local.angular();
+      jd.noalias() = task_p_ * six;
       jd.noalias() += jac_tree * dv;
     }
     const pin::SE3 &placement = pin::updateFramePlacement(model_, data_, tool_);
@@ -802,6 +897,8 @@ class Chain {
   int nv_ = 0, n_ind_ = 0, n_pas_ = 0;
   Eigen::Index n_c_ = 0;
   pin::FrameIndex tool_ = 0;
+  int n_task_ = 0;
+  MatrixXd task_p_;  // P (n_task, 6)
   double tol_;
   int max_it_;
   VectorXd q_warm_, q_warm_ind_, q_seed_, q_home_, zeros_;
@@ -810,6 +907,12 @@ class Chain {
   double mode_sign_ = 0.0;
   VectorXd residual_;
   MatrixXd jac_c_, jac_loop_;
+  MatrixXd rows_t_;                    // (n_c, n_rows): the rows kept of the stacked loop rows
+  std::vector<Eigen::Index> selection_;  // the same as indices, when they are coordinate rows
+  VectorXd full_r_, full_d_;
+  MatrixXd full_j_;
+  pin::Data::Matrix6x jac_joint_, jac_a6_, jac_b6_;
+  Eigen::Matrix<double, 6, 6> jlog6_;
   pin::Data::Matrix6x jac_world_, jac_local_;
   VectorXd qs_, vs_, drift_;
   RowMat s_;
@@ -817,7 +920,7 @@ class Chain {
   MatrixXd block_, jac_ind_;
   Eigen::PartialPivLU<MatrixXd> lu_;
   VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
-  Eigen::Matrix<double, N_TASK, Eigen::Dynamic> jac_tree_;
+  MatrixXd jac_tree_, jac_six_;
   VectorXd pose_residual_, pose_step_;
   MatrixXd st_, y_, ym_;
   MatrixXd pose_jacobian_;
@@ -830,11 +933,12 @@ NB_MODULE(_kernel, m) {
   m.doc() = "Closed-chain kinematics and dynamics of haptic_pin in C++ (see haptic_pin._kernel_chain).";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   nb::class_<Chain>(m, "Chain")
-      .def(nb::init<const std::string &, CArr, CArr, CArr, const std::vector<std::tuple<int, CArr, int, CArr, CArr>> &,
-                    const std::vector<int> &, int, CArr, double, int>())
+      .def(nb::init<const std::string &, CArr, CArr, CArr, const std::vector<std::tuple<int, int, CArr, int, CArr>> &,
+                    CArr, const std::vector<int> &, int, CArr, CArr, double, int>())
       .def_prop_ro("nv", &Chain::nv)
       .def_prop_ro("n_ind", &Chain::n_ind)
       .def_prop_ro("n_constraints", &Chain::n_constraints)
+      .def_prop_ro("n_task", &Chain::n_task)
       .def_prop_ro("njoints", &Chain::njoints)
       .def("failure",
            [](const Chain &c) {

@@ -48,7 +48,7 @@ def _loop_table(result, loop, joints) -> tuple[list[str], np.ndarray]:
     return columns, data
 
 
-def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool = True) -> list[Path]:
+def write_results(result, folder: str | Path | ResultFolder, joints=None, plots: bool = True) -> list[Path]:
     """Write the time series, summary and figures of ``result`` into ``folder`` (created).
 
     Files: ``summary.json``; ``timeseries.npz`` (every array); ``timeseries_<loop>.csv`` per
@@ -60,7 +60,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool
         folder: target folder, or a :class:`~haptic_pin.resultdir.ResultFolder` opened before the
             run (a path may exist: the files of an earlier run there are replaced, other files
             are kept).
-        joints: names of the independent joints (CSV headers, Fig. 6).
+        joints: names of the independent joints (CSV headers, Fig. 6); default ``result.joints``.
 
     Returns:
         the paths written.
@@ -68,6 +68,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool
     Raises:
         OutputError: the folder cannot be written (names ``folder``).
     """
+    joints = tuple(result.joints if joints is None else joints)
     if not isinstance(folder, ResultFolder):
         folder = ResultFolder(folder, force=True, patterns=PATTERNS)
     with folder.writing() as staging:
@@ -78,12 +79,16 @@ def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool
             "q": result.trajectory.q,
             "v": result.trajectory.v,
             "a": result.trajectory.a,
+            "joint_names": np.array(joints, dtype=str),
         }
         for name, loop in result.loops.items():
             columns, data = _loop_table(result, loop, joints)
             np.savetxt(staging / f"timeseries_{name}.csv", data, delimiter=",", header=",".join(columns), comments="")
             for key in ("f_des", "f_user", "f_sensor", "tau", "q", "saturated"):
                 arrays[f"{name}_{key}"] = getattr(loop, key)
+            if loop.passivity is not None:
+                arrays[f"{name}_passivity_energy"] = loop.passivity["energy"]
+                arrays[f"{name}_passivity_added"] = loop.passivity["added"]
         np.savez_compressed(staging / "timeseries.npz", **arrays)
         if plots:
             _figures(result, staging, joints)
@@ -93,7 +98,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints, plots: bool
 def _figures(result, folder: Path, joints) -> None:
     import matplotlib.pyplot as plt
 
-    from .plots import plot_actuator_angles, plot_desired_forces, plot_force_errors, plot_path
+    from .plots import plot_actuator_angles, plot_desired_forces, plot_force_errors, plot_passivity, plot_path
 
     plot_path(result).savefig(folder / "fig05_path.png", dpi=110)
     plot_actuator_angles(result, joints).savefig(folder / "fig06_actuator_angles.png", dpi=110)
@@ -102,4 +107,7 @@ def _figures(result, folder: Path, joints) -> None:
         if name in result.loops:
             fig = plot_force_errors(result.loops[name], result.time, figure)
             fig.savefig(folder / f"{file}_{name}_errors.png", dpi=110)
+    for name, loop in result.loops.items():
+        if loop.passivity is not None:
+            plot_passivity(loop, result.time).savefig(folder / f"fig11_{name}_passivity.png", dpi=110)
     plt.close("all")

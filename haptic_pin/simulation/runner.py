@@ -36,11 +36,11 @@ import numpy as np
 
 from .. import dynamics
 from ..control import LAWS, OpenLoopController, make_law
-from ..environment import FULL_SCALE
 from ..exceptions import ConfigError, HapticWarning, LoopClosureError
 from ..mechanism import Mechanism
 from ..passivity import PassivityLayer
 from ..session import JointTrajectory, Session, generate_session, load_session_csv
+from ..taskspace import PAPER_TASK
 from .checks import check_memory, warn_run
 from .config import SimulationConfig, laws_of
 from .coupled import CoupledLoop, Hand, HandReference
@@ -71,6 +71,47 @@ class LoopResult:
     metrics: dict = field(default_factory=dict)
     diverged_at: float | None = None
     """Time [s] at which a coupled run left the workspace or blew up (then NaN after)."""
+    joints: tuple[str, ...] = ()
+    """Names of the independent joints: the columns of :attr:`q` and :attr:`tau`."""
+    passivity: dict | None = None
+    """The passivity layer's record when it ran: ``energy`` [J] (N, 5) per axis or (N, 1) for
+    the port (what the observer reads), ``added`` [N, N m] (N, 5) (the damping wrench it added
+    to the reference: its transparency cost); None without the layer."""
+
+    def passivity_metrics(self) -> dict | None:
+        """The layer's summary: final and lowest observed energy [J], the fraction of samples it
+        damped, and the RMS of its added wrench per axis [N, N m] (NaN samples left out)."""
+        if self.passivity is None:
+            return None
+        energy, added = self.passivity["energy"].sum(axis=1), self.passivity["added"]
+        ok = np.isfinite(energy) & np.all(np.isfinite(added), axis=1)
+        energy, added = energy[ok], added[ok]
+        return {
+            "final_energy": float(energy[-1]) if energy.size else float("nan"),
+            "min_energy": float(energy.min()) if energy.size else float("nan"),
+            "active_fraction": float(np.mean(np.any(added != 0.0, axis=1))) if energy.size else float("nan"),
+            "added_rms": dict(zip(AXES, np.sqrt(np.mean(added**2, axis=0)).tolist())) if energy.size else None,
+        }
+
+    def joint(self, name: str) -> dict:
+        """One joint's histories by its name: ``{"q": [rad] (N,), "tau": [N m] (N,)}``.
+
+        Raises:
+            KeyError: no independent joint of that name (the message lists them).
+        """
+        if name not in self.joints:
+            raise KeyError(f"no independent joint {name!r} (joints: {', '.join(self.joints)})")
+        i = self.joints.index(name)
+        return {"q": self.q[:, i], "tau": self.tau[:, i]}
+
+    def joint_metrics(self) -> dict:
+        """Per joint, by name: peak and RMS torque [N m] (NaN samples of a diverged run left out)."""
+        out = {}
+        for i, name in enumerate(self.joints):
+            tau = self.tau[:, i][np.isfinite(self.tau[:, i])]
+            out[name] = {"peak_torque": float(np.abs(tau).max()) if tau.size else float("nan"),
+                         "rms_torque": float(np.sqrt(np.mean(tau**2))) if tau.size else float("nan")}
+        return out
 
     @property
     def error(self) -> np.ndarray:
@@ -98,6 +139,10 @@ class SimulationResult:
     """{"open_loop": LoopResult, "closed_loop": LoopResult} (those that were run)."""
     wall_time: dict
     """Seconds spent: {"prepare": ..., "open_loop": ..., "closed_loop": ...}."""
+    task: object = PAPER_TASK
+    """The device's :class:`~haptic_pin.taskspace.TaskSpace` (the wrench axes of every array)."""
+    joints: tuple[str, ...] = ()
+    """Names of the independent joints (the columns of every per-joint array)."""
 
     @property
     def time(self) -> np.ndarray:
@@ -117,14 +162,20 @@ class SimulationResult:
             out[name] = dict(loop.metrics)
             out[name]["saturated_fraction"] = float(np.mean(loop.saturated))
             out[name]["diverged_at"] = loop.diverged_at
+            out[name]["joints"] = loop.joint_metrics()
+            if loop.passivity is not None:
+                out[name]["passivity"] = loop.passivity_metrics()
         out["parameters"] = self.config.to_dict()
         out["session"] = {
             "source": self.session.source,
             "duration": self.session.duration,
             "samples": len(self.session.time),
-            "desired_peak": dict(zip(AXES, np.abs(next(iter(self.loops.values())).f_des).max(axis=0).tolist())),
+            "desired_peak": dict(
+                zip(self.task.wrench_axes, np.abs(next(iter(self.loops.values())).f_des).max(axis=0).tolist())
+            ),
         }
-        out["full_scale"] = dict(zip(AXES, FULL_SCALE.tolist()))
+        out["joints"] = list(self.joints)
+        out["full_scale"] = dict(zip(self.task.wrench_axes, self.task.full_scale.tolist()))
         out["wall_time"] = self.wall_time
         return out
 
@@ -140,7 +191,7 @@ class _Plant:
         self.states = states = true_mech.chain.states(traj.q, traj.v, traj.configuration, progress)
         needed = dynamics.inverse_dynamics_along(true_mech.model, true_mech.data, states, traj.a)
         self.tau_taken = drives.friction(traj.v) + needed  # (N, n_ind)
-        self.jac_inv_t = np.linalg.inv(states.jacobian.transpose(0, 2, 1))  # (N, 5, 5)
+        self.jac_inv_t = np.linalg.inv(states.jacobian.transpose(0, 2, 1))  # (N, n_task, n_task)
         velocity = np.einsum("kij,kj->ki", states.jacobian, traj.v)
         self.f_des = environment.wrenches(states.position_tool_in_world, states.rotation_tool_to_world, velocity)
 
@@ -213,15 +264,22 @@ def simulate(
         )
     started = _time.perf_counter()
     mech = mech or Mechanism.default()
-    session = session or make_session(config)
+    session = session or make_session(config, mech.task)
     config = config.for_joints(mech.independent_joints)  # per-joint tables by name, checked
+    config = config.for_task(mech.task)  # per-task-row parameters and the environment, checked
+    if session.pose.shape[1] != mech.task.n:
+        raise ConfigError(
+            f"the session has {session.pose.shape[1]} task coordinates per sample; the device's task has "
+            f"{mech.task.n} ({', '.join(mech.task.axes)})",
+            "session",
+        )
     steady_window_start(session.time, config.steady_start)  # (raises before computing)
     warn_run(config)
     if abs(session.rate - config.rate) > 1e-9 * config.rate:
         session = session.resampled(config.rate)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     traj = session.joint_trajectory(mech.clone(), progress)
-    env = config.environment
+    env = config.environment.for_task(mech.task)
     plant = estimates = reference = None  # what the laws share: the device along the motion and
     # the controller's estimates of it (replay), or the hand's reference (coupled)
     ctrl_model = controller_mech or mech
@@ -242,14 +300,14 @@ def simulate(
         t0 = _time.perf_counter()
         passivity = None
         if config.passivity.mode != "off":
-            passivity = PassivityLayer(config.passivity, 1.0 / config.rate)
+            passivity = PassivityLayer(config.passivity, 1.0 / config.rate, config.device.delay)
         # the model given, with its own warm starts
         controller = make_law(
             law,
             ctrl_model.clone(),
             env,
             config.controller,
-            FULL_SCALE,
+            mech.task.full_scale,
             passivity,
             torque_compensation,
             _observer(config, mech),
@@ -259,9 +317,11 @@ def simulate(
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:
             loop = _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress)
-        loops[name] = dataclasses.replace(loop, metrics=force_error_metrics(traj.time, loop.error, config.steady_start))
+        metrics = force_error_metrics(traj.time, loop.error, config.steady_start,
+                                      task=None if mech.task.is_paper else mech.task)
+        loops[name] = dataclasses.replace(loop, metrics=metrics, joints=tuple(mech.independent_joints))
         wall[name] = _time.perf_counter() - t0
-    return SimulationResult(config, session, traj, loops, wall)
+    return SimulationResult(config, session, traj, loops, wall, mech.task, tuple(mech.independent_joints))
 
 
 def _observer(config: SimulationConfig, mech):
@@ -278,9 +338,13 @@ def result_name(law: str) -> str:
     return {"open": "open_loop", "closed": "closed_loop"}.get(law, law)
 
 
-def make_session(config: SimulationConfig) -> Session:
+def make_session(config: SimulationConfig, task=None) -> Session:
     """The session a config asks for: its CSV file (whole, or cut to a given ``duration`` with a
-    :class:`~haptic_pin.exceptions.HapticWarning`) or a generated one.
+    :class:`~haptic_pin.exceptions.HapticWarning`) or a generated one (the environment's: the
+    insertion along the urethra path, a probe of a wall or sphere).
+
+    Args:
+        task: the device's task space (default: the paper's).
 
     Raises:
         SessionError: the file is unreadable or malformed.
@@ -288,7 +352,7 @@ def make_session(config: SimulationConfig) -> Session:
     """
     sc = config.session
     if sc.file is not None:
-        session = load_session_csv(sc.file)
+        session = load_session_csv(sc.file, None if task is None or task.is_paper else task)
         check_memory(min(session.duration, config.duration or np.inf), config.rate)
         if sc.duration is not None and session.duration > sc.duration:
             warnings.warn(
@@ -301,6 +365,8 @@ def make_session(config: SimulationConfig) -> Session:
             session = Session(session.time[keep], session.pose[keep], session.source)
         return session
     check_memory(config.duration, config.rate)
+    if config.environment.type != "urethra":
+        return config.environment.generate_session(config.duration, config.rate, config.seed, sc, task or PAPER_TASK)
     return generate_session(
         config.duration, config.rate, config.seed, config.environment.path, wander=sc.wander, roll=sc.roll, tilt=sc.tilt
     )
@@ -330,13 +396,15 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     drives = plant.drives
     sensor = ForceSensor(config.sensor, period, rng)
     n = len(traj.time)
-    f_user, f_sensor, tau_out = np.empty((n, 5)), np.empty((n, 5)), np.empty((n, controller.mech.n_ind))
+    n_task = controller.mech.task.n
+    f_user, f_sensor, tau_out = np.empty((n, n_task)), np.empty((n, n_task)), np.empty((n, controller.mech.n_ind))
     saturated = np.zeros(n, dtype=bool)
     hold = config.device.zero_order_hold
     jac_inv_t, taken = plant.jac_inv_t, plant.tau_taken
     tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
     force_command = controller.force_command
     layer = controller.passivity
+    record = _PassivityRecord(n, layer)
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet); without
     # the hold, the first tick's reading (the previous sample's) is of that command too
@@ -347,11 +415,13 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         if hold:  # the wrench at t_k comes from the command held since t_(k-1)
             wrench = jac_inv_t[k] @ (tau_applied - taken[k])
             reading = sensor.read(wrench)
-            f_in = force_command(f_des[k], reading, sat, period)
-        else:  # the reading is the previous sample's: compare it with that sample's F_des
-            f_in = force_command(f_des[k], reading, sat, period, f_des[k - 1] if k else f_des[0])
-        if layer is not None:
-            f_in = layer.apply(f_in, reading, estimates.jacobian[k], estimates.q_ind[k])
+        reference, of_reading = f_des[k], None if hold else (f_des[k - 1] if k else f_des[0])
+        if layer is not None:  # its damping joins the reference, as in the law's command
+            reference = layer.apply(reference, reading, estimates.jacobian[k], estimates.q_ind[k])
+            of_reading = None if of_reading is None else of_reading + layer.added
+            record.add(k, layer)
+        # without the hold the reading is the previous sample's: compared with that sample's F_des
+        f_in = force_command(reference, reading, sat, period, of_reading)
         tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
         if pending:
             pending.append(tau_applied)
@@ -362,37 +432,61 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
         if progress is not None and k % 500 == 499:
             progress(500)
-    return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
+    return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated,
+                      passivity=record.arrays())
 
 
 def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
     period, drives, estimator, sensor = _instruments(controller, config, rng)
-    hand = Hand.from_config(config.hand)
+    hand = Hand.from_config(config.hand, controller.mech.task)
     loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, config.substeps)
-    n, n_ind = len(traj.time), controller.mech.n_ind
-    f_user, f_sensor, f_des = (np.full((n, 5), np.nan) for _ in range(3))
+    n, n_ind, n_task = len(traj.time), controller.mech.n_ind, controller.mech.task.n
+    f_user, f_sensor, f_des = (np.full((n, n_task), np.nan) for _ in range(3))
     tau_out, q_out = np.full((n, n_ind), np.nan), np.full((n, n_ind), np.nan)
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
     loop.start(traj.q[0], traj.v[0], traj.a[0])
+    record = _PassivityRecord(n, controller.passivity)
     diverged = None
     for k in range(n):
         kn = min(k + 1, n - 1)
         target = HandReference(ref_p[k], ref_p[kn], ref_r[k], ref_v[k], ref_v[kn])
         try:
-            tau_out[k], f_user[k], f_des[k], q_out[k] = loop.step(target, config.environment)
+            tau_out[k], f_user[k], f_des[k], q_out[k] = loop.step(target, controller.environment)
         except (LoopClosureError, np.linalg.LinAlgError):
             diverged = float(traj.time[k])
             f_user[k:], f_des[k:], tau_out[k:], q_out[k:] = np.nan, np.nan, np.nan, np.nan
             break
         f_sensor[k], saturated[k] = loop.reading, loop.saturated
+        record.add(k, controller.passivity)
         if progress is not None and k % 500 == 499:
             progress(500)
-    return LoopResult(name, f_des, f_user, f_sensor, tau_out, q_out, saturated, diverged_at=diverged)
+    return LoopResult(name, f_des, f_user, f_sensor, tau_out, q_out, saturated, diverged_at=diverged,
+                      passivity=record.arrays())
+
+
+class _PassivityRecord:
+    """The passivity layer's energy and added wrench, sample by sample (nothing without a layer)."""
+
+    def __init__(self, n: int, layer):
+        self.energy = self.added = None
+        if layer is not None:
+            self.energy = np.full((n, len(layer.energy)), np.nan)
+            self.added = np.full((n, len(layer.added)), np.nan)
+
+    def add(self, k: int, layer) -> None:
+        if self.energy is not None:
+            self.energy[k], self.added[k] = layer.energy, layer.added
+
+    def arrays(self) -> dict | None:
+        return None if self.energy is None else {"energy": self.energy, "added": self.added}
 
 
 def _reference(mech: Mechanism, traj: JointTrajectory):
-    """The hand's reference in coupled mode: tool point [m] (N, 2), orientation (N, 3, 3) and
-    task velocity (N, 5) of the recorded motion."""
+    """The hand's reference in coupled mode: the tool point's translation coordinates [m] (N, n_t)
+    (x, y for the paper's device), orientation (N, 3, 3) and task velocity (N, n_task) of the
+    recorded motion."""
     st = mech.chain.states(traj.q, traj.v, traj.configuration)
-    return st.position_tool_in_world[:, :2], st.rotation_tool_to_world, np.einsum("kij,kj->ki", st.jacobian, traj.v)
+    task = mech.task
+    position = st.position_tool_in_world[:, :2] if task.is_paper else st.position_tool_in_world @ task.translation_axes.T
+    return position, st.rotation_tool_to_world, np.einsum("kij,kj->ki", st.jacobian, traj.v)
