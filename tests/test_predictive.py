@@ -282,3 +282,17 @@ def test_a_stiff_viscous_friction_falls_back_to_the_simulators_plant(mech, monke
     fast = P.predict(config, mech.clone(), refine=False)
     assert chords[0] and not chords[-1]
     _same_prediction(fast, P.predict(config, mech.clone(), refine=False, fast=False))
+
+
+def test_the_fast_numerics_on_another_task_space():
+    """The delta robot (three translations) pressing into a wall: fast against the former."""
+    from pathlib import Path
+
+    from haptic_pin.simulation import load_config
+
+    root = Path(__file__).parents[1] / "examples" / "delta"
+    delta = Mechanism.from_urdf(None, loops=root / "delta.toml")
+    config = load_config(root / "delta_sim.toml")
+    fast = P.predict(config, delta.clone(), refine=False)
+    assert fast.k_max_sampled is not None
+    _same_prediction(fast, P.predict(config, delta.clone(), refine=False, fast=False))
