@@ -140,7 +140,7 @@ class TaskSpace:
             return np.argmax(P, axis=1)
         return None
 
-    @property
+    @cached_property  # (read in every dynamics evaluation of the coupled loop: ~8 us computed)
     def is_paper(self) -> bool:
         """True for the paper's five directions, x, y (world), X', Y', Z' (tool)."""
         return self.axes == PAPER_TASK.axes and np.array_equal(self.selection, PAPER_TASK.selection)
