@@ -296,3 +296,19 @@ def test_the_fast_numerics_on_another_task_space():
     fast = P.predict(config, delta.clone(), refine=False)
     assert fast.k_max_sampled is not None
     _same_prediction(fast, P.predict(config, delta.clone(), refine=False, fast=False))
+
+
+@pytest.mark.parametrize("backend", ["kernel", "python"])
+def test_the_reused_copy_gives_what_a_fresh_clone_gives(backend, monkeypatch):
+    """The analysis' per-process copy of the caller's mechanism (reset to its built warm state
+    on each call) against a clone made for the call: the same numbers, to the last bit, before
+    and after an analysis elsewhere in the workspace."""
+    mech = Mechanism.default(backend=backend)
+    first = P.config_stability(IDEAL, mech)
+    P.predict(DEFAULT, mech, pose=[0.0, 0.16, 0.1, 0.05, 0.0], refine=False)  # the copy's closure elsewhere
+    again = P.config_stability(IDEAL, mech)
+    monkeypatch.setattr(P, "_fresh_copy", lambda m: m.clone())
+    assert first == again == P.config_stability(IDEAL, mech)
+    heavier = mech.with_mass_scale(1.1)  # another mechanism: its own copy
+    monkeypatch.undo()
+    assert P.config_stability(IDEAL, heavier) != first

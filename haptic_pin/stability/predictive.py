@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -544,9 +545,34 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
 
     # a fresh copy of the caller's mechanism: its closure solves warm-start from their last
     # solution, and the caller's stays as it was (so the result does not depend on its history)
-    mech = Mechanism.default() if mech is None else mech.clone()
+    mech = Mechanism.default() if mech is None else _fresh_copy(mech)
     with single_blas_thread():  # small matrices: OpenBLAS's threads only spin (expm: 0.02 -> 16 ms loaded)
         return _linearise(config, mech, pose, substeps, exact_zoh, fast)
+
+
+_COPIES: dict = {}
+"""Per process: {(thread, id of a caller's mechanism, its model parameters): (that mechanism,
+its copy, the copy's warm state as built)} (see :func:`_fresh_copy`)."""
+
+
+def _fresh_copy(mech):
+    """What ``mech.clone()`` returns (the same model parameters, the closure's warm state as
+    built), without rebuilding the model from its files each call (~2 ms): a copy kept per
+    thread (a Dask worker may run several), caller mechanism and model parameters, its warm
+    state reset to the built one on each call (the state a Mechanism pickles: all a result
+    depends on)."""
+    model = mech.model
+    params = np.concatenate([model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)]
+                            + [model.armature, model.gravity.vector])
+    key = (threading.get_ident(), id(mech), params.tobytes())
+    entry = _COPIES.get(key)
+    if entry is None:
+        if len(_COPIES) >= 8:
+            _COPIES.clear()
+        copy = mech.clone()
+        entry = _COPIES[key] = (mech, copy, copy.chain.warm_state())  # (mech held: its id stays its own)
+    entry[1].chain.set_warm_state(entry[2])
+    return entry[1]
 
 
 def _linearise(config, mech, pose, substeps, exact_zoh, fast):
