@@ -30,18 +30,31 @@ the stiffness found (the equilibrium moves with k by the sag of the unmodelled w
 ``exact_zoh=True`` replaces the substep integrator by the exact zero-order-hold discretisation
 of the linearised continuous plant (a second derivation of the same map, used to show that the
 result does not depend on the integrator).
+
+Cost (a sweep runs thousands of these): the map's Jacobian is taken by central differences at
+the equilibrium, but the equilibrium's Newton iterations run on a cheaper chord (one-sided, the
+plant by its exact ZOH, Broyden-updated: the chord sets the speed, not the answer), the plant is
+one-sided along the held torque (affine in it to ~1e-11), the environment's k and b terms are
+differentiated only along the states that reach the law's estimate (the others are exactly
+zero), and the k grid is scanned at every 4th point, then Brent. ``fast=False`` runs the former
+numerics (full Jacobian Newton, every column, the whole grid, bisection), which the tests
+compare with: k_max to 1e-5 relative (measured: ~1e-6, the rounding of the differences).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import threading
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
+from scipy.optimize import brentq
 
 from ..environment import FULL_SCALE
 from ..exceptions import ConfigError, HapticError, LoopClosureError, WorkspaceError
+from ..identification._threads import single_blas_thread
 
 __all__ = [
     "LinearisedLoop",
@@ -196,8 +209,9 @@ def _analysis_config(config):
     return config.replace(changes)
 
 
-def _build_loop(config, mech, k: float, b: float, substeps: int | None):
-    """A :class:`CoupledLoop` of the small-signal config with translational (k, b)."""
+def _build_loop(config, mech, k: float, b: float, substeps: int | None, own: bool = False):
+    """A :class:`CoupledLoop` of the small-signal config with translational (k, b); the law's
+    model is a copy of ``mech``, or ``mech`` itself when ``own`` (a copy the caller made)."""
     from ..control import make_law
     from ..simulation.config import laws_of
     from ..simulation.coupled import CoupledLoop, Hand
@@ -208,8 +222,8 @@ def _build_loop(config, mech, k: float, b: float, substeps: int | None):
     law = laws_of(config)[-1]  # "both": the closed loop
     from ..simulation.runner import _observer
 
-    controller = make_law(law, mech.clone(), env, config.controller, mech.task.full_scale,
-                          observer=_observer(config, mech))
+    model = mech if own else mech.clone()
+    controller = make_law(law, model, env, config.controller, mech.task.full_scale, observer=_observer(config, mech))
     # (no passivity layer)
     true_mech = mech.with_mass_scale(config.device.mass_scale)
     period = 1.0 / config.rate
@@ -275,41 +289,83 @@ def _steps(loop, x: np.ndarray) -> np.ndarray:
 _TAU_STEP = 1e-6  # [N m]
 
 
-def _tick_jacobian(loop, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _tick_jacobian(loop, x: np.ndarray, central: bool = True, columns=None, base=None) -> tuple[np.ndarray, np.ndarray]:
     """Linearised tick about x: d tau / d x (n_ind, n) and d x_after / d x (n, n), where x_after
-    is the state after the tick (encoder filters and the law's memory updated)."""
+    is the state after the tick (encoder filters and the law's memory updated). ``central``
+    False: one-sided differences (half the ticks, error O(h) instead of O(h^2): for Newton's
+    chord only, see :func:`_chord_jacobian`). ``columns``: differentiate along these state
+    indices only, the other columns copied from ``base`` = (T, C)."""
     n_x, h = len(x), _steps(loop, x)
-    T = np.empty((loop.n, n_x))
-    C = np.empty((n_x, n_x))
-    for i in range(n_x):
+    if columns is None:
+        T, C, columns = np.empty((loop.n, n_x)), np.empty((n_x, n_x)), range(n_x)
+    else:
+        T, C = base[0].copy(), base[1].copy()
+    if not central:
+        loop.set_state_vector(x)
+        low = (loop.tick(), loop.state_vector())
+    for i in columns:
         out = []
-        for sign in (1.0, -1.0):
+        for sign in (1.0, -1.0) if central else (1.0,):
             xx = x.copy()
             xx[i] += sign * h[i]
             loop.set_state_vector(xx)
             out.append((loop.tick(), loop.state_vector()))
-        T[:, i] = (out[0][0] - out[1][0]) / (2.0 * h[i])
-        C[:, i] = (out[0][1] - out[1][1]) / (2.0 * h[i])
+        if central:
+            low = out[1]
+        width = 2.0 * h[i] if central else h[i]
+        T[:, i] = (out[0][0] - low[0]) / width
+        C[:, i] = (out[0][1] - low[1]) / width
     return T, C
 
 
-def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference) -> np.ndarray:
+def _environment_columns(loop, C: np.ndarray):
+    """The state indices along which the law's virtual environment can change the tick's
+    Jacobian, or None (all): the environment is read only as F_des at the estimated (q, v)
+    (:meth:`~haptic_pin.control.OpenLoopController.desired_wrench`), so only the states that
+    reach the estimate matter; they are read off the tick's Jacobian C (the estimator's rows
+    after the tick hold the estimate; a column that does not reach it is exactly zero there).
+    None for a law of another class (it may read its environment elsewhere) or with a passivity
+    layer."""
+    from ..control import ClosedLoopController, OpenLoopController
+
+    law = loop.controller
+    if type(law) not in (OpenLoopController, ClosedLoopController) or law.passivity is not None:
+        return None
+    layout = loop.state_layout()
+    if loop.estimator.exact:  # the estimate is the true (q, v)
+        return np.arange(_offset(layout, "v") + loop.n)
+    rows = np.r_[_offset(layout, "estimator_q") : _offset(layout, "estimator_v") + loop.n]
+    return np.nonzero(np.any(C[rows] != 0.0, axis=0))[0]
+
+
+def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bool = True,
+                    torque_one_sided: bool = False) -> np.ndarray:
     """The physics of one period by the simulator's substeps, linearised: d [q+, v+, a+, F_T]
-    / d [q, v, tau], shape (3 n_ind + 5, 3 n_ind) (F_T: the wrench the sensor reads)."""
+    / d [q, v, tau], shape (3 n_ind + 5, 3 n_ind) (F_T: the wrench the sensor reads).
+    ``central`` False: one-sided differences (for Newton's chord only). ``torque_one_sided``:
+    one-sided along the held torque only, where the period is affine up to the mass matrix's
+    change over the period's O(T^2) motion (one-sided and central columns agree to ~1e-11
+    relative, the rounding of either)."""
     n = loop.n
     z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
     h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
     m = len(loop.last_wrench) if getattr(loop, "last_wrench", None) is not None else loop.true_mech.task.n
     P = np.empty((3 * n + m, 3 * n))
+
+    def outputs(z):
+        loop.set_state_vector(np.concatenate((z[: 2 * n], x[2 * n :])))
+        loop.physics(z[2 * n :], reference)
+        return np.concatenate((loop.q, loop.v, loop.a, loop.last_wrench))
+
+    base = None if central and not torque_one_sided else outputs(z0)
     for i in range(3 * n):
+        both = central and not (torque_one_sided and i >= 2 * n)
         out = []
-        for sign in (1.0, -1.0):
+        for sign in (1.0, -1.0) if both else (1.0,):
             z = z0.copy()
             z[i] += sign * h[i]
-            loop.set_state_vector(np.concatenate((z[: 2 * n], x[2 * n :])))
-            loop.physics(z[2 * n :], reference)
-            out.append(np.concatenate((loop.q, loop.v, loop.a, loop.last_wrench)))
-        P[:, i] = (out[0] - out[1]) / (2.0 * h[i])
+            out.append(outputs(z))
+        P[:, i] = (out[0] - out[1]) / (2.0 * h[i]) if both else (out[0] - base) / h[i]
     return P
 
 
@@ -365,6 +421,21 @@ def _jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> np.nda
     return _compose(loop, T, C, plant(loop, x, tau, reference))
 
 
+def _chord_jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> np.ndarray:
+    """An approximation of :func:`_jacobian` for the equilibrium's Newton iterations only
+    (:func:`_equilibrium`): one-sided differences (half the cost), and with ``exact_zoh`` the
+    plant by the exact zero-order hold of its linearisation (no substep integration per column:
+    a fifth of the cost, but not the simulator's map where a stiff viscous friction meets its
+    implicit friction step). The equilibrium is where the residual step(x) - x vanishes, which
+    this Jacobian does not enter; it only sets how fast the iterations get there."""
+    loop.set_state_vector(x)
+    tau = loop.tick()
+    T, C = _tick_jacobian(loop, x, central=False)
+    plant = _plant_jacobian_exact(loop, x, tau, reference) if exact_zoh else _plant_jacobian(
+        loop, x, tau, reference, central=False)
+    return _compose(loop, T, C, plant)
+
+
 def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     """A first guess of the equilibrium: at rest at the pose, the estimator there, the sensor
     reading F_des + bias, the law's memory zero."""
@@ -384,13 +455,18 @@ def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     return np.concatenate(list(parts.values()))
 
 
-def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60):
-    """The equilibrium x = step(x) by chord-Newton iterations (the Jacobian refreshed whenever
-    an iteration does not halve the residual; a step halved while it leaves the workspace), and
-    whether it was found (False: a loop that runs away from every start, returned at rest at the
-    pose)."""
+def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, fast: bool = True):
+    """The equilibrium x = step(x) by chord-Newton iterations (a step halved while it leaves the
+    workspace) to a residual of 1e-12 relative or, when rounding stops it above that, the floor
+    it reaches below 1e-9; and whether it was found (False: a loop that runs away from every
+    start, returned at rest at the pose). The chord is refreshed whenever an iteration does not
+    halve the residual, else given Broyden's rank-one update along the step taken; it is
+    :func:`_chord_jacobian` with the exact-ZOH plant, then (once a fresh one fails to halve the
+    residual) with the simulator's plant; ``fast`` False: :func:`_jacobian`, no update."""
+    chords = [functools.partial(_chord_jacobian, exact_zoh=True), _chord_jacobian] if fast else [_jacobian]
+    level, fresh = 0, True
     x = _initial_state(loop, point)
-    A = _jacobian(loop, x, reference)
+    A = chords[0](loop, x, reference)
     eye = np.eye(len(x))
     r = _period(loop, x, reference) - x
     refreshes = 0
@@ -410,9 +486,17 @@ def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60):
             scale *= 0.5
         if r_trial is None:
             break  # every step leaves the workspace
+        if np.abs(r_trial).max() >= 0.5 * norm and np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
+            break  # the rounding floor: no further progress (the better of the two kept)
+        step, change = trial - x, r_trial - r
         x, r = trial, r_trial
         if np.abs(r).max() > 0.5 * norm and refreshes < 8:  # slow or growing: a fresh Jacobian
-            A, refreshes = _jacobian(loop, x, reference), refreshes + 1
+            level = min(level + fresh, len(chords) - 1)  # (a fresh one that failed: the closer one)
+            A, refreshes, fresh = chords[level](loop, x, reference), refreshes + 1, True
+        else:
+            fresh = False
+            if fast:  # Broyden's update: the chord made exact along the step just taken
+                A += np.outer(change - (A - eye) @ step, step) / (step @ step)
     if not np.all(np.abs(r) <= 1e-9 * np.maximum(1.0, np.abs(x))):
         # a loop so unstable that no equilibrium is found: linearised at rest at the pose, the
         # verdict is certain only when |z| is far above 1
@@ -440,7 +524,7 @@ def _check_drives(loop, x, point) -> None:
 
 # ---------------------------------------------------------------------------- the analysis
 def linearise(config, mech=None, pose=None, substeps: int | None = None,
-              exact_zoh: bool = False) -> tuple[LinearisedLoop, OperatingPoint]:
+              exact_zoh: bool = False, fast: bool = True) -> tuple[LinearisedLoop, OperatingPoint]:
     """Linearise the simulated coupled loop about its equilibrium at an operating pose.
 
     Args:
@@ -450,36 +534,75 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         pose: task pose (5,) or None (see :func:`operating_point`).
         substeps: physics steps per period (default: the config's).
         exact_zoh: discretise the linearised plant exactly instead of the substep integrator.
+        fast: False finds the equilibrium by Newton on the full Jacobian (:func:`_jacobian`)
+            instead of its cheaper approximation (:func:`_chord_jacobian`): the former, slower
+            path that the tests compare the default with.
 
     Raises:
         LinearisationError: no equilibrium, a pose outside the workspace, saturated drives.
     """
     from ..mechanism import Mechanism
-    from ..simulation.coupled import HandReference
 
-    mech = mech or Mechanism.default()
+    # a fresh copy of the caller's mechanism: its closure solves warm-start from their last
+    # solution, and the caller's stays as it was (so the result does not depend on its history)
+    mech = Mechanism.default() if mech is None else _fresh_copy(mech)
+    with single_blas_thread():  # small matrices: OpenBLAS's threads only spin (expm: 0.02 -> 16 ms loaded)
+        return _linearise(config, mech, pose, substeps, exact_zoh, fast)
+
+
+_COPIES: dict = {}
+"""Per process: {(thread, id of a caller's mechanism, its model parameters): (that mechanism,
+its copy, the copy's warm state as built)} (see :func:`_fresh_copy`)."""
+
+
+def _fresh_copy(mech):
+    """What ``mech.clone()`` returns (the same model parameters, the closure's warm state as
+    built), without rebuilding the model from its files each call (~2 ms): a copy kept per
+    thread (a Dask worker may run several), caller mechanism and model parameters, its warm
+    state reset to the built one on each call (the state a Mechanism pickles: all a result
+    depends on)."""
+    model = mech.model
+    params = np.concatenate([model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)]
+                            + [model.armature, model.gravity.vector])
+    key = (threading.get_ident(), id(mech), params.tobytes())
+    entry = _COPIES.get(key)
+    if entry is None:
+        if len(_COPIES) >= 8:
+            _COPIES.clear()
+        copy = mech.clone()
+        entry = _COPIES[key] = (mech, copy, copy.chain.warm_state())  # (mech held: its id stays its own)
+    entry[1].chain.set_warm_state(entry[2])
+    return entry[1]
+
+
+def _linearise(config, mech, pose, substeps, exact_zoh, fast):
     small = _analysis_config(config)
     point = operating_point(small, mech, pose)
     k0, b0 = config.environment.translational_gains()
-    loop, _ = _build_loop(small, mech, k0, b0, substeps)
+    loop, _ = _build_loop(small, mech, k0, b0, substeps, own=True)
     position, rotation = mech.tool_pose(point.q_ind)
     reference = _still_reference(mech, position, rotation)
     try:
-        x_eq, at_equilibrium = _equilibrium(loop, point, reference)
+        x_eq, at_equilibrium = _equilibrium(loop, point, reference, fast=fast)
         if at_equilibrium:
             _check_drives(loop, x_eq, point)
         loop.set_state_vector(x_eq)
         tau = loop.tick()
-        plant = _plant_jacobian_exact if exact_zoh else _plant_jacobian
-        P = plant(loop, x_eq, tau, reference)  # the plant does not see k or b
+        if exact_zoh:
+            P = _plant_jacobian_exact(loop, x_eq, tau, reference)  # the plant does not see k or b
+        else:
+            P = _plant_jacobian(loop, x_eq, tau, reference, torque_one_sided=fast)
         dk, db = max(1.0, 0.05 * k0), max(0.1, 0.05 * b0)
-        A0 = _compose(loop, *_tick_jacobian(loop, x_eq), P)
+        tick0 = _tick_jacobian(loop, x_eq)
+        A0 = _compose(loop, *tick0, P)
         # k and b reach the map only through the law's environment: the same loop with it swapped
+        # (differentiated along the states that can see it only, unless ``fast`` is False)
+        columns = _environment_columns(loop, tick0[1]) if fast else None
         law, env0 = loop.controller, loop.controller.environment
         tick_at = {}
         for name, (k, b) in {"k": (k0 + dk, b0), "b": (k0, b0 + db)}.items():
             law.environment = env0.with_gains(k, b)
-            tick_at[name] = _tick_jacobian(loop, x_eq)
+            tick_at[name] = _tick_jacobian(loop, x_eq, columns=columns, base=tick0)
         law.environment = env0
         Ak = (_compose(loop, *tick_at["k"], P) - A0) / dk
         Ab = (_compose(loop, *tick_at["b"], P) - A0) / db
@@ -515,11 +638,54 @@ def _with_stiffness(config, k: float):
     return dataclasses.replace(config, environment=config.environment.with_gains(k))
 
 
-def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 120) -> float | None:
-    """The lowest k in [k_lo, k_hi] with spectral radius >= 1 (grid, then bisection)."""
+def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 120,
+                    fast: bool = True) -> float | None:
+    """The lowest k in [k_lo, k_hi] with spectral radius >= 1: the first unstable k of a grid
+    (k_lo and ``points`` k geometric from 1 N/m to k_hi), then the root of radius = 1 in the
+    grid interval below it (Brent's method, 1e-10 relative).
+
+    The grid is scanned from below at every ``_STRIDE``-th k, a chunk at a time (no k above the
+    first unstable one is evaluated), then at the k between the last stable and the first
+    unstable of those: the grid interval of the full scan unless a whole unstable window lies
+    between two scanned k (a ratio k_hi^(_STRIDE / points), 1.39 for the defaults).
+    ``fast`` False: the full scan then bisection to 1e-8 relative (the former algorithm, which
+    the tests compare this one with)."""
     ks = np.concatenate(([k_lo], np.geomspace(max(k_lo, 1.0), k_hi, points))) if k_hi > 1 else np.linspace(
         k_lo, k_hi, points)
-    r = lin.radius(ks, None if b is None else np.full_like(ks, b))
+
+    def radius(k):
+        return lin.radius(k, None if b is None else np.full_like(k, b))
+
+    if not fast:
+        return _first_unstable_reference(radius, ks)
+    scanned = np.unique(np.append(np.arange(0, len(ks), _STRIDE), len(ks) - 1))
+    first = None
+    for start in range(0, len(scanned), _CHUNK):
+        chunk = scanned[start : start + _CHUNK]
+        bad = np.nonzero(radius(ks[chunk]) >= 1.0)[0]
+        if len(bad):
+            j = start + int(bad[0])
+            first, below = int(scanned[j]), int(scanned[j - 1]) if j else -1
+            break
+    if first is None:
+        return None
+    between = np.arange(below + 1, first)
+    if len(between):
+        bad = np.nonzero(radius(ks[between]) >= 1.0)[0]
+        first = int(between[bad[0]]) if len(bad) else first
+    if first == 0:
+        return float(ks[0])
+    lo, hi = float(ks[first - 1]), float(ks[first])
+    return float(brentq(lambda k: radius(np.array([k]))[0] - 1.0, lo, hi, xtol=1e-12 * hi, rtol=1e-10))
+
+
+_STRIDE = 4  # every 4th grid k scanned first (see _first_unstable)
+_CHUNK = 8  # scanned k per eigenvalue batch
+
+
+def _first_unstable_reference(radius, ks) -> float | None:
+    """:func:`_first_unstable` by the full scan of ``ks`` and bisection to 1e-8 relative."""
+    r = radius(ks)
     bad = np.nonzero(r >= 1.0)[0]
     if len(bad) == 0:
         return None
@@ -529,7 +695,7 @@ def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, point
     lo, hi = ks[i - 1], ks[i]
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if lin.radius(np.array([mid]), None if b is None else np.array([b]))[0] >= 1.0:
+        if radius(np.array([mid]))[0] >= 1.0:
             hi = mid
         else:
             lo = mid
@@ -539,13 +705,14 @@ def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, point
 
 
 def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int | None = None,
-            exact_zoh: bool = False, refine: bool = True) -> StabilityPrediction:
+            exact_zoh: bool = False, refine: bool = True, fast: bool = True) -> StabilityPrediction:
     """k_max [N/m] of the simulated coupled loop over a factor on its translational stiffness.
 
     The environment's x and y stiffness are set to one k swept over ``k_range`` (the rotational
     stiffness and all damping as configured); k_max is the first k at which the spectral radius
     reaches 1. With ``refine`` the equilibrium is re-solved at the k_max found and the search
-    repeated there (the equilibrium moves with k).
+    repeated there (the equilibrium moves with k). ``fast`` False: the former, slower numerics
+    (see :func:`linearise`, :func:`_first_unstable`), to compare with.
 
     Raises:
         LinearisationError, ConfigError.
@@ -553,11 +720,11 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     k_lo, k_hi = (float(k_range[0]), float(k_range[1]))
     if not (np.isfinite(k_lo) and np.isfinite(k_hi) and 0 <= k_lo < k_hi):
         raise ConfigError(f"the stiffness range must be finite with 0 <= k_min < k_max, got {k_range}", "k_range")
-    lin, point = linearise(config, mech, pose, substeps, exact_zoh)
-    k_max = _first_unstable(lin, k_lo, k_hi)
+    lin, point = linearise(config, mech, pose, substeps, exact_zoh, fast)
+    k_max = _first_unstable(lin, k_lo, k_hi, fast=fast)
     if refine and k_max is not None and k_max > k_lo:
-        lin_at = linearise(_with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh)[0]
-        k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max))
+        lin_at = linearise(_with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh, fast)[0]
+        k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max), fast=fast)
         k_max = k_ref if k_ref is not None else k_max
     k_conf = lin.k0
     radius = float(lin.radius(np.array([k_conf]))[0])
@@ -590,11 +757,11 @@ def k_max_config(config, **kwargs) -> float | None:
     return predict(config, **kwargs).k_max_sampled
 
 
-def config_stability(config, mech=None, pose=None) -> dict:
+def config_stability(config, mech=None, pose=None, fast: bool = True) -> dict:
     """The stability metrics of a configuration for sweeps: {"k_max_sampled": float | None,
     "stable": bool, "spectral_radius": float} (see :func:`predict`; k_max without the
     equilibrium's refinement at k_max, which moves it by < 0.1 % and doubles the cost)."""
-    p = predict(config, mech, pose, refine=False)
+    p = predict(config, mech, pose, refine=False, fast=fast)
     return {"k_max_sampled": p.k_max_sampled, "stable": p.stable, "spectral_radius": p.spectral_radius}
 
 
