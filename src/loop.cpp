@@ -512,7 +512,7 @@ class CoupledLoop {
   // The device's chain state, M_ind, h_ind at (q, v) into pst_, mass_, h_ (CoupledLoop._terms),
   // kept for the next call at the same (q, v); M_ind is kept for the next call at the same q
   // (the closure there is the same: it starts from it). ``dynamics`` false: the state without
-  // Jdot v and M_ind only (the friction kick).
+  // Jdot v and M_ind only (the friction step).
   bool terms(const VectorXd &q, const VectorXd &v, bool dynamics = true) {
     if (cached_ && cache_q_ == q && cache_v_ == v) return true;
     cached_ = false;
@@ -572,13 +572,62 @@ class CoupledLoop {
     lhs_.noalias() += pst_.jac.transpose() * hand_mass_.asDiagonal() * pst_.jac;
   }
 
+  double friction_potential(const VectorXd &w) const {  // Drives.friction_potential, summed
+    double sum = 0.0;
+    for (int i = 0; i < n_; ++i) {
+      const double y = std::abs(w[i] * inverse_velocity_);
+      const double log_cosh = y + std::log1p(std::exp(-2.0 * y)) - std::log(2.0);
+      sum += coulomb_[i] * friction_velocity_ * log_cosh + 0.5 * viscous_[i] * w[i] * w[i];
+    }
+    return sum;
+  }
+
+  // CoupledLoop.friction_step: dv with M dv + dt f(v + dv) = 0, the minimiser of the convex
+  // phi(dv) = dv^T M dv / 2 + dt sum P(v + dv), by Newton with an Armijo line search.
+  int friction_step(const MatrixXd &mass, const VectorXd &v, double dt, VectorXd &dv) {
+    dv = VectorXd::Zero(n_);
+    auto phi = [&](const VectorXd &d) { return 0.5 * d.dot(mass * d) + dt * friction_potential(v + d); };
+    double value = phi(dv);
+    VectorXd w, gradient, step, trial;
+    for (int it = 0; it < kFrictionIterations; ++it) {
+      w = v + dv;
+      gradient.noalias() = mass * dv;
+      gradient += dt * friction_of(w);
+      hessian_ = mass;
+      for (int i = 0; i < n_; ++i) {
+        const double x = std::min(std::abs(w[i]) / friction_velocity_, 350.0), c = std::cosh(x);
+        hessian_(i, i) += dt * (coulomb_[i] / friction_velocity_ / (c * c) + viscous_[i]);
+      }
+      lu_.compute(hessian_);
+      if (!(std::abs(lu_.determinant()) > 0.0)) return SINGULAR;
+      step = lu_.solve(-gradient);
+      const double size = step.cwiseAbs().maxCoeff();
+      if (size <= kFrictionNewtonRegion * friction_velocity_) {  // plain Newton (coupled.friction_step)
+        dv += step;
+        if (size <= kFrictionTolerance * friction_velocity_) return 0;
+        continue;
+      }
+      const double slope = gradient.dot(step);
+      double t = 1.0, trial_value = 0.0;
+      while (true) {
+        trial = dv + t * step;
+        trial_value = phi(trial);
+        if (trial_value <= value + 1e-4 * t * slope || t < 1e-6) break;
+        t *= 0.5;
+      }
+      dv = trial;
+      value = trial_value;
+    }
+    return SINGULAR;  // (did not converge: reported as the Python loop's LinAlgError)
+  }
+
   VectorXd friction_of(const VectorXd &v) const {  // Drives.friction
     VectorXd f(n_);
     for (int i = 0; i < n_; ++i) f[i] = coulomb_[i] * std::tanh(v[i] * inverse_velocity_) + viscous_[i] * v[i];
     return f;
   }
 
-  // CoupledLoop.physics: substeps of RK4 (no friction) + the implicit friction kick, the limits,
+  // CoupledLoop.physics: substeps of RK4 (no friction) + the backward-Euler friction step, the limits,
   // then the acceleration, the wrench and the sensor's reading at the period's end.
   int physics(const double *white) {
     VectorXd q = q_, v = v_;
@@ -603,17 +652,11 @@ class CoupledLoop {
         return status ? status : PLANT_CLOSURE;
       q = q + dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
       v = v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
-      if (has_friction_) {  // (M + dt f'(v)) dv = -dt f(v)
+      if (has_friction_) {  // backward Euler on the friction, solved to convergence
         if (!terms(q, v, false)) return PLANT_CLOSURE;
         hand_lhs();
-        for (int i = 0; i < n_; ++i) {
-          const double x = std::min(std::abs(v[i]) / friction_velocity_, 350.0), c = std::cosh(x);
-          lhs_(i, i) += dt * (coulomb_[i] / friction_velocity_ / (c * c) + viscous_[i]);
-        }
-        lu_.compute(lhs_);
-        if (!(std::abs(lu_.determinant()) > 0.0)) return SINGULAR;
-        const VectorXd dv = lu_.solve(-dt * friction_of(v));
-        v = v + dv;
+        if ((status = friction_step(lhs_, v, dt, dv_))) return status;
+        v = v + dv_;
       }
     }
     for (int i = 0; i < n_; ++i)
@@ -651,7 +694,11 @@ class CoupledLoop {
   VectorXd ref_p_, ref_p_next_, ref_v_, ref_v_next_, x_err_, v_ref_, spring_, gyro_, force_, rhs_, acc_;
   VectorXd f_user_, f_des_, wrench_, h_;
   RowMat3 ref_r_;
-  MatrixXd mass_, lhs_;
+  static constexpr int kFrictionIterations = 50;  // coupled._FRICTION_ITERATIONS
+  static constexpr double kFrictionTolerance = 1e-10;  // coupled._FRICTION_TOLERANCE
+  static constexpr double kFrictionNewtonRegion = 1e-3;  // coupled._FRICTION_NEWTON_REGION
+  MatrixXd mass_, lhs_, hessian_;
+  VectorXd dv_;
   Eigen::PartialPivLU<MatrixXd> lu_;
 };
 

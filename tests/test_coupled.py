@@ -103,3 +103,36 @@ def test_loop_state_vector_round_trips_and_steps_reproducibly():
     loop.set_state_vector(x)
     loop.step(reference)
     assert np.allclose(first, loop.state_vector(), rtol=1e-12, atol=1e-13)  # (loop closures warm-started)
+
+
+def test_friction_step_is_backward_euler_solved_exactly():
+    """The friction step's dv solves M dv + dt f(v + dv) = 0 (backward Euler on the drives'
+    friction, f = c tanh(v / v_s) + b v): against scipy's MINPACK hybrid solver started from the
+    true answer's neighbourhood and against the residual itself, over velocities from rest to
+    far past v_s, with the device's own mass matrix and a light joint; and it is unique: phi's
+    gradient is the residual and phi is convex."""
+    from scipy.optimize import root
+
+    mech = Mechanism.default()
+    config = SimulationConfig()
+    drives = Drives(mech.actuators, config.device)
+    hand = Hand.from_config(config.hand)
+    period = 1e-3
+    loop = _free_loop(mech, hand, 1, period)
+    loop.drives = drives
+    from haptic_pin import dynamics
+
+    st = mech.chain.state(mech.inverse_kinematics([0.0, 0.16, 0.1, 0.05, -0.05]), np.zeros(5))
+    mass = dynamics.mass_and_bias(mech.model, mech.data, st)[0] + st.jacobian.T @ np.diag(hand.mass) @ st.jacobian
+    rng = np.random.default_rng(3)
+    v_s = drives.friction_velocity
+    for scale in (0.0, 0.3 * v_s, v_s, 3 * v_s, 100 * v_s, 1.0):
+        v = scale * rng.choice([-1.0, 1.0], 5) * rng.uniform(0.5, 1.5, 5)
+        dv = loop.friction_step(mass, v, period)
+        residual = mass @ dv + period * drives.friction(v + dv)
+        assert np.abs(residual).max() < 1e-15
+        reference = root(lambda x: mass @ x + period * drives.friction(v + x), dv + 1e-6 * v_s, tol=1e-13)
+        assert np.abs(reference.fun).max() < 1e-15  # (MINPACK may stop at "no further improvement")
+        np.testing.assert_allclose(dv, reference.x, rtol=0, atol=1e-11 * v_s)
+        # friction only dissipates: M(v+ - v) = -dt f(v+) with v+ . f(v+) >= 0 gives |v+|_M <= |v|_M
+        assert (v + dv) @ mass @ (v + dv) <= v @ mass @ v * (1 + 1e-12) + 1e-30

@@ -119,12 +119,15 @@ def test_whole_session_is_the_period_map_iterated(setup):
         np.testing.assert_array_equal(out[key], np.array(value), err_msg=key)
 
 
+@pytest.mark.parametrize("coulomb", [True, False], ids=["every imperfection", "no Coulomb friction"])
 @pytest.mark.parametrize("backend", ["kernel", "python"])
-def test_whole_session_equals_the_python_loop_without_coulomb_friction(backend, monkeypatch):
-    """simulate() of a 2 s coupled session, closed loop (every other default imperfection on: mass
-    error, viscous friction, drive gains, saturation, encoders, sensor noise, bias and filter)
-    runs the compiled loop and equals the Python loop's session to 1e-9 N, on either backend."""
-    config = _config({"device": {"coulomb_friction": [0.0] * 5}})
+def test_whole_session_equals_the_python_loop(backend, coulomb, monkeypatch):
+    """simulate() of a 2 s coupled session, closed loop, every default imperfection on (mass
+    error, Coulomb and viscous friction, drive gains, saturation, encoders, sensor noise, bias
+    and filter) runs the compiled loop and equals the Python loop's session to 1e-9 N, on either
+    backend. (With the friction step solved to convergence the loop no longer amplifies rounding:
+    a single linearised step made two implementations drift apart by 5e-2 N within 2 s.)"""
+    config = _config({} if coulomb else {"device": {"coulomb_friction": [0.0] * 5}})
     compiled = simulate(config, mech=Mechanism.default())
     monkeypatch.setattr(runner, "compiled_loop", lambda loop, environment: None)
     reference = simulate(config, mech=Mechanism.default(backend=backend))

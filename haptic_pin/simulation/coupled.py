@@ -13,7 +13,8 @@ motion of device + hand, in the independent coordinates, are
 One control period (:meth:`CoupledLoop.step`) is: the tick (encoders and the last sensor reading
 in, the law's torque out, through the drives: saturated, true gains) and ``substeps`` physics
 steps with that torque held (zero-order hold): RK4 on the dynamics without friction, the
-friction (its Coulomb slope is steep near zero speed) as an implicit kick (:meth:`CoupledLoop.physics`). The
+friction (its Coulomb slope is steep near zero speed) by backward Euler solved to convergence
+(:meth:`CoupledLoop.friction_step`). The
 instruments sample at the period's end: the sensor reads the wrench there, exact encoders pass
 the acceleration there. :class:`CoupledLoop` keeps every state of this loop explicit
 (:meth:`~CoupledLoop.state_vector`), so the stability analysis linearises exactly the map that
@@ -40,6 +41,12 @@ from .config import HandConfig
 from .device import Drives, ForceSensor, JointEstimator
 
 __all__ = ["CoupledLoop", "Hand", "HandReference"]
+
+_FRICTION_ITERATIONS = 50
+_FRICTION_TOLERANCE = 1e-10
+"""The friction step's Newton stops after a step below this times the friction velocity v_s."""
+_FRICTION_NEWTON_REGION = 1e-3
+"""Below this times v_s a Newton step is taken whole (no line search)."""
 
 
 @dataclass(frozen=True)
@@ -274,6 +281,53 @@ class CoupledLoop:
         f_user, f_des = self.physics(tau_applied, reference, environment)
         return tau_applied, f_user, f_des, q_start
 
+    def friction_step(self, mass: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        """The drives' friction over a step dt [s] by backward Euler: the velocity change dv
+        [rad/s] (n_ind,) with M dv + dt f(v + dv) = 0, M (n_ind, n_ind) the mass matrix of device
+        and hand [kg m^2].
+
+        dv minimises phi(dv) = dv^T M dv / 2 + dt sum P(v + dv), P the friction's convex
+        potential (:meth:`~haptic_pin.simulation.device.Drives.friction_potential`): one
+        solution, which Newton's method with a backtracking (Armijo) line search on phi reaches
+        from any start. Solved to convergence -- a single linearised step overshoots the steep
+        Coulomb slope c / v_s near |v| ~ v_s, and the loop then amplifies rounding errors.
+        """
+        drives = self.drives
+
+        def phi(dv_):
+            return 0.5 * dv_ @ mass @ dv_ + dt * float(drives.friction_potential(v + dv_).sum())
+
+        dv = np.zeros_like(v)
+        value = phi(dv)
+        for _ in range(_FRICTION_ITERATIONS):
+            w = v + dv
+            gradient = mass @ dv + dt * drives.friction(w)
+            hessian = mass.copy()
+            hessian[self._diagonal] += dt * drives.friction_slope(w)
+            _, _, step, info = dgesv(hessian, -gradient)
+            if info:
+                raise np.linalg.LinAlgError("singular mass matrix")
+            size = np.max(np.abs(step))
+            if size <= _FRICTION_NEWTON_REGION * drives.friction_velocity:
+                # the slope f' hardly changes over the step: plain Newton, which converges
+                # quadratically here (and phi's changes may be below its rounding)
+                dv = dv + step
+                if size <= _FRICTION_TOLERANCE * drives.friction_velocity:
+                    break
+                continue
+            slope = float(gradient @ step)  # < 0: a descent direction (the Hessian is SPD)
+            t = 1.0
+            while True:
+                trial = dv + t * step
+                trial_value = phi(trial)
+                if trial_value <= value + 1e-4 * t * slope or t < 1e-6:
+                    break
+                t *= 0.5
+            dv, value = trial, trial_value
+        else:
+            raise np.linalg.LinAlgError("the friction step did not converge")
+        return dv
+
     def physics(self, tau_applied: np.ndarray, reference: HandReference, environment=None):
         """The device and hand over one period with the drive torque held [N m] (n_ind,): moves
         (q, v) on, and samples the acceleration a and the wrench F_T at the period's end (the
@@ -281,9 +335,10 @@ class CoupledLoop:
 
         Each of the ``substeps`` steps is a classic RK4 step of the dynamics without the drives'
         friction (fourth order, so the result does not depend on the step), then the friction
-        over the step as an implicit (linearised) kick, (M + dt f'(v)) dv = -dt f(v): the Coulomb
-        slope c / v_s near zero speed is far too steep for an explicit scheme, and so is a large
-        viscous friction on a light joint (Lie splitting, first order in the friction alone).
+        over the step by backward Euler solved to convergence (:meth:`friction_step`): the
+        Coulomb slope c / v_s near zero speed is far too steep for an explicit scheme, and so is
+        a large viscous friction on a light joint (Lie splitting, first order in the friction
+        alone).
 
         Returns:
             (F_T at the period's start [N, N m] (5,), F_des there (5,) or None).
@@ -301,11 +356,7 @@ class CoupledLoop:
             q, v = rk4_step(smooth, q, v, dt, j * dt)
             if drives.has_friction:
                 mass = self.acceleration(q, v, tau_applied, reference, (j + 1) * dt, friction=False)[3]
-                mass[self._diagonal] += dt * drives.friction_slope(v)
-                _, _, dv, info = dgesv(mass, -dt * drives.friction(v))
-                if info:
-                    raise np.linalg.LinAlgError("singular mass matrix")
-                v = v + dv
+                v = v + self.friction_step(mass, v, dt)
         if not np.all(np.isfinite(q)) or not self.true_mech.within_limits(q):
             raise LoopClosureError("the device left its joint limits", float("nan"), 0)
         # the instruments sample at the period's end: the wrench and the acceleration there

@@ -73,6 +73,14 @@ class Drives:
         x = np.minimum(np.abs(v_ind) / self.friction_velocity, 350.0)  # cosh overflows past ~710
         return self.coulomb / self.friction_velocity / np.cosh(x) ** 2
 
+    def friction_potential(self, v_ind: np.ndarray) -> np.ndarray:
+        """The friction's potential per joint, P(v) = c v_s log cosh(v / v_s) + b v^2 / 2
+        [N m rad/s], shape (n_ind,): dP/dv is :meth:`friction`, and P is convex, which makes the
+        implicit friction step of the coupled simulation a minimisation with one solution."""
+        y = v_ind * self._inverse_velocity
+        log_cosh = np.logaddexp(y, -y) - np.log(2.0)
+        return self.coulomb * self.friction_velocity * log_cosh + 0.5 * self.viscous * v_ind**2
+
     def friction_slope(self, v_ind: np.ndarray) -> np.ndarray:
         """d(friction)/dv [N m s/rad], shape (n_ind,): steep near v = 0 (c / v_s), which makes an
         explicit integrator unstable; the coupled simulation treats this part implicitly."""

@@ -1,7 +1,7 @@
 """The coupled loop compiled: :class:`CompiledLoop`, the twin of a
 :class:`~haptic_pin.simulation.coupled.CoupledLoop` whose tick (encoders, the law's computed torque
 and force loop, the drives, the delay line) and physics (RK4 on device + hand with the torque
-held, the friction kick, the sensor at the period's end) run in C++ (``haptic_pin._kernel``,
+held, the friction step, the sensor at the period's end) run in C++ (``haptic_pin._kernel``,
 src/loop.cpp), step for step the Python loop's (tested equal to it).
 
 Structure as MuJoCo's ``rollout``: Python checks the inputs, allocates the outputs and draws the
