@@ -6,9 +6,11 @@
 // (haptic_pin/simulation/kernel_loop.py) checks the inputs, allocates the outputs and decides
 // whether a loop is covered here (else the Python loop runs).
 //
-// Sizes come from the arrays and the chains: n independent joints, m task axes. The task axes
-// are n_lin translations of the tool point along world axes (``lin_axes``) followed by either
-// none or the three rotations about the tool axes (the paper: [x, y] then X', Y', Z').
+// Sizes come from the arrays and the chains: n independent joints, m task rows
+// (haptic_pin.taskspace.TaskSpace): each row a translation of the tool point along a world unit
+// vector or a rotation about one tool axis X', Y', Z', in any order (``row_axes``: -1 for a
+// translation row, else the tool axis; the translations' world vectors in ``translation_axes``).
+// The paper's task: x, y, then X', Y', Z'; the delta's: x, y, z.
 
 #include <algorithm>
 #include <cmath>
@@ -87,9 +89,22 @@ void need(size_t got, size_t expected, const char *name) {
                                 std::to_string(got));
 }
 
-// The urethra path's closest point and tangent (environment.UrethraPath._closest_xy and
-// tangent_angle) and the tissue wrench of Eq. 8 (VirtualEnvironment.wrench).
+// The virtual environment's wrench F_des, one of haptic_pin.environment's:
+// kind URETHRA: the urethra path's closest point and tangent (UrethraPath._closest_xy and
+//   tangent_angle) and the tissue wrench of Eq. 8 (VirtualEnvironment.wrench), on the paper's task;
+// kind WALL / SPHERE: VirtualWall / VirtualSphere (_ContactEnvironment.wrench): a depth d along a
+//   unit normal n (world), F = (k d - b n.v) n on the translation rows while d > 0, else 0, the
+//   tool point's world velocity v = to_world v_task, the force on the rows to_task F.
+constexpr int URETHRA = 0, WALL = 1, SPHERE = 2;
+
 struct Environment {
+  int kind = URETHRA;
+  // contact environments: k [N/m], b [N s/m], the plane's point and unit normal or the sphere's
+  // centre and radius [m], to_world (3, m) and to_task (m, 3)
+  double k = 0, b = 0, sphere_radius = 0;
+  Eigen::Vector3d point, normal, centre;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> to_world;
+  Eigen::Matrix<double, Eigen::Dynamic, 3> to_task;
   VectorXd stiffness, damping;
   double ax, ay, ux, uy, bx, by, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total, phi_bc;
 
@@ -124,6 +139,10 @@ struct Environment {
   // sizes those of stiffness, damping and velocity (checked by the loop's constructor).
   void wrench(const Eigen::Vector3d &position, const RowMat3 &rotation, const VectorXd &velocity,
               VectorXd &out) const {
+    if (kind != URETHRA) {
+      contact(position, velocity, out);
+      return;
+    }
     const double x = position[0], y = position[1];
     double px, py, s;
     closest(x, y, px, py, s);
@@ -135,6 +154,27 @@ struct Environment {
     error[0] = x - px, error[1] = y - py;
     error.tail<3>() = pinocchio::log3(relative);
     out = -(stiffness.cwiseProduct(error) + damping.cwiseProduct(velocity));
+  }
+
+  // _ContactEnvironment.wrench with VirtualWall/VirtualSphere._depth_normal
+  void contact(const Eigen::Vector3d &position, const VectorXd &velocity, VectorXd &out) const {
+    double depth;
+    Eigen::Vector3d n;
+    if (kind == WALL) {
+      n = normal;
+      depth = (point - position).dot(n);
+    } else {
+      const Eigen::Vector3d r = position - centre;
+      const double distance = r.norm();
+      n = distance > 1e-12 ? Eigen::Vector3d(r / distance) : Eigen::Vector3d(0.0, 0.0, 1.0);
+      depth = sphere_radius - distance;
+    }
+    if (!(depth > 0.0)) {
+      out.setZero(to_task.rows());
+      return;
+    }
+    const double speed = n.dot(to_world * velocity);
+    out.noalias() = to_task * ((k * depth - b * speed) * n);
   }
   mutable VectorXd error;
 };
@@ -271,17 +311,27 @@ struct DelayLine {
 class CoupledLoop {
  public:
   CoupledLoop(ChainApi &controller, ChainApi &plant, const Scalars &scalars, const Arrays &arrays,
-              const std::vector<int> &lin_axes, const std::vector<int> &flags)
-      : ctrl_(controller), plant_(plant), lin_(lin_axes) {
+              const std::vector<int> &row_axes, const std::vector<int> &flags)
+      : ctrl_(controller), plant_(plant) {
     n_ = controller.api_n_ind();
     m_ = controller.api_n_task();
     if (plant.api_n_ind() != n_ || plant.api_n_task() != m_)
       throw std::invalid_argument("the controller's model and the device differ in size");
-    n_lin_ = int(lin_.size());
-    n_rot_ = m_ - n_lin_;
-    if (n_rot_ != 0 && n_rot_ != 3) throw std::invalid_argument("the task axes must be translations, then 0 or 3 rotations");
-    for (int axis : lin_)
-      if (axis < 0 || axis > 2) throw std::invalid_argument("lin_axes must be world axes 0, 1, 2");
+    need(row_axes.size(), size_t(m_), "row_axes");
+    bool seen[3] = {false, false, false};
+    for (int i = 0; i < m_; ++i) {
+      const int axis = row_axes[i];
+      if (axis < -1 || axis > 2) throw std::invalid_argument("row_axes must be -1 (translation) or a tool axis 0, 1, 2");
+      if (axis < 0) {
+        trans_rows_.push_back(i);
+        continue;
+      }
+      if (seen[axis]) throw std::invalid_argument("a task rotates about each tool axis once");
+      seen[axis] = true;
+      rot_rows_.push_back(i), rot_axes_.push_back(axis);
+    }
+    n_lin_ = int(trans_rows_.size());
+    n_rot_ = int(rot_rows_.size());
     need(flags.size(), 8, "flags");
     inertia_full_ = flags[6], has_friction_ = flags[7];
     period_ = get(scalars, "period");
@@ -307,15 +357,47 @@ class CoupledLoop {
     hand_k_ = vec(get(arrays, "hand_stiffness", m));
     hand_b_ = vec(get(arrays, "hand_damping", m));
     law_.load(arrays, m, flags[3], flags[4], flags[5]);
-    env_.stiffness = vec(get(arrays, "env_stiffness", m));
-    env_.damping = vec(get(arrays, "env_damping", m));
-    if (n_lin_ != 2 || lin_[0] != 0 || lin_[1] != 1 || n_rot_ != 3)
-      throw std::invalid_argument("the virtual environment needs the task axes x, y and three rotations");
-    const std::vector<double> &path = get(arrays, "path", 17);
-    double *fields[17] = {&env_.ax, &env_.ay, &env_.ux, &env_.uy, &env_.bx, &env_.by, &env_.wx, &env_.wy, &env_.cx,
-                          &env_.cy, &env_.radius, &env_.phi_ab, &env_.turn, &env_.s1, &env_.s2, &env_.total,
-                          &env_.phi_bc};
-    for (int i = 0; i < 17; ++i) *fields[i] = path[i];
+    // the translation rows' world unit vectors (n_lin, 3); a basis vector is read by index
+    // (TaskSpace.translation_coordinates)
+    const std::vector<double> &axes = get(arrays, "translation_axes", size_t(3 * n_lin_));
+    trans_axes_.resize(n_lin_, 3);
+    for (int i = 0; i < n_lin_; ++i) {
+      int basis = -1, ones = 0, zeros = 0;
+      for (int j = 0; j < 3; ++j) {
+        const double x = axes[3 * i + j];
+        trans_axes_(i, j) = x;
+        if (x == 1.0) ++ones, basis = j;
+        else if (x == 0.0) ++zeros;
+      }
+      trans_basis_.push_back(ones == 1 && zeros == 2 ? basis : -1);
+    }
+    env_.kind = int(get(scalars, "environment"));
+    if (env_.kind == URETHRA) {
+      env_.stiffness = vec(get(arrays, "env_stiffness", m));
+      env_.damping = vec(get(arrays, "env_damping", m));
+      const bool paper = m_ == 5 && trans_rows_ == std::vector<int>{0, 1} && rot_rows_ == std::vector<int>{2, 3, 4} &&
+                         rot_axes_ == std::vector<int>{0, 1, 2} && trans_basis_ == std::vector<int>{0, 1};
+      if (!paper) throw std::invalid_argument("the urethra environment needs the paper's task x, y, rx, ry, rz");
+      const std::vector<double> &path = get(arrays, "path", 17);
+      double *fields[17] = {&env_.ax, &env_.ay, &env_.ux, &env_.uy, &env_.bx, &env_.by, &env_.wx, &env_.wy, &env_.cx,
+                            &env_.cy, &env_.radius, &env_.phi_ab, &env_.turn, &env_.s1, &env_.s2, &env_.total,
+                            &env_.phi_bc};
+      for (int i = 0; i < 17; ++i) *fields[i] = path[i];
+    } else if (env_.kind == WALL || env_.kind == SPHERE) {
+      env_.k = get(scalars, "env_k"), env_.b = get(scalars, "env_b");
+      const std::vector<double> &to_world = get(arrays, "env_to_world", 3 * m), &to_task = get(arrays, "env_to_task", 3 * m);
+      env_.to_world = Eigen::Map<const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>>(to_world.data(), 3, m_);
+      env_.to_task = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(to_task.data(), m_, 3);
+      if (env_.kind == WALL) {
+        env_.point = CMapVec(get(arrays, "env_point", 3).data(), 3);
+        env_.normal = CMapVec(get(arrays, "env_normal", 3).data(), 3);
+      } else {
+        env_.centre = CMapVec(get(arrays, "env_centre", 3).data(), 3);
+        env_.sphere_radius = get(scalars, "env_radius");
+      }
+    } else {
+      throw std::invalid_argument("environment must be 0 (urethra), 1 (wall) or 2 (sphere)");
+    }
     // state and work buffers
     q_ = v_ = a_ = VectorXd::Zero(n_);
     reading_ = sensor_.state = VectorXd::Zero(m_);
@@ -536,22 +618,26 @@ class CoupledLoop {
     v_task_.noalias() = jac * v;
     const double frac = t / period_;
     x_err_.resize(m_);
-    for (int i = 0; i < n_lin_; ++i)
-      x_err_[i] = (ref_p_[i] + frac * (ref_p_next_[i] - ref_p_[i])) - pst_.position[lin_[i]];
-    if (n_rot_) {
-      const Eigen::Vector3d turn = ref_v_.segment<3>(n_lin_) * t;
+    for (int i = 0; i < n_lin_; ++i)  // Hand.pose_error: p_ref - axis . p on the translation rows
+      x_err_[trans_rows_[i]] = (ref_p_[i] + frac * (ref_p_next_[i] - ref_p_[i])) - coordinate(i, pst_.position);
+    if (n_rot_) {  // Hand.reference_rotation, then log3(R^T R_ref) about the rotation rows' tool axes
+      Eigen::Vector3d turn = Eigen::Vector3d::Zero();
+      for (int j = 0; j < n_rot_; ++j) turn[rot_axes_[j]] = ref_v_[rot_rows_[j]];
+      turn *= t;
       const Mat3 r_ref = ref_r_ * pinocchio::exp3(turn);
       const Mat3 relative = pst_.rotation.transpose() * r_ref;
-      x_err_.tail<3>() = pinocchio::log3(relative);
+      const Eigen::Vector3d log = pinocchio::log3(relative);
+      for (int j = 0; j < n_rot_; ++j) x_err_[rot_rows_[j]] = log[rot_axes_[j]];
     }
     v_ref_ = ref_v_ + frac * (ref_v_next_ - ref_v_);
     spring_ = hand_k_.cwiseProduct(x_err_) + hand_b_.cwiseProduct(v_ref_ - v_task_);
     gyro_.setZero(m_);
-    if (n_rot_) {  // Hand.gyroscopic: omega x (I_h omega)
-      const int r = n_lin_;
-      const double wx = v_task_[r], wy = v_task_[r + 1], wz = v_task_[r + 2];
-      const double ix = hand_mass_[r], iy = hand_mass_[r + 1], iz = hand_mass_[r + 2];
-      gyro_[r] = (iz - iy) * wy * wz, gyro_[r + 1] = (ix - iz) * wz * wx, gyro_[r + 2] = (iy - ix) * wx * wy;
+    if (n_rot_) {  // Hand.gyroscopic: omega x (I_h omega) on the rotation rows (0 about an axis not a row)
+      double w[3] = {0.0, 0.0, 0.0}, inertia[3] = {0.0, 0.0, 0.0};
+      for (int j = 0; j < n_rot_; ++j) w[rot_axes_[j]] = v_task_[rot_rows_[j]], inertia[rot_axes_[j]] = hand_mass_[rot_rows_[j]];
+      const double g[3] = {(inertia[2] - inertia[1]) * w[1] * w[2], (inertia[0] - inertia[2]) * w[2] * w[0],
+                           (inertia[1] - inertia[0]) * w[0] * w[1]};
+      for (int j = 0; j < n_rot_; ++j) gyro_[rot_rows_[j]] = g[rot_axes_[j]];
     }
     force_ = spring_ - hand_mass_.cwiseProduct(jdv) - gyro_;
     rhs_ = tau_applied_ - h_;
@@ -670,8 +756,15 @@ class CoupledLoop {
     return OK;
   }
 
+  // axis . p of translation row i [m] (TaskSpace.translation_coordinates)
+  double coordinate(int i, const Eigen::Vector3d &p) const {
+    const int basis = trans_basis_[i];
+    return basis >= 0 ? p[basis] : trans_axes_.row(i).dot(p);
+  }
+
   ChainApi &ctrl_, &plant_;
-  std::vector<int> lin_;
+  std::vector<int> trans_rows_, rot_rows_, rot_axes_, trans_basis_;
+  Eigen::Matrix<double, Eigen::Dynamic, 3> trans_axes_;
   int n_ = 0, m_ = 0, n_lin_ = 0, n_rot_ = 0, substeps_ = 1, delay_ = 0;
   bool inertia_full_ = true, has_friction_ = false;
   double period_ = 0, dt_ = 0, friction_velocity_ = 1, inverse_velocity_ = 1;

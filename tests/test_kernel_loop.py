@@ -25,6 +25,7 @@ from haptic_pin.simulation.kernel_loop import CompiledLoop, compiled_loop, unsup
 
 ROOT = Path(__file__).resolve().parent.parent
 FORCE_ATOL = 1e-9  # [N, N m]
+DELTA, DELTA_SIM = ROOT / "examples/delta/delta.toml", ROOT / "examples/delta/delta_sim.toml"
 
 
 def _config(overrides=None, base=None):
@@ -36,27 +37,33 @@ CONFIGS = {
     "default closed loop": _config(),
     "bone.toml": _config(base=load_config(ROOT / "docs/bone.toml")),
     "open loop, delay 2, 2 substeps": _config({"control": "open", "device": {"delay": 2}, "substeps": 2}),
+    # the delta (three translations, three point loops) probing its wall, and a damped sphere
+    "delta, wall": _config({"control": "closed"}, base=load_config(DELTA_SIM)),
+    "delta, sphere, open loop": _config({"control": "open", "environment": {
+        "type": "sphere", "stiffness": 2000.0, "damping": 3.0, "centre": [0.01, 0.0, 0.08], "radius": 0.04}},
+        base=load_config(DELTA_SIM)),
 }
 
 
 class _Setup:
     """The session of a config and a factory of coupled loops on it (as runner._run_coupled)."""
 
-    def __init__(self, config, backend="kernel"):
-        self.mech = Mechanism.default(backend=backend)
-        self.config = config.for_joints(self.mech.independent_joints)
-        session = runner.make_session(self.config)
+    def __init__(self, config, backend="kernel", mech=None):
+        self.mech = mech or Mechanism.default(backend=backend)
+        self.config = config.for_joints(self.mech.independent_joints).for_task(self.mech.task)
+        session = runner.make_session(self.config, self.mech.task)
         self.traj = session.joint_trajectory(self.mech.clone())
         self.true_mech = self.mech.with_mass_scale(self.config.device.mass_scale)
         self.reference = runner._reference(self.true_mech.clone(), self.traj)
 
     def loop(self, seed=5, law=None, passivity=None):
         config = self.config
+        task = self.mech.task
         controller = make_law(law or config.control, self.mech.clone(), config.environment, config.controller,
-                              FULL_SCALE, passivity)
+                              task.full_scale, passivity)
         period, drives, estimator, sensor = runner._instruments(controller, config, np.random.default_rng(seed))
         loop = CoupledLoop(controller, self.true_mech.clone(), drives, estimator, sensor,
-                           Hand.from_config(config.hand), period, config.substeps)
+                           Hand.from_config(config.hand, task), period, config.substeps)
         loop.start(self.traj.q[0], self.traj.v[0], self.traj.a[0])
         return loop
 
@@ -68,7 +75,8 @@ class _Setup:
 
 @pytest.fixture(scope="module", params=list(CONFIGS))
 def setup(request):
-    return _Setup(CONFIGS[request.param])
+    mech = Mechanism.from_urdf(None, loops=DELTA) if request.param.startswith("delta") else None
+    return _Setup(CONFIGS[request.param], mech=mech)
 
 
 def test_one_period_equals_the_python_loop_along_a_session(setup):
@@ -78,7 +86,7 @@ def test_one_period_equals_the_python_loop_along_a_session(setup):
     python = setup.loop()
     twin_source = setup.loop()  # the same instruments and seeds: its sensor draws the same noise
     compiled = CompiledLoop(twin_source, setup.config.environment)
-    env = setup.config.environment
+    env = python.controller.environment  # (bound to the task, as runner._run_coupled passes it)
     worst = dict.fromkeys(("tau", "f_user", "f_des", "reading", "state"), 0.0)
     saturated = 0
     for k in range(len(setup.traj.time)):
@@ -97,6 +105,7 @@ def test_one_period_equals_the_python_loop_along_a_session(setup):
     assert max(worst["f_user"], worst["f_des"], worst["reading"]) < FORCE_ATOL, worst
     assert worst["tau"] < 1e-11 and worst["state"] < 1e-9, worst
     assert np.abs(python.q - setup.traj.q[0]).max() > 1e-3  # the device moved
+    assert np.abs(python.reading).max() > 0.1  # (and pressed into the environment)
 
 
 def test_whole_session_is_the_period_map_iterated(setup):
@@ -139,6 +148,28 @@ def test_whole_session_equals_the_python_loop(backend, coulomb, monkeypatch):
         np.testing.assert_allclose(loop.tau, ref.tau, rtol=0, atol=1e-11)
         np.testing.assert_array_equal(loop.saturated, ref.saturated)
         assert np.abs(ref.f_user).max() > 0.1 and loop.diverged_at is None
+
+
+@pytest.mark.parametrize("environment", [{}, {"type": "sphere", "damping": 2.0}], ids=["wall", "sphere"])
+def test_whole_delta_session_equals_the_python_loop(environment, monkeypatch):
+    """simulate() of a 2 s coupled session of the delta (three point loops, task x, y, z) pressing
+    into its wall or a damped sphere, closed loop, with the example's friction, encoders and
+    sensor noise: the compiled loop runs and equals the Python loop to 1e-9 N."""
+    config = load_config(DELTA_SIM).replace({"session": {"duration": 2.0}, "control": "closed",
+                                             "environment": environment})
+    ran = []
+    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: ran.append(1) or compiled_loop(loop, env))
+    compiled = simulate(config, mech=Mechanism.from_urdf(None, loops=DELTA))
+    assert ran and unsupported(_Setup(config, mech=Mechanism.from_urdf(None, loops=DELTA)).loop(),
+                               config.environment) is None
+    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: None)
+    reference = simulate(config, mech=Mechanism.from_urdf(None, loops=DELTA))
+    loop, ref = compiled.loops["closed_loop"], reference.loops["closed_loop"]
+    for field in ("f_des", "f_user", "f_sensor"):
+        np.testing.assert_allclose(getattr(loop, field), getattr(ref, field), rtol=0, atol=FORCE_ATOL, err_msg=field)
+    np.testing.assert_allclose(loop.tau, ref.tau, rtol=0, atol=1e-11)
+    np.testing.assert_array_equal(loop.saturated, ref.saturated)
+    assert np.abs(ref.f_des[:, 2]).max() > 0.5 and loop.diverged_at is None
 
 
 def test_per_tick_entry_equals_the_python_tick():
@@ -266,6 +297,14 @@ def test_options_the_kernel_does_not_cover_run_the_python_loop(monkeypatch):
     loop.controller.torque_compensation = lambda tau, v: tau
     assert "torque compensation" in unsupported(loop, env)
     assert "environment" in unsupported(setup.loop(), dataclasses.replace(env, damping=(0.0,) * 5))
+    delta = _Setup(load_config(DELTA_SIM).replace({"session": {"duration": 0.1}, "control": "closed"}),
+                   mech=Mechanism.from_urdf(None, loops=DELTA))
+    wall = delta.config.environment
+    assert unsupported(delta.loop(), wall) is None
+    assert "environment" in unsupported(delta.loop(), dataclasses.replace(wall, stiffness=1000.0))
+    loop = delta.loop()
+    object.__setattr__(loop, "hand", Hand.from_config(delta.config.hand))  # (the paper's rows)
+    assert "task rows" in unsupported(loop, wall)
 
     def refuse(*args, **kwargs):
         raise AssertionError("the compiled loop ran")

@@ -14,11 +14,13 @@ Covered (:func:`unsupported` returns None): both models on the compiled backend;
 :class:`~haptic_pin.control.ClosedLoopController` (PI(D), Eq. 12, anti-windup and the integral
 clamp, ``rotation_scale``), inertia "full" or "none"; the drives, the encoders (quantised or
 exact, filtered), the sensor (bias, white noise, low-pass) and the command delay of
-:mod:`.device`; the :class:`~haptic_pin.simulation.coupled.Hand`; the
-:class:`~haptic_pin.environment.VirtualEnvironment` on the paper's task axes. Anything else runs
-the Python loop (:func:`unsupported` says why): the Python backend, a passivity layer, inertia
-"observer", a torque compensation, a law, environment or instrument of another class, other task
-axes.
+:mod:`.device`; the :class:`~haptic_pin.simulation.coupled.Hand`; any task space
+(:class:`~haptic_pin.taskspace.TaskSpace`: the paper's five rows, the delta's x, y, z, ...) with
+the law's environment one of :class:`~haptic_pin.environment.VirtualEnvironment` (the paper's
+task), :class:`~haptic_pin.environment.VirtualWall`, :class:`~haptic_pin.environment.VirtualSphere`.
+Anything else runs the Python loop (:func:`unsupported` says why): the Python backend, a passivity
+layer, inertia "observer", a torque compensation, a law, environment or instrument of another
+class, models or a hand on different task rows.
 
 Replay: :func:`replay_force_loop` runs ``runner._run_replay``'s force loop (the sensor, F_in,
 the drives, the delay line, with or without the hold) on the terms precomputed along the motion,
@@ -40,9 +42,8 @@ from .._kernel_chain import KernelChain
 from .._kernel_chain import _kernel as _compiled
 from .._validation import as_vector
 from ..control import ClosedLoopController, OpenLoopController
-from ..environment import VirtualEnvironment
+from ..environment import VirtualEnvironment, VirtualSphere, VirtualWall
 from ..exceptions import InputError, LoopClosureError
-from ..taskspace import TASK_AXES
 from .coupled import CoupledLoop, Hand
 from .device import Drives, ForceSensor, JointEstimator
 
@@ -50,7 +51,7 @@ __all__ = ["CompiledLoop", "compiled_loop", "estimates_along", "replay_force_loo
 
 # the kernel's statuses (src/loop.cpp)
 _CONTROLLER_CLOSURE, _PLANT_CLOSURE, _LIMITS, _SINGULAR, _BAD_INPUT = 1, 2, 3, 4, 5
-_LIN_AXES = [0, 1]  # the task's translations: world x, y (TASK_AXES), then the three rotations
+_ENVIRONMENTS = {VirtualEnvironment: 0, VirtualWall: 1, VirtualSphere: 2}  # the kernel's kinds
 
 
 def unsupported(loop: CoupledLoop, environment) -> str | None:
@@ -65,15 +66,48 @@ def unsupported(loop: CoupledLoop, environment) -> str | None:
         return f'inertia "{controller.gains.inertia}"'
     if controller.torque_compensation is not None:
         return "a torque compensation"
-    if type(environment) is not VirtualEnvironment or controller.environment is not environment:
-        return "an environment other than the law's VirtualEnvironment"
+    if type(environment) not in _ENVIRONMENTS or not _same_environment(environment, controller.environment):
+        return "an environment other than the law's VirtualEnvironment, VirtualWall or VirtualSphere"
     for obj, cls in ((loop.drives, Drives), (loop.estimator, JointEstimator), (loop.sensor, ForceSensor),
                      (loop.hand, Hand)):
         if type(obj) is not cls:
             return f"the instrument {type(obj).__name__}"
-    if not (controller.mech.task.is_paper and loop.true_mech.task.is_paper):
-        return "task axes other than the paper's"
+    task = controller.mech.task
+    for other in (loop.true_mech.task, loop.hand.task):
+        if other.axes != task.axes or not np.array_equal(other.selection, task.selection):
+            return "the law's model, the device and the hand on different task rows"
+    if type(environment) is VirtualEnvironment and not task.is_paper:
+        return "the urethra environment on task rows other than the paper's"
     return None
+
+
+def _same_environment(environment, law_environment) -> bool:
+    """Whether ``environment`` is the law's (the same object, or a contact environment with the
+    same parameters: the law's is bound to its task by ``for_task``, a copy)."""
+    if environment is law_environment:
+        return True
+    if type(environment) is VirtualEnvironment or type(environment) is not type(law_environment):
+        return False
+    return environment == law_environment
+
+
+def _environment_constants(environment, m: int) -> tuple[dict, dict]:
+    """The environment's constants for the kernel: ({name: value}, {name: array})."""
+    kind = _ENVIRONMENTS[type(environment)]
+    if kind == 0:  # VirtualEnvironment: the urethra path and the tissue gains per row
+        path = environment.path
+        return {"environment": 0}, {"env_stiffness": environment._gains[0], "env_damping": environment._gains[1],
+                                    "path": list(path._geometry) + [float(path.angles[1])]}
+    to_world, to_task = environment._maps
+    scalars = {"environment": kind, "env_k": float(environment.stiffness), "env_b": float(environment.damping)}
+    arrays = {"env_to_world": to_world, "env_to_task": to_task}
+    if kind == 1:  # VirtualWall._depth_normal: the unit normal as it computes it
+        normal = np.asarray(environment.normal, dtype=float)
+        arrays.update(env_point=np.asarray(environment.point, dtype=float), env_normal=normal / np.linalg.norm(normal))
+    else:
+        arrays["env_centre"] = np.asarray(environment.centre, dtype=float)
+        scalars["env_radius"] = float(environment.radius)
+    return scalars, arrays
 
 
 def _unsupported_law(controller) -> str | None:
@@ -108,7 +142,7 @@ def _lists(arrays: dict) -> dict:
 def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: float, hold: bool, plant, estimates):
     """``runner._run_replay``'s force loop in one compiled call, on the terms precomputed along
     the motion (``plant``: J^-T, the torque the device takes, F_des; ``estimates``: the law's
-    model torque, J^T, F_des): (F_T (N, 5), the readings (N, 5), the applied torque (N, n_ind),
+    model torque, J^T, F_des): (F_T (N, n_task), the readings (N, n_task), the applied torque (N, n_ind),
     saturated (N,)), or None when the law is not covered (a passivity layer, a law of another
     class, the Python backend: the Python loop runs). The sensor's noise is drawn from ``sensor``
     beforehand (the stream the Python loop reads)."""
@@ -180,17 +214,17 @@ class CompiledLoop:
         environment: the virtual environment of F_des (the law's).
     """
 
-    def __init__(self, loop: CoupledLoop, environment: VirtualEnvironment):
+    def __init__(self, loop: CoupledLoop, environment):
         reason = unsupported(loop, environment)
         if reason is not None:
             raise ValueError(f"this loop runs in Python only: {reason}")
         self.loop = loop
         controller, drives, est, sensor, hand = loop.controller, loop.drives, loop.estimator, loop.sensor, loop.hand
-        n, m = loop.n, len(TASK_AXES)
+        task = controller.mech.task
+        n, m = loop.n, task.n
         law, law_flags = _law_arrays(controller, m)
         closed = law_flags[0]
-        path = environment.path
-        geometry = list(path._geometry) + [float(path.angles[1])]
+        env_scalars, env_arrays = _environment_constants(controller.environment, m)
         encoder_scalars, encoder_arrays = _encoder_arrays(est)
         scalars = {
             "period": loop.period,
@@ -199,6 +233,7 @@ class CompiledLoop:
             "friction_velocity": drives.friction_velocity,
             "sensor_alpha": sensor.alpha,
             **encoder_scalars,
+            **env_scalars,
         }
         arrays = {
             "peak_demand": drives._peak_demand,
@@ -212,9 +247,8 @@ class CompiledLoop:
             "hand_mass": hand.mass,
             "hand_stiffness": hand.stiffness,
             "hand_damping": hand.damping,
-            "env_stiffness": environment._gains[0],
-            "env_damping": environment._gains[1],
-            "path": geometry,
+            "translation_axes": task.translation_axes,
+            **env_arrays,
             **law,
         }
         arrays = _lists(arrays)
@@ -226,11 +260,14 @@ class CompiledLoop:
             controller.gains.inertia == "full",
             drives.has_friction,
         ]
+        row_axes = [-1] * m  # per task row: -1 a translation, else the tool axis of the rotation
+        for row, axis in zip(task.rotation, task.rotation_axes):
+            row_axes[int(row)] = int(axis)
         self._kernel = _compiled.CoupledLoop(
-            controller.mech.chain._kernel, loop.true_mech.chain._kernel, scalars, arrays, _LIN_AXES,
+            controller.mech.chain._kernel, loop.true_mech.chain._kernel, scalars, arrays, row_axes,
             [int(bool(f)) for f in flags],
         )
-        self.n_ind, self.n_task, self.closed = n, m, closed
+        self.n_ind, self.n_task, self.n_translation, self.closed = n, m, len(task.translation), closed
         self.pull()
 
     # ------------------------------------------------------------------ the loop's state
@@ -308,7 +345,7 @@ class CompiledLoop:
     def tick_at(self, q_ind, v_ind, a_ind, reading, out: np.ndarray | None = None) -> np.ndarray:
         """The per-tick entry of a real-time loop: the device's joints (q [rad], v [rad/s], a
         [rad/s^2], shapes (n_ind,), through the encoders' quantisation and filters) and the F/T
-        sensor's reading ([N, N m], shape (5,), task axes) in, the torque the drives apply [N m]
+        sensor's reading ([N, N m], shape (n_task,), task rows) in, the torque the drives apply [N m]
         (shape (n_ind,), into ``out`` when given) out. The encoders' filters, the law's memory,
         the saturation flag and the delay line carry over from tick to tick.
 
@@ -336,10 +373,10 @@ class CompiledLoop:
         """:meth:`CoupledLoop.physics <haptic_pin.simulation.coupled.CoupledLoop.physics>`
         with the drive torque held [N m] (n_ind,) and the hand's
         :class:`~haptic_pin.simulation.coupled.HandReference`; ``noise`` the sensor's white
-        noise of this reading (5,) (default: the next of the sensor's stream).
+        noise of this reading (n_task,) (default: the next of the sensor's stream).
 
         Returns:
-            (F_T at the period's start (5,), F_des of the true state there (5,)).
+            (F_T at the period's start (n_task,), F_des of the true state there (n_task,)).
 
         Raises:
             InputError: an array of the wrong shape or with NaN/inf entries.
@@ -350,11 +387,11 @@ class CompiledLoop:
         noisy = sensor._noisy
         if noise is None:
             noise = sensor.white(1)[0] if noisy else np.zeros(self.n_task)
-        n, m = self.n_ind, self.n_task
+        n, m, n_t = self.n_ind, self.n_task, self.n_translation
         args = (
             as_vector(tau_applied, n, "tau_applied"),
-            as_vector(reference.position, 2, "reference.position"),
-            as_vector(reference.position_next, 2, "reference.position_next"),
+            as_vector(reference.position, n_t, "reference.position"),
+            as_vector(reference.position_next, n_t, "reference.position_next"),
             as_vector(np.ravel(reference.rotation), 9, "reference.rotation"),
             as_vector(reference.velocity, m, "reference.velocity"),
             as_vector(reference.velocity_next, m, "reference.velocity_next"),
@@ -370,15 +407,15 @@ class CompiledLoop:
         and hand on with the hand's reference from sample k to sample min(k + 1, N - 1).
 
         Args:
-            positions: the hand's reference tool point [m], shape (N, 2); rotations: its
-                orientation (tool -> world), shape (N, 3, 3); velocities: its task velocity, shape (N, 5).
-            noise: the sensor's white noise per period [N, N m], shape (N, 5) (default: the
+            positions: the hand's reference translation coordinates [m], shape (N, n_translation); rotations: its
+                orientation (tool -> world), shape (N, 3, 3); velocities: its task velocity, shape (N, n_task).
+            noise: the sensor's white noise per period [N, N m], shape (N, n_task) (default: the
                 next N of the sensor's stream, as the Python loop would read them).
             progress: optional callable(samples done since the last call), every ``chunk`` periods.
 
         Returns:
-            {"tau" (N, n_ind) applied [N m], "f_user" (N, 5) F_T at t_k, "f_des" (N, 5) at the
-            true state at t_k, "f_sensor" (N, 5) the reading after period k, "q" (N, n_ind) at t_k,
+            {"tau" (N, n_ind) applied [N m], "f_user" (N, n_task) F_T at t_k, "f_des" (N, n_task) at the
+            true state at t_k, "f_sensor" (N, n_task) the reading after period k, "q" (N, n_ind) at t_k,
             "saturated" (N,) bool, "diverged" the first period that failed (None if none),
             "error" the exception that ended it (None)}; rows from the failed period on are NaN.
 
@@ -388,7 +425,7 @@ class CompiledLoop:
         c = np.ascontiguousarray
         positions, rotations, velocities = (c(x, dtype=np.float64) for x in (positions, rotations, velocities))
         n = len(positions)
-        for name, x, shape in (("positions", positions, (n, 2)), ("rotations", rotations, (n, 3, 3)),
+        for name, x, shape in (("positions", positions, (n, self.n_translation)), ("rotations", rotations, (n, 3, 3)),
                                ("velocities", velocities, (n, self.n_task))):
             if x.shape != shape or not np.all(np.isfinite(x)):
                 raise InputError(f"{name} must be finite, shape {shape}, got {x.shape}", name, shape, x.shape)
