@@ -11,6 +11,7 @@
 // Arrays are row-major (numpy); Eigen matrices here are column-major, so every 2-D output is
 // written through a row-major Map.
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -191,6 +192,8 @@ class Chain : public haptic::ChainApi {
     shift_ = VectorXd::Zero(n_pas_);
     jdot_v_ = VectorXd::Zero(n_c_);
     dq_ind_ = VectorXd::Zero(n_ind_);
+    last_step_ = VectorXd::Zero(n_ind_);
+    linear_ = last_error_ = VectorXd::Zero(n_pas_);
     first_ = q_warm_;
     qc_ = q_warm_;
     a_ = VectorXd::Zero(nv_);
@@ -199,6 +202,7 @@ class Chain : public haptic::ChainApi {
     st_ = MatrixXd::Zero(n_ind_, nv_);
     y_ = MatrixXd::Zero(n_task_, nv_);
     ym_ = MatrixXd::Zero(n_task_, nv_);
+    setup_passes();
   }
 
   // ---------------------------------------------------------------- sizes and warm start
@@ -218,6 +222,7 @@ class Chain : public haptic::ChainApi {
     need(neg_inv.size(), size_t(n_pas_ * n_pas_), "neg_inv");
     need(home.size(), nv_, "home");
     q_warm_ = CMapVec(q.data(), nv_);
+    history_ = false;
     q_warm_ind_ = take(q_warm_, idx_ind_);
     s_pas_ = CMapRow(s_pas.data(), n_pas_, n_ind_);
     neg_jp_inv_ = CMapRow(neg_inv.data(), n_pas_, n_pas_);
@@ -463,7 +468,7 @@ class Chain : public haptic::ChainApi {
     CMapRow Sm(S.data(), nv_, n_ind_);
     const MatrixXd &M = mass(qv);
     MapRow(M_ind.data(), n_ind_, n_ind_).noalias() = Sm.transpose() * M * Sm;
-    MapVec(h_ind.data(), n_ind_).noalias() = Sm.transpose() * pin::rnea(model_, data_, qv, vv, dv);
+    MapVec(h_ind.data(), n_ind_).noalias() = Sm.transpose() * rnea_at(qv, vv, dv);
   }
 
   void gravity_terms(CArr q, CArr S, Arr g_ind) {
@@ -472,7 +477,7 @@ class Chain : public haptic::ChainApi {
     need(g_ind.size(), n_ind_, "g_ind");
     CMapVec qv(q.data(), nv_);
     MapVec(g_ind.data(), n_ind_).noalias() =
-        CMapRow(S.data(), nv_, n_ind_).transpose() * pin::computeGeneralizedGravity(model_, data_, qv);
+        CMapRow(S.data(), nv_, n_ind_).transpose() * gravity_at(qv);
   }
 
   // tau_ind = S^T rnea(q, v, S a_ind + drift) for N states (N = 1 for one state).
@@ -486,8 +491,7 @@ class Chain : public haptic::ChainApi {
       a.noalias() = Sm * CMapVec(a_ind.data() + k * n_ind_, n_ind_);
       a += CMapVec(drift.data() + k * nv_, nv_);
       MapVec(tau.data() + k * n_ind_, n_ind_).noalias() =
-          Sm.transpose() * pin::rnea(model_, data_, CMapVec(q.data() + k * nv_, nv_),
-                                     CMapVec(v.data() + k * nv_, nv_), a);
+          Sm.transpose() * rnea_at(CMapVec(q.data() + k * nv_, nv_), CMapVec(v.data() + k * nv_, nv_), a);
     }
   }
 
@@ -514,7 +518,7 @@ class Chain : public haptic::ChainApi {
     if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
     a_.noalias() = s_ * CMapVec(a_ind.data(), n_ind_);
     a_ += drift_;
-    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, a_);
+    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * rnea_at(qs_, vs_, a_);
     return 0;
   }
 
@@ -525,7 +529,7 @@ class Chain : public haptic::ChainApi {
       return BAD_INPUT;
     need(a_out.size(), n_ind_, "a_ind");
     if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
-    VectorXd h = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, drift_);
+    VectorXd h = s_.transpose() * rnea_at(qs_, vs_, drift_);
     MatrixXd M_ind = s_.transpose() * mass(qs_) * s_;
     Eigen::PartialPivLU<MatrixXd> lu(M_ind);
     if (!(std::abs(lu.determinant()) > 0.0)) return 3;
@@ -577,12 +581,12 @@ class Chain : public haptic::ChainApi {
     M_ind.noalias() = sm_ * st.S;
   }
   void api_bias(const haptic::ChainState &st, VectorXd &h_ind) override {
-    h_ind.noalias() = st.S.transpose() * pin::rnea(model_, data_, st.q, st.v, st.drift);
+    h_ind.noalias() = st.S.transpose() * rnea_at(st.q, st.v, st.drift);
   }
   void api_inverse_dynamics(const haptic::ChainState &st, const VectorXd &a_ind, VectorXd &tau) override {
     a_.noalias() = st.S * a_ind;
     a_ += st.drift;
-    tau.noalias() = st.S.transpose() * pin::rnea(model_, data_, st.q, st.v, a_);
+    tau.noalias() = st.S.transpose() * rnea_at(st.q, st.v, a_);
   }
 
  private:
@@ -599,7 +603,94 @@ class Chain : public haptic::ChainApi {
     need(drift.size(), n * nv_, "drift");
   }
 
+  // ---------------------------------------------------------------- kinematics reused
+  // For joints with a constant motion subspace S_i and no bias c_i (revolute and prismatic, any
+  // axis), the velocities and accelerations of forwardKinematics(q, v, 0) and the passes of rnea
+  // are computed here on the placements liMi that the last closure left in data_ (Pinocchio's
+  // own calls recompute every joint transform, three times per state). The same operations in
+  // the same order as Pinocchio's kinematics.hxx and rnea.hxx, so the same numbers.
+  static bool same(const Eigen::Ref<const VectorXd> &a, const VectorXd &b) {
+    return a.size() == b.size() && std::equal(a.data(), a.data() + a.size(), b.data());
+  }
+
+  void setup_passes() {
+    static const std::vector<std::string> constant = {
+        "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+        "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"};
+    const size_t nj = size_t(model_.njoints);
+    axis_.assign(nj, pin::Motion::Zero());
+    vidx_.assign(nj, 0);
+    vxs_.assign(nj, pin::Motion::Zero());
+    agf_.assign(nj, pin::Motion::Zero());
+    f_.assign(nj, pin::Force::Zero());
+    fast_ = true;
+    pin::forwardKinematics(model_, data_, q_warm_);
+    for (size_t i = 1; i < nj; ++i) {
+      const std::string name = model_.joints[i].shortname();
+      if (std::find(constant.begin(), constant.end(), name) == constant.end() || model_.joints[i].nv() != 1) {
+        fast_ = false;
+        return;
+      }
+      vidx_[i] = model_.joints[i].idx_v();
+      axis_[i] = pin::Motion(Eigen::Matrix<double, 6, 1>(data_.joints[i].S().matrix().col(0)));
+    }
+    tau_pass_ = VectorXd::Zero(nv_);
+  }
+
+  // forwardKinematics(q, v, 0) on the placements in data_: data_.v, data_.a (and v_i x S_i v_i).
+  void motion_pass(const Eigen::Ref<const VectorXd> &v) {
+    data_.v[0].setZero();
+    data_.a[0].setZero();
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) {
+      const pin::JointIndex parent = model_.parents[i];
+      const pin::Motion vj = axis_[i] * v[vidx_[i]];
+      data_.v[i] = vj;
+      if (parent > 0) data_.v[i] += data_.liMi[i].actInv(data_.v[parent]);
+      vxs_[i] = data_.v[i] ^ vj;
+      data_.a[i] = vxs_[i];
+      data_.a[i] += data_.liMi[i].actInv(data_.a[parent]);
+    }
+  }
+
+  // rnea(q, v, a) on the placements and velocities of motion_pass (with_velocity false: v = 0).
+  const VectorXd &rnea_pass(const Eigen::Ref<const VectorXd> &a, bool with_velocity) {
+    agf_[0] = -model_.gravity;
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) {
+      const pin::JointIndex parent = model_.parents[i];
+      if (with_velocity) {
+        agf_[i] = vxs_[i];
+        agf_[i] += axis_[i] * a[vidx_[i]];
+      } else {
+        agf_[i] = axis_[i] * a[vidx_[i]];
+      }
+      agf_[i] += data_.liMi[i].actInv(agf_[parent]);
+      f_[i] = model_.inertias[i] * agf_[i];
+      if (with_velocity) f_[i] += data_.v[i].cross(model_.inertias[i] * data_.v[i]);
+    }
+    for (pin::JointIndex i = pin::JointIndex(model_.njoints) - 1; i > 0; --i) {
+      tau_pass_[vidx_[i]] = axis_[i].dot(f_[i]);
+      const pin::JointIndex parent = model_.parents[i];
+      if (parent > 0) f_[parent] += data_.liMi[i].act(f_[i]);
+    }
+    tau_pass_.array() += model_.armature.array() * a.array();
+    return tau_pass_;
+  }
+
+  // rnea(q, v, a) and g(q): by the passes when data_ holds the kinematics of (q, v), else Pinocchio's.
+  const VectorXd &rnea_at(const Eigen::Ref<const VectorXd> &q, const Eigen::Ref<const VectorXd> &v,
+                          const Eigen::Ref<const VectorXd> &a) {
+    if (kin_valid_ && same(q, kin_q_) && same(v, kin_v_)) return rnea_pass(a, true);
+    kin_valid_ = false;
+    return pin::rnea(model_, data_, q, v, a);
+  }
+  const VectorXd &gravity_at(const Eigen::Ref<const VectorXd> &q) {
+    if (kin_valid_ && same(q, kin_q_)) return rnea_pass(zeros_, false);
+    kin_valid_ = false;
+    return pin::computeGeneralizedGravity(model_, data_, q);
+  }
+
   const MatrixXd &mass(const Eigen::Ref<const VectorXd> &q) {
+    if (kin_valid_ && !same(q, kin_q_)) kin_valid_ = false;  // (crba sets the placements of q, not v or a)
     pin::crba(model_, data_, q);
     data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
     return data_.M;
@@ -618,8 +709,8 @@ class Chain : public haptic::ChainApi {
     const MatrixXd &M = mass(q);
     ym_.noalias() = y_ * M;
     Mm.noalias() = ym_ * y_.transpose();
-    Gm.noalias() = y_ * pin::computeGeneralizedGravity(model_, data_, q);
-    Vm.noalias() = y_ * pin::rnea(model_, data_, q, v, drift);
+    Gm.noalias() = y_ * gravity_at(q);
+    Vm.noalias() = y_ * rnea_at(q, v, drift);
     Vm -= Gm;
     Vm.noalias() -= Mm * jdv;
     return 0;
@@ -680,6 +771,7 @@ class Chain : public haptic::ChainApi {
 
   // Residual (n_c) and J_c (n_c, nv) at q; leaves oMi and the joint Jacobians in data_.
   void update_constraints(const VectorXd &q) {
+    kin_valid_ = false;
     pin::computeJointJacobians(model_, data_, q);
     for (auto &loop : loops_) {
       if (loop.kind == 0) {
@@ -768,6 +860,7 @@ class Chain : public haptic::ChainApi {
   }
 
   void accept_warm(const VectorXd &q) {
+    history_ = false;  // (close_warm keeps its own)
     q_warm_ = q;
     for (int i = 0; i < n_ind_; ++i) q_warm_ind_[i] = q[idx_ind_[i]];
     if (n_pas_) {
@@ -793,12 +886,19 @@ class Chain : public haptic::ChainApi {
     for (; iteration <= max_it_; ++iteration) {
       update_constraints(q);
       norm = residual_.norm();
-      invertible = neg_inv_det(det);
-      if (norm < tol_) break;
+      if (norm < tol_) {  // -(J_c,pas)^-1 only where it is kept (S_pas, the drift)
+        invertible = neg_inv_det(det);
+        break;
+      }
       if (iteration == max_it_ || !std::isfinite(norm))
         return fail("the loop cannot close: out of reach or singular", norm, iteration);
-      if (!invertible) return fail("singular loop-closure Jacobian", norm, iteration);
-      step_.noalias() = neg_inv_candidate_ * residual_;
+      // the step -(J_c,pas)^-1 r by the LU factors (no inverse on the way)
+      for (int j = 0; j < n_pas_; ++j) block_.col(j) = jac_c_.col(idx_pas_[j]);
+      lu_.compute(block_);
+      det = lu_.determinant();
+      if (det == 0.0 || !std::isfinite(det)) return fail("singular loop-closure Jacobian", norm, iteration);
+      step_.noalias() = lu_.solve(residual_);
+      step_ *= -1.0;
       const double largest = step_.norm();
       if (!(largest < 0.5)) step_ *= 0.5 / largest;
       for (int j = 0; j < n_pas_; ++j) q[idx_pas_[j]] += step_[j];
@@ -812,8 +912,10 @@ class Chain : public haptic::ChainApi {
     return accept(invertible, det, norm, iteration);
   }
 
-  // close(q_ind, q_guess) of ClosedChain: from the guess, then home, then the seed.
-  bool close_from(const Eigen::Ref<const VectorXd> &q_ind, const VectorXd &first, VectorXd &q, bool guessed) {
+  // close(q_ind, q_guess) of ClosedChain: from the guess, then home, then the seed (*from: which
+  // of them converged).
+  bool close_from(const Eigen::Ref<const VectorXd> &q_ind, const VectorXd &first, VectorXd &q, bool guessed,
+                  int *from = nullptr) {
     Failure first_error;
     bool have_error = false;
     const VectorXd *starts[3] = {&first, has_home_ ? &q_home_ : nullptr, &q_seed_};
@@ -823,6 +925,7 @@ class Chain : public haptic::ChainApi {
       int iterations;
       if (newton(q_ind, *starts[s], q, det, iterations)) {
         accept_warm(q);
+        if (from) *from = s;
         return true;
       }
       if (!have_error) {
@@ -835,19 +938,43 @@ class Chain : public haptic::ChainApi {
     return false;
   }
 
-  // close(q_ind) of ClosedChain: warm start moved to first order along the loop.
+  // close(q_ind) of ClosedChain: the warm start moved along the loop, to first order as in
+  // Python, q_pas + S_pas dq (dq = q_ind - q_ind_last), plus a second-order term from the last
+  // closure when it also came from the warm start: that closure's error e = q_pas - (its
+  // first-order prediction) ~ H[d, d] / 2 for its step d, so the term for dq is s^2 e with
+  // s = dq.d / |d|^2 (a step along d, either way: s = +-1 along a 1 kHz path and at its turns;
+  // left out for |s| > 2). It changes only where Newton starts (the closure is the same to the
+  // tolerance): one iteration less along a smooth path (the first-order residual ~|dq|^2, the
+  // second-order one ~|dq|^3).
   bool close_warm(const Eigen::Ref<const VectorXd> &q_ind, VectorXd &q) {
     first_ = q_warm_;
     if (n_pas_) {
       dq_ind_ = q_ind - q_warm_ind_;
       shift_.noalias() = s_pas_ * dq_ind_;
-      for (int j = 0; j < n_pas_; ++j) first_[idx_pas_[j]] += shift_[j];
+      for (int j = 0; j < n_pas_; ++j) {
+        first_[idx_pas_[j]] += shift_[j];
+        linear_[j] = first_[idx_pas_[j]];
+      }
+      if (history_) {
+        const double dd = last_step_.squaredNorm();
+        const double s = dd > 0.0 ? dq_ind_.dot(last_step_) / dd : 0.0;
+        if (std::abs(s) <= 2.0)
+          for (int j = 0; j < n_pas_; ++j) first_[idx_pas_[j]] += s * s * last_error_[j];
+      }
     }
-    return close_from(q_ind, first_, q, false);
+    int from = -1;
+    const bool closed = close_from(q_ind, first_, q, false, &from);  // (accept_warm drops the history)
+    if (closed && n_pas_ && from == 0) {
+      for (int j = 0; j < n_pas_; ++j) last_error_[j] = q[idx_pas_[j]] - linear_[j];
+      last_step_ = dq_ind_;
+      history_ = true;
+    }
+    return closed;
   }
 
   // S, v and the drift at the closed qc (constraints evaluated there), into the caller's buffers;
-  // with jac the tool terms too. Ends with forwardKinematics(q, v, 0) in data_.
+  // with jac the tool terms too. Ends with forwardKinematics(q, v, 0) in data_ (or its velocity
+  // pass on the placements there, motion_pass).
   void fill_state(const VectorXd &qc, const Eigen::Ref<const VectorXd> &v_ind, double *q, double *v, double *S,
                   double *drift, double *jac, double *jdv, double *pos, double *rot) {
     MapRow Sm(S, nv_, n_ind_);
@@ -878,7 +1005,12 @@ class Chain : public haptic::ChainApi {
       jac_six_.bottomRows<3>() = jac_local_.bottomRows<3>();
       jac_tree.noalias() = task_p_ * jac_six_;
     }
-    pin::forwardKinematics(model_, data_, qv, vv, zeros_);
+    if (fast_) {  // (the placements of qc are in data_: the velocity pass alone)
+      motion_pass(vv);
+      kin_valid_ = true, kin_q_ = qc, kin_v_ = vv;
+    } else {
+      pin::forwardKinematics(model_, data_, qv, vv, zeros_);
+    }
     dv.setZero();
     if (n_pas_) {
       loop_drifts();
@@ -952,11 +1084,19 @@ class Chain : public haptic::ChainApi {
   MatrixXd block_, jac_ind_;
   Eigen::PartialPivLU<MatrixXd> lu_;
   VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
+  VectorXd linear_, last_error_, last_step_;  // the second-order predictor (close_warm)
+  bool history_ = false;
   MatrixXd jac_tree_, jac_six_;
   VectorXd pose_residual_, pose_step_;
   MatrixXd st_, y_, ym_, sm_;
   MatrixXd pose_jacobian_;
   Eigen::PartialPivLU<MatrixXd> pose_lu_;
+  // the kinematics reused (motion_pass, rnea_pass): valid while data_ holds (kin_q_, kin_v_)
+  bool fast_ = false, kin_valid_ = false;
+  std::vector<pin::Motion> axis_, vxs_, agf_;
+  std::vector<pin::Force> f_;
+  std::vector<int> vidx_;
+  VectorXd kin_q_, kin_v_, tau_pass_;
 };
 
 }  // namespace
