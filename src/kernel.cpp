@@ -15,6 +15,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <pinocchio/algorithm/crba.hpp>
@@ -769,17 +770,61 @@ class Chain : public haptic::ChainApi {
     return false;
   }
 
+  // A point loop's residual and Jacobian rows into full_r_, full_j_ after computeJointJacobians:
+  // PointAnchorConstraintModel's calc (its position error) and jacobian, the same expressions in
+  // the same order (point-constraint-model-base.hxx), without what calc adds for the contact
+  // solvers (the velocity and acceleration errors, the A matrices) on every Newton iteration.
+  void point_loop(Loop &loop) {
+    const pin::SE3 o_m_c1 = loop.j1 > 0 ? pin::SE3(data_.oMi[loop.j1] * loop.m1) : loop.m1;
+    const pin::SE3 o_m_c2 = loop.j2 > 0 ? pin::SE3(data_.oMi[loop.j2] * loop.m2) : loop.m2;
+    const pin::SE3 c1_m_c2 = o_m_c1.actInv(o_m_c2);
+    const Eigen::Vector3d error = c1_m_c2.translation();  // (no desired offset)
+    full_r_.segment<3>(loop.offset) = error;
+    auto jac = full_j_.middleRows(loop.offset, 3);
+    jac.setZero();
+    const auto &sparsity1 = model_.sparsity_pattern_vector[loop.j1], &sparsity2 = model_.sparsity_pattern_vector[loop.j2];
+    for (Eigen::Index jj = 0; jj < nv_; ++jj) {
+      if (!(sparsity1[jj] || sparsity2[jj])) continue;
+      const pin::Data::Matrix6x::ConstColXpr jcol = std::as_const(data_.J).col(jj);
+      const pin::MotionRef<const pin::Data::Matrix6x::ConstColXpr> column(jcol);
+      if (sparsity1[jj]) {
+        const pin::Motion local(o_m_c1.actInv(column));
+        jac.col(jj).noalias() -= local.linear();
+        jac.col(jj).noalias() += -local.angular().cross(error);
+      }
+      if (sparsity2[jj]) {
+        const pin::Motion local(o_m_c2.actInv(column));
+        jac.col(jj) += c1_m_c2.rotation() * local.linear();
+      }
+    }
+  }
+
+  // A point loop's Jdot v into full_d_ after forwardKinematics(q, v, 0): the constraint's
+  // acceleration error as PointAnchorConstraintModel's calc computes it.
+  void point_drift(Loop &loop) {
+    const pin::SE3 o_m_c1 = loop.j1 > 0 ? pin::SE3(data_.oMi[loop.j1] * loop.m1) : loop.m1;
+    const pin::SE3 o_m_c2 = loop.j2 > 0 ? pin::SE3(data_.oMi[loop.j2] * loop.m2) : loop.m2;
+    const pin::SE3 c1_m_c2 = o_m_c1.actInv(o_m_c2);
+    const Eigen::Matrix3d &r12 = c1_m_c2.rotation();
+    const Eigen::Vector3d position_error = c1_m_c2.translation();
+    const pin::Motion vf1 = loop.m1.actInv(data_.v[loop.j1]), vf2 = loop.m2.actInv(data_.v[loop.j2]);
+    const Eigen::Vector3d velocity_component1 = r12 * vf2.linear() - vf1.linear();
+    const pin::Motion af1 = loop.m1.actInv(data_.a[loop.j1]), af2 = loop.m2.actInv(data_.a[loop.j2]);
+    auto acceleration_error = full_d_.segment<3>(loop.offset);
+    acceleration_error.noalias() =
+        r12 * (af2.linear() + vf2.angular().cross(vf2.linear())) - (af1.linear() + vf1.angular().cross(vf1.linear()));
+    acceleration_error.noalias() -= af1.angular().cross(position_error);
+    acceleration_error.noalias() += vf1.angular().cross(vf1.angular().cross(position_error));
+    acceleration_error.noalias() -= 2.0 * vf1.angular().cross(velocity_component1);
+  }
+
   // Residual (n_c) and J_c (n_c, nv) at q; leaves oMi and the joint Jacobians in data_.
   void update_constraints(const VectorXd &q) {
     kin_valid_ = false;
     pin::computeJointJacobians(model_, data_, q);
     for (auto &loop : loops_) {
       if (loop.kind == 0) {
-        loop.model.calc(model_, data_, loop.data);
-        jac_loop_.setZero();
-        loop.model.jacobian(model_, data_, loop.data, jac_loop_);
-        full_r_.segment<3>(loop.offset) = loop.data.constraint_position_error;
-        full_j_.middleRows(loop.offset, 3) = jac_loop_;
+        point_loop(loop);
         continue;
       }
       // frame loop (FrameLoop.residual_jacobian): r = log6(aMb), J = Jlog6(aMb) (J_b - bXa J_a)
@@ -821,8 +866,7 @@ class Chain : public haptic::ChainApi {
   void loop_drifts() {
     for (auto &loop : loops_) {
       if (loop.kind == 0) {
-        loop.model.calc(model_, data_, loop.data);
-        full_d_.segment<3>(loop.offset) = loop.data.constraint_acceleration_error;
+        point_drift(loop);
         continue;
       }
       const pin::SE3 a_m_b = (data_.oMi[loop.j1] * loop.m1).actInv(data_.oMi[loop.j2] * loop.m2);
