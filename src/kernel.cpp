@@ -27,6 +27,7 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 #include <pinocchio/parsers/urdf.hpp>
+#include <pinocchio/spatial/act-on-set.hpp>
 #include <pinocchio/spatial/explog.hpp>
 
 #include <nanobind/nanobind.h>
@@ -203,6 +204,13 @@ class Chain : public haptic::ChainApi {
     st_ = MatrixXd::Zero(n_ind_, nv_);
     y_ = MatrixXd::Zero(n_task_, nv_);
     ym_ = MatrixXd::Zero(n_task_, nv_);
+    jt_ = MatrixXd::Zero(n_task_, n_task_);
+    task_lu_ = Eigen::PartialPivLU<MatrixXd>(n_task_);
+    jdv_ = VectorXd::Zero(n_task_);
+    ms_ = MatrixXd::Zero(nv_, n_ind_);
+    m_ind_ = half_ = jt_inv_ = MatrixXd::Zero(n_ind_, n_ind_);
+    g_ind_ = h_ind_ = VectorXd::Zero(n_ind_);
+    g_pass_ = VectorXd::Zero(nv_);
     setup_passes();
   }
 
@@ -551,7 +559,7 @@ class Chain : public haptic::ChainApi {
     vs_.resize(nv_);
     drift_.resize(nv_);
     s_.resize(nv_, n_ind_);
-    VectorXd jdv(n_task_);
+    VectorXd &jdv = jdv_;
     Eigen::Vector3d pos;
     Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot;
     fill_state(qc_, CMapVec(v_ind.data(), n_ind_), qs_.data(), vs_.data(), s_.data(), drift_.data(), jac.data(),
@@ -690,9 +698,48 @@ class Chain : public haptic::ChainApi {
     return pin::computeGeneralizedGravity(model_, data_, q);
   }
 
-  const MatrixXd &mass(const Eigen::Ref<const VectorXd> &q) {
-    if (kin_valid_ && !same(q, kin_q_)) kin_valid_ = false;  // (crba sets the placements of q, not v or a)
-    pin::crba(model_, data_, q);
+  // crba(q) (Pinocchio's local convention) on the placements in data_: crbaLocalConvention's
+  // backward pass (Ycrb, Fcrb, the upper triangle of M) and the armature, without its forward
+  // pass's joint transforms.
+  void crba_pass() {
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) data_.Ycrb[i] = model_.inertias[i];
+    for (pin::JointIndex i = pin::JointIndex(model_.njoints) - 1; i > 0; --i) {
+      const int iv = vidx_[i], subtree = data_.nvSubtree[i];
+      data_.Fcrb[i].col(iv) = (data_.Ycrb[i] * axis_[i]).toVector();
+      data_.M.block(iv, iv, 1, subtree).noalias() =
+          axis_[i].toVector().transpose() * data_.Fcrb[i].middleCols(iv, subtree);
+      const pin::JointIndex parent = model_.parents[i];
+      if (parent > 0) {
+        data_.Ycrb[parent] += data_.liMi[i].act(data_.Ycrb[i]);
+        auto parent_f = data_.Fcrb[parent].middleCols(iv, subtree);
+        pin::forceSet::se3Action(data_.liMi[i], data_.Fcrb[i].middleCols(iv, subtree), parent_f);
+      }
+    }
+    data_.M.diagonal() += model_.armature;
+  }
+
+  // g(q) into g_pass_ from crba_pass's composite inertias: in a uniform field the subtree of
+  // joint i carries the force Ycrb_i a_g,i (a_g,i = -gravity in frame i, oMi^-1 (-g)), so
+  // g_i = S_i^T Ycrb_i a_g,i (what rnea(q, 0, 0)'s backward pass sums joint by joint).
+  void gravity_from_composites() {
+    const pin::Motion minus_g = -model_.gravity;
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i)
+      g_pass_[vidx_[i]] = axis_[i].dot(data_.Ycrb[i] * data_.oMi[i].actInv(minus_g));
+  }
+
+  // M(q) (symmetric); with_gravity: also g(q) into g_pass_ when the passes ran (gravity_valid_).
+  const MatrixXd &mass(const Eigen::Ref<const VectorXd> &q, bool with_gravity = false) {
+    gravity_valid_ = false;
+    if (kin_valid_ && same(q, kin_q_)) {
+      crba_pass();
+      if (with_gravity) {
+        gravity_from_composites();
+        gravity_valid_ = true;
+      }
+    } else {
+      kin_valid_ = false;
+      pin::crba(model_, data_, q);
+    }
     data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
     return data_.M;
   }
@@ -700,18 +747,24 @@ class Chain : public haptic::ChainApi {
   template <typename Q, typename V, typename SM, typename D, typename JM, typename JD>
   int task_terms_raw(const Q &q, const V &v, const SM &S, const D &drift, const JM &jac, const JD &jdv, double *M_m,
                      double *V_m, double *G_m) {
-    MatrixXd jt = jac.transpose();
-    Eigen::PartialPivLU<MatrixXd> lu(jt);
-    if (!(std::abs(lu.determinant()) > 0.0)) return 2;
-    st_ = S.transpose();
-    y_.noalias() = lu.solve(st_);  // J^-T S^T, (n_task, nv)
+    // dynamics.task_space_terms with Y = J^-T S^T: M_m = Y M Y^T, G_m = Y g, V_m = Y rnea(q, v,
+    // drift) - G_m - M_m Jdot v, in the independent space: M_m = J^-T M_ind J^-1 with
+    // M_ind = S^T M S (symmetric), G_m = J^-T S^T g, ... (n_task x n_task solves, no (n_task, nv) Y)
+    jt_ = jac.transpose();
+    task_lu_.compute(jt_);
+    if (!(std::abs(task_lu_.determinant()) > 0.0)) return 2;
     MapRow Mm(M_m, n_task_, n_task_);
     MapVec Vm(V_m, n_task_), Gm(G_m, n_task_);
-    const MatrixXd &M = mass(q);
-    ym_.noalias() = y_ * M;
-    Mm.noalias() = ym_ * y_.transpose();
-    Gm.noalias() = y_ * gravity_at(q);
-    Vm.noalias() = y_ * rnea_at(q, v, drift);
+    const MatrixXd &M = mass(q, true);
+    ms_.noalias() = M * S;
+    m_ind_.noalias() = S.transpose() * ms_;
+    g_ind_.noalias() = S.transpose() * (gravity_valid_ ? g_pass_ : gravity_at(q));
+    h_ind_.noalias() = S.transpose() * rnea_at(q, v, drift);
+    jt_inv_ = task_lu_.inverse();  // J^-T (n_task small: one inverse, then lazy products)
+    half_.noalias() = jt_inv_ * m_ind_;
+    Mm.noalias() = half_ * jt_inv_.transpose();
+    Gm.noalias() = jt_inv_ * g_ind_;
+    Vm.noalias() = jt_inv_ * h_ind_;
     Vm -= Gm;
     Vm.noalias() -= Mm * jdv;
     return 0;
@@ -988,8 +1041,9 @@ class Chain : public haptic::ChainApi {
   // first-order prediction) ~ H[d, d] / 2 for its step d, so the term for dq is s^2 e with
   // s = dq.d / |d|^2 (a step along d, either way: s = +-1 along a 1 kHz path and at its turns;
   // left out for |s| > 2). It changes only where Newton starts (the closure is the same to the
-  // tolerance): one iteration less along a smooth path (the first-order residual ~|dq|^2, the
-  // second-order one ~|dq|^3).
+  // tolerance). Measured (Newton evaluations per closure): along a 1 kHz path (1e-3 rad steps)
+  // first order already closes in one Newton step (2 evaluations, no gain); at 1e-2 rad steps
+  // the five-bar needs 3 with first order, 2 with this term (the delta 3 either way).
   bool close_warm(const Eigen::Ref<const VectorXd> &q_ind, VectorXd &q) {
     first_ = q_warm_;
     if (n_pas_) {
@@ -1141,6 +1195,11 @@ class Chain : public haptic::ChainApi {
   std::vector<pin::Force> f_;
   std::vector<int> vidx_;
   VectorXd kin_q_, kin_v_, tau_pass_;
+  MatrixXd jt_, jt_inv_, ms_, m_ind_, half_;  // task_terms_raw's work
+  VectorXd g_ind_, h_ind_, g_pass_;
+  bool gravity_valid_ = false;
+  Eigen::PartialPivLU<MatrixXd> task_lu_;
+  VectorXd jdv_;
 };
 
 }  // namespace
