@@ -7,7 +7,10 @@ Targets (issue 10, kernel called from Python): inverse_dynamics along a 1 kHz pa
 (<= 4 x one pin.rnea call from Python, timed in the same run); task_dynamics <= 6 us; a
 closed-loop tick one state at a time <= 10 us; a 10 s coupled session with preparation <= 0.5 s
 (<= 1/8 of the Python backend); a 10 s replay of both laws with preparation <= 0.3 s;
-``haptic simulate`` (process start to exit, figures and files written) <= 2.5 s.
+``haptic simulate`` (process start to exit, figures and files written) <= 2.5 s. The delta
+(examples/delta, issue 16: three point loops, task x, y, z): its closed-chain inverse_dynamics
+<= 8 us per call from Python, a 10 s coupled session (its wall, closed loop, with preparation)
+<= 1 s.
 
 The tick: the Python tick (encoders, chain state, law, drives, sensor model) on each backend, and
 the compiled per-tick entry (``CompiledLoop.tick_at``: encoders, state, law, drives; the reading
@@ -32,13 +35,14 @@ from haptic_pin import Mechanism
 from haptic_pin.control import ClosedLoopController
 from haptic_pin.environment import FULL_SCALE
 from haptic_pin.session import generate_session
-from haptic_pin.simulation import SimulationConfig, simulate
+from haptic_pin.simulation import SimulationConfig, load_config, simulate
 from haptic_pin.simulation.coupled import CoupledLoop, Hand
 from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
 from haptic_pin.simulation.kernel_loop import CompiledLoop
 
 BACKENDS = ("kernel", "python")
 HAPTIC = Path(sys.executable).with_name("haptic")
+DELTA = Path(__file__).resolve().parent.parent / "examples" / "delta"
 
 
 def per_call(backend: str) -> dict:
@@ -51,6 +55,34 @@ def per_call(backend: str) -> dict:
         "inverse_dynamics": median_us(along(lambda x: mech.inverse_dynamics(x, v_ind, a_ind))),
         "task_dynamics": median_us(along(lambda x: mech.task_dynamics(x, v_ind))),
     }
+
+
+def delta_per_call(backend: str) -> float:
+    """Median us of the delta's Mechanism.inverse_dynamics along a 1 kHz path (each call at the
+    next sample, warm-started: the motors move by 1 ms of v_ind per call, back and forth)."""
+    mech = Mechanism.from_urdf(None, loops=DELTA / "delta.toml", backend=backend)
+    v_ind, a_ind = np.array([0.5, -0.3, 1.0]), np.array([2.0, 1.0, -3.0])
+    path = [mech.home + 1e-3 * k * v_ind for k in range(50)]
+    path = path + path[::-1]
+    counter = [0]
+
+    def call():
+        counter[0] = (counter[0] + 1) % len(path)
+        return mech.inverse_dynamics(path[counter[0]], v_ind, a_ind)
+
+    return median_us(call)
+
+
+def delta_session_seconds(backend: str, repeat: int = 3) -> float:
+    """Median wall time [s] of a 10 s coupled session of the delta against its wall (closed
+    loop, examples/delta/delta_sim.toml), with the preparation (the mechanism built inside)."""
+    config = load_config(DELTA / "delta_sim.toml").replace({"session": {"duration": 10.0}, "control": "closed"})
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        simulate(config, mech=Mechanism.from_urdf(None, loops=DELTA / "delta.toml", backend=backend))
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
 
 
 def compiled_tick_us(n: int = 3000) -> float:
@@ -123,11 +155,15 @@ def main() -> None:
     print(f"{'  (the Python tick on the kernel backend)':40s} {ticks['kernel']:9.2f}")
     print(f"{'pin.rnea alone (from Python)':40s} {rnea_us:9.2f}")
     print(f"inverse_dynamics / pin.rnea (kernel): {calls['kernel']['inverse_dynamics'] / rnea_us:.1f} (target <= 4)")
+    k, p = delta_per_call("kernel"), delta_per_call("python")
+    print(f"{'delta inverse_dynamics (3 loops)':40s} {k:9.2f} {p:9.2f} {p / k:7.1f} {'8':>7s}")
     print()
     print(f"{'10 s session [s], with preparation':40s} {'kernel':>9s} {'python':>9s} {'ratio':>7s} {'target':>7s}")
     for mode, label, target in (("coupled", "coupled, closed loop", "0.5"), ("replay", "replay, both laws", "0.3")):
         k, p = session_seconds(mode, "kernel"), session_seconds(mode, "python", repeat=1)
         print(f"{label:40s} {k:9.2f} {p:9.2f} {p / k:7.1f} {target:>7s}")
+    k, p = delta_session_seconds("kernel"), delta_session_seconds("python", repeat=1)
+    print(f"{'delta coupled, closed loop, its wall':40s} {k:9.2f} {p:9.2f} {p / k:7.1f} {'1':>7s}")
     print()
     print(f"{'haptic simulate, start to exit [s]':40s} {'kernel':>9s} {'python':>9s} {'ratio':>7s} {'target':>7s}")
     for args, label, target in (([], "defaults (figures, CSV, npz)", "2.5"), (["--no-plots", "--json"],

@@ -194,8 +194,6 @@ class Chain : public haptic::ChainApi {
     shift_ = VectorXd::Zero(n_pas_);
     jdot_v_ = VectorXd::Zero(n_c_);
     dq_ind_ = VectorXd::Zero(n_ind_);
-    last_step_ = VectorXd::Zero(n_ind_);
-    linear_ = last_error_ = VectorXd::Zero(n_pas_);
     first_ = q_warm_;
     qc_ = q_warm_;
     a_ = VectorXd::Zero(nv_);
@@ -231,7 +229,6 @@ class Chain : public haptic::ChainApi {
     need(neg_inv.size(), size_t(n_pas_ * n_pas_), "neg_inv");
     need(home.size(), nv_, "home");
     q_warm_ = CMapVec(q.data(), nv_);
-    history_ = false;
     q_warm_ind_ = take(q_warm_, idx_ind_);
     s_pas_ = CMapRow(s_pas.data(), n_pas_, n_ind_);
     neg_jp_inv_ = CMapRow(neg_inv.data(), n_pas_, n_pas_);
@@ -628,6 +625,8 @@ class Chain : public haptic::ChainApi {
         "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"};
     const size_t nj = size_t(model_.njoints);
     axis_.assign(nj, pin::Motion::Zero());
+    subspace_.assign(nj, -1);
+    crba_fast_ = true;
     vidx_.assign(nj, 0);
     vxs_.assign(nj, pin::Motion::Zero());
     agf_.assign(nj, pin::Motion::Zero());
@@ -642,6 +641,11 @@ class Chain : public haptic::ChainApi {
       }
       vidx_[i] = model_.joints[i].idx_v();
       axis_[i] = pin::Motion(Eigen::Matrix<double, 6, 1>(data_.joints[i].S().matrix().col(0)));
+      // crba_pass: Pinocchio's own Inertia x S product of the aligned types (its rounding), or its crba
+      const auto at = std::find(constant.begin(), constant.end(), name) - constant.begin();
+      static const int codes[] = {0, 1, 2, -1, 3, 4, 5, -1};
+      subspace_[i] = codes[at];
+      if (subspace_[i] < 0) crba_fast_ = false;
     }
     tau_pass_ = VectorXd::Zero(nv_);
   }
@@ -705,7 +709,7 @@ class Chain : public haptic::ChainApi {
     for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) data_.Ycrb[i] = model_.inertias[i];
     for (pin::JointIndex i = pin::JointIndex(model_.njoints) - 1; i > 0; --i) {
       const int iv = vidx_[i], subtree = data_.nvSubtree[i];
-      data_.Fcrb[i].col(iv) = (data_.Ycrb[i] * axis_[i]).toVector();
+      data_.Fcrb[i].col(iv) = inertia_times_subspace(data_.Ycrb[i], subspace_[i]);
       data_.M.block(iv, iv, 1, subtree).noalias() =
           axis_[i].toVector().transpose() * data_.Fcrb[i].middleCols(iv, subtree);
       const pin::JointIndex parent = model_.parents[i];
@@ -716,6 +720,19 @@ class Chain : public haptic::ChainApi {
       }
     }
     data_.M.diagonal() += model_.armature;
+  }
+
+  // Y S for the joint's motion subspace (0..2: revolute about x, y, z; 3..5: prismatic along x,
+  // y, z) by Pinocchio's specialised products (crbaLocalConvention's Ycrb * jdata.S()).
+  static Eigen::Matrix<double, 6, 1> inertia_times_subspace(const pin::Inertia &y, int code) {
+    switch (code) {
+      case 0: return y * pin::JointMotionSubspaceRevoluteTpl<double, 0, 0>();
+      case 1: return y * pin::JointMotionSubspaceRevoluteTpl<double, 0, 1>();
+      case 2: return y * pin::JointMotionSubspaceRevoluteTpl<double, 0, 2>();
+      case 3: return y * pin::JointMotionSubspacePrismaticTpl<double, 0, 0>();
+      case 4: return y * pin::JointMotionSubspacePrismaticTpl<double, 0, 1>();
+      default: return y * pin::JointMotionSubspacePrismaticTpl<double, 0, 2>();
+    }
   }
 
   // g(q) into g_pass_ from crba_pass's composite inertias: in a uniform field the subtree of
@@ -730,14 +747,14 @@ class Chain : public haptic::ChainApi {
   // M(q) (symmetric); with_gravity: also g(q) into g_pass_ when the passes ran (gravity_valid_).
   const MatrixXd &mass(const Eigen::Ref<const VectorXd> &q, bool with_gravity = false) {
     gravity_valid_ = false;
-    if (kin_valid_ && same(q, kin_q_)) {
+    if (kin_valid_ && crba_fast_ && same(q, kin_q_)) {
       crba_pass();
       if (with_gravity) {
         gravity_from_composites();
         gravity_valid_ = true;
       }
     } else {
-      kin_valid_ = false;
+      if (kin_valid_ && !same(q, kin_q_)) kin_valid_ = false;  // (crba sets the placements of q, not v or a)
       pin::crba(model_, data_, q);
     }
     data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
@@ -957,7 +974,6 @@ class Chain : public haptic::ChainApi {
   }
 
   void accept_warm(const VectorXd &q) {
-    history_ = false;  // (close_warm keeps its own)
     q_warm_ = q;
     for (int i = 0; i < n_ind_; ++i) q_warm_ind_[i] = q[idx_ind_[i]];
     if (n_pas_) {
@@ -983,19 +999,12 @@ class Chain : public haptic::ChainApi {
     for (; iteration <= max_it_; ++iteration) {
       update_constraints(q);
       norm = residual_.norm();
-      if (norm < tol_) {  // -(J_c,pas)^-1 only where it is kept (S_pas, the drift)
-        invertible = neg_inv_det(det);
-        break;
-      }
+      invertible = neg_inv_det(det);
+      if (norm < tol_) break;
       if (iteration == max_it_ || !std::isfinite(norm))
         return fail("the loop cannot close: out of reach or singular", norm, iteration);
-      // the step -(J_c,pas)^-1 r by the LU factors (no inverse on the way)
-      for (int j = 0; j < n_pas_; ++j) block_.col(j) = jac_c_.col(idx_pas_[j]);
-      lu_.compute(block_);
-      det = lu_.determinant();
-      if (det == 0.0 || !std::isfinite(det)) return fail("singular loop-closure Jacobian", norm, iteration);
-      step_.noalias() = lu_.solve(residual_);
-      step_ *= -1.0;
+      if (!invertible) return fail("singular loop-closure Jacobian", norm, iteration);
+      step_.noalias() = neg_inv_candidate_ * residual_;  // (the Python reference's step, to the bit)
       const double largest = step_.norm();
       if (!(largest < 0.5)) step_ *= 0.5 / largest;
       for (int j = 0; j < n_pas_; ++j) q[idx_pas_[j]] += step_[j];
@@ -1009,10 +1018,8 @@ class Chain : public haptic::ChainApi {
     return accept(invertible, det, norm, iteration);
   }
 
-  // close(q_ind, q_guess) of ClosedChain: from the guess, then home, then the seed (*from: which
-  // of them converged).
-  bool close_from(const Eigen::Ref<const VectorXd> &q_ind, const VectorXd &first, VectorXd &q, bool guessed,
-                  int *from = nullptr) {
+  // close(q_ind, q_guess) of ClosedChain: from the guess, then home, then the seed.
+  bool close_from(const Eigen::Ref<const VectorXd> &q_ind, const VectorXd &first, VectorXd &q, bool guessed) {
     Failure first_error;
     bool have_error = false;
     const VectorXd *starts[3] = {&first, has_home_ ? &q_home_ : nullptr, &q_seed_};
@@ -1022,7 +1029,6 @@ class Chain : public haptic::ChainApi {
       int iterations;
       if (newton(q_ind, *starts[s], q, det, iterations)) {
         accept_warm(q);
-        if (from) *from = s;
         return true;
       }
       if (!have_error) {
@@ -1035,39 +1041,15 @@ class Chain : public haptic::ChainApi {
     return false;
   }
 
-  // close(q_ind) of ClosedChain: the warm start moved along the loop, to first order as in
-  // Python, q_pas + S_pas dq (dq = q_ind - q_ind_last), plus a second-order term from the last
-  // closure when it also came from the warm start: that closure's error e = q_pas - (its
-  // first-order prediction) ~ H[d, d] / 2 for its step d, so the term for dq is s^2 e with
-  // s = dq.d / |d|^2 (a step along d, either way: s = +-1 along a 1 kHz path and at its turns;
-  // left out for |s| > 2). It changes only where Newton starts (the closure is the same to the
-  // tolerance). Measured (Newton evaluations per closure): along a 1 kHz path (1e-3 rad steps)
-  // first order already closes in one Newton step (2 evaluations, no gain); at 1e-2 rad steps
-  // the five-bar needs 3 with first order, 2 with this term (the delta 3 either way).
+  // close(q_ind) of ClosedChain: warm start moved to first order along the loop.
   bool close_warm(const Eigen::Ref<const VectorXd> &q_ind, VectorXd &q) {
     first_ = q_warm_;
     if (n_pas_) {
       dq_ind_ = q_ind - q_warm_ind_;
       shift_.noalias() = s_pas_ * dq_ind_;
-      for (int j = 0; j < n_pas_; ++j) {
-        first_[idx_pas_[j]] += shift_[j];
-        linear_[j] = first_[idx_pas_[j]];
-      }
-      if (history_) {
-        const double dd = last_step_.squaredNorm();
-        const double s = dd > 0.0 ? dq_ind_.dot(last_step_) / dd : 0.0;
-        if (std::abs(s) <= 2.0)
-          for (int j = 0; j < n_pas_; ++j) first_[idx_pas_[j]] += s * s * last_error_[j];
-      }
+      for (int j = 0; j < n_pas_; ++j) first_[idx_pas_[j]] += shift_[j];
     }
-    int from = -1;
-    const bool closed = close_from(q_ind, first_, q, false, &from);  // (accept_warm drops the history)
-    if (closed && n_pas_ && from == 0) {
-      for (int j = 0; j < n_pas_; ++j) last_error_[j] = q[idx_pas_[j]] - linear_[j];
-      last_step_ = dq_ind_;
-      history_ = true;
-    }
-    return closed;
+    return close_from(q_ind, first_, q, false);
   }
 
   // S, v and the drift at the closed qc (constraints evaluated there), into the caller's buffers;
@@ -1182,15 +1164,14 @@ class Chain : public haptic::ChainApi {
   MatrixXd block_, jac_ind_;
   Eigen::PartialPivLU<MatrixXd> lu_;
   VectorXd step_, shift_, jdot_v_, dq_ind_, first_, qc_, a_;
-  VectorXd linear_, last_error_, last_step_;  // the second-order predictor (close_warm)
-  bool history_ = false;
   MatrixXd jac_tree_, jac_six_;
   VectorXd pose_residual_, pose_step_;
   MatrixXd st_, y_, ym_, sm_;
   MatrixXd pose_jacobian_;
   Eigen::PartialPivLU<MatrixXd> pose_lu_;
   // the kinematics reused (motion_pass, rnea_pass): valid while data_ holds (kin_q_, kin_v_)
-  bool fast_ = false, kin_valid_ = false;
+  bool fast_ = false, kin_valid_ = false, crba_fast_ = false;
+  std::vector<int> subspace_;  // crba_pass: the aligned joint types (inertia_times_subspace), -1 other
   std::vector<pin::Motion> axis_, vxs_, agf_;
   std::vector<pin::Force> f_;
   std::vector<int> vidx_;

@@ -306,3 +306,24 @@ def test_session_inverse_kinematics_equals_the_reference():
             Session(session.time, pose, "test").joint_trajectory(Mechanism.default(backend=backend))
         messages.append(str(info.value))
     assert messages[0] == messages[1]
+
+
+@pytest.mark.parametrize("device", ["five-bar", "delta"])
+def test_the_passes_on_the_closures_kinematics_equal_pinocchios_calls_to_the_bit(device):
+    """The kernel's velocity, RNEA, gravity and CRBA passes on the placements the closure left
+    (used while its data holds the state) give what Pinocchio's own rnea / crba /
+    computeGeneralizedGravity (the kernel's path at any other state) give, to the bit: M_ind,
+    h_ind, S^T rnea and g_ind at a state, computed right after it and after another state."""
+    delta = ROOT / "examples/delta/delta.toml"
+    mech = Mechanism.default() if device == "five-bar" else Mechanism.from_urdf(None, loops=delta)
+    chain, n = mech.chain, mech.n_ind
+    v_ind, a_ind = np.array([0.5, -0.3, 1.0, 0.5, -1.0])[:n], np.array([2.0, 1.0, -3.0, 0.5, 4.0])[:n]
+    for k in range(10):
+        q_ind = mech.home + 0.004 * k * v_ind
+        st = chain.state(q_ind, v_ind)
+        passes = (*chain.mass_and_bias(st), chain.inverse_dynamics(st, a_ind), chain.gravity_terms(st))
+        chain.state(q_ind + 1e-3, v_ind)  # (the kernel's data now at another state)
+        calls = (*chain.mass_and_bias(st), chain.inverse_dynamics(st, a_ind), chain.gravity_terms(st))
+        for x, y in zip(passes, calls):
+            np.testing.assert_array_equal(x, y)
+        assert np.abs(passes[1]).max() > 1e-3  # (velocity terms present)
