@@ -999,12 +999,19 @@ class Chain : public haptic::ChainApi {
     for (; iteration <= max_it_; ++iteration) {
       update_constraints(q);
       norm = residual_.norm();
-      invertible = neg_inv_det(det);
-      if (norm < tol_) break;
+      if (norm < tol_) {  // -(J_c,pas)^-1 only where it is kept (S_pas, the drift)
+        invertible = neg_inv_det(det);
+        break;
+      }
       if (iteration == max_it_ || !std::isfinite(norm))
         return fail("the loop cannot close: out of reach or singular", norm, iteration);
-      if (!invertible) return fail("singular loop-closure Jacobian", norm, iteration);
-      step_.noalias() = neg_inv_candidate_ * residual_;  // (the Python reference's step, to the bit)
+      // the step -(J_c,pas)^-1 r by the LU factors (no inverse on the way)
+      for (int j = 0; j < n_pas_; ++j) block_.col(j) = jac_c_.col(idx_pas_[j]);
+      lu_.compute(block_);
+      det = lu_.determinant();
+      if (det == 0.0 || !std::isfinite(det)) return fail("singular loop-closure Jacobian", norm, iteration);
+      step_.noalias() = lu_.solve(residual_);
+      step_ *= -1.0;
       const double largest = step_.norm();
       if (!(largest < 0.5)) step_ *= 0.5 / largest;
       for (int j = 0; j < n_pas_; ++j) q[idx_pas_[j]] += step_[j];
