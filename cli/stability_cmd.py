@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 
 import click
 import numpy as np
@@ -18,7 +19,7 @@ from haptic_pin.stability import (
     step_response_sampled,
 )
 
-from ._common import to_json
+from ._common import backend_option, load_mechanism, to_json
 from ._output import result_folder
 
 _D = TABLE_1
@@ -63,14 +64,15 @@ def _nonnegative(ctx, param, value):
 
 
 def _pose(ctx, param, value):
+    """Comma-separated finite numbers (how many: the task's, checked by the analysis)."""
     if value is None:
         return None
     try:
         pose = [float(x) for x in value.split(",")]
     except ValueError:
-        raise click.BadParameter(f"must be five numbers x,y,rx,ry,rz [m, rad], got {value!r}") from None
-    if len(pose) != 5 or not np.all(np.isfinite(pose)):
-        raise click.BadParameter(f"must be five finite numbers x,y,rx,ry,rz [m, rad], got {value!r}")
+        raise click.BadParameter(f"must be the task coordinates [m, rad] separated by commas, got {value!r}") from None
+    if not np.all(np.isfinite(pose)):
+        raise click.BadParameter(f"must be finite task coordinates [m, rad], got {value!r}")
     return pose
 
 
@@ -92,8 +94,16 @@ _help = {
     "--pose",
     callback=_pose,
     metavar="X,Y,RX,RY,RZ",
-    help="Operating pose [m, rad] of the loop that runs (default: the session's first sample 10 mm along the path).",
+    help="Operating pose [m, rad] of the loop that runs, one value per task row (the paper's x,y,rx,ry,rz; the "
+    "delta's x,y,z) (default: the session's first sample 10 mm along the path, or 1 mm into a wall).",
 )
+@click.option(
+    "--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (implies the loop that runs)."
+)
+@click.option(
+    "--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML, or a Gepetto robot.yaml)."
+)
+@backend_option
 @click.option(
     "--model",
     type=click.Choice(["paper", "physical", "reduced"]),
@@ -192,7 +202,7 @@ _help = {
 @click.option(
     "--json", "as_json", is_flag=True, help="Print the results as JSON (nothing else on stdout; files only with --out)."
 )
-def stability(config_file, pose, model, out, force, no_plots, as_json, **opts):
+def stability(config_file, pose, model, urdf, loops, backend, out, force, no_plots, as_json, **opts):
     """Stability of the force loop: the paper's 1-dof readings (Eq. 13-18) or the loop that runs.
 
     Without --config: the paper's Table 1 case (k = 331 N/m, b = 0.4 N s/m, K_p = 1000, K_i = 100,
@@ -201,13 +211,16 @@ def stability(config_file, pose, model, out, force, no_plots, as_json, **opts):
     sampled at --sample-time with --delay; figures: root locus, k sweep, step response,
     stability map.
 
-    With --config (or --model reduced, --why, --convergence, --zwidth, --workspace): the loop
-    that 'haptic simulate --mode coupled' runs, linearised at a pose (five dofs, the law with its
-    filters, the hand, the hold and delay): k_max of the translational stiffness, the unstable
-    mode, and what limits it.
+    With --config (or --model reduced, --why, --convergence, --zwidth, --workspace, --urdf/--loops):
+    the loop that 'haptic simulate --mode coupled' runs, linearised at a pose (every task row and
+    joint, the law with its filters, the hand, the hold and delay): k_max of the translational
+    stiffness, the unstable mode, and what limits it. Another mechanism (--urdf/--loops, e.g.
+    examples/delta/delta.toml) takes a --config for its task, e.g. a wall.
     """
     loop_that_runs = (
         config_file is not None
+        or urdf is not None
+        or loops is not None
         or model == "reduced"
         or any(opts[f] for f in ("why", "convergence", "zwidth", "workspace"))
         or pose is not None
@@ -217,7 +230,13 @@ def stability(config_file, pose, model, out, force, no_plots, as_json, **opts):
         raise click.BadParameter(f"--k-min ({lo}) must be below --k-max ({hi})", param_hint="--k-min")
     files = (not no_plots) and (out is not None or not as_json)
     if loop_that_runs:
-        _loop_that_runs(config_file, pose, model, out, force, files, as_json, opts)
+        mech = load_mechanism(urdf, loops, backend)
+        if pose is not None and len(pose) != mech.task.n:
+            raise click.BadParameter(
+                f"must be {mech.task.n} task coordinates {','.join(mech.task.axes)} [m, rad], got {len(pose)} numbers",
+                param_hint="--pose",
+            )
+        _loop_that_runs(config_file, mech, pose, model, out, force, files, as_json, opts)
     else:
         _one_dof(model or "paper", out, force, files, as_json, opts)
 
@@ -356,11 +375,10 @@ def _loop_config(config_file, o):
     changes = {"mode": "coupled"}
     if config.control == "both":
         changes["control"] = "closed"
-    env = config.environment
-    if o["k"] is not None:
-        changes["environment"] = {"stiffness": [o["k"], o["k"]] + list(env.stiffness[2:])}
-    if o["b"] is not None:
-        changes.setdefault("environment", {})["damping"] = [o["b"], o["b"]] + list(env.damping[2:])
+    if o["k"] is not None or o["b"] is not None:  # the translational stiffness and damping (rotations kept)
+        env = config.environment
+        k = env.translational_gains()[0] if o["k"] is None else o["k"]
+        config = dataclasses.replace(config, environment=env.with_gains(k, o["b"]))
     gains = {name: o[name] for name in ("kp", "ki", "kd") if o[name] is not None}
     if gains:
         changes["controller"] = gains
@@ -373,22 +391,32 @@ def _loop_config(config_file, o):
     return config.replace(changes)
 
 
-def _loop_that_runs(config_file, pose, model, out, force, files, as_json, o):
-    config = _loop_config(config_file, o)
+def _loop_that_runs(config_file, mech, pose, model, out, force, files, as_json, o):
+    if config_file is None and not mech.task.is_paper:
+        raise ConfigError(
+            f"the default config is the paper device's (five task rows, the urethra path): give a --config for the "
+            f"task {', '.join(mech.task.axes)} (e.g. examples/delta/delta_sim.toml)"
+        )
+    config = _loop_config(config_file, o).for_joints(mech.independent_joints).for_task(mech.task)
+    if o["workspace"] and (config.environment.type != "urethra" or not mech.task.is_paper):
+        raise ConfigError(
+            f"--workspace maps k_max along the paper's urethra path over the five-bar plane: paper-only (here a "
+            f"{config.environment.type} on the task {', '.join(mech.task.axes)}); --zwidth and --pose work on any task"
+        )
     k_range = (0.0 if o["k_min"] is None else o["k_min"], 2e4 if o["k_max"] is None else o["k_max"])
     folder = result_folder(out, force, "stability", _LOOP_FILES) if files else None
     with folder if folder is not None else contextlib.nullcontext():
-        _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o)
+        _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o)
 
 
-def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
+def _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o):
     from haptic_pin.stability import predictive
     from haptic_pin.stability.reduced import reduced_loop
 
-    prediction = predictive.predict(config, None, pose, k_range)
+    prediction = predictive.predict(config, mech, pose, k_range)
     point = prediction.operating_point
-    reduced = reduced_loop(config, None, point.pose)
-    b = float(config.environment.damping[0])
+    reduced = reduced_loop(config, mech, point.pose)
+    b = config.environment.translational_gains()[1]
     k_red = reduced.k_max_sampled(b=b, k_hi=k_range[1])
     g = config.controller
     law = (
@@ -398,6 +426,9 @@ def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
     )
     data = {
         "loop_that_runs": prediction.to_dict(),
+        "mechanism": mech.urdf_path,
+        "task": list(mech.task.axes),
+        "environment": config.environment.type,
         "law": law,
         "rate": config.rate,
         "delay": config.device.delay,
@@ -424,29 +455,32 @@ def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
         )
     lines = []
     if o["why"]:
-        data["why"] = predictive.limiting_factors(config, None, point.pose, k_range)
+        data["why"] = predictive.limiting_factors(config, mech, point.pose, k_range)
     if o["convergence"]:
-        data["convergence"] = predictive.substep_convergence(config, None, point.pose, k_range)
+        data["convergence"] = predictive.substep_convergence(config, mech, point.pose, k_range)
     if o["amplitude"] is not None:
-        data["coulomb"] = predictive.predict_with_coulomb(config, o["amplitude"], None, point.pose, k_range)
+        data["coulomb"] = predictive.predict_with_coulomb(config, o["amplitude"], mech, point.pose, k_range)
     z = m = None
     if o["zwidth"]:
-        z = predictive.zwidth(config, None, point.pose, (0.0, o["b_max"]), k_range, points=20)
+        z = predictive.zwidth(config, mech, point.pose, (0.0, o["b_max"]), k_range, points=20)
         data["zwidth"] = z.to_dict()
     if o["workspace"]:
-        m = predictive.stiffness_map(config, None, o["grid"], o["grid"], k_range=k_range)
+        m = predictive.stiffness_map(config, mech, o["grid"], o["grid"], k_range=k_range)
         data["workspace"] = {"x": m.xs, "y": m.ys, "k_max": m.k_max, "minimum": m.minimum}
     if folder is not None:
         with folder.writing() as staging:
-            _loop_figures(staging, prediction, reduced, b, k_range, z, m, model == "reduced")
+            _loop_figures(staging, prediction, reduced, b, k_range, z, m, model == "reduced", mech.task)
     if as_json:
         click.echo(to_json(data))
         return
     fmt = lambda v: "none in range" if v is None else f"{v:.5g} N/m"  # noqa: E731
     pose_text = ", ".join(f"{x:.4g}" for x in point.pose)
+    urethra = config.environment.type == "urethra"
+    stiffness = "x and y stiffness" if urethra else f"the {config.environment.type}'s stiffness"
+    normal = "the path's normal" if urethra else f"the {config.environment.type}'s normal"
     lines += [
         f"the loop that runs: coupled mode, {law}, {config.rate:g} Hz, delay {config.device.delay}",
-        f"pose [x, y, rx, ry, rz] = [{pose_text}] ({point.source}), the hand holding still",
+        f"pose [{', '.join(mech.task.axes)}] = [{pose_text}] ({point.source}), the hand holding still",
         "small-signal model: " + "; ".join(prediction.linearised.assumptions),
         f"k = {prediction.k_configured:g} N/m (configured): {'stable' if prediction.stable else 'UNSTABLE'}, "
         f"spectral radius {prediction.spectral_radius:.6f}",
@@ -463,14 +497,14 @@ def _loop_that_runs_in(folder, config, pose, model, k_range, as_json, o):
     else:
         mode = prediction.unstable_mode
         lines.append(
-            f"k_max sampled: {prediction.k_max_sampled:.5g} N/m (x and y stiffness; searched "
+            f"k_max sampled: {prediction.k_max_sampled:.5g} N/m ({stiffness}; searched "
             f"{k_range[0]:g}-{k_range[1]:g} N/m)"
         )
         lines.append(
             f"  just above: a {mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, "
             f"|z| = {mode['abs_z']:.7g} per sample"
         )
-    lines.append(f"1-dof reduction along the path's normal (--model reduced): k_max {fmt(k_red)}")
+    lines.append(f"1-dof reduction along {normal} (--model reduced): k_max {fmt(k_red)}")
     if model == "reduced":
         red = data["reduced"]
         lines.append("  continuous-time Routh array at the configured k:")
@@ -513,14 +547,17 @@ def _none(x):
     return None if not np.isfinite(x) else float(x)
 
 
-def _loop_figures(folder, prediction, reduced, b, k_range, z, m, locus=False):
+def _loop_figures(folder, prediction, reduced, b, k_range, z, m, locus=False, task=None):
     import matplotlib.pyplot as plt
 
     from haptic_pin.stability.plots import plot_loop_sweep, plot_stiffness_map, plot_zwidth
 
     ks = np.linspace(k_range[0], k_range[1], 400)
+    paper = task is None or task.is_paper
+    label = "five-dof loop that runs" if paper else f"{task.n}-row loop that runs ({', '.join(task.axes)})"
     fig = plot_loop_sweep(
-        ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled, prediction.k_configured
+        ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled, prediction.k_configured,
+        label,
     )
     fig.savefig(folder / "loop_k_sweep.png", dpi=110)
     if locus:  # the 1-dof reduction's continuous closed-loop poles over k
@@ -541,7 +578,7 @@ def _loop_figures(folder, prediction, reduced, b, k_range, z, m, locus=False):
         )
         fig.savefig(folder / "root_locus_reduced.png", dpi=110)
     if z is not None:
-        fig = plot_zwidth(z, b)
+        fig = plot_zwidth(z, b) if paper else plot_zwidth(z, b, paper=())
         fig.savefig(folder / "zwidth.png", dpi=110)
         rows = np.column_stack((z.b, z.k_max_sampled, z.k_max_continuous, z.k_max_passive))
         np.savetxt(

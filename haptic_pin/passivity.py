@@ -1,19 +1,20 @@
 """Time-domain passivity: a passivity observer and controller as a layer on any force law
 (Hannaford & Ryu 2002, "Time-domain passivity control of haptic interfaces", IEEE TRA 18(1)).
 
-The port is the tool, where the hand meets the device, restricted to the task axes named in
-``axes`` (the axes the stiff environment acts on, e.g. ["x", "y"] for a wall; all five by
-default). The *observer* sums, every sample, the energy the user puts into the device (and
-through it into the virtual environment),
+The port is the tool, where the hand meets the device, restricted to the task rows named in
+``axes`` (the rows the stiff environment acts on, e.g. ["x", "y"] for a wall; every row of the
+device's :class:`~haptic_pin.taskspace.TaskSpace` by default: the paper's five, the delta's x, y,
+z). The *observer* sums, every sample, the energy the user puts into the device (and through it
+into the virtual environment),
 
     E[n] = E[n-1] - (F_T[n] + F_T[n-1]) / 2 . dx[n]      per task axis, or summed ("port"),
 
 with F_T the wrench the device applies to the hand (the force/torque sensor's readings at the
 ends of the last period) and dx = J (q[n] - q[n-1]) the tool's displacement over it from the
-encoder angles (world [dx, dy], tool-frame rotation) -- a displacement, not a filtered velocity:
-the observer sums the power of a reactive exchange (a spring pushed in and out), and a filter's
-phase lag of a few degrees would read more energy than the wall makes. A passive device never
-gives back more than it received: E >= 0.
+encoder angles (on the task rows: translations in world, rotations in the tool frame) -- a
+displacement, not a filtered velocity: the observer sums the power of a reactive exchange (a
+spring pushed in and out), and a filter's phase lag of a few degrees would read more energy than
+the wall makes. A passive device never gives back more than it received: E >= 0.
 
 The *controller* adds a damping wrench when the energy it expects, E_exp = E + the dissipation
 it has commanded that the observer cannot have measured yet, is below -E_m (``energy_margin``,
@@ -48,15 +49,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .environment import FULL_SCALE
 from .exceptions import ConfigError
-from .taskspace import N_TASK, TASK_AXES
+from .taskspace import PAPER_TASK
 
-__all__ = ["PASSIVITY_MODES", "PassivityConfig", "PassivityLayer"]
+__all__ = ["PASSIVITY_MODES", "PassivityConfig", "PassivityLayer", "default_damping_limit"]
 
 PASSIVITY_MODES = ("off", "axis", "port")
 
-_REFERENCE_SPEED = np.array([0.1, 0.1, 1.0, 1.0, 1.0])  # [m/s, rad/s]
+REFERENCE_SPEED = {"translation": 0.1, "rotation": 1.0}
+"""The speeds at which the default damping limit renders the full scale [m/s, rad/s]."""
+
+
+def default_damping_limit(task=PAPER_TASK) -> np.ndarray:
+    """The largest added damping per task row by default [N s/m or N m s/rad], shape (n,): the
+    row's full scale at 0.1 m/s (a translation) or 1 rad/s (a rotation)."""
+    speed = np.array([REFERENCE_SPEED[r.kind] for r in task.rows])
+    return task.full_scale / speed
 
 
 @dataclass(frozen=True)
@@ -68,12 +76,13 @@ class PassivityConfig:
     total energy on :attr:`axes`, the damping along the port velocity)."""
     window: float = 0.0
     """Observer window [s]: energy older than this is forgotten (0: the whole history)."""
-    damping_limit: tuple[float, ...] = tuple(float(x) for x in FULL_SCALE / _REFERENCE_SPEED)
-    """Largest added damping per axis [N s/m, N s/m, N m s/rad x 3]: the full-scale wrench at
-    0.1 m/s and 1 rad/s (the drives' current limit bounds what can be rendered anyway)."""
-    axes: tuple[str, ...] = TASK_AXES
-    """The task axes of the port (names of :data:`~haptic_pin.taskspace.TASK_AXES`); the others
-    are neither observed nor damped."""
+    damping_limit: tuple[float, ...] | None = None
+    """Largest added damping per task row [N s/m for a translation, N m s/rad for a rotation],
+    one value per row; None: :func:`default_damping_limit`, the row's full-scale wrench at
+    0.1 m/s or 1 rad/s (the drives' current limit bounds what can be rendered anyway)."""
+    axes: tuple[str, ...] | None = None
+    """The task rows of the port (coordinate names of the device's task, e.g. "x", "rz"); the
+    others are neither observed nor damped. None: every row."""
     velocity_cutoff: float = 30.0
     """Cut-off [Hz] of the first-order low-pass on the port velocity the damper acts along
     (``inf``: the raw dx/T)."""
@@ -89,21 +98,48 @@ class PassivityConfig:
                               "passivity.mode")
         if not (np.isfinite(self.window) and self.window >= 0):
             raise ConfigError(f"passivity.window must be >= 0 s, got {self.window}", "passivity.window")
-        limit = np.asarray(self.damping_limit, dtype=float)
-        if limit.shape != (N_TASK,) or not np.all(np.isfinite(limit)) or np.any(limit < 0):
-            raise ConfigError(f"passivity.damping_limit must be {N_TASK} finite values >= 0", "passivity.damping_limit")
-        axes = tuple(self.axes)
-        unknown = [a for a in axes if a not in TASK_AXES]
-        if unknown or not axes or len(set(axes)) != len(axes):
-            raise ConfigError(f"passivity.axes must be distinct names of {', '.join(TASK_AXES)}, got {list(axes)}",
-                              "passivity.axes")
-        object.__setattr__(self, "axes", axes)
+        if self.damping_limit is not None:
+            limit = np.asarray(self.damping_limit, dtype=float)
+            if limit.ndim != 1 or not len(limit) or not np.all(np.isfinite(limit)) or np.any(limit < 0):
+                raise ConfigError("passivity.damping_limit must be finite values >= 0, one per task row",
+                                  "passivity.damping_limit")
+            object.__setattr__(self, "damping_limit", tuple(float(x) for x in limit))
+        if self.axes is not None:
+            axes = tuple(self.axes)
+            if not axes or len(set(axes)) != len(axes) or not all(isinstance(a, str) for a in axes):
+                raise ConfigError(f"passivity.axes must be distinct task row names, got {list(axes)}",
+                                  "passivity.axes")
+            object.__setattr__(self, "axes", axes)
         if not (np.isfinite(self.energy_margin) and self.energy_margin >= 0):
             raise ConfigError(f"passivity.energy_margin must be >= 0 J, got {self.energy_margin}",
                               "passivity.energy_margin")
         if not (self.velocity_cutoff > 0):  # NaN fails too
             raise ConfigError(f"passivity.velocity_cutoff must be > 0 Hz, got {self.velocity_cutoff}",
                               "passivity.velocity_cutoff")
+
+    def for_task(self, task=PAPER_TASK) -> tuple[np.ndarray, np.ndarray]:
+        """The port's rows and damping limits on a device's task: (mask, limit), shape (n,) each
+        (limit [N s/m, N m s/rad], zero off the port).
+
+        Raises:
+            ConfigError: ``axes`` names a row the task does not have, or ``damping_limit`` has
+                not one value per task row.
+        """
+        axes = task.axes if self.axes is None else self.axes
+        unknown = [a for a in axes if a not in task.axes]
+        if unknown:
+            raise ConfigError(f"passivity.axes names {unknown}, not rows of the device's task ({', '.join(task.axes)})",
+                              "passivity.axes")
+        if self.damping_limit is None:
+            limit = default_damping_limit(task)
+        else:
+            limit = np.asarray(self.damping_limit, dtype=float)
+            if limit.shape != (task.n,):
+                raise ConfigError(
+                    f"passivity.damping_limit has {len(limit)} values for the task's {task.n} rows "
+                    f"({', '.join(task.axes)})", "passivity.damping_limit")
+        mask = np.array([axis in axes for axis in task.axes])
+        return mask, np.where(mask, limit, 0.0)
 
 
 class PassivityLayer:
@@ -113,14 +149,18 @@ class PassivityLayer:
         config: :class:`PassivityConfig`.
         period: control period T [s].
         delay: the device's command delay [periods] (how long the damping takes to be measured).
+        task: the device's :class:`~haptic_pin.taskspace.TaskSpace` (default: the paper's five rows).
+
+    Raises:
+        ConfigError: as :meth:`PassivityConfig.for_task`.
     """
 
-    def __init__(self, config: PassivityConfig, period: float, delay: int = 0):
+    def __init__(self, config: PassivityConfig, period: float, delay: int = 0, task=PAPER_TASK):
         self.config = config
         self.period = period
+        self.task = task
         self.per_axis = config.mode == "axis"
-        self.mask = np.array([axis in config.axes for axis in TASK_AXES])
-        self.limit = np.where(self.mask, np.asarray(config.damping_limit, dtype=float), 0.0)
+        self.mask, self.limit = config.for_task(task)
         self.window = int(round(config.window / period)) if config.window > 0 else 0
         self.in_flight_samples = int(delay) + 2
         cutoff = config.velocity_cutoff
@@ -128,7 +168,8 @@ class PassivityLayer:
         self.reset()
 
     def reset(self) -> None:
-        size = N_TASK if self.per_axis else 1
+        n = self.task.n
+        size = n if self.per_axis else 1
         self.energy = np.zeros(size)
         """Observed energy [J] per axis (or one for the port): what the readings say."""
         self.expected = np.zeros(size)
@@ -136,19 +177,19 @@ class PassivityLayer:
         self._history = []  # the last ``window`` power samples (windowed observer)
         self._in_flight = []  # the commanded dissipation of the last in_flight_samples samples [J]
         self._q = self._f = None  # the last sample's angles and reading
-        self._v_filtered = np.zeros(N_TASK)
-        self.added = np.zeros(N_TASK)
-        """The damping wrench added at the last sample [N, N m], shape (5,)."""
-        self.alpha = np.zeros(N_TASK)
-        """The damping of the last sample [N s/m, N m s/rad], shape (5,)."""
+        self._v_filtered = np.zeros(n)
+        self.added = np.zeros(n)
+        """The damping wrench added at the last sample [N, N m], shape (n_task,)."""
+        self.alpha = np.zeros(n)
+        """The damping of the last sample [N s/m, N m s/rad], shape (n_task,)."""
 
     def apply(self, wrench: np.ndarray, f_sensor: np.ndarray, jacobian: np.ndarray, q_ind: np.ndarray) -> np.ndarray:
-        """The wrench to render [N, N m], shape (5,): ``wrench`` plus the controller's damping.
+        """The wrench to render [N, N m], shape (n_task,): ``wrench`` plus the controller's damping.
 
         Args:
-            wrench: what the law would render (its reference F_des), shape (5,).
-            f_sensor: the sensed wrench on the hand (the last reading), shape (5,).
-            jacobian: task Jacobian at the measured angles, shape (5, n_ind).
+            wrench: what the law would render (its reference F_des), shape (n_task,).
+            f_sensor: the sensed wrench on the hand (the last reading), shape (n_task,).
+            jacobian: task Jacobian at the measured angles, shape (n_task, n_ind).
             q_ind: the encoders' angles [rad], shape (n_ind,).
         """
         T = self.period
@@ -168,7 +209,7 @@ class PassivityLayer:
         self.energy = self.energy + T * power
         expected = self.energy + sum(self._in_flight, np.zeros_like(self.energy))
         deficit = -(expected + self.config.energy_margin)  # > 0: to dissipate
-        alpha = np.zeros(N_TASK)
+        alpha = np.zeros(self.task.n)
         if self.per_axis:
             active = (deficit > 0) & (np.abs(v_f) > 1e-9)
             alpha[active] = np.minimum(deficit[active] / (T * v_f[active] ** 2), self.limit[active])

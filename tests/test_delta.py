@@ -207,3 +207,117 @@ def test_predictive_stability_on_the_delta_agrees_with_the_simulation():
     assert p.unstable_mode["axis"] in ("fx", "fy", "fz")
     lin = p.linearised
     assert lin.radius(np.array([0.9 * p.k_max_sampled]))[0] < 1.0 < lin.radius(np.array([1.1 * p.k_max_sampled]))[0]
+
+
+# ---------------------------------------------------------------- the command line and the passivity layer
+def _cli(*args):
+    import json
+
+    from click.testing import CliRunner
+
+    from haptic_pin.cli.main import main
+
+    result = CliRunner().invoke(main, list(args))
+    assert "Traceback" not in result.output
+    return result, (json.loads(result.output) if result.exit_code == 0 and "--json" in args else None)
+
+
+def test_stability_cli_on_the_delta_agrees_with_its_1dof_reduction_and_zwidth():
+    """`haptic stability --loops delta --config delta_sim --zwidth --json`: k_max of the 3-row loop
+    that runs against the 1-dof reduction along the wall's normal (a second derivation: the task
+    inertia, the law and its filters in one dof), and the Z-width's b = 0 end against it."""
+    result, data = _cli("stability", "--loops", str(DELTA), "--config", str(SIM), "--zwidth", "--json")
+    assert result.exit_code == 0, result.output
+    assert data["task"] == ["x", "y", "z"] and data["environment"] == "wall"
+    k_max = data["loop_that_runs"]["k_max_sampled"]
+    assert data["loop_that_runs"]["unstable_mode"]["axis"] == "fz"  # the wall's normal
+    assert data["reduced"]["k_max_sampled"] == pytest.approx(k_max, rel=0.05)
+    z = data["zwidth"]["k_max_sampled"]
+    assert z[0] == pytest.approx(k_max, rel=0.01)  # (the prediction refines its equilibrium at k_max)
+    assert all(b >= a for a, b in zip(z, z[1:]) if a is not None and b is not None)  # damping widens it
+
+
+@pytest.mark.parametrize("args, code, words", [
+    (["--workspace"], 1, "paper-only"),
+    (["--pose", "0,0,0.14,0,0"], 2, "3 task coordinates"),
+    (["--amplitude", "-1"], 2, ""),
+])
+def test_stability_cli_on_the_delta_refuses_paper_only_options_in_one_line(args, code, words):
+    result, _ = _cli("stability", "--loops", str(DELTA), "--config", str(SIM), "--no-plots", *args)
+    assert result.exit_code == code and words in result.output
+    assert len(result.output.strip().splitlines()) <= 3  # (click's usage lines for exit code 2)
+
+
+def test_stability_cli_on_the_delta_without_a_config_names_what_is_missing():
+    result, _ = _cli("stability", "--loops", str(DELTA), "--no-plots")
+    assert result.exit_code == 1 and "--config" in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_paper_only_library_calls_on_the_delta_raise_config_errors():
+    from haptic_pin import ConfigError
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.stability.predictive import stiffness_map
+
+    with pytest.raises(ConfigError, match="urethra path"):
+        stiffness_map(load_config(SIM), Mechanism.from_urdf(None, loops=DELTA), 2, 2)
+
+
+def test_still_session_moves_the_hand_along_the_walls_normal():
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.stability.predictive import still_session
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    pose = np.array([0.01, -0.02, 0.119])
+    session = still_session(load_config(SIM), pose, -0.002, 0.01, task=mech.task)
+    np.testing.assert_allclose(session.pose - pose, np.tile([0.0, 0.0, -0.002], (len(session.time), 1)), atol=1e-15)
+
+
+def test_passivity_layer_on_the_delta_task_sizes_its_rows_by_the_task():
+    """The port's rows are the task's (x, y, z), the default damping limit the full scale at
+    0.1 m/s; a port on z alone neither observes nor damps x and y; names the task lacks and a
+    damping limit of another length are one-line errors; and the energy the controller expects
+    stays >= 0 unless the damping hit its limit (as on the paper's five rows)."""
+    from haptic_pin import ConfigError
+    from haptic_pin.passivity import PassivityConfig, PassivityLayer
+
+    task = Mechanism.from_urdf(None, loops=DELTA).task
+    layer = PassivityLayer(PassivityConfig(mode="axis"), 1e-3, task=task)
+    np.testing.assert_allclose(layer.limit, task.full_scale / 0.1)
+    assert len(layer.energy) == 3
+    rng = np.random.default_rng(1)
+    for axes in (None, ("z",)):
+        layer = PassivityLayer(PassivityConfig(mode="port", axes=axes), 1e-3, task=task)
+        outside = ~np.isin(task.axes, axes or task.axes)
+        q = np.zeros(3)
+        for _ in range(1000):
+            q = q + rng.normal(scale=1e-4, size=3)
+            out = layer.apply(np.zeros(3), rng.normal(scale=2.0, size=3), np.eye(3), q)
+            assert out.shape == (3,) and np.all(layer.added[outside] == 0) and np.all(layer.alpha >= 0)
+            clipped = np.any(layer.alpha[~outside] >= layer.limit[~outside] - 1e-12)
+            assert clipped or np.all(layer.expected >= -1e-12)
+    with pytest.raises(ConfigError, match="not rows of the device's task"):
+        PassivityLayer(PassivityConfig(mode="port", axes=("x", "rz")), 1e-3, task=task)
+    with pytest.raises(ConfigError, match="5 values for the task's 3 rows"):
+        PassivityLayer(PassivityConfig(mode="port", damping_limit=(1.0,) * 5), 1e-3, task=task)
+
+
+def test_passivity_layer_damps_the_delta_on_a_wall_beyond_its_k_max():
+    """3000 N/m on the delta with the default law is beyond k_max (predicted |z| > 1): the still
+    hand pressed 2 mm into the wall sustains an oscillation; the port layer on x, y, z stops it."""
+    from haptic_pin.simulation import simulate
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.stability.predictive import predict, still_session
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    config = load_config(SIM).replace({"control": "closed"})
+    p = predict(config, mech, refine=False)
+    assert not p.stable
+    session = still_session(config, p.operating_point.pose, -0.002, 2.0, task=mech.task)
+    speeds = {}
+    for mode in ("off", "port"):
+        loop = simulate(config.replace({"passivity": {"mode": mode}}), mech, session).loops["closed_loop"]
+        assert loop.diverged_at is None
+        speed = np.abs(np.diff(loop.q, axis=0)).max(axis=1)  # [rad per period]
+        speeds[mode] = (speed[:500].max(), speed[-500:].max())
+    assert speeds["off"][1] > 0.2 * speeds["off"][0]  # sustained
+    assert speeds["port"][1] < 0.05 * speeds["port"][0]  # decays

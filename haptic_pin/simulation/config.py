@@ -254,12 +254,14 @@ class SimulationConfig:
     def for_task(self, task) -> SimulationConfig:
         """This config checked against a device's task rows: the per-axis parameters (sensor
         noise and bias, the hand's mass, stiffness and damping) have one value per row (all zeros
-        stand for zeros on every row), and the environment renders on them.
+        stand for zeros on every row), the environment renders on them, and the passivity layer's
+        rows and damping limits are the task's.
 
         Raises:
             ConfigError: naming the parameter, its length and the task's rows.
         """
         self.environment.for_task(task)  # (raises for an environment that cannot render on these rows)
+        self.passivity.for_task(task)  # (the port's rows and damping limits)
         if self.axes != task.n:
             raise ConfigError(
                 f"axes = {self.axes}, but the device has {task.n} task rows ({', '.join(task.axes)}): a config for it "
@@ -429,6 +431,19 @@ _PER_AXIS = ("sensor.noise", "sensor.bias", "hand.mass", "hand.stiffness", "hand
 """Parameters with one value per task row (checked against the device by ``for_task``)."""
 
 
+_PER_TASK_OPTIONAL = ("passivity.axes", "passivity.damping_limit")
+"""Lists sized by the device's task, None for its default (checked by ``for_task``)."""
+
+
+def _optional_list(value, key: str, names: bool):
+    if value is None:
+        return None
+    kind = (lambda v: isinstance(v, str)) if names else _number
+    if not isinstance(value, (list, tuple)) or not value or not all(kind(v) for v in value):
+        raise ConfigError(f"{key} must be a list of {'names' if names else 'numbers'}, one per task row", key)
+    return tuple(value) if names else tuple(float(v) for v in value)
+
+
 def _number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -447,6 +462,8 @@ def _coerce(value, current, hint, key: str):
         raise ConfigError(
             f"{key} must be a list of numbers (one per independent joint) or a table {{joint name = number}}", key
         )
+    if key in _PER_TASK_OPTIONAL:  # a list of any length, or None: sized by the device's task
+        return _optional_list(value, key, names=key.endswith("axes"))
     if isinstance(current, tuple) and "str" in str(hint):  # a list of names, any length
         if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value):
             raise ConfigError(f"{key} must be a list of names", key)

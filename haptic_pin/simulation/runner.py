@@ -300,7 +300,7 @@ def simulate(
         t0 = _time.perf_counter()
         passivity = None
         if config.passivity.mode != "off":
-            passivity = PassivityLayer(config.passivity, 1.0 / config.rate, config.device.delay)
+            passivity = PassivityLayer(config.passivity, 1.0 / config.rate, config.device.delay, mech.task)
         # the model given, with its own warm starts
         controller = make_law(
             law,

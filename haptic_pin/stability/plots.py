@@ -163,7 +163,8 @@ def plot_zwidth(z, b_configured: float | None = None, paper=((331.0, "soft tissu
     ax.set_ylim(0, top)
     ax.set_xlabel("virtual damping b [N s/m]")
     ax.set_ylabel("virtual stiffness k [N/m]")
-    ax.set_title(f"Z-width at T = {z.period:g} s (pose x = {z.pose[0]:.3f}, y = {z.pose[1]:.3f} m)")
+    where = ", ".join(f"{name} = {x:.3f}" for name, x in zip(("x", "y", "z"), z.pose[: 3 if len(z.pose) == 3 else 2]))
+    ax.set_title(f"Z-width at T = {z.period:g} s (pose {where} m)")
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return fig
@@ -186,10 +187,11 @@ def plot_stiffness_map(m, axes_names=("fx", "fy", "tx", "ty", "tz")):
     return fig
 
 
-def plot_loop_sweep(ks, radius_five, radius_reduced, k_max, k_configured):
-    """Spectral radius over k of the five-dof map and of its 1-dof reduction."""
+def plot_loop_sweep(ks, radius_five, radius_reduced, k_max, k_configured, label="five-dof loop that runs"):
+    """Spectral radius over k of the loop that runs (every dof; ``label`` names it) and of its
+    1-dof reduction."""
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(ks, radius_five, label="five-dof loop that runs", color="#0072b2")
+    ax.plot(ks, radius_five, label=label, color="#0072b2")
     ax.plot(ks, radius_reduced, label="1-dof reduction", color="#d55e00", ls="--")
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
     if k_max is not None:

@@ -455,7 +455,6 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         LinearisationError: no equilibrium, a pose outside the workspace, saturated drives.
     """
     from ..mechanism import Mechanism
-    from ..simulation.coupled import HandReference
 
     mech = mech or Mechanism.default()
     small = _analysis_config(config)
@@ -567,22 +566,49 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     return StabilityPrediction(k_conf, radius < 1.0, radius, k_max, mode, (k_lo, k_hi), point, lin)
 
 
-def still_session(config, pose, offset: float = 0.001, duration: float = 2.0):
-    """A session in which the hand holds still at ``pose`` moved ``offset`` [m] along the path's
-    normal (into the tissue): the nonlinear check of a prediction (the tool starts there, the
-    tissue pushes it back, and the transient shows whether the loop decays or grows).
+def still_session(config, pose, offset: float = 0.001, duration: float = 2.0, task=None):
+    """A session in which the hand holds still at ``pose`` moved ``offset`` [m] along the
+    environment's normal there (:meth:`contact_normal`: the path's normal for the urethra, the
+    outward normal of a wall or sphere, so a negative offset presses into those): the nonlinear
+    check of a prediction (the tool starts there, the environment pushes it back, and the
+    transient shows whether the loop decays or grows).
+
+    Args:
+        pose: task pose, shape (n_task,). task: the device's task (default: the paper's).
 
     Returns:
         :class:`~haptic_pin.session.Session` at the config's rate.
     """
     from ..session import Session
+    from ..taskspace import PAPER_TASK
 
+    task = task or PAPER_TASK
     pose = np.array(pose, dtype=float)
-    path = config.environment.path
-    _, s = path.closest(pose[:2])
-    pose[:2] += offset * path.normal_at(s)
+    env = config.environment.for_task(task)
+    pose[task.translation] += offset * (task.translation_axes @ env.contact_normal(_pose_point(task, pose)))
     time = np.arange(int(round(duration * config.rate)) + 1) / config.rate
     return Session(time, np.tile(pose, (len(time), 1)), f"still hand {offset * 1e3:g} mm off the path")
+
+
+def _pose_point(task, pose) -> np.ndarray:
+    """The tool point in world [m] (3,) of a task pose (n_task,) from its translation rows (least
+    squares when they do not span world; the paper's x, y give [x, y, 0])."""
+    axes = task.translation_axes
+    coordinates = np.asarray(pose, dtype=float)[task.translation]
+    if np.array_equal(axes @ axes.T, np.eye(len(axes))):  # orthonormal rows: the projection
+        return axes.T @ coordinates
+    return np.linalg.lstsq(axes, coordinates, rcond=None)[0]
+
+
+def _swing_row(config, mech, point) -> np.ndarray:
+    """The tool's swing along the environment's normal at the operating point per joint motion,
+    e . (J dq) [m per rad], shape (n_ind,): e the normal (world) on the task's translation rows
+    (the path's normal in x, y for the paper's device; a wall's or sphere's normal)."""
+    task = mech.task
+    normal = config.environment.for_task(task).contact_normal(_pose_point(task, point.pose))
+    e = np.zeros(task.n)
+    e[task.translation] = task.translation_axes @ normal
+    return e @ mech.state(point.q_ind, np.zeros(mech.n_ind)).jacobian
 
 
 def k_max_config(config, **kwargs) -> float | None:
@@ -742,11 +768,20 @@ def stiffness_map(config, mech=None, nx: int = 10, ny: int = 10, margin: float =
 
     Args:
         progress: optional callable(1) after each pose.
+
+    Raises:
+        ConfigError: another environment than the urethra path, or another task than the paper's
+            (the map is of the five-bar plane).
     """
     from ..design import _declared_workspace
     from ..mechanism import Mechanism
 
     mech = mech or Mechanism.default()
+    if config.environment.type != "urethra" or not mech.task.is_paper:
+        raise ConfigError(
+            "the stiffness map moves the paper's urethra path over the five-bar plane (x, y, rx, ry, rz); it has no "
+            f"counterpart for a {config.environment.type} on the task {', '.join(mech.task.axes)}: use zwidth or "
+            "predict at given poses", "workspace")
     (cx, cy), (sx, sy) = _declared_workspace(mech)
     xs = np.linspace(cx - sx / 2 - margin, cx + sx / 2 + margin, nx)
     ys = np.linspace(cy - sy / 2 - margin, cy + sy / 2 + margin, ny)
@@ -824,7 +859,8 @@ def coulomb_equivalent_damping(coulomb: np.ndarray, friction_velocity: float, ve
 def predict_with_coulomb(config, amplitude: float, mech=None, pose=None, k_range=(0.0, 20000.0),
                          iterations: int = 10) -> dict:
     """k_max [N/m] of the loop that runs with its Coulomb friction, for an oscillation of
-    ``amplitude`` [m] of the tool along the path's normal (describing-function analysis).
+    ``amplitude`` [m] of the tool along the environment's normal (the path's, a wall's; a
+    describing-function analysis).
 
     The small-signal loop has no Coulomb friction (:func:`predict`); here each joint's Coulomb
     friction is replaced by its describing function at the joint velocity amplitude that the
@@ -868,16 +904,12 @@ def predict_with_coulomb(config, amplitude: float, mech=None, pose=None, k_range
 
 
 def _mode_shape(lin: LinearisedLoop, k: float, mech, point: OperatingPoint, config) -> np.ndarray:
-    """The least stable mode's joint velocity amplitudes per metre of tool swing along the path's
-    normal [rad/s per m], shape (n_ind,)."""
+    """The least stable mode's joint velocity amplitudes per metre of tool swing along the
+    environment's normal [rad/s per m], shape (n_ind,)."""
     w, vec = np.linalg.eig(lin.matrix(k))
     v = vec[:, int(np.argmax(np.abs(w)))]
     n = mech.n_ind
-    jac = mech.state(point.q_ind, np.zeros(n)).jacobian
-    path = config.environment.path
-    _, s = path.closest(point.pose[:2])
-    normal = path.normal_at(s)
-    swing = abs(normal @ (jac[:2] @ v[:n]))
+    swing = abs(_swing_row(config, mech, point) @ v[:n])
     return v[n : 2 * n] / max(swing, 1e-300)
 
 
@@ -885,39 +917,33 @@ def mode_response(config, k: float, amplitude: float, duration: float = 2.0, mec
     """The nonlinear check of :func:`predict_with_coulomb`: the simulated coupled loop with every
     imperfection of ``config`` (Coulomb friction, quantised encoders, sensor noise, current limit)
     at the translational stiffness ``k`` [N/m], started at the equilibrium plus the least stable
-    mode of the small-signal loop scaled to a tool swing of ``amplitude`` [m] along the path's
-    normal, the hand holding still.
+    mode of the small-signal loop scaled to a tool swing of ``amplitude`` [m] along the
+    environment's normal (the path's, a wall's), the hand holding still.
 
     Returns:
         (time [s] shape (N,), the tool's swing along the normal from the equilibrium [m] shape (N,)),
         NaN after the run left the workspace.
     """
     from ..mechanism import Mechanism
-    from ..simulation.coupled import HandReference
     from ..simulation.device import ForceSensor, JointEstimator
 
     mech = mech or Mechanism.default()
-    stiffness = [k, k] + list(config.environment.stiffness[2:])
-    cfg = config.replace({"environment": {"stiffness": stiffness}})
+    cfg = _with_stiffness(config, k)
     lin, point = linearise(cfg, mech, pose)
     w, vec = np.linalg.eig(lin.A0)
     v = vec[:, int(np.argmax(np.abs(w)))]
     n = mech.n_ind
-    jac = mech.state(point.q_ind, np.zeros(n)).jacobian
-    path = cfg.environment.path
-    _, s = path.closest(point.pose[:2])
-    normal = path.normal_at(s)
-    row = normal @ jac[:2]
+    row = _swing_row(cfg, mech, point)
     v = v * (amplitude / abs(row @ v[:n]))  # a swing of ``amplitude`` at the tool
     v = v * np.exp(-1j * np.angle(row @ v[:n]))  # starting at its extreme: a real displacement
-    loop, _ = _build_loop(cfg.replace({"sensor": {}}), mech, k, float(cfg.environment.damping[0]), None)
+    loop, _ = _build_loop(cfg.replace({"sensor": {}}), mech, k, cfg.environment.translational_gains()[1], None)
     loop.estimator = JointEstimator(cfg.encoder, loop.drives.ratio, loop.period)  # quantised, as simulated
     loop.sensor = ForceSensor(cfg.sensor, loop.period, np.random.default_rng(seed))  # with its noise
     from ..simulation.device import Drives
 
     loop.drives = Drives(mech.actuators, cfg.device)  # Coulomb friction and the current limit
     position, rotation = mech.tool_pose(point.q_ind)
-    reference = HandReference.still(position[:2].copy(), rotation.copy())
+    reference = _still_reference(mech, position, rotation)
     loop.set_state_vector(lin.x_eq + v.real)
     steps = int(round(duration / loop.period))
     swing = np.full(steps, np.nan)
