@@ -12,7 +12,6 @@ from haptic_pin import ConfigError
 from haptic_pin.control import LAWS
 from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import (
-    AXES,
     PATTERNS,
     SimulationConfig,
     load_config,
@@ -189,10 +188,7 @@ def simulate_cmd(
                 result = simulate(config, mech, session, progress=bar.update, **extra)
         else:
             result = simulate(config, mech, session, **extra)
-        plots = not no_plots and mech.task.is_paper  # (the figures are the paper's five-axis ones)
-        if folder is not None and not no_plots and not plots:
-            click.echo("note: the figures are drawn for the paper's five task axes only; none drawn", err=True)
-        written = [] if folder is None else write_results(result, folder, plots=plots)
+        written = [] if folder is None else write_results(result, folder, plots=not no_plots)
     if as_json:
         click.echo(summary_json(result))
     else:

@@ -9,7 +9,7 @@ import numpy as np
 
 from haptic_pin import ConfigError
 
-from ._common import to_json
+from ._common import backend_option, load_mechanism, to_json
 
 
 def _target(ctx, param, value):
@@ -24,7 +24,8 @@ def _target(ctx, param, value):
     type=float,
     required=True,
     callback=_target,
-    help="The wall to render [N/m] (x and y stiffness), e.g. 2483 (the paper's bone) or 331.",
+    help="The wall to render [N/m] (the environment's translational stiffness: the paper's x and y, a wall's), "
+    "e.g. 2483 (the paper's bone), 331, or 3000 / 5000 (CHAI3D's Falcon / omega presets) on the delta.",
 )
 @click.option(
     "--config",
@@ -57,22 +58,36 @@ def _target(ctx, param, value):
 )
 @click.option("--force", is_flag=True, help="Overwrite --out.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (the TOML is written only with --out).")
-def tune(target, config_file, delay, margin, robust, allow_damping, duration, out_file, force, as_json):
+@click.option(
+    "--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (with --loops and a --config)."
+)
+@click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML, or a Gepetto robot.yaml).")
+@backend_option
+def tune(target, config_file, delay, margin, robust, allow_damping, duration, out_file, force, as_json, urdf, loops,
+         backend):
     """Search the force law's gains and filters for a target stiffness.
 
-    The loop that runs (coupled mode: the five-dof device with its imperfections, the hand, the
-    law with its filters, the hold and the delay) is analysed for each candidate law — K_p, K_i,
-    the rotational gain scale, the inertia compensation (the paper's M_m vdot on the filtered
-    acceleration, or none), the velocity and acceleration filters, and with --allow-damping the
-    tissue's damping — keeping those stable at margin x target; the best are simulated (a replay
-    and a coupled run of the default session) and ranked by the force error. Writes a TOML that
+    The loop that runs (coupled mode: the device -- the paper's, or --urdf/--loops' -- with its
+    imperfections, the hand, the law with its filters, the hold and the delay) is analysed for
+    each candidate law — K_p, K_i, the rotational gain scale (when the task has rotation rows),
+    the inertia compensation (the paper's M_m vdot on the filtered acceleration, or none), the
+    velocity and acceleration filters, and with --allow-damping the tissue's damping — keeping
+    those stable at margin x target; the best are simulated (a replay and a coupled run of the
+    config's session) and ranked by the force error on the translation rows. Writes a TOML that
     'haptic simulate --config' takes, with the margin and the errors in its header.
     """
     from haptic_pin.simulation import SimulationConfig, load_config
     from haptic_pin.tuning import describe, error_summary
     from haptic_pin.tuning import tune as run_tune
 
+    mech = load_mechanism(urdf, loops, backend)
+    if config_file is None and not mech.task.is_paper:
+        raise ConfigError(
+            f"the default config is the paper device's (five task rows, the urethra path): give a --config for the "
+            f"task {', '.join(mech.task.axes)} (e.g. examples/delta/delta_sim.toml)"
+        )
     config = load_config(config_file) if config_file else SimulationConfig()
+    config.for_joints(mech.independent_joints).for_task(mech.task)  # (checked before the search)
     if delay is not None:
         config = config.replace({"device": {"delay": delay}})
     if not config.device.zero_order_hold:
@@ -83,10 +98,14 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
     if path is not None and not path.parent.exists():
         raise ConfigError(f"the folder of {path} does not exist")
     say = (lambda message: click.echo(f"  {message}", err=True)) if not as_json else None
-    result = run_tune(config, target, margin, robust, allow_damping, duration=duration, progress=say)
+    result = run_tune(config, target, margin, robust, allow_damping, mech=mech, duration=duration, progress=say)
     best = result.candidate
     header = [
-        f"haptic tune --target {target:g} --margin {margin:g}"
+        "haptic tune"
+        + (f" --urdf {urdf}" if urdf else "")
+        + (f" --loops {loops}" if loops else "")
+        + (f" --config {config_file}" if config_file else "")
+        + f" --target {target:g} --margin {margin:g}"
         + (" --robust" if robust else "")
         + (" --allow-damping" if allow_damping else "")
         + (f" --delay {config.device.delay}" if delay else ""),
@@ -122,7 +141,8 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
         return
     click.echo("\n".join(header))
     click.echo(f"{result.evaluated} analyses, {len(result.ranked)} simulated; written to {path}")
-    click.echo(f"run it (coupled mode, closed loop): haptic simulate --config {path}")
+    where = "".join(f" --{name} {value}" for name, value in (("urdf", urdf), ("loops", loops)) if value)
+    click.echo(f"run it (coupled mode, closed loop): haptic simulate{where} --config {path}")
 
 
 def _toml_ready(obj):

@@ -101,7 +101,8 @@ def tune(
     duration: float = 3.0,
     progress=None,
 ) -> TuneResult:
-    """Tune the law of ``config`` for a wall of ``target`` [N/m] (x and y stiffness).
+    """Tune the law of ``config`` for a wall of ``target`` [N/m] (the environment's translational
+    stiffness: the paper's x and y, a wall's).
 
     Args:
         config: the base :class:`~haptic_pin.simulation.SimulationConfig` (device, instruments,
@@ -164,9 +165,10 @@ def tune(
 
     e = base.encoder
     dampings = [None] + ([1.0, 2.0, 5.0, 10.0] if allow_damping else [])
+    rotation_scales = (1.0, 0.3) if len(mech.task.rotation) else (1.0,)  # (no rotation rows: irrelevant)
     coarse = []
     for kp, inertia, rs, b in itertools.product(
-        (0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0), ("full", "none"), (1.0, 0.3), dampings
+        (0.3, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0), ("full", "none"), rotation_scales, dampings
     ):
         coarse.append(
             {
@@ -184,7 +186,7 @@ def tune(
     fine = []
     for _, _, p in scored[:4]:
         for ki_scale, vc, ac in itertools.product(
-            (0.5, 1.0, 2.0),
+            (0.1, 0.5, 1.0, 2.0),  # (0.1: the integral's phase lag at the hand-on-wall mode limits the delta)
             (e.velocity_cutoff, 2 * e.velocity_cutoff),
             (e.acceleration_cutoff, 3 * e.acceleration_cutoff),
         ):
@@ -222,6 +224,8 @@ def tune(
     # rank the best analysed candidates by the force error of a replay and a coupled run
     top = sorted(passing, key=lambda t: -min(t[0], 2 * k_need))[: max(1, simulate_best)]
     say(f"simulating the {len(top)} best: replay and coupled, {duration:g} s at {target:g} N/m")
+    force_rows = mech.task.translation  # the force errors ranked: on the translation rows (the paper's fx, fy)
+    names = [f"{mech.task.wrench_axes[i]}_rms" for i in force_rows]
     ranked = []
     for k, p in top:
         run = _with_stiffness(_law(base, p), target).replace({"session": {"duration": duration}})
@@ -230,8 +234,7 @@ def tune(
         for mode in ("replay", "coupled"):
             if mode == "replay" and replay_warning:  # (K_p > 1: the imposed motion's loop cannot hold it)
                 errors[mode] = {
-                    "fx_rms": np.inf,
-                    "fy_rms": np.inf,
+                    **dict.fromkeys(names, np.inf),
                     "diverged": True,
                     "saturated_fraction": 0.0,
                     "why": replay_warning,
@@ -239,16 +242,16 @@ def tune(
                 continue
             loop = simulate(run.replace({"mode": mode, "control": "closed"}), mech).loops["closed_loop"]
             diverged = loop.diverged_at is not None or not np.all(np.isfinite(loop.error))
-            rms = np.sqrt(np.nanmean(loop.error[:, :2] ** 2, axis=0)) if not diverged else np.array([np.inf, np.inf])
+            rms = (np.full(len(force_rows), np.inf) if diverged
+                   else np.sqrt(np.nanmean(loop.error[:, force_rows] ** 2, axis=0)))
             errors[mode] = {
-                "fx_rms": float(rms[0]),
-                "fy_rms": float(rms[1]),
+                **{name: float(x) for name, x in zip(names, rms)},
                 "diverged": diverged,
                 "saturated_fraction": float(np.mean(loop.saturated)),
             }
-        score = errors["coupled"]["fx_rms"] + errors["coupled"]["fy_rms"]
+        score = sum(errors["coupled"][name] for name in names)
         if not errors["replay"]["diverged"]:
-            score += errors["replay"]["fx_rms"] + errors["replay"]["fy_rms"]
+            score += sum(errors["replay"][name] for name in names)
         else:
             score += 1.0  # a law the imposed-motion test cannot run ranks after those it can
         if errors["coupled"]["diverged"] or errors["coupled"]["saturated_fraction"] > 0.01:
@@ -295,5 +298,6 @@ def error_summary(ranked_row: dict) -> str:
         elif e[mode]["diverged"]:
             parts.append(f"{mode}: diverges")
         else:
-            parts.append(f"{mode}: RMS fx {e[mode]['fx_rms']:.4f} N, fy {e[mode]['fy_rms']:.4f} N")
+            rms = [f"{key[:-4]} {value:.4f} N" for key, value in e[mode].items() if key.endswith("_rms")]
+            parts.append(f"{mode}: RMS " + ", ".join(rms))
     return "; ".join(parts)

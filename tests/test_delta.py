@@ -219,7 +219,7 @@ def _cli(*args):
 
     result = CliRunner().invoke(main, list(args))
     assert "Traceback" not in result.output
-    return result, (json.loads(result.output) if result.exit_code == 0 and "--json" in args else None)
+    return result, (json.loads(result.stdout) if result.exit_code == 0 and "--json" in args else None)
 
 
 def test_stability_cli_on_the_delta_agrees_with_its_1dof_reduction_and_zwidth():
@@ -321,3 +321,64 @@ def test_passivity_layer_damps_the_delta_on_a_wall_beyond_its_k_max():
         speeds[mode] = (speed[:500].max(), speed[-500:].max())
     assert speeds["off"][1] > 0.2 * speeds["off"][0]  # sustained
     assert speeds["port"][1] < 0.05 * speeds["port"][0]  # decays
+
+
+def test_simulate_cli_on_the_delta_draws_its_figures_on_the_task_rows(tmp_path):
+    """The figures and the CSV of a delta run are on its rows fx, fy, fz (not skipped): one
+    panel per row in Figs. 7/10, the CSV header naming the task's coordinates and wrenches, and
+    Fig. 5's depth into the wall equal to the wall's closed form on the session."""
+    import matplotlib.image
+
+    out = tmp_path / "run"
+    result, data = _cli("simulate", "--loops", str(DELTA), "--config", str(SIM), "--duration", "0.5",
+                        "--control", "closed", "--out", str(out), "--json")
+    assert result.exit_code == 0, result.output
+    for name in ("fig05_path.png", "fig06_actuator_angles.png", "fig07_desired_forces.png",
+                 "fig10_closed_loop_errors.png"):
+        assert matplotlib.image.imread(out / name).shape[0] > 100
+    header = (out / "timeseries_closed_loop.csv").read_text().splitlines()[0].split(",")
+    assert header[:4] == ["t", "x", "y", "z"] and "error_fz" in header and "error_tx" not in header
+
+    from haptic_pin.simulation import simulate
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.simulation.plots import plot_contact_path, plot_force_errors
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    run = simulate(load_config(SIM).replace({"session": {"duration": 0.3}, "control": "closed"}), mech)
+    fig = plot_force_errors(run.loops["closed_loop"], run.time, "10", run.task)
+    assert [ax.get_ylabel() for ax in fig.axes] == ["error fx [N]", "error fy [N]", "error fz [N]"]
+    depth = plot_contact_path(run).axes[1].lines[0].get_ydata()
+    np.testing.assert_allclose(depth, 1e3 * (0.12 - run.session.pose[:, 2]), atol=1e-9)  # the floor z = 0.12 m
+
+
+@pytest.mark.parametrize("k", [3000.0, 5000.0])
+def test_the_tuned_delta_law_renders_the_chai3d_presets_and_the_default_law_does_not(k):
+    """examples/delta/delta_wall_3000.toml (`haptic tune --target 3000 --robust` on the delta: no
+    inertia feed-forward, K_p = 1.5, K_i = 15 1/s) at the CHAI3D presets 3000 and 5000 N/m: the
+    linearised loop that runs is stable (and stays so with the hand's grip /4), and the
+    nonlinear coupled run with every imperfection (Coulomb friction, quantised encoders, noise,
+    the current limit), the hand pressed 2 mm into the wall, settles; the paper's default law
+    (predicted unstable there) keeps bouncing on the wall."""
+    from haptic_pin.simulation import simulate
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.stability.predictive import predict, still_session
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    tuned = load_config(ROOT / "examples" / "delta" / "delta_wall_3000.toml").replace({"environment": {"stiffness": k}})
+    default = load_config(SIM).replace({"control": "closed", "environment": {"stiffness": k}})
+    pose = predict(default, mech, refine=False).operating_point.pose
+    light = {"hand": {"stiffness": [75.0] * 3, "damping": [1.0] * 3}}
+    assert predict(tuned, mech, pose, refine=False).stable
+    assert predict(tuned.replace(light), mech, pose, refine=False).stable
+    assert not predict(default, mech, pose, refine=False).stable
+    swing = {}
+    for name, config in (("tuned", tuned), ("default", default)):
+        loop = simulate(config, mech, still_session(config, pose, -0.002, 2.0, task=mech.task)).loops["closed_loop"]
+        assert loop.diverged_at is None
+        swing[name] = np.ptp(loop.f_user[-500:, 2])  # the force on the hand along the normal, last 0.5 s [N]
+    assert swing["tuned"] < 0.2 * swing["default"]
+
+
+def test_tune_cli_on_the_delta_without_a_config_is_a_one_line_error():
+    result, _ = _cli("tune", "--loops", str(DELTA), "--target", "3000", "--json")
+    assert result.exit_code == 1 and "--config" in result.output and len(result.output.strip().splitlines()) == 1

@@ -12,8 +12,6 @@ import numpy as np
 
 from .._json import to_json
 from ..resultdir import ResultFolder
-from ..session import CSV_COLUMNS
-from .metrics import AXES
 
 __all__ = ["PATTERNS", "summary_json", "write_results"]
 
@@ -27,10 +25,10 @@ def summary_json(result) -> str:
 
 
 def _loop_table(result, loop, joints) -> tuple[list[str], np.ndarray]:
-    columns = list(CSV_COLUMNS)
+    columns = ["t", *result.task.axes]  # (the paper's: the session file's t, x, y, rx, ry, rz)
     columns += [f"q_{j}" for j in joints]
     for prefix in ("f_des", "f_user", "f_sensor", "error"):
-        columns += [f"{prefix}_{a}" for a in AXES]
+        columns += [f"{prefix}_{a}" for a in result.task.wrench_axes]
     columns += [f"tau_{j}" for j in joints] + ["saturated"]
     data = np.column_stack(
         (
@@ -105,9 +103,9 @@ def _figures(result, folder: Path, joints) -> None:
     plot_desired_forces(result).savefig(folder / "fig07_desired_forces.png", dpi=110)
     for name, figure, file in (("open_loop", "8", "fig08"), ("closed_loop", "10", "fig10")):
         if name in result.loops:
-            fig = plot_force_errors(result.loops[name], result.time, figure)
+            fig = plot_force_errors(result.loops[name], result.time, figure, result.task)
             fig.savefig(folder / f"{file}_{name}_errors.png", dpi=110)
     for name, loop in result.loops.items():
         if loop.passivity is not None:
-            plot_passivity(loop, result.time).savefig(folder / f"fig11_{name}_passivity.png", dpi=110)
+            plot_passivity(loop, result.time, result.task).savefig(folder / f"fig11_{name}_passivity.png", dpi=110)
     plt.close("all")
