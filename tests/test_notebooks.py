@@ -13,7 +13,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("
 
 def test_the_notebooks_exist_numbered_in_order():
     names = [p.name for p in NOTEBOOKS]
-    for expected in ("01_mechanism", "02_force_control", "03_stability", "04_design", "06_identification"):
+    for expected in ("01_mechanism", "02_force_control", "03_stability", "04_design", "06_identification", "07_delta"):
         assert f"{expected}.ipynb" in names
     numbers = [int(n[:2]) for n in names]
     assert numbers == sorted(set(numbers))  # one notebook per number, in order
