@@ -12,6 +12,7 @@ import numpy as np
 
 from .._json import to_json
 from ..resultdir import ResultFolder
+from ..session import CSV_COLUMNS
 
 __all__ = ["PATTERNS", "summary_json", "write_results"]
 
@@ -25,7 +26,7 @@ def summary_json(result) -> str:
 
 
 def _loop_table(result, loop, joints) -> tuple[list[str], np.ndarray]:
-    columns = ["t", *result.task.axes]  # (the paper's: the session file's t, x, y, rx, ry, rz)
+    columns = list(CSV_COLUMNS) if result.task.is_paper else ["t", *result.task.axes]  # (a session file's)
     columns += [f"q_{j}" for j in joints]
     for prefix in ("f_des", "f_user", "f_sensor", "error"):
         columns += [f"{prefix}_{a}" for a in result.task.wrench_axes]
