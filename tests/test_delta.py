@@ -382,3 +382,22 @@ def test_the_tuned_delta_law_renders_the_chai3d_presets_and_the_default_law_does
 def test_tune_cli_on_the_delta_without_a_config_is_a_one_line_error():
     result, _ = _cli("tune", "--loops", str(DELTA), "--target", "3000", "--json")
     assert result.exit_code == 1 and "--config" in result.output and len(result.output.strip().splitlines()) == 1
+
+
+def test_tune_cli_on_the_delta_writes_a_law_that_renders_the_falcon_preset(tmp_path):
+    """`haptic tune --loops delta --config delta_sim --target 3000 --json --out`: the written
+    config's margin re-derived by a fresh analysis (the equilibrium refined), its header naming
+    the mechanism, and the ranking's force errors on the delta's rows fx, fy, fz."""
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.stability.predictive import predict
+
+    out = tmp_path / "wall.toml"
+    result, data = _cli("tune", "--loops", str(DELTA), "--config", str(SIM), "--target", "3000",
+                        "--duration", "0.5", "--out", str(out), "--json")
+    assert result.exit_code == 0, result.output
+    assert f"--loops {DELTA}" in out.read_text().splitlines()[0]
+    assert set(data["candidate"]["errors"]["coupled"]) >= {"fx_rms", "fy_rms", "fz_rms"}
+    config = load_config(out)
+    assert config.environment.type == "wall" and config.environment.stiffness == 3000.0
+    p = predict(config, Mechanism.from_urdf(None, loops=DELTA))
+    assert p.stable and (p.k_max_sampled is None or p.k_max_sampled >= 1.25 * 3000.0)
