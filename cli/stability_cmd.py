@@ -191,7 +191,10 @@ _help = {
     help="Z-width: top of the virtual damping range [N s/m].",
 )
 @click.option(
-    "--workspace", is_flag=True, help="Loop that runs: k_max over the planar workspace; writes stiffness_map.png/.npz."
+    "--workspace",
+    is_flag=True,
+    help="Loop that runs: k_max over the workspace's plane (the paper's path, or along a wall); writes "
+    "stiffness_map.png/.npz.",
 )
 @click.option(
     "--grid", type=click.IntRange(2, 50), default=10, show_default=True, help="--workspace: grid points per axis."
@@ -398,10 +401,10 @@ def _loop_that_runs(config_file, mech, pose, model, out, force, files, as_json, 
             f"task {', '.join(mech.task.axes)} (e.g. examples/delta/delta_sim.toml)"
         )
     config = _loop_config(config_file, o).for_joints(mech.independent_joints).for_task(mech.task)
-    if o["workspace"] and (config.environment.type != "urethra" or not mech.task.is_paper):
+    if o["workspace"] and config.environment.type not in ("urethra", "wall"):
         raise ConfigError(
-            f"--workspace maps k_max along the paper's urethra path over the five-bar plane: paper-only (here a "
-            f"{config.environment.type} on the task {', '.join(mech.task.axes)}); --zwidth and --pose work on any task"
+            f"--workspace maps k_max along the paper's urethra path or over a wall; not a {config.environment.type} "
+            "(--zwidth and --pose work on any environment)"
         )
     k_range = (0.0 if o["k_min"] is None else o["k_min"], 2e4 if o["k_max"] is None else o["k_max"])
     folder = result_folder(out, force, "stability", _LOOP_FILES) if files else None
@@ -466,7 +469,8 @@ def _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o):
         data["zwidth"] = z.to_dict()
     if o["workspace"]:
         m = predictive.stiffness_map(config, mech, o["grid"], o["grid"], k_range=k_range)
-        data["workspace"] = {"x": m.xs, "y": m.ys, "k_max": m.k_max, "minimum": m.minimum}
+        data["workspace"] = {"x": m.xs, "y": m.ys, "coordinates": list(m.coordinates), "k_max": m.k_max,
+                             "minimum": m.minimum}
     if folder is not None:
         with folder.writing() as staging:
             _loop_figures(staging, prediction, reduced, b, k_range, z, m, model == "reduced", mech.task)
@@ -532,7 +536,8 @@ def _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o):
         )
     if m is not None:
         lines.append(
-            f"workspace ({len(m.xs)} x {len(m.ys)} poses): the stiffest wall stable everywhere {m.minimum:.5g} N/m"
+            f"workspace ({len(m.xs)} x {len(m.ys)} poses over {', '.join(m.coordinates)}): the stiffest wall stable "
+            f"everywhere {m.minimum:.5g} N/m"
         )
     lines.append(
         "(the paper's readings: haptic stability --model paper|physical; they leave out this law's "

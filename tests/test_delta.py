@@ -238,7 +238,6 @@ def test_stability_cli_on_the_delta_agrees_with_its_1dof_reduction_and_zwidth():
 
 
 @pytest.mark.parametrize("args, code, words", [
-    (["--workspace"], 1, "paper-only"),
     (["--pose", "0,0,0.14,0,0"], 2, "3 task coordinates"),
     (["--amplitude", "-1"], 2, ""),
 ])
@@ -253,13 +252,27 @@ def test_stability_cli_on_the_delta_without_a_config_names_what_is_missing():
     assert result.exit_code == 1 and "--config" in result.output and len(result.output.strip().splitlines()) == 1
 
 
-def test_paper_only_library_calls_on_the_delta_raise_config_errors():
+def test_stiffness_map_over_the_delta_wall_against_the_1dof_reduction():
+    """`--workspace` on the delta's floor: k_max at each corner of the x, y grid (the tool 1 mm
+    into the wall there) against the 1-dof reduction along the wall's normal at that pose (a
+    second derivation); a sphere has no map (one-line error)."""
     from haptic_pin import ConfigError
     from haptic_pin.simulation.config import load_config
     from haptic_pin.stability.predictive import stiffness_map
+    from haptic_pin.stability.reduced import reduced_loop
 
-    with pytest.raises(ConfigError, match="urethra path"):
-        stiffness_map(load_config(SIM), Mechanism.from_urdf(None, loops=DELTA), 2, 2)
+    result, data = _cli("stability", "--loops", str(DELTA), "--config", str(SIM), "--workspace", "--grid", "2",
+                        "--json")
+    assert result.exit_code == 0, result.output
+    ws = data["workspace"]
+    assert ws["coordinates"] == ["x", "y"] and ws["minimum"] == min(min(row) for row in ws["k_max"])
+    mech, config = Mechanism.from_urdf(None, loops=DELTA), load_config(SIM)
+    for i, y in enumerate(ws["y"]):
+        for j, x in enumerate(ws["x"]):
+            reduced = reduced_loop(config, mech, [x, y, 0.119]).k_max_sampled(b=0.0, k_hi=2e4)
+            assert ws["k_max"][i][j] == pytest.approx(reduced, rel=0.05)
+    with pytest.raises(ConfigError, match="not a sphere"):
+        stiffness_map(config.replace({"environment": {"type": "sphere"}}), mech, 2, 2)
 
 
 def test_still_session_moves_the_hand_along_the_walls_normal():

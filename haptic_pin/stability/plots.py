@@ -171,7 +171,8 @@ def plot_zwidth(z, b_configured: float | None = None, paper=((331.0, "soft tissu
 
 
 def plot_stiffness_map(m, axes_names=("fx", "fy", "tx", "ty", "tz")):
-    """k_max over the planar workspace (the loop that runs), its minimum marked."""
+    """k_max over a plane of the workspace (the loop that runs; ``m.coordinates`` name the grid's
+    axes), its minimum marked."""
     fig, ax = plt.subplots(figsize=(6.5, 5))
     mesh = ax.pcolormesh(m.xs, m.ys, m.k_max, cmap="viridis", shading="auto")
     fig.colorbar(mesh, ax=ax, label="k_max [N/m]")
@@ -179,8 +180,9 @@ def plot_stiffness_map(m, axes_names=("fx", "fy", "tx", "ty", "tz")):
     ax.plot(m.xs[j], m.ys[i], marker="v", color="w", mec="k", ms=10, ls="none",
             label=f"minimum {m.minimum:.0f} N/m: renderable everywhere")
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m] (world)")
-    ax.set_ylabel("y [m] (world)")
+    names = getattr(m, "coordinates", ("x", "y"))
+    ax.set_xlabel(f"{names[0]} [m] (world)")
+    ax.set_ylabel(f"{names[1]} [m] (world)")
     ax.set_title("Stiffest stable wall over the workspace")
     ax.legend(fontsize=8, loc="lower left")
     fig.tight_layout()
