@@ -163,14 +163,16 @@ def plot_zwidth(z, b_configured: float | None = None, paper=((331.0, "soft tissu
     ax.set_ylim(0, top)
     ax.set_xlabel("virtual damping b [N s/m]")
     ax.set_ylabel("virtual stiffness k [N/m]")
-    ax.set_title(f"Z-width at T = {z.period:g} s (pose x = {z.pose[0]:.3f}, y = {z.pose[1]:.3f} m)")
+    where = ", ".join(f"{name} = {x:.3f}" for name, x in zip(("x", "y", "z"), z.pose[: 3 if len(z.pose) == 3 else 2]))
+    ax.set_title(f"Z-width at T = {z.period:g} s (pose {where} m)")
     ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return fig
 
 
 def plot_stiffness_map(m, axes_names=("fx", "fy", "tx", "ty", "tz")):
-    """k_max over the planar workspace (the loop that runs), its minimum marked."""
+    """k_max over a plane of the workspace (the loop that runs; ``m.coordinates`` name the grid's
+    axes), its minimum marked."""
     fig, ax = plt.subplots(figsize=(6.5, 5))
     mesh = ax.pcolormesh(m.xs, m.ys, m.k_max, cmap="viridis", shading="auto")
     fig.colorbar(mesh, ax=ax, label="k_max [N/m]")
@@ -178,18 +180,20 @@ def plot_stiffness_map(m, axes_names=("fx", "fy", "tx", "ty", "tz")):
     ax.plot(m.xs[j], m.ys[i], marker="v", color="w", mec="k", ms=10, ls="none",
             label=f"minimum {m.minimum:.0f} N/m: renderable everywhere")
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m] (world)")
-    ax.set_ylabel("y [m] (world)")
+    names = getattr(m, "coordinates", ("x", "y"))
+    ax.set_xlabel(f"{names[0]} [m] (world)")
+    ax.set_ylabel(f"{names[1]} [m] (world)")
     ax.set_title("Stiffest stable wall over the workspace")
     ax.legend(fontsize=8, loc="lower left")
     fig.tight_layout()
     return fig
 
 
-def plot_loop_sweep(ks, radius_five, radius_reduced, k_max, k_configured):
-    """Spectral radius over k of the five-dof map and of its 1-dof reduction."""
+def plot_loop_sweep(ks, radius_five, radius_reduced, k_max, k_configured, label="five-dof loop that runs"):
+    """Spectral radius over k of the loop that runs (every dof; ``label`` names it) and of its
+    1-dof reduction."""
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(ks, radius_five, label="five-dof loop that runs", color="#0072b2")
+    ax.plot(ks, radius_five, label=label, color="#0072b2")
     ax.plot(ks, radius_reduced, label="1-dof reduction", color="#d55e00", ls="--")
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
     if k_max is not None:

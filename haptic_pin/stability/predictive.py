@@ -734,22 +734,49 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     return StabilityPrediction(k_conf, radius < 1.0, radius, k_max, mode, (k_lo, k_hi), point, lin)
 
 
-def still_session(config, pose, offset: float = 0.001, duration: float = 2.0):
-    """A session in which the hand holds still at ``pose`` moved ``offset`` [m] along the path's
-    normal (into the tissue): the nonlinear check of a prediction (the tool starts there, the
-    tissue pushes it back, and the transient shows whether the loop decays or grows).
+def still_session(config, pose, offset: float = 0.001, duration: float = 2.0, task=None):
+    """A session in which the hand holds still at ``pose`` moved ``offset`` [m] along the
+    environment's normal there (:meth:`contact_normal`: the path's normal for the urethra, the
+    outward normal of a wall or sphere, so a negative offset presses into those): the nonlinear
+    check of a prediction (the tool starts there, the environment pushes it back, and the
+    transient shows whether the loop decays or grows).
+
+    Args:
+        pose: task pose, shape (n_task,). task: the device's task (default: the paper's).
 
     Returns:
         :class:`~haptic_pin.session.Session` at the config's rate.
     """
     from ..session import Session
+    from ..taskspace import PAPER_TASK
 
+    task = task or PAPER_TASK
     pose = np.array(pose, dtype=float)
-    path = config.environment.path
-    _, s = path.closest(pose[:2])
-    pose[:2] += offset * path.normal_at(s)
+    env = config.environment.for_task(task)
+    pose[task.translation] += offset * (task.translation_axes @ env.contact_normal(_pose_point(task, pose)))
     time = np.arange(int(round(duration * config.rate)) + 1) / config.rate
     return Session(time, np.tile(pose, (len(time), 1)), f"still hand {offset * 1e3:g} mm off the path")
+
+
+def _pose_point(task, pose) -> np.ndarray:
+    """The tool point in world [m] (3,) of a task pose (n_task,) from its translation rows (least
+    squares when they do not span world; the paper's x, y give [x, y, 0])."""
+    axes = task.translation_axes
+    coordinates = np.asarray(pose, dtype=float)[task.translation]
+    if np.array_equal(axes @ axes.T, np.eye(len(axes))):  # orthonormal rows: the projection
+        return axes.T @ coordinates
+    return np.linalg.lstsq(axes, coordinates, rcond=None)[0]
+
+
+def _swing_row(config, mech, point) -> np.ndarray:
+    """The tool's swing along the environment's normal at the operating point per joint motion,
+    e . (J dq) [m per rad], shape (n_ind,): e the normal (world) on the task's translation rows
+    (the path's normal in x, y for the paper's device; a wall's or sphere's normal)."""
+    task = mech.task
+    normal = config.environment.for_task(task).contact_normal(_pose_point(task, point.pose))
+    e = np.zeros(task.n)
+    e[task.translation] = task.translation_axes @ normal
+    return e @ mech.state(point.q_ind, np.zeros(mech.n_ind)).jacobian
 
 
 def k_max_config(config, **kwargs) -> float | None:
@@ -883,9 +910,10 @@ def _nan_none(x):
 # ---------------------------------------------------------------------------- workspace map
 @dataclass(frozen=True)
 class StiffnessMap:
-    """k_max [N/m] over the planar workspace, shape (ny, nx) (NaN where the pose cannot be
+    """k_max [N/m] over a plane of the workspace, shape (ny, nx) (NaN where the pose cannot be
     analysed; k_range[1] where stable to the top), the unstable mode's frequency [Hz] and axis
-    index (into AXES; -1 when none) there; ``xs``, ``ys`` [m]."""
+    index (into ``wrench_axes``; -1 when none) there; ``xs``, ``ys`` [m] the grid's coordinates,
+    named ``coordinates`` (the task rows: x, y for the paper's plane, the two rows along a wall)."""
 
     xs: np.ndarray
     ys: np.ndarray
@@ -893,6 +921,8 @@ class StiffnessMap:
     frequency: np.ndarray
     axis: np.ndarray
     k_range: tuple
+    coordinates: tuple = ("x", "y")
+    wrench_axes: tuple = AXES
 
     @property
     def minimum(self) -> float:
@@ -902,18 +932,82 @@ class StiffnessMap:
 
 def stiffness_map(config, mech=None, nx: int = 10, ny: int = 10, margin: float = 0.0,
                   k_range=(0.0, 20000.0), progress=None) -> StiffnessMap:
-    """k_max over the planar workspace grid of ``haptic model`` (the declared square, ``margin``
-    [m] wider): at each point the tool's X' along the path's direction there, and the tissue's
-    wall through the point (the path moved so that its closest point is the point: the same
-    normal, no static force).
+    """k_max over a plane of the workspace grid of ``haptic model`` (the declared workspace,
+    ``margin`` [m] wider).
+
+    The paper's urethra path: over the five-bar plane, at each point the tool's X' along the
+    path's direction there, and the tissue's wall through the point (the path moved so that its
+    closest point is the point: the same normal, no static force). A wall whose normal is one of
+    the task's three translation rows (the delta's floor): over the other two rows, the tool
+    1 mm into the wall at each point (the wall as configured).
 
     Args:
         progress: optional callable(1) after each pose.
+
+    Raises:
+        ConfigError: another environment (a sphere, a wall across the task's rows), or the
+            urethra path on another task than the paper's.
     """
-    from ..design import _declared_workspace
     from ..mechanism import Mechanism
 
     mech = mech or Mechanism.default()
+    if config.environment.type == "wall":
+        return _wall_map(config, mech, nx, ny, margin, k_range, progress)
+    if config.environment.type != "urethra" or not mech.task.is_paper:
+        raise ConfigError(
+            f"the stiffness map covers the paper's urethra path on its five task rows or a wall along a task row; "
+            f"not a {config.environment.type} on the task {', '.join(mech.task.axes)} (use zwidth or predict at "
+            "given poses)", "workspace")
+    return _path_map(config, mech, nx, ny, margin, k_range, progress)
+
+
+def _map_point(config, mech, pose, k_range, k_max, freq, axis, i, j) -> None:
+    """One grid point of a :class:`StiffnessMap` (left NaN when the pose cannot be analysed)."""
+    try:
+        p = predict(config, mech, pose, k_range, refine=False)
+    except (LinearisationError, LoopClosureError, WorkspaceError):
+        return
+    k_max[i, j] = k_range[1] if p.k_max_sampled is None else p.k_max_sampled
+    if p.unstable_mode is not None:
+        freq[i, j] = p.unstable_mode["frequency"]
+        names = mech.task.wrench_axes
+        axis[i, j] = names.index(p.unstable_mode["axis"]) if p.unstable_mode["axis"] else -1
+
+
+def _wall_map(config, mech, nx, ny, margin, k_range, progress) -> StiffnessMap:
+    from ..design import _declared_workspace
+
+    task = mech.task
+    env = config.environment.for_task(task)
+    normal = np.asarray(env.normal, dtype=float) / np.linalg.norm(env.normal)
+    axes = task.translation_axes
+    along = np.abs(axes @ normal)
+    if len(axes) != 3 or not np.isclose(along.max(), 1.0, atol=1e-12):
+        raise ConfigError(
+            f"the stiffness map of a wall needs three translation rows, one along the wall's normal; the task "
+            f"{', '.join(task.axes)} with normal {np.round(normal, 4).tolist()} has not", "workspace")
+    k_n = int(np.argmax(along))
+    a, b = (k for k in range(3) if k != k_n)
+    centre, size = _declared_workspace(mech)
+    xs = np.linspace(centre[a] - size[a] / 2 - margin, centre[a] + size[a] / 2 + margin, nx)
+    ys = np.linspace(centre[b] - size[b] / 2 - margin, centre[b] + size[b] / 2 + margin, ny)
+    k_max, freq, axis = np.full((ny, nx), np.nan), np.full((ny, nx), np.nan), np.full((ny, nx), -1)
+    inside = axes[k_n] @ (np.asarray(env.point, dtype=float) - 1e-3 * normal)  # the row's coordinate 1 mm in
+    rows = task.translation
+    for i, y in enumerate(ys):
+        for j, x in enumerate(xs):
+            pose = np.zeros(task.n)
+            pose[rows[a]], pose[rows[b]], pose[rows[k_n]] = x, y, inside
+            _map_point(config, mech, pose, k_range, k_max, freq, axis, i, j)
+            if progress is not None:
+                progress(1)
+    return StiffnessMap(xs, ys, k_max, freq, axis, tuple(k_range), (task.axes[rows[a]], task.axes[rows[b]]),
+                        task.wrench_axes)
+
+
+def _path_map(config, mech, nx, ny, margin, k_range, progress) -> StiffnessMap:
+    from ..design import _declared_workspace
+
     (cx, cy), (sx, sy) = _declared_workspace(mech)
     xs = np.linspace(cx - sx / 2 - margin, cx + sx / 2 + margin, nx)
     ys = np.linspace(cy - sy / 2 - margin, cy + sy / 2 + margin, ny)
@@ -929,15 +1023,7 @@ def stiffness_map(config, mech=None, nx: int = 10, ny: int = 10, margin: float =
             env = dataclasses.replace(config.environment, path=moved)
             local = dataclasses.replace(config, environment=env)
             pose = [x, y, 0.0, 0.0, float(path.tangent_angle(s))]
-            try:
-                p = predict(local, mech, pose, k_range, refine=False)
-            except (LinearisationError, LoopClosureError, WorkspaceError):
-                pass
-            else:
-                k_max[i, j] = k_range[1] if p.k_max_sampled is None else p.k_max_sampled
-                if p.unstable_mode is not None:
-                    freq[i, j] = p.unstable_mode["frequency"]
-                    axis[i, j] = AXES.index(p.unstable_mode["axis"]) if p.unstable_mode["axis"] else -1
+            _map_point(local, mech, pose, k_range, k_max, freq, axis, i, j)
             if progress is not None:
                 progress(1)
     return StiffnessMap(xs, ys, k_max, freq, axis, tuple(k_range))
@@ -991,7 +1077,8 @@ def coulomb_equivalent_damping(coulomb: np.ndarray, friction_velocity: float, ve
 def predict_with_coulomb(config, amplitude: float, mech=None, pose=None, k_range=(0.0, 20000.0),
                          iterations: int = 10) -> dict:
     """k_max [N/m] of the loop that runs with its Coulomb friction, for an oscillation of
-    ``amplitude`` [m] of the tool along the path's normal (describing-function analysis).
+    ``amplitude`` [m] of the tool along the environment's normal (the path's, a wall's; a
+    describing-function analysis).
 
     The small-signal loop has no Coulomb friction (:func:`predict`); here each joint's Coulomb
     friction is replaced by its describing function at the joint velocity amplitude that the
@@ -1035,16 +1122,12 @@ def predict_with_coulomb(config, amplitude: float, mech=None, pose=None, k_range
 
 
 def _mode_shape(lin: LinearisedLoop, k: float, mech, point: OperatingPoint, config) -> np.ndarray:
-    """The least stable mode's joint velocity amplitudes per metre of tool swing along the path's
-    normal [rad/s per m], shape (n_ind,)."""
+    """The least stable mode's joint velocity amplitudes per metre of tool swing along the
+    environment's normal [rad/s per m], shape (n_ind,)."""
     w, vec = np.linalg.eig(lin.matrix(k))
     v = vec[:, int(np.argmax(np.abs(w)))]
     n = mech.n_ind
-    jac = mech.state(point.q_ind, np.zeros(n)).jacobian
-    path = config.environment.path
-    _, s = path.closest(point.pose[:2])
-    normal = path.normal_at(s)
-    swing = abs(normal @ (jac[:2] @ v[:n]))
+    swing = abs(_swing_row(config, mech, point) @ v[:n])
     return v[n : 2 * n] / max(swing, 1e-300)
 
 
@@ -1052,39 +1135,33 @@ def mode_response(config, k: float, amplitude: float, duration: float = 2.0, mec
     """The nonlinear check of :func:`predict_with_coulomb`: the simulated coupled loop with every
     imperfection of ``config`` (Coulomb friction, quantised encoders, sensor noise, current limit)
     at the translational stiffness ``k`` [N/m], started at the equilibrium plus the least stable
-    mode of the small-signal loop scaled to a tool swing of ``amplitude`` [m] along the path's
-    normal, the hand holding still.
+    mode of the small-signal loop scaled to a tool swing of ``amplitude`` [m] along the
+    environment's normal (the path's, a wall's), the hand holding still.
 
     Returns:
         (time [s] shape (N,), the tool's swing along the normal from the equilibrium [m] shape (N,)),
         NaN after the run left the workspace.
     """
     from ..mechanism import Mechanism
-    from ..simulation.coupled import HandReference
     from ..simulation.device import ForceSensor, JointEstimator
 
     mech = mech or Mechanism.default()
-    stiffness = [k, k] + list(config.environment.stiffness[2:])
-    cfg = config.replace({"environment": {"stiffness": stiffness}})
+    cfg = _with_stiffness(config, k)
     lin, point = linearise(cfg, mech, pose)
     w, vec = np.linalg.eig(lin.A0)
     v = vec[:, int(np.argmax(np.abs(w)))]
     n = mech.n_ind
-    jac = mech.state(point.q_ind, np.zeros(n)).jacobian
-    path = cfg.environment.path
-    _, s = path.closest(point.pose[:2])
-    normal = path.normal_at(s)
-    row = normal @ jac[:2]
+    row = _swing_row(cfg, mech, point)
     v = v * (amplitude / abs(row @ v[:n]))  # a swing of ``amplitude`` at the tool
     v = v * np.exp(-1j * np.angle(row @ v[:n]))  # starting at its extreme: a real displacement
-    loop, _ = _build_loop(cfg.replace({"sensor": {}}), mech, k, float(cfg.environment.damping[0]), None)
+    loop, _ = _build_loop(cfg.replace({"sensor": {}}), mech, k, cfg.environment.translational_gains()[1], None)
     loop.estimator = JointEstimator(cfg.encoder, loop.drives.ratio, loop.period)  # quantised, as simulated
     loop.sensor = ForceSensor(cfg.sensor, loop.period, np.random.default_rng(seed))  # with its noise
     from ..simulation.device import Drives
 
     loop.drives = Drives(mech.actuators, cfg.device)  # Coulomb friction and the current limit
     position, rotation = mech.tool_pose(point.q_ind)
-    reference = HandReference.still(position[:2].copy(), rotation.copy())
+    reference = _still_reference(mech, position, rotation)
     loop.set_state_vector(lin.x_eq + v.real)
     steps = int(round(duration / loop.period))
     swing = np.full(steps, np.nan)
