@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+DELTA = HERE.parent / "examples" / "delta"
 RUNS = [
     ["simulate", "--out", str(HERE / "figures" / "simulate"), "--force"],
     ["stability", "--model", "physical", "--kp", "20", "--out", str(HERE / "figures" / "stability"), "--force"],
@@ -23,6 +24,12 @@ RUNS = [
      "--force"],
     ["stability", "--config", str(HERE / "bone.toml"), "--zwidth", "--k-max", "8000", "--out",
      str(HERE / "figures" / "loop-tuned"), "--force"],
+    ["simulate", "--config", str(HERE / "bone_passive_light.toml"), "--out", str(HERE / "figures" / "passivity"),
+     "--force"],
+    ["stability", "--loops", str(DELTA / "delta.toml"), "--config", str(DELTA / "delta_sim.toml"), "--zwidth",
+     "--k-max", "8000", "--out", str(HERE / "figures" / "delta"), "--force"],
+    ["simulate", "--loops", str(DELTA / "delta.toml"), "--config", str(DELTA / "delta_wall_3000.toml"), "--out",
+     str(HERE / "figures" / "delta-simulate"), "--force"],
 ]
 
 
