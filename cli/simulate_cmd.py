@@ -170,6 +170,12 @@ def simulate_cmd(
             click.echo("note: coupled mode: the identified Coulomb friction is not compensated", err=True)
         compensation = identified.compensation(coulomb=coulomb)
         extra = {"controller_mech": identified.mechanism(mech), "torque_compensation": compensation}
+    elif config.controller.bias_cutoff and config.control in ("closed", "both"):
+        click.echo(
+            "Warning: controller.bias_cutoff trusts the law's model below its cut-off, and without --model that is "
+            "the CAD model: the closed loop's mean error becomes the open-loop law's",
+            err=True,
+        )
     # the destination is checked (and its staging folder made) before the run is computed
     folder = None if (as_json and out is None) else result_folder(out, force, "simulate", PATTERNS)
     with folder if folder is not None else contextlib.nullcontext():

@@ -90,6 +90,14 @@ class PIDGains:
     observer_jerk: float = 1e3
     """Inertia "observer": the filter's jerk standard deviation [rad/s^3] (its bandwidth: ~20 Hz at
     the five-bar's resolution; higher: less lag, more quantisation noise)."""
+    bias_cutoff: float = 0.0
+    """[Hz] Closed loop: estimate the force sensor's bias against the law's own model and take it
+    off the reading; 0: off. The estimate is the slow part (a first-order low-pass at this
+    cut-off) of the reading minus the wrench the model says the device rendered (the last tick's
+    F_in; not updated while a drive saturates). Below the cut-off the loop is then as accurate as
+    the model -- use it with an identified model (``haptic simulate --model``): the integral can
+    only drive the *reading* to F_des, and a reading's bias is an error no sensor-based law sees;
+    above it the sensor rules as before."""
 
     def __post_init__(self):
         from .exceptions import ConfigError
@@ -97,6 +105,9 @@ class PIDGains:
         if self.inertia not in INERTIA:
             raise ConfigError(f"controller.inertia must be one of {', '.join(INERTIA)}, got {self.inertia!r}",
                               "controller.inertia")
+        if not (np.isfinite(self.bias_cutoff) and self.bias_cutoff >= 0):
+            raise ConfigError(f"controller.bias_cutoff must be a finite number >= 0 Hz, got {self.bias_cutoff}",
+                              "controller.bias_cutoff")
         if not (np.isfinite(self.rotation_scale) and self.rotation_scale >= 0):
             raise ConfigError(f"controller.rotation_scale must be a finite number >= 0, got {self.rotation_scale}",
                               "controller.rotation_scale")
@@ -285,6 +296,9 @@ class ClosedLoopController(OpenLoopController):
         super().reset()
         self.integral = np.zeros(len(self.limit))
         self.previous_error = None
+        self.bias = np.zeros(len(self.limit))
+        """The sensor bias estimate [N, N m] (``bias_cutoff``; zero when off)."""
+        self._last_f_in = None
 
     def memory(self) -> dict:
         """{"integral": K_i integral(F_err) [N, N m] (5,)} when K_i != 0, and {"previous_error":
@@ -296,6 +310,9 @@ class ClosedLoopController(OpenLoopController):
             out["previous_error"] = (
                 np.zeros(len(self.limit)) if self.previous_error is None else self.previous_error.copy()
             )
+        if self.gains.bias_cutoff:
+            out["sensor_bias"] = self.bias.copy()
+            out["last_f_in"] = np.zeros(len(self.limit)) if self._last_f_in is None else self._last_f_in.copy()
         return out
 
     def set_memory(self, memory: dict) -> None:
@@ -304,11 +321,19 @@ class ClosedLoopController(OpenLoopController):
             self.integral = np.array(memory["integral"], dtype=float)
         if "previous_error" in memory:
             self.previous_error = np.array(memory["previous_error"], dtype=float)
+        if "sensor_bias" in memory:
+            self.bias = np.array(memory["sensor_bias"], dtype=float)
+            self._last_f_in = np.array(memory["last_f_in"], dtype=float)
 
     def force_command(self, f_des, f_sensor, saturated, period, f_des_of_reading=None):
         """F_in of Eq. 12, shape (5,); the error is F_des - F_sen with F_des of the reading's
         instant (``f_des_of_reading``, default F_des now)."""
         g = self.gains
+        if g.bias_cutoff:
+            if self._last_f_in is not None and not saturated:
+                smoothing = 1.0 - np.exp(-2.0 * np.pi * g.bias_cutoff * period)
+                self.bias = self.bias + smoothing * ((f_sensor - self._last_f_in) - self.bias)
+            f_sensor = f_sensor - self.bias
         error = (f_des if f_des_of_reading is None else f_des_of_reading) - f_sensor
         if not (g.anti_windup and saturated):
             self.integral = np.minimum(np.maximum(self.integral + self._ki * period * error, -self.limit), self.limit)
@@ -317,6 +342,8 @@ class ClosedLoopController(OpenLoopController):
             previous = error if self.previous_error is None else self.previous_error
             f_in = f_in + self._kd * (error - previous) / period
         self.previous_error = error
+        if g.bias_cutoff:
+            self._last_f_in = f_in
         return f_in
 
 

@@ -10,7 +10,8 @@ from haptic_pin import ConfigError, Mechanism
 from haptic_pin.control import LAWS, ClosedLoopController, OpenLoopController, PIDGains, make_law
 from haptic_pin.environment import VirtualEnvironment
 from haptic_pin.passivity import PassivityConfig, PassivityLayer
-from haptic_pin.taskspace import TASK_AXES
+from haptic_pin.environment import FULL_SCALE
+from haptic_pin.taskspace import TASK_AXES, WRENCH_AXES as WRENCH
 from haptic_pin.simulation import SimulationConfig, simulate
 from haptic_pin.simulation.config import load_config
 from haptic_pin.stability.predictive import predict, still_session
@@ -185,3 +186,44 @@ def test_a_sample_of_delay_grows_at_the_predicted_rate_and_the_layer_holds_it(me
     # layer's damping on top of it may touch the current limit for a few samples)
     assert not layered_loop.saturated[100:].any() and layered.max() < 0.05 * alone.max()
     assert layered[-1] < 2 * layered[0]
+
+
+def test_sensor_bias_observer_converges_at_its_cut_off():
+    """An ideal device renders F_in exactly; the sensor reads it one tick later plus a constant
+    bias b: the estimate follows b as a first-order low-pass, error (1 - alpha)^n after n ticks,
+    alpha = 1 - exp(-2 pi f_c T), and the loop's error then sees the unbiased reading."""
+    mech = Mechanism.default()
+    law = ClosedLoopController(mech, VirtualEnvironment(), PIDGains(bias_cutoff=2.0), np.full(5, 4.5))
+    T, bias = 1e-3, np.array([0.02, -0.01, 1e-4, -2e-4, 3e-5])
+    f_des = np.array([1.0, -0.5, 0.01, 0.0, 0.001])
+    f_in = law.force_command(f_des, f_des + bias, False, T)  # first tick: nothing rendered yet
+    for n in range(1, 2001):
+        f_in = law.force_command(f_des, f_in + bias, False, T)
+        if n in (10, 500, 2000):
+            alpha = 1.0 - np.exp(-2 * np.pi * 2.0 * T)
+            np.testing.assert_allclose(law.bias, bias * (1 - (1 - alpha) ** n), rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(f_in, f_des, atol=1e-9)  # the integral had nothing left to correct
+
+
+def test_sensor_bias_observer_makes_the_loop_as_accurate_as_its_model(mech):
+    """Replay at 331 N/m, no inertia feed-forward. With an exact model and a biased sensor
+    (bias, noise and encoders on, nothing else), the observer takes the bias out: steady mean
+    below 0.03 % FS on every axis where the plain closed loop sits at minus the bias. With the
+    CAD model on the default device it does what it says, no better: the closed loop's mean
+    error becomes the open-loop law's (the model's) on x and y."""
+    exact = SimulationConfig().replace({
+        "control": "closed", "controller": {"inertia": "none", "bias_cutoff": 0.3},
+        "device": {"mass_scale": 1.0, "coulomb_friction": [0.0] * 5, "viscous_friction": [0.0] * 5,
+                   "torque_constant_scale": 1.0, "amplifier_gain_scale": 1.0},
+    })
+    bias = np.asarray(exact.sensor.bias) / FULL_SCALE * 100
+    observed = simulate(exact, mech).loops["closed_loop"].metrics
+    plain = simulate(exact.replace({"controller": {"bias_cutoff": 0.0}}), mech).loops["closed_loop"].metrics
+    for i, axis in enumerate(TASK_AXES):
+        name = WRENCH[i]
+        assert abs(observed[name]["steady_mean_percent_fs"]) < 0.03
+        assert plain[name]["steady_mean_percent_fs"] == pytest.approx(-bias[i], abs=0.03)
+    cad = simulate(SimulationConfig().replace({"controller": {"inertia": "none", "bias_cutoff": 0.3}}), mech)
+    for name in ("fx", "fy"):
+        open_mean = cad.loops["open_loop"].metrics[name]["steady_mean_percent_fs"]
+        assert cad.loops["closed_loop"].metrics[name]["steady_mean_percent_fs"] == pytest.approx(open_mean, rel=0.05)

@@ -86,6 +86,8 @@ def _unsupported_law(controller) -> str | None:
         return f"the law {type(controller).__name__}"
     if controller.passivity is not None:
         return "the passivity layer"
+    if getattr(controller.gains, "bias_cutoff", 0.0):
+        return "the sensor-bias observer"
     return None
 
 
