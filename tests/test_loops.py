@@ -31,6 +31,7 @@ MECHANISMS = {
     "two_loops": (DATA / "two_loops.urdf", DATA / "two_loops.yaml"),
     "spatial_7r": (None, DATA / "spatial_7r.toml"),
     "device": (None, ROOT / "urdf" / "fivebar_haptic.toml"),
+    "delta": (None, ROOT / "examples" / "delta" / "delta.toml"),  # three point loops, prismatic joints
 }
 FD_STEP = 1e-6  # central differences: truncation ~ h^2, rounding ~ 1e-16 / h
 FD_TOL = 1e-7  # relative to the largest entry
@@ -179,6 +180,11 @@ def mujoco_twin(mech):
     spec = mujoco.MjSpec.from_string(text)
     spec.option.gravity = mech.model.gravity.linear
     spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    # MuJoCo refuses massless moving bodies (the delta's universal-joint crosses, its platform's
+    # prismatic carriages): 1e-10 kg and 1e-14 kg m^2 on them (mjMINVAL 1e-15), ~1e-10 of the torques
+    for body in spec.bodies:
+        if body.mass < 1e-12:
+            body.mass, body.inertia, body.explicitinertial = 1e-10, [1e-14, 1e-14, 1e-14], True
     model = mech.model
     for joint in spec.joints:
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
