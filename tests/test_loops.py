@@ -181,10 +181,10 @@ def mujoco_twin(mech):
     spec.option.gravity = mech.model.gravity.linear
     spec.option.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
     # MuJoCo refuses massless moving bodies (the delta's universal-joint crosses, its platform's
-    # prismatic carriages): 1e-10 kg and 1e-14 kg m^2 on them (mjMINVAL 1e-15), ~1e-10 of the torques
+    # prismatic carriages): 1e-14 kg and 1e-14 kg m^2 on them (above mjMINVAL, 1e-15), ~1e-11 of the torques
     for body in spec.bodies:
         if body.mass < 1e-12:
-            body.mass, body.inertia, body.explicitinertial = 1e-10, [1e-14, 1e-14, 1e-14], True
+            body.mass, body.inertia, body.explicitinertial = 1e-14, [1e-14, 1e-14, 1e-14], True
     model = mech.model
     for joint in spec.joints:
         joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
