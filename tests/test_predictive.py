@@ -312,3 +312,24 @@ def test_the_reused_copy_gives_what_a_fresh_clone_gives(backend, monkeypatch):
     heavier = mech.with_mass_scale(1.1)  # another mechanism: its own copy
     monkeypatch.undo()
     assert P.config_stability(IDEAL, heavier) != first
+
+
+def test_the_session_pose_memo_gives_what_the_session_gives(mech):
+    """The analysis pose of a generated session is remembered by what generates it: the same
+    pose as a fresh session's, a new one when the seed changes, and the memo never hands out its
+    own array."""
+    from haptic_pin.simulation.runner import make_session
+    from haptic_pin.stability import predictive
+
+    predictive._SESSION_POSES.clear()
+    for seed in (0, 3):
+        config = SimulationConfig().replace({"mode": "coupled", "seed": seed})
+        session = make_session(config, mech.task)
+        k = config.environment.for_task(mech.task).analysis_index(session)
+        first = predictive.operating_point(config, mech).pose
+        second = predictive.operating_point(config.replace({"device": {"mass_scale": 1.2}}), mech).pose
+        np.testing.assert_array_equal(first, session.pose[k])
+        np.testing.assert_array_equal(second, session.pose[k])
+        first[0] += 1.0  # a caller's change does not reach the memo
+        np.testing.assert_array_equal(predictive.operating_point(config, mech).pose, session.pose[k])
+    assert len(predictive._SESSION_POSES) == 2

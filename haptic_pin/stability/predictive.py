@@ -235,6 +235,33 @@ def _build_loop(config, mech, k: float, b: float, substeps: int | None, own: boo
     return loop, env
 
 
+_SESSION_POSES: dict = {}  # generated sessions' analysis poses, by what generates them (a memo)
+
+
+def _session_pose(config, task) -> tuple[np.ndarray, str]:
+    """The session's analysis pose (see :func:`operating_point`) and where it comes from. A
+    generated session depends on its parameters alone, so its pose is remembered (a sweep's
+    points that differ in the device or the law share it: ~5 ms a point)."""
+    from ..simulation.runner import make_session
+
+    generated = config.session.file is None
+    key = (config.duration, config.rate, config.seed, repr(config.session), repr(config.environment), repr(task))
+    if generated and key in _SESSION_POSES:
+        pose, source = _SESSION_POSES[key]
+        return pose.copy(), source
+    session = make_session(config, task)
+    k = config.environment.for_task(task).analysis_index(session)
+    if k is None:
+        where = "10 mm into the path" if config.environment.type == "urethra" else "1 mm into the environment"
+        raise LinearisationError(f"the session never goes {where}: give a pose")
+    out = (np.array(session.pose[k], dtype=float), f"session sample at t = {session.time[k]:.3f} s")
+    if generated:
+        if len(_SESSION_POSES) >= 64:
+            _SESSION_POSES.pop(next(iter(_SESSION_POSES)))
+        _SESSION_POSES[key] = out
+    return out[0].copy(), out[1]
+
+
 def operating_point(config, mech, pose=None) -> OperatingPoint:
     """The pose to analyse: ``pose`` if given, else the session's first sample at least 10 mm
     along the path from its entry A (the tool inside the tissue, on a straight part of the
@@ -245,15 +272,7 @@ def operating_point(config, mech, pose=None) -> OperatingPoint:
     """
     source = "given"
     if pose is None:
-        from ..simulation.runner import make_session
-
-        session = make_session(config, mech.task)
-        k = config.environment.for_task(mech.task).analysis_index(session)
-        if k is None:
-            where = "10 mm into the path" if config.environment.type == "urethra" else "1 mm into the environment"
-            raise LinearisationError(f"the session never goes {where}: give a pose")
-        pose = session.pose[k]
-        source = f"session sample at t = {session.time[k]:.3f} s"
+        pose, source = _session_pose(config, mech.task)
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (mech.task.n,) or not np.all(np.isfinite(pose)):
         if mech.task.is_paper:
