@@ -12,7 +12,6 @@ from haptic_pin import ConfigError
 from haptic_pin.control import LAWS
 from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import (
-    AXES,
     PATTERNS,
     SimulationConfig,
     load_config,
@@ -171,6 +170,12 @@ def simulate_cmd(
             click.echo("note: coupled mode: the identified Coulomb friction is not compensated", err=True)
         compensation = identified.compensation(coulomb=coulomb)
         extra = {"controller_mech": identified.mechanism(mech), "torque_compensation": compensation}
+    elif config.controller.bias_cutoff and config.control in ("closed", "both"):
+        click.echo(
+            "Warning: controller.bias_cutoff trusts the law's model below its cut-off, and without --model that is "
+            "the CAD model: the closed loop's mean error becomes the open-loop law's",
+            err=True,
+        )
     # the destination is checked (and its staging folder made) before the run is computed
     folder = None if (as_json and out is None) else result_folder(out, force, "simulate", PATTERNS)
     with folder if folder is not None else contextlib.nullcontext():
@@ -189,10 +194,7 @@ def simulate_cmd(
                 result = simulate(config, mech, session, progress=bar.update, **extra)
         else:
             result = simulate(config, mech, session, **extra)
-        plots = not no_plots and mech.task.is_paper  # (the figures are the paper's five-axis ones)
-        if folder is not None and not no_plots and not plots:
-            click.echo("note: the figures are drawn for the paper's five task axes only; none drawn", err=True)
-        written = [] if folder is None else write_results(result, folder, plots=plots)
+        written = [] if folder is None else write_results(result, folder, plots=not no_plots)
     if as_json:
         click.echo(summary_json(result))
     else:
