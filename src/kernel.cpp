@@ -11,9 +11,11 @@
 // Arrays are row-major (numpy); Eigen matrices here are column-major, so every 2-D output is
 // written through a row-major Map.
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <pinocchio/algorithm/crba.hpp>
@@ -25,6 +27,7 @@
 #include <pinocchio/multibody/data.hpp>
 #include <pinocchio/multibody/model.hpp>
 #include <pinocchio/parsers/urdf.hpp>
+#include <pinocchio/spatial/act-on-set.hpp>
 #include <pinocchio/spatial/explog.hpp>
 
 #include <nanobind/nanobind.h>
@@ -199,6 +202,14 @@ class Chain : public haptic::ChainApi {
     st_ = MatrixXd::Zero(n_ind_, nv_);
     y_ = MatrixXd::Zero(n_task_, nv_);
     ym_ = MatrixXd::Zero(n_task_, nv_);
+    jt_ = MatrixXd::Zero(n_task_, n_task_);
+    task_lu_ = Eigen::PartialPivLU<MatrixXd>(n_task_);
+    jdv_ = VectorXd::Zero(n_task_);
+    ms_ = MatrixXd::Zero(nv_, n_ind_);
+    m_ind_ = half_ = jt_inv_ = MatrixXd::Zero(n_ind_, n_ind_);
+    g_ind_ = h_ind_ = VectorXd::Zero(n_ind_);
+    g_pass_ = VectorXd::Zero(nv_);
+    setup_passes();
   }
 
   // ---------------------------------------------------------------- sizes and warm start
@@ -463,7 +474,7 @@ class Chain : public haptic::ChainApi {
     CMapRow Sm(S.data(), nv_, n_ind_);
     const MatrixXd &M = mass(qv);
     MapRow(M_ind.data(), n_ind_, n_ind_).noalias() = Sm.transpose() * M * Sm;
-    MapVec(h_ind.data(), n_ind_).noalias() = Sm.transpose() * pin::rnea(model_, data_, qv, vv, dv);
+    MapVec(h_ind.data(), n_ind_).noalias() = Sm.transpose() * rnea_at(qv, vv, dv);
   }
 
   void gravity_terms(CArr q, CArr S, Arr g_ind) {
@@ -472,7 +483,7 @@ class Chain : public haptic::ChainApi {
     need(g_ind.size(), n_ind_, "g_ind");
     CMapVec qv(q.data(), nv_);
     MapVec(g_ind.data(), n_ind_).noalias() =
-        CMapRow(S.data(), nv_, n_ind_).transpose() * pin::computeGeneralizedGravity(model_, data_, qv);
+        CMapRow(S.data(), nv_, n_ind_).transpose() * gravity_at(qv);
   }
 
   // tau_ind = S^T rnea(q, v, S a_ind + drift) for N states (N = 1 for one state).
@@ -486,8 +497,7 @@ class Chain : public haptic::ChainApi {
       a.noalias() = Sm * CMapVec(a_ind.data() + k * n_ind_, n_ind_);
       a += CMapVec(drift.data() + k * nv_, nv_);
       MapVec(tau.data() + k * n_ind_, n_ind_).noalias() =
-          Sm.transpose() * pin::rnea(model_, data_, CMapVec(q.data() + k * nv_, nv_),
-                                     CMapVec(v.data() + k * nv_, nv_), a);
+          Sm.transpose() * rnea_at(CMapVec(q.data() + k * nv_, nv_), CMapVec(v.data() + k * nv_, nv_), a);
     }
   }
 
@@ -514,7 +524,7 @@ class Chain : public haptic::ChainApi {
     if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
     a_.noalias() = s_ * CMapVec(a_ind.data(), n_ind_);
     a_ += drift_;
-    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, a_);
+    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * rnea_at(qs_, vs_, a_);
     return 0;
   }
 
@@ -525,7 +535,7 @@ class Chain : public haptic::ChainApi {
       return BAD_INPUT;
     need(a_out.size(), n_ind_, "a_ind");
     if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
-    VectorXd h = s_.transpose() * pin::rnea(model_, data_, qs_, vs_, drift_);
+    VectorXd h = s_.transpose() * rnea_at(qs_, vs_, drift_);
     MatrixXd M_ind = s_.transpose() * mass(qs_) * s_;
     Eigen::PartialPivLU<MatrixXd> lu(M_ind);
     if (!(std::abs(lu.determinant()) > 0.0)) return 3;
@@ -546,7 +556,7 @@ class Chain : public haptic::ChainApi {
     vs_.resize(nv_);
     drift_.resize(nv_);
     s_.resize(nv_, n_ind_);
-    VectorXd jdv(n_task_);
+    VectorXd &jdv = jdv_;
     Eigen::Vector3d pos;
     Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot;
     fill_state(qc_, CMapVec(v_ind.data(), n_ind_), qs_.data(), vs_.data(), s_.data(), drift_.data(), jac.data(),
@@ -577,12 +587,12 @@ class Chain : public haptic::ChainApi {
     M_ind.noalias() = sm_ * st.S;
   }
   void api_bias(const haptic::ChainState &st, VectorXd &h_ind) override {
-    h_ind.noalias() = st.S.transpose() * pin::rnea(model_, data_, st.q, st.v, st.drift);
+    h_ind.noalias() = st.S.transpose() * rnea_at(st.q, st.v, st.drift);
   }
   void api_inverse_dynamics(const haptic::ChainState &st, const VectorXd &a_ind, VectorXd &tau) override {
     a_.noalias() = st.S * a_ind;
     a_ += st.drift;
-    tau.noalias() = st.S.transpose() * pin::rnea(model_, data_, st.q, st.v, a_);
+    tau.noalias() = st.S.transpose() * rnea_at(st.q, st.v, a_);
   }
 
  private:
@@ -599,8 +609,154 @@ class Chain : public haptic::ChainApi {
     need(drift.size(), n * nv_, "drift");
   }
 
-  const MatrixXd &mass(const Eigen::Ref<const VectorXd> &q) {
-    pin::crba(model_, data_, q);
+  // ---------------------------------------------------------------- kinematics reused
+  // For joints with a constant motion subspace S_i and no bias c_i (revolute and prismatic, any
+  // axis), the velocities and accelerations of forwardKinematics(q, v, 0) and the passes of rnea
+  // are computed here on the placements liMi that the last closure left in data_ (Pinocchio's
+  // own calls recompute every joint transform, three times per state). The same operations in
+  // the same order as Pinocchio's kinematics.hxx and rnea.hxx, so the same numbers.
+  static bool same(const Eigen::Ref<const VectorXd> &a, const VectorXd &b) {
+    return a.size() == b.size() && std::equal(a.data(), a.data() + a.size(), b.data());
+  }
+
+  void setup_passes() {
+    static const std::vector<std::string> constant = {
+        "JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned",
+        "JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned"};
+    const size_t nj = size_t(model_.njoints);
+    axis_.assign(nj, pin::Motion::Zero());
+    subspace_.assign(nj, -1);
+    crba_fast_ = true;
+    vidx_.assign(nj, 0);
+    vxs_.assign(nj, pin::Motion::Zero());
+    agf_.assign(nj, pin::Motion::Zero());
+    f_.assign(nj, pin::Force::Zero());
+    fast_ = true;
+    pin::forwardKinematics(model_, data_, q_warm_);
+    for (size_t i = 1; i < nj; ++i) {
+      const std::string name = model_.joints[i].shortname();
+      if (std::find(constant.begin(), constant.end(), name) == constant.end() || model_.joints[i].nv() != 1) {
+        fast_ = false;
+        return;
+      }
+      vidx_[i] = model_.joints[i].idx_v();
+      axis_[i] = pin::Motion(Eigen::Matrix<double, 6, 1>(data_.joints[i].S().matrix().col(0)));
+      // crba_pass: Pinocchio's own Inertia x S product of the aligned types (its rounding), or its crba
+      const auto at = std::find(constant.begin(), constant.end(), name) - constant.begin();
+      static const int codes[] = {0, 1, 2, -1, 3, 4, 5, -1};
+      subspace_[i] = codes[at];
+      if (subspace_[i] < 0) crba_fast_ = false;
+    }
+    tau_pass_ = VectorXd::Zero(nv_);
+  }
+
+  // forwardKinematics(q, v, 0) on the placements in data_: data_.v, data_.a (and v_i x S_i v_i).
+  void motion_pass(const Eigen::Ref<const VectorXd> &v) {
+    data_.v[0].setZero();
+    data_.a[0].setZero();
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) {
+      const pin::JointIndex parent = model_.parents[i];
+      const pin::Motion vj = axis_[i] * v[vidx_[i]];
+      data_.v[i] = vj;
+      if (parent > 0) data_.v[i] += data_.liMi[i].actInv(data_.v[parent]);
+      vxs_[i] = data_.v[i] ^ vj;
+      data_.a[i] = vxs_[i];
+      data_.a[i] += data_.liMi[i].actInv(data_.a[parent]);
+    }
+  }
+
+  // rnea(q, v, a) on the placements and velocities of motion_pass (with_velocity false: v = 0).
+  const VectorXd &rnea_pass(const Eigen::Ref<const VectorXd> &a, bool with_velocity) {
+    agf_[0] = -model_.gravity;
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) {
+      const pin::JointIndex parent = model_.parents[i];
+      if (with_velocity) {
+        agf_[i] = vxs_[i];
+        agf_[i] += axis_[i] * a[vidx_[i]];
+      } else {
+        agf_[i] = axis_[i] * a[vidx_[i]];
+      }
+      agf_[i] += data_.liMi[i].actInv(agf_[parent]);
+      f_[i] = model_.inertias[i] * agf_[i];
+      if (with_velocity) f_[i] += data_.v[i].cross(model_.inertias[i] * data_.v[i]);
+    }
+    for (pin::JointIndex i = pin::JointIndex(model_.njoints) - 1; i > 0; --i) {
+      tau_pass_[vidx_[i]] = axis_[i].dot(f_[i]);
+      const pin::JointIndex parent = model_.parents[i];
+      if (parent > 0) f_[parent] += data_.liMi[i].act(f_[i]);
+    }
+    tau_pass_.array() += model_.armature.array() * a.array();
+    return tau_pass_;
+  }
+
+  // rnea(q, v, a) and g(q): by the passes when data_ holds the kinematics of (q, v), else Pinocchio's.
+  const VectorXd &rnea_at(const Eigen::Ref<const VectorXd> &q, const Eigen::Ref<const VectorXd> &v,
+                          const Eigen::Ref<const VectorXd> &a) {
+    if (kin_valid_ && same(q, kin_q_) && same(v, kin_v_)) return rnea_pass(a, true);
+    kin_valid_ = false;
+    return pin::rnea(model_, data_, q, v, a);
+  }
+  const VectorXd &gravity_at(const Eigen::Ref<const VectorXd> &q) {
+    if (kin_valid_ && same(q, kin_q_)) return rnea_pass(zeros_, false);
+    kin_valid_ = false;
+    return pin::computeGeneralizedGravity(model_, data_, q);
+  }
+
+  // crba(q) (Pinocchio's local convention) on the placements in data_: crbaLocalConvention's
+  // backward pass (Ycrb, Fcrb, the upper triangle of M) and the armature, without its forward
+  // pass's joint transforms.
+  void crba_pass() {
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i) data_.Ycrb[i] = model_.inertias[i];
+    for (pin::JointIndex i = pin::JointIndex(model_.njoints) - 1; i > 0; --i) {
+      const int iv = vidx_[i], subtree = data_.nvSubtree[i];
+      data_.Fcrb[i].col(iv) = inertia_times_subspace(data_.Ycrb[i], subspace_[i]);
+      data_.M.block(iv, iv, 1, subtree).noalias() =
+          axis_[i].toVector().transpose() * data_.Fcrb[i].middleCols(iv, subtree);
+      const pin::JointIndex parent = model_.parents[i];
+      if (parent > 0) {
+        data_.Ycrb[parent] += data_.liMi[i].act(data_.Ycrb[i]);
+        auto parent_f = data_.Fcrb[parent].middleCols(iv, subtree);
+        pin::forceSet::se3Action(data_.liMi[i], data_.Fcrb[i].middleCols(iv, subtree), parent_f);
+      }
+    }
+    data_.M.diagonal() += model_.armature;
+  }
+
+  // Y S for the joint's motion subspace (0..2: revolute about x, y, z; 3..5: prismatic along x,
+  // y, z) by Pinocchio's specialised products (crbaLocalConvention's Ycrb * jdata.S()).
+  static Eigen::Matrix<double, 6, 1> inertia_times_subspace(const pin::Inertia &y, int code) {
+    switch (code) {
+      case 0: return y * pin::JointMotionSubspaceRevoluteTpl<double, 0, 0>();
+      case 1: return y * pin::JointMotionSubspaceRevoluteTpl<double, 0, 1>();
+      case 2: return y * pin::JointMotionSubspaceRevoluteTpl<double, 0, 2>();
+      case 3: return y * pin::JointMotionSubspacePrismaticTpl<double, 0, 0>();
+      case 4: return y * pin::JointMotionSubspacePrismaticTpl<double, 0, 1>();
+      default: return y * pin::JointMotionSubspacePrismaticTpl<double, 0, 2>();
+    }
+  }
+
+  // g(q) into g_pass_ from crba_pass's composite inertias: in a uniform field the subtree of
+  // joint i carries the force Ycrb_i a_g,i (a_g,i = -gravity in frame i, oMi^-1 (-g)), so
+  // g_i = S_i^T Ycrb_i a_g,i (what rnea(q, 0, 0)'s backward pass sums joint by joint).
+  void gravity_from_composites() {
+    const pin::Motion minus_g = -model_.gravity;
+    for (pin::JointIndex i = 1; i < pin::JointIndex(model_.njoints); ++i)
+      g_pass_[vidx_[i]] = axis_[i].dot(data_.Ycrb[i] * data_.oMi[i].actInv(minus_g));
+  }
+
+  // M(q) (symmetric); with_gravity: also g(q) into g_pass_ when the passes ran (gravity_valid_).
+  const MatrixXd &mass(const Eigen::Ref<const VectorXd> &q, bool with_gravity = false) {
+    gravity_valid_ = false;
+    if (kin_valid_ && crba_fast_ && same(q, kin_q_)) {
+      crba_pass();
+      if (with_gravity) {
+        gravity_from_composites();
+        gravity_valid_ = true;
+      }
+    } else {
+      if (kin_valid_ && !same(q, kin_q_)) kin_valid_ = false;  // (crba sets the placements of q, not v or a)
+      pin::crba(model_, data_, q);
+    }
     data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
     return data_.M;
   }
@@ -608,18 +764,24 @@ class Chain : public haptic::ChainApi {
   template <typename Q, typename V, typename SM, typename D, typename JM, typename JD>
   int task_terms_raw(const Q &q, const V &v, const SM &S, const D &drift, const JM &jac, const JD &jdv, double *M_m,
                      double *V_m, double *G_m) {
-    MatrixXd jt = jac.transpose();
-    Eigen::PartialPivLU<MatrixXd> lu(jt);
-    if (!(std::abs(lu.determinant()) > 0.0)) return 2;
-    st_ = S.transpose();
-    y_.noalias() = lu.solve(st_);  // J^-T S^T, (n_task, nv)
+    // dynamics.task_space_terms with Y = J^-T S^T: M_m = Y M Y^T, G_m = Y g, V_m = Y rnea(q, v,
+    // drift) - G_m - M_m Jdot v, in the independent space: M_m = J^-T M_ind J^-1 with
+    // M_ind = S^T M S (symmetric), G_m = J^-T S^T g, ... (n_task x n_task solves, no (n_task, nv) Y)
+    jt_ = jac.transpose();
+    task_lu_.compute(jt_);
+    if (!(std::abs(task_lu_.determinant()) > 0.0)) return 2;
     MapRow Mm(M_m, n_task_, n_task_);
     MapVec Vm(V_m, n_task_), Gm(G_m, n_task_);
-    const MatrixXd &M = mass(q);
-    ym_.noalias() = y_ * M;
-    Mm.noalias() = ym_ * y_.transpose();
-    Gm.noalias() = y_ * pin::computeGeneralizedGravity(model_, data_, q);
-    Vm.noalias() = y_ * pin::rnea(model_, data_, q, v, drift);
+    const MatrixXd &M = mass(q, true);
+    ms_.noalias() = M * S;
+    m_ind_.noalias() = S.transpose() * ms_;
+    g_ind_.noalias() = S.transpose() * (gravity_valid_ ? g_pass_ : gravity_at(q));
+    h_ind_.noalias() = S.transpose() * rnea_at(q, v, drift);
+    jt_inv_ = task_lu_.inverse();  // J^-T (n_task small: one inverse, then lazy products)
+    half_.noalias() = jt_inv_ * m_ind_;
+    Mm.noalias() = half_ * jt_inv_.transpose();
+    Gm.noalias() = jt_inv_ * g_ind_;
+    Vm.noalias() = jt_inv_ * h_ind_;
     Vm -= Gm;
     Vm.noalias() -= Mm * jdv;
     return 0;
@@ -678,16 +840,61 @@ class Chain : public haptic::ChainApi {
     return false;
   }
 
+  // A point loop's residual and Jacobian rows into full_r_, full_j_ after computeJointJacobians:
+  // PointAnchorConstraintModel's calc (its position error) and jacobian, the same expressions in
+  // the same order (point-constraint-model-base.hxx), without what calc adds for the contact
+  // solvers (the velocity and acceleration errors, the A matrices) on every Newton iteration.
+  void point_loop(Loop &loop) {
+    const pin::SE3 o_m_c1 = loop.j1 > 0 ? pin::SE3(data_.oMi[loop.j1] * loop.m1) : loop.m1;
+    const pin::SE3 o_m_c2 = loop.j2 > 0 ? pin::SE3(data_.oMi[loop.j2] * loop.m2) : loop.m2;
+    const pin::SE3 c1_m_c2 = o_m_c1.actInv(o_m_c2);
+    const Eigen::Vector3d error = c1_m_c2.translation();  // (no desired offset)
+    full_r_.segment<3>(loop.offset) = error;
+    auto jac = full_j_.middleRows(loop.offset, 3);
+    jac.setZero();
+    const auto &sparsity1 = model_.sparsity_pattern_vector[loop.j1], &sparsity2 = model_.sparsity_pattern_vector[loop.j2];
+    for (Eigen::Index jj = 0; jj < nv_; ++jj) {
+      if (!(sparsity1[jj] || sparsity2[jj])) continue;
+      const pin::Data::Matrix6x::ConstColXpr jcol = std::as_const(data_.J).col(jj);
+      const pin::MotionRef<const pin::Data::Matrix6x::ConstColXpr> column(jcol);
+      if (sparsity1[jj]) {
+        const pin::Motion local(o_m_c1.actInv(column));
+        jac.col(jj).noalias() -= local.linear();
+        jac.col(jj).noalias() += -local.angular().cross(error);
+      }
+      if (sparsity2[jj]) {
+        const pin::Motion local(o_m_c2.actInv(column));
+        jac.col(jj) += c1_m_c2.rotation() * local.linear();
+      }
+    }
+  }
+
+  // A point loop's Jdot v into full_d_ after forwardKinematics(q, v, 0): the constraint's
+  // acceleration error as PointAnchorConstraintModel's calc computes it.
+  void point_drift(Loop &loop) {
+    const pin::SE3 o_m_c1 = loop.j1 > 0 ? pin::SE3(data_.oMi[loop.j1] * loop.m1) : loop.m1;
+    const pin::SE3 o_m_c2 = loop.j2 > 0 ? pin::SE3(data_.oMi[loop.j2] * loop.m2) : loop.m2;
+    const pin::SE3 c1_m_c2 = o_m_c1.actInv(o_m_c2);
+    const Eigen::Matrix3d &r12 = c1_m_c2.rotation();
+    const Eigen::Vector3d position_error = c1_m_c2.translation();
+    const pin::Motion vf1 = loop.m1.actInv(data_.v[loop.j1]), vf2 = loop.m2.actInv(data_.v[loop.j2]);
+    const Eigen::Vector3d velocity_component1 = r12 * vf2.linear() - vf1.linear();
+    const pin::Motion af1 = loop.m1.actInv(data_.a[loop.j1]), af2 = loop.m2.actInv(data_.a[loop.j2]);
+    auto acceleration_error = full_d_.segment<3>(loop.offset);
+    acceleration_error.noalias() =
+        r12 * (af2.linear() + vf2.angular().cross(vf2.linear())) - (af1.linear() + vf1.angular().cross(vf1.linear()));
+    acceleration_error.noalias() -= af1.angular().cross(position_error);
+    acceleration_error.noalias() += vf1.angular().cross(vf1.angular().cross(position_error));
+    acceleration_error.noalias() -= 2.0 * vf1.angular().cross(velocity_component1);
+  }
+
   // Residual (n_c) and J_c (n_c, nv) at q; leaves oMi and the joint Jacobians in data_.
   void update_constraints(const VectorXd &q) {
+    kin_valid_ = false;
     pin::computeJointJacobians(model_, data_, q);
     for (auto &loop : loops_) {
       if (loop.kind == 0) {
-        loop.model.calc(model_, data_, loop.data);
-        jac_loop_.setZero();
-        loop.model.jacobian(model_, data_, loop.data, jac_loop_);
-        full_r_.segment<3>(loop.offset) = loop.data.constraint_position_error;
-        full_j_.middleRows(loop.offset, 3) = jac_loop_;
+        point_loop(loop);
         continue;
       }
       // frame loop (FrameLoop.residual_jacobian): r = log6(aMb), J = Jlog6(aMb) (J_b - bXa J_a)
@@ -729,8 +936,7 @@ class Chain : public haptic::ChainApi {
   void loop_drifts() {
     for (auto &loop : loops_) {
       if (loop.kind == 0) {
-        loop.model.calc(model_, data_, loop.data);
-        full_d_.segment<3>(loop.offset) = loop.data.constraint_acceleration_error;
+        point_drift(loop);
         continue;
       }
       const pin::SE3 a_m_b = (data_.oMi[loop.j1] * loop.m1).actInv(data_.oMi[loop.j2] * loop.m2);
@@ -793,12 +999,19 @@ class Chain : public haptic::ChainApi {
     for (; iteration <= max_it_; ++iteration) {
       update_constraints(q);
       norm = residual_.norm();
-      invertible = neg_inv_det(det);
-      if (norm < tol_) break;
+      if (norm < tol_) {  // -(J_c,pas)^-1 only where it is kept (S_pas, the drift)
+        invertible = neg_inv_det(det);
+        break;
+      }
       if (iteration == max_it_ || !std::isfinite(norm))
         return fail("the loop cannot close: out of reach or singular", norm, iteration);
-      if (!invertible) return fail("singular loop-closure Jacobian", norm, iteration);
-      step_.noalias() = neg_inv_candidate_ * residual_;
+      // the step -(J_c,pas)^-1 r by the LU factors (no inverse on the way)
+      for (int j = 0; j < n_pas_; ++j) block_.col(j) = jac_c_.col(idx_pas_[j]);
+      lu_.compute(block_);
+      det = lu_.determinant();
+      if (det == 0.0 || !std::isfinite(det)) return fail("singular loop-closure Jacobian", norm, iteration);
+      step_.noalias() = lu_.solve(residual_);
+      step_ *= -1.0;
       const double largest = step_.norm();
       if (!(largest < 0.5)) step_ *= 0.5 / largest;
       for (int j = 0; j < n_pas_; ++j) q[idx_pas_[j]] += step_[j];
@@ -847,7 +1060,8 @@ class Chain : public haptic::ChainApi {
   }
 
   // S, v and the drift at the closed qc (constraints evaluated there), into the caller's buffers;
-  // with jac the tool terms too. Ends with forwardKinematics(q, v, 0) in data_.
+  // with jac the tool terms too. Ends with forwardKinematics(q, v, 0) in data_ (or its velocity
+  // pass on the placements there, motion_pass).
   void fill_state(const VectorXd &qc, const Eigen::Ref<const VectorXd> &v_ind, double *q, double *v, double *S,
                   double *drift, double *jac, double *jdv, double *pos, double *rot) {
     MapRow Sm(S, nv_, n_ind_);
@@ -878,7 +1092,12 @@ class Chain : public haptic::ChainApi {
       jac_six_.bottomRows<3>() = jac_local_.bottomRows<3>();
       jac_tree.noalias() = task_p_ * jac_six_;
     }
-    pin::forwardKinematics(model_, data_, qv, vv, zeros_);
+    if (fast_) {  // (the placements of qc are in data_: the velocity pass alone)
+      motion_pass(vv);
+      kin_valid_ = true, kin_q_ = qc, kin_v_ = vv;
+    } else {
+      pin::forwardKinematics(model_, data_, qv, vv, zeros_);
+    }
     dv.setZero();
     if (n_pas_) {
       loop_drifts();
@@ -957,6 +1176,18 @@ class Chain : public haptic::ChainApi {
   MatrixXd st_, y_, ym_, sm_;
   MatrixXd pose_jacobian_;
   Eigen::PartialPivLU<MatrixXd> pose_lu_;
+  // the kinematics reused (motion_pass, rnea_pass): valid while data_ holds (kin_q_, kin_v_)
+  bool fast_ = false, kin_valid_ = false, crba_fast_ = false;
+  std::vector<int> subspace_;  // crba_pass: the aligned joint types (inertia_times_subspace), -1 other
+  std::vector<pin::Motion> axis_, vxs_, agf_;
+  std::vector<pin::Force> f_;
+  std::vector<int> vidx_;
+  VectorXd kin_q_, kin_v_, tau_pass_;
+  MatrixXd jt_, jt_inv_, ms_, m_ind_, half_;  // task_terms_raw's work
+  VectorXd g_ind_, h_ind_, g_pass_;
+  bool gravity_valid_ = false;
+  Eigen::PartialPivLU<MatrixXd> task_lu_;
+  VectorXd jdv_;
 };
 
 }  // namespace
