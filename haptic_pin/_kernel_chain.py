@@ -103,7 +103,8 @@ class KernelChain(ClosedChain):
                 f"the compiled kernel haptic_pin._kernel is not available ({_IMPORT_ERROR}): "
                 "reinstall haptic-pin with a C++ compiler, or use backend='python'"
             )
-        super().__init__(model, loops, independent_joints, tool_frame, passive_seed, tolerance, max_iterations, task=task)
+        super().__init__(model, loops, independent_joints, tool_frame, passive_seed, tolerance, max_iterations,
+                         task=task)
         self._urdf_xml = urdf_xml
         self._kernel = None
         self.sync()

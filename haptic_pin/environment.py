@@ -38,11 +38,10 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import ClassVar
 
 import numpy as np
 import pinocchio as pin
-
-from typing import ClassVar
 
 from .exceptions import ConfigError
 from .taskspace import FULL_SCALE, PAPER_TASK
@@ -358,8 +357,10 @@ class _ContactEnvironment:
     def __post_init__(self):
         for name in ("stiffness", "damping"):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (np.isfinite(value) and value >= 0):
-                raise ConfigError(f"environment.{name} must be a finite number >= 0, got {value!r}", f"environment.{name}")
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if not (number and np.isfinite(value) and value >= 0):
+                key = f"environment.{name}"
+                raise ConfigError(f"{key} must be a finite number >= 0, got {value!r}", key)
         for name in ("probe_depth", "approach"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):

@@ -262,8 +262,9 @@ class TaskSpace:
             else:
                 about = raw["rotation"]
                 if about not in _TOOL_AXES:
-                    raise ModelError(f"{where}{label}: rotation must be a tool axis \"x\", \"y\" or \"z\", got {about!r}",
-                                     path)
+                    raise ModelError(
+                        f"{where}{label}: rotation must be a tool axis \"x\", \"y\" or \"z\", got {about!r}", path
+                    )
                 kind, axis = "rotation", tuple(float(x) for x in np.eye(3)[_TOOL_AXES[about]])
             wrench = raw.get("wrench", ("f" if kind == "translation" else "t") + name[-1])
             scale = raw.get("full_scale")

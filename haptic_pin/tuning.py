@@ -15,7 +15,6 @@ finer around the best), so that a tune costs tens of seconds, not hours.
 from __future__ import annotations
 
 import dataclasses
-
 import itertools
 from dataclasses import dataclass, field
 

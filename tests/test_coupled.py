@@ -131,7 +131,7 @@ def test_friction_step_is_backward_euler_solved_exactly():
         dv = loop.friction_step(mass, v, period)
         residual = mass @ dv + period * drives.friction(v + dv)
         assert np.abs(residual).max() < 1e-15
-        reference = root(lambda x: mass @ x + period * drives.friction(v + x), dv + 1e-6 * v_s, tol=1e-13)
+        reference = root(lambda x, v=v: mass @ x + period * drives.friction(v + x), dv + 1e-6 * v_s, tol=1e-13)
         assert np.abs(reference.fun).max() < 1e-15  # (MINPACK may stop at "no further improvement")
         np.testing.assert_allclose(dv, reference.x, rtol=0, atol=1e-11 * v_s)
         # friction only dissipates: M(v+ - v) = -dt f(v+) with v+ . f(v+) >= 0 gives |v+|_M <= |v|_M

@@ -8,13 +8,13 @@ import pytest
 
 from haptic_pin import ConfigError, Mechanism
 from haptic_pin.control import LAWS, ClosedLoopController, OpenLoopController, PIDGains, make_law
-from haptic_pin.environment import VirtualEnvironment
+from haptic_pin.environment import FULL_SCALE, VirtualEnvironment
 from haptic_pin.passivity import PassivityConfig, PassivityLayer
-from haptic_pin.environment import FULL_SCALE
-from haptic_pin.taskspace import TASK_AXES, WRENCH_AXES as WRENCH
 from haptic_pin.simulation import SimulationConfig, simulate
 from haptic_pin.simulation.config import load_config
 from haptic_pin.stability.predictive import predict, still_session
+from haptic_pin.taskspace import TASK_AXES
+from haptic_pin.taskspace import WRENCH_AXES as WRENCH
 
 
 @pytest.fixture(scope="module")
@@ -219,8 +219,7 @@ def test_sensor_bias_observer_makes_the_loop_as_accurate_as_its_model(mech):
     bias = np.asarray(exact.sensor.bias) / FULL_SCALE * 100
     observed = simulate(exact, mech).loops["closed_loop"].metrics
     plain = simulate(exact.replace({"controller": {"bias_cutoff": 0.0}}), mech).loops["closed_loop"].metrics
-    for i, axis in enumerate(TASK_AXES):
-        name = WRENCH[i]
+    for i, name in enumerate(WRENCH):
         assert abs(observed[name]["steady_mean_percent_fs"]) < 0.03
         assert plain[name]["steady_mean_percent_fs"] == pytest.approx(-bias[i], abs=0.03)
     cad = simulate(SimulationConfig().replace({"controller": {"inertia": "none", "bias_cutoff": 0.3}}), mech)

@@ -382,7 +382,8 @@ def _check_axes(value, key: str, axes: int, nonnegative: bool = False) -> None:
     array = np.asarray(value, dtype=float)
     if array.shape != (axes,) or not np.all(np.isfinite(array)) or (nonnegative and np.any(array < 0)):
         count = "five" if axes == 5 else str(axes)
-        raise ConfigError(f"{key} must be {count} finite values{' >= 0' if nonnegative else ''} (one per task row)", key)
+        bound = " >= 0" if nonnegative else ""
+        raise ConfigError(f"{key} must be {count} finite values{bound} (one per task row)", key)
 
 
 def _plain(obj):

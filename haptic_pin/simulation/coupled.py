@@ -35,8 +35,8 @@ from scipy.linalg.lapack import dgesv
 
 from .. import dynamics
 from ..exceptions import LoopClosureError
-from ..taskspace import PAPER_TASK
 from ..integrators import rk4_step
+from ..taskspace import PAPER_TASK
 from .config import HandConfig
 from .device import Drives, ForceSensor, JointEstimator
 

@@ -507,5 +507,6 @@ def _reference(mech: Mechanism, traj: JointTrajectory):
     recorded motion."""
     st = mech.chain.states(traj.q, traj.v, traj.configuration)
     task = mech.task
-    position = st.position_tool_in_world[:, :2] if task.is_paper else st.position_tool_in_world @ task.translation_axes.T
+    world = st.position_tool_in_world
+    position = world[:, :2] if task.is_paper else world @ task.translation_axes.T
     return position, st.rotation_tool_to_world, np.einsum("kij,kj->ki", st.jacobian, traj.v)
