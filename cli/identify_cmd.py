@@ -9,7 +9,7 @@ import click
 from haptic_pin import ConfigError
 from haptic_pin.simulation import SimulationConfig, load_config
 
-from ._common import load_mechanism
+from ._common import load_mechanism, mechanism_options
 from ._output import result_folder
 from .simulate_cmd import _positive
 
@@ -50,8 +50,7 @@ from .simulate_cmd import _positive
 @click.option(
     "--json", "as_json", is_flag=True, help="Print report.json on stdout; files are then written only with --out."
 )
-@click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism.")
-@click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
+@mechanism_options
 def identify_cmd(
     data_file,
     fixture_file,

@@ -7,16 +7,11 @@ import numpy as np
 
 from haptic_pin.design import PEAK_WRENCH, workspace_report
 
-from ._common import backend_option, load_mechanism, to_json
+from ._common import backend_option, load_mechanism, mechanism_options, to_json
 
 
 @click.command()
-@click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of the tree (default: built-in device).")
-@click.option(
-    "--loops",
-    type=click.Path(dir_okay=False),
-    help="Loop-closure file declaring loops and joints: TOML, or a Gepetto robot.yaml.",
-)
+@mechanism_options
 @click.option(
     "--points",
     default=5,

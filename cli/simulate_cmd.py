@@ -23,7 +23,7 @@ from haptic_pin.simulation import (
 )
 from haptic_pin.simulation.metrics import steady_window_start
 
-from ._common import backend_option, load_mechanism
+from ._common import backend_option, load_mechanism, mechanism_options
 from ._output import result_folder
 
 
@@ -93,8 +93,7 @@ class DivergedRun(click.ClickException):
     is_flag=True,
     help="Print summary.json on stdout (nothing else there); files are then written only with --out.",
 )
-@click.option("--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (five task dofs).")
-@click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML).")
+@mechanism_options
 @click.option(
     "--model",
     "model_dir",

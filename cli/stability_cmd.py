@@ -19,7 +19,7 @@ from haptic_pin.stability import (
     step_response_sampled,
 )
 
-from ._common import backend_option, load_mechanism, to_json
+from ._common import backend_option, load_mechanism, mechanism_options, to_json
 from ._output import result_folder
 
 _D = TABLE_1
@@ -97,12 +97,7 @@ _help = {
     help="Operating pose [m, rad] of the loop that runs, one value per task row (the paper's x,y,rx,ry,rz; the "
     "delta's x,y,z) (default: the session's first sample 10 mm along the path, or 1 mm into a wall).",
 )
-@click.option(
-    "--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (implies the loop that runs)."
-)
-@click.option(
-    "--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML, or a Gepetto robot.yaml)."
-)
+@mechanism_options
 @backend_option
 @click.option(
     "--model",

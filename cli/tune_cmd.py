@@ -9,7 +9,7 @@ import numpy as np
 
 from haptic_pin import ConfigError
 
-from ._common import backend_option, load_mechanism, to_json
+from ._common import backend_option, load_mechanism, mechanism_options, to_json
 
 
 def _target(ctx, param, value):
@@ -58,10 +58,7 @@ def _target(ctx, param, value):
 )
 @click.option("--force", is_flag=True, help="Overwrite --out.")
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (the TOML is written only with --out).")
-@click.option(
-    "--urdf", type=click.Path(dir_okay=False), help="URDF of another mechanism (with --loops and a --config)."
-)
-@click.option("--loops", type=click.Path(dir_okay=False), help="Its loop-closure file (TOML, or a Gepetto robot.yaml).")
+@mechanism_options
 @backend_option
 def tune(target, config_file, delay, margin, robust, allow_damping, duration, out_file, force, as_json, urdf, loops,
          backend):
