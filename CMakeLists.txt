@@ -17,7 +17,7 @@ if(NOT CMAKE_BUILD_TYPE)
   set(CMAKE_BUILD_TYPE Release)
 endif()
 
-find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
+find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module NumPy)
 
 # cmeel installs its packages under site-packages/cmeel.prefix, which CMake does not search.
 execute_process(
@@ -39,7 +39,9 @@ find_package(nanobind CONFIG REQUIRED)
 # NOMINSIZE: nanobind would build with -Os. No host flags (-march=native): the shipped Pinocchio
 # libraries are built for plain x86-64, and a different Eigen alignment crashes.
 nanobind_add_module(_kernel NOMINSIZE src/kernel.cpp src/loop.cpp)
-target_compile_options(_kernel PRIVATE -O2)
-target_link_libraries(_kernel PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_parsers)
+# -O3: Pinocchio's small spatial products (SE3 actions, inertia times motion) inline, ~6 % of a
+# task_dynamics call. (No -ffast-math: the kernel's passes equal Pinocchio's own calls to the bit.)
+target_compile_options(_kernel PRIVATE -O3)
+target_link_libraries(_kernel PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_parsers Python::NumPy)
 set_target_properties(_kernel PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib" BUILD_WITH_INSTALL_RPATH OFF)
 install(TARGETS _kernel LIBRARY DESTINATION haptic_pin)

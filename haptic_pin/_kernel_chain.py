@@ -367,45 +367,31 @@ class KernelChain(ClosedChain):
         return M_m, V_m, G_m
 
     # ------------------------------------------------------------------ one call from the independent state
-    # These take the user's arrays unchecked: the kernel checks their shape and finiteness, and
-    # on bad input (or a type it cannot take, e.g. a list) they return None, after which the
-    # caller runs the full checks (which raise the InputError) and calls again.
+    # These take the user's arrays unchecked: the kernel reads them in place when they are finite
+    # float64 vectors of n_ind, and otherwise (a wrong size, a NaN, a list, ...) they return None,
+    # after which the caller runs the full checks (which raise the InputError) and calls again.
+    # The results are new arrays made by the kernel (the caller owns them).
     def inverse_dynamics_ind(self, q_ind, v_ind, a_ind) -> np.ndarray | None:
-        """Closure, S, drift and S^T rnea in one call (``Mechanism.inverse_dynamics``)."""
-        tau = np.empty(self.n_ind)
-        try:
-            status = self._kernel.inverse_dynamics_ind(q_ind, v_ind, a_ind, tau)
-        except (TypeError, ValueError):
-            return None
-        if status:
-            return self._status(status)
-        return tau
+        """Closure, S, drift and S^T rnea in one call (``Mechanism.inverse_dynamics``): tau_ind
+        [N m], shape (n_ind,)."""
+        out = self._kernel.inverse_dynamics_ind(q_ind, v_ind, a_ind)
+        return self._status(out) if out.__class__ is int else out
 
     def forward_dynamics_ind(self, q_ind, v_ind, tau_ind) -> np.ndarray | None:
-        """Reduced forward dynamics M_ind^-1 (tau_ind - h_ind) in one call."""
-        a = np.empty(self.n_ind)
-        try:
-            status = self._kernel.forward_dynamics_ind(q_ind, v_ind, tau_ind, a)
-        except (TypeError, ValueError):
-            return None
-        if status:
-            return self._status(status)
-        return a
+        """Reduced forward dynamics M_ind^-1 (tau_ind - h_ind) in one call: a_ind [rad/s^2],
+        shape (n_ind,)."""
+        out = self._kernel.forward_dynamics_ind(q_ind, v_ind, tau_ind)
+        return self._status(out) if out.__class__ is int else out
 
     def task_dynamics_ind(self, q_ind, v_ind):
-        """(M_m, V_m, G_m, J) in one call (``Mechanism.task_dynamics``), or None (see above)."""
-        m = self.task.n
-        M_m, V_m, G_m, jac = np.empty((m, m)), np.empty(m), np.empty(m), np.empty((m, self.n_ind))
-        try:
-            status = self._kernel.task_dynamics_ind(q_ind, v_ind, M_m, V_m, G_m, jac)
-        except (TypeError, ValueError):
-            return None
-        if status:
-            return self._status(status)
-        return M_m, V_m, G_m, jac
+        """(M_m, V_m, G_m, J) in one call (``Mechanism.task_dynamics``), or None: bad input (see
+        above) or a mechanism whose n_ind is not its number of task rows (the caller raises)."""
+        out = self._kernel.task_dynamics_ind(q_ind, v_ind)
+        return self._status(out) if out.__class__ is int else out
 
     def _status(self, status: int) -> None:
-        """Raise for a kernel status (1 closure, 2 singular J, 3 singular M_ind); None for 4 (bad input)."""
+        """Raise for a kernel status (1 closure, 2 singular J, 3 singular M_ind); None for 4 (bad
+        input) and 5 (task terms without as many joints as task rows)."""
         if status == 1:
             raise self._failure()
         if status == 2:

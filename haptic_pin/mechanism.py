@@ -494,8 +494,8 @@ class Mechanism:
             if tau is not None:
                 return tau
         q_ind, v_ind, a_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(a_ind, "a_ind")
-        if isinstance(self.chain, KernelChain):  # (lists and the like, now checked)
-            return self.chain.inverse_dynamics_ind(q_ind, v_ind, a_ind)
+        if isinstance(self.chain, KernelChain):  # (lists, strided views and the like, now checked)
+            return self.chain.inverse_dynamics_ind(*_contiguous(q_ind, v_ind, a_ind))
         st = self.chain.joint_state(q_ind, v_ind)
         return dynamics.inverse_dynamics(self.model, self.data, st, a_ind)
 
@@ -507,7 +507,7 @@ class Mechanism:
                 return a_ind
         q_ind, v_ind, tau_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(tau_ind, "tau_ind")
         if isinstance(self.chain, KernelChain):
-            return self.chain.forward_dynamics_ind(q_ind, v_ind, tau_ind)
+            return self.chain.forward_dynamics_ind(*_contiguous(q_ind, v_ind, tau_ind))
         st = self.chain.joint_state(q_ind, v_ind)
         M_ind, h_ind = dynamics.mass_and_bias(self.model, self.data, st)
         return np.linalg.solve(M_ind, tau_ind - h_ind)
@@ -523,12 +523,13 @@ class Mechanism:
             directions as in :attr:`task` (the paper's: [xdot, ydot] in world, angular velocity in
             the tool frame).
         """
-        self._require_task()
         if isinstance(self.chain, KernelChain):  # one compiled call, which checks the arrays
             terms = self.chain.task_dynamics_ind(q_ind, v_ind)
-            if terms is None:
-                terms = self.chain.task_dynamics_ind(self._q_ind(q_ind), self._v_ind(v_ind))
-            return terms
+            if terms is not None:
+                return terms
+        self._require_task()
+        if isinstance(self.chain, KernelChain):  # (lists, strided views and the like, now checked)
+            return self.chain.task_dynamics_ind(*_contiguous(self._q_ind(q_ind), self._v_ind(v_ind)))
         st = self.state(q_ind, v_ind)
         M_m, V_m, G_m = dynamics.task_space_terms(self.model, self.data, st)
         return M_m, V_m, G_m, st.jacobian
@@ -544,6 +545,12 @@ class Mechanism:
         """Gravitational potential energy [J] (zero at the world origin)."""
         q = self.full_configuration(q_ind)
         return float(pin.computePotentialEnergy(self.model, self.data, q))
+
+
+def _contiguous(*vectors: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The checked vectors as C-contiguous arrays, as the kernel's one-call entries read them in
+    place (``as_vector`` passes a strided or broadcast float64 view through as it is)."""
+    return tuple(np.ascontiguousarray(x) for x in vectors)
 
 
 def _rebuild(urdf_path, spec, backend, params, warm) -> Mechanism:

@@ -6,7 +6,9 @@
 // The Python wrapper (haptic_pin/_kernel_chain.py) checks every input and allocates every output
 // (C-contiguous float64 arrays); the functions here fill them. They check only what keeps them
 // from crashing (array sizes) and report a loop that cannot close as a status code with the
-// reason, residual and iteration count, which the wrapper raises as LoopClosureError.
+// reason, residual and iteration count, which the wrapper raises as LoopClosureError. The
+// exceptions are the one-call dynamics from q_ind (the calls of a control tick): they check their
+// inputs themselves and return new arrays (see "the one-call entries' boundary").
 //
 // Arrays are row-major (numpy); Eigen matrices here are column-major, so every 2-D output is
 // written through a row-major Map.
@@ -36,6 +38,10 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+// The one-call entries' boundary (below): NumPy's C API, initialised in NB_MODULE.
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+
 #include "chain_api.hpp"
 
 namespace nb = nanobind;
@@ -51,7 +57,6 @@ using CMapVec = Eigen::Map<const VectorXd>;
 
 using Arr = nb::ndarray<double, nb::c_contig, nb::device::cpu>;
 using CArr = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
-using CVec = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;  // a user's vector
 
 namespace {
 
@@ -61,11 +66,37 @@ namespace {
 // then runs its full input checks, which raise the InputError).
 constexpr int BAD_INPUT = 4;
 
-bool finite_of_size(const CVec &x, size_t n) {
-  if (x.size() != n) return false;
-  for (size_t i = 0; i < n; ++i)
-    if (!std::isfinite(x.data()[i])) return false;
-  return true;
+// ---- the one-call entries' boundary (inverse/forward/task dynamics from q_ind: the calls of a
+// 1 kHz control tick). nanobind takes a numpy argument through DLPack (a capsule each, ~0.12 us)
+// and returns an array through numpy.asarray; here an argument is read in place through NumPy's
+// C API and the results are new arrays made by it (PyArray_SimpleNew). The per-call cost of the
+// boundary drops from ~1.3 us to ~0.3 us (benchmarks/bench_kernel.py).
+
+// The data of x when it is a numpy float64 vector of n finite values, aligned, native byte order,
+// contiguous; else nullptr (the wrapper then checks and converts, and calls again).
+const double *vector_in(nb::handle x, npy_intp n) {
+  PyObject *o = x.ptr();
+  if (!PyArray_Check(o)) return nullptr;
+  auto *a = reinterpret_cast<PyArrayObject *>(o);
+  if (PyArray_TYPE(a) != NPY_DOUBLE || PyArray_NDIM(a) != 1 || PyArray_DIM(a, 0) != n ||
+      !PyArray_ISCARRAY_RO(a))
+    return nullptr;
+  const auto *p = static_cast<const double *>(PyArray_DATA(a));
+  for (npy_intp i = 0; i < n; ++i)
+    if (!std::isfinite(p[i])) return nullptr;
+  return p;
+}
+
+// A new C-contiguous float64 array of shape (rows,) (cols < 0) or (rows, cols), uninitialised.
+nb::object array_out(npy_intp rows, npy_intp cols = -1) {
+  npy_intp dims[2] = {rows, cols};
+  PyObject *a = PyArray_SimpleNew(cols < 0 ? 1 : 2, dims, NPY_DOUBLE);
+  if (!a) throw nb::python_error();
+  return nb::steal(a);
+}
+
+double *data_of(const nb::object &a) {
+  return static_cast<double *>(PyArray_DATA(reinterpret_cast<PyArrayObject *>(a.ptr())));
 }
 
 void need(size_t got, size_t expected, const char *name) {
@@ -516,53 +547,66 @@ class Chain : public haptic::ChainApi {
   }
 
   // ---------------------------------------------------------------- one call from q_ind
-  // inverse dynamics with the loop closure: 0 ok, 1 closure failed.
-  int inverse_dynamics_ind(CVec q_ind, CVec v_ind, CVec a_ind, Arr tau) {
-    if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_) || !finite_of_size(a_ind, n_ind_))
-      return BAD_INPUT;
-    need(tau.size(), n_ind_, "tau");
-    if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
-    a_.noalias() = s_ * CMapVec(a_ind.data(), n_ind_);
+  // The calls of Mechanism.inverse_dynamics / forward_dynamics / task_dynamics: q_ind, v_ind and
+  // a_ind (or tau_ind) read in place (vector_in), the results new numpy arrays. They return the
+  // result, or a status (an int): 1 the closure failed, 3 singular M_ind, 2 singular J, 4 an input
+  // that is not a finite float64 vector of n_ind (the wrapper checks and converts, and calls
+  // again), 5 task terms on a mechanism with n_ind != n_task.
+
+  // tau_ind = S^T rnea(q, v, S a_ind + drift) with the loop closure, shape (n_ind,).
+  nb::object inverse_dynamics_ind(nb::handle q_in, nb::handle v_in, nb::handle a_in) {
+    const double *q_ind = vector_in(q_in, n_ind_), *v_ind = vector_in(v_in, n_ind_), *a_ind = vector_in(a_in, n_ind_);
+    if (!q_ind || !v_ind || !a_ind) return nb::int_(BAD_INPUT);
+    if (!joint_state_into(CMapVec(q_ind, n_ind_), CMapVec(v_ind, n_ind_))) return nb::int_(1);
+    a_.noalias() = s_ * CMapVec(a_ind, n_ind_);
     a_ += drift_;
-    MapVec(tau.data(), n_ind_).noalias() = s_.transpose() * rnea_at(qs_, vs_, a_);
-    return 0;
+    nb::object tau = array_out(n_ind_);
+    MapVec(data_of(tau), n_ind_).noalias() = s_.transpose() * rnea_at(qs_, vs_, a_);
+    return tau;
   }
 
-  // reduced forward dynamics: a_ind = M_ind^-1 (tau_ind - h_ind): 0 ok, 1 closure, 3 singular M_ind,
-  // 4 bad input.
-  int forward_dynamics_ind(CVec q_ind, CVec v_ind, CVec tau_ind, Arr a_out) {
-    if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_) || !finite_of_size(tau_ind, n_ind_))
-      return BAD_INPUT;
-    need(a_out.size(), n_ind_, "a_ind");
-    if (!joint_state_into(CMapVec(q_ind.data(), n_ind_), CMapVec(v_ind.data(), n_ind_))) return 1;
-    VectorXd h = s_.transpose() * rnea_at(qs_, vs_, drift_);
-    MatrixXd M_ind = s_.transpose() * mass(qs_) * s_;
-    Eigen::PartialPivLU<MatrixXd> lu(M_ind);
-    if (!(std::abs(lu.determinant()) > 0.0)) return 3;
-    MapVec(a_out.data(), n_ind_) = lu.solve(CMapVec(tau_ind.data(), n_ind_) - h);
-    return 0;
+  // reduced forward dynamics a_ind = M_ind^-1 (tau_ind - h_ind), shape (n_ind,).
+  nb::object forward_dynamics_ind(nb::handle q_in, nb::handle v_in, nb::handle tau_in) {
+    const double *q_ind = vector_in(q_in, n_ind_), *v_ind = vector_in(v_in, n_ind_);
+    const double *tau_ind = vector_in(tau_in, n_ind_);
+    if (!q_ind || !v_ind || !tau_ind) return nb::int_(BAD_INPUT);
+    if (!joint_state_into(CMapVec(q_ind, n_ind_), CMapVec(v_ind, n_ind_))) return nb::int_(1);
+    h_ind_.noalias() = s_.transpose() * rnea_at(qs_, vs_, drift_);
+    sm_.noalias() = s_.transpose() * mass(qs_);
+    m_ind_.noalias() = sm_ * s_;
+    mass_lu_.compute(m_ind_);
+    if (!(std::abs(mass_lu_.determinant()) > 0.0)) return nb::int_(3);
+    nb::object a = array_out(n_ind_);
+    MapVec(data_of(a), n_ind_) = mass_lu_.solve(CMapVec(tau_ind, n_ind_) - h_ind_);
+    return a;
   }
 
-  // task_dynamics with the loop closure: 0 ok, 1 closure failed, 2 singular J.
-  int task_dynamics_ind(CVec q_ind, CVec v_ind, Arr M_m, Arr V_m, Arr G_m, Arr jac) {
-    if (!finite_of_size(q_ind, n_ind_) || !finite_of_size(v_ind, n_ind_)) return BAD_INPUT;
-    need(M_m.size(), n_task_ * n_task_, "M_m");
-    need(V_m.size(), n_task_, "V_m");
-    need(G_m.size(), n_task_, "G_m");
-    need(jac.size(), size_t(n_task_ * n_ind_), "jacobian");
-    if (n_ind_ != n_task_) throw std::invalid_argument("task terms need as many independent joints as task rows");
-    if (!close_warm(CMapVec(q_ind.data(), n_ind_), qc_)) return 1;
+  // (M_m (n_task, n_task), V_m (n_task,), G_m (n_task,), J (n_task, n_ind)) with the closure.
+  nb::object task_dynamics_ind(nb::handle q_in, nb::handle v_in) {
+    if (n_ind_ != n_task_) return nb::int_(5);
+    const double *q_ind = vector_in(q_in, n_ind_), *v_ind = vector_in(v_in, n_ind_);
+    if (!q_ind || !v_ind) return nb::int_(BAD_INPUT);
+    if (!close_warm(CMapVec(q_ind, n_ind_), qc_)) return nb::int_(1);
     qs_.resize(nv_);
     vs_.resize(nv_);
     drift_.resize(nv_);
     s_.resize(nv_, n_ind_);
-    VectorXd &jdv = jdv_;
+    nb::object M_m = array_out(n_task_, n_task_), V_m = array_out(n_task_), G_m = array_out(n_task_),
+               jac = array_out(n_task_, n_ind_);
     Eigen::Vector3d pos;
     Eigen::Matrix<double, 3, 3, Eigen::RowMajor> rot;
-    fill_state(qc_, CMapVec(v_ind.data(), n_ind_), qs_.data(), vs_.data(), s_.data(), drift_.data(), jac.data(),
-               jdv.data(), pos.data(), rot.data());
-    return task_terms_raw(qs_, vs_, s_, drift_, CMapRow(jac.data(), n_task_, n_ind_), jdv, M_m.data(), V_m.data(),
-                          G_m.data());
+    fill_state(qc_, CMapVec(v_ind, n_ind_), qs_.data(), vs_.data(), s_.data(), drift_.data(), data_of(jac),
+               jdv_.data(), pos.data(), rot.data());
+    const int status = task_terms_raw(qs_, vs_, s_, drift_, CMapRow(data_of(jac), n_task_, n_ind_), jdv_,
+                                      data_of(M_m), data_of(V_m), data_of(G_m));
+    if (status) return nb::int_(status);
+    PyObject *out = PyTuple_New(4);
+    if (!out) throw nb::python_error();
+    PyTuple_SET_ITEM(out, 0, M_m.release().ptr());
+    PyTuple_SET_ITEM(out, 1, V_m.release().ptr());
+    PyTuple_SET_ITEM(out, 2, G_m.release().ptr());
+    PyTuple_SET_ITEM(out, 3, jac.release().ptr());
+    return nb::steal(out);
   }
 
   // ---------------------------------------------------------------- haptic::ChainApi (src/loop.cpp)
@@ -1186,7 +1230,7 @@ class Chain : public haptic::ChainApi {
   MatrixXd jt_, jt_inv_, ms_, m_ind_, half_;  // task_terms_raw's work
   VectorXd g_ind_, h_ind_, g_pass_;
   bool gravity_valid_ = false;
-  Eigen::PartialPivLU<MatrixXd> task_lu_;
+  Eigen::PartialPivLU<MatrixXd> task_lu_, mass_lu_;
   VectorXd jdv_;
 };
 
@@ -1195,6 +1239,7 @@ class Chain : public haptic::ChainApi {
 void bind_loop(nb::module_ &m);  // src/loop.cpp
 
 NB_MODULE(_kernel, m) {
+  if (_import_array() < 0) throw nb::python_error();  // NumPy's C API (the one-call entries' boundary)
   m.doc() = "Closed-chain kinematics and dynamics of haptic_pin in C++ (see haptic_pin._kernel_chain).";
   m.attr("PINOCCHIO_VERSION") = PINOCCHIO_VERSION;
   nb::class_<haptic::ChainApi>(m, "ChainApi");
@@ -1246,7 +1291,7 @@ NB_MODULE(_kernel, m) {
       .def("gravity", &Chain::gravity_terms)
       .def("inverse_dynamics", &Chain::inverse_dynamics)
       .def("task_terms", &Chain::task_terms)
-      .def("inverse_dynamics_ind", &Chain::inverse_dynamics_ind)
+      .def("inverse_dynamics_ind", &Chain::inverse_dynamics_ind)  // (nb::handle: read in place, vector_in)
       .def("forward_dynamics_ind", &Chain::forward_dynamics_ind)
       .def("task_dynamics_ind", &Chain::task_dynamics_ind);
   bind_loop(m);

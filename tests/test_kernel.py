@@ -165,6 +165,52 @@ def test_one_state_equals_the_reference(pair):
                 assert_close(x, y, name)
 
 
+def test_task_terms_refused_the_same_way_without_a_joint_per_task_row(pair):
+    kernel, python, states = pair
+    if kernel.n_ind == kernel.task.n:
+        pytest.skip("this mechanism has a joint per task row")
+    q_ind, v_ind, _ = states[0]
+    for mech in (kernel, python):
+        with pytest.raises(ModelError, match=f"need {mech.task.n} independent joints"):
+            mech.task_dynamics(q_ind, v_ind)
+
+
+def test_one_call_entries_take_any_array_a_user_passes():
+    """The one-call entries read a finite float64 C-contiguous vector in place; anything else
+    (a list, ints, float32, a strided view, big-endian, read-only, a 0-stride broadcast) goes
+    through the checks and a conversion, with the same results. The results are new arrays."""
+    kernel, python = Mechanism.default(backend="kernel"), Mechanism.default(backend="python")
+    q_ind = python.inverse_kinematics([0.01, 0.17, 0.2, 0.1, -0.1])
+    v_ind = np.array([0.5, -0.3, 1.0, 0.5, -1.0])
+    wide = np.zeros(10)
+    wide[::2] = v_ind
+    readonly = v_ind.copy()
+    readonly.flags.writeable = False
+    variants = {
+        "list": list(v_ind),
+        "float32": v_ind.astype(np.float32),
+        "strided": wide[::2],
+        "big-endian": v_ind.astype(">f8"),
+        "read-only": readonly,
+        "broadcast": np.broadcast_to(np.float64(0.5), (5,)),
+        "ints": np.array([1, 0, -1, 2, 0]),
+    }
+    for name, v in variants.items():
+        v64 = np.asarray(v, dtype=float)
+        for mech in (kernel, python):
+            assert_close(mech.inverse_dynamics(q_ind, v, v), python.inverse_dynamics(q_ind, v64, v64), name)
+            assert_close(mech.forward_dynamics(q_ind, v, v), python.forward_dynamics(q_ind, v64, v64), name)
+            for x, y in zip(mech.task_dynamics(q_ind, v), python.task_dynamics(q_ind, v64)):
+                assert_close(x, y, name)
+    first, second = kernel.task_dynamics(q_ind, v_ind), kernel.task_dynamics(q_ind + 1e-3, v_ind)
+    for a, b in zip(first, second):
+        assert a.flags.c_contiguous and a.flags.owndata and a.dtype == np.float64
+        assert not np.shares_memory(a, b) and not np.array_equal(a, b)
+    assert [a.shape for a in first] == [(5, 5), (5,), (5,), (5, 5)]
+    tau, again = kernel.inverse_dynamics(q_ind, v_ind, v_ind), kernel.inverse_dynamics(q_ind, v_ind, v_ind)
+    assert tau.shape == (5,) and tau.flags.owndata and not np.shares_memory(tau, again)
+
+
 def test_stacked_states_equal_the_reference(pair):
     kernel, python, states = pair
     q_ind = np.array([s[0] for s in states])
