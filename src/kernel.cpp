@@ -69,8 +69,9 @@ constexpr int BAD_INPUT = 4;
 // ---- the one-call entries' boundary (inverse/forward/task dynamics from q_ind: the calls of a
 // 1 kHz control tick). nanobind takes a numpy argument through DLPack (a capsule each, ~0.12 us)
 // and returns an array through numpy.asarray; here an argument is read in place through NumPy's
-// C API and the results are new arrays made by it (PyArray_SimpleNew). The per-call cost of the
-// boundary drops from ~1.3 us to ~0.3 us (benchmarks/bench_kernel.py).
+// C API and the results are new arrays made by it (PyArray_SimpleNew). task_dynamics along a 1 kHz
+// path went from 6.6 to 4.6 us (benchmarks/bench_kernel.py, with -O3): its six DLPack arguments
+// cost 0.7 us and the wrapper's four np.empty 0.6 us; the bare call is now 0.05 us.
 
 // The data of x when it is a numpy float64 vector of n finite values, aligned, native byte order,
 // contiguous; else nullptr (the wrapper then checks and converts, and calls again).
