@@ -414,3 +414,25 @@ def test_tune_cli_on_the_delta_writes_a_law_that_renders_the_falcon_preset(tmp_p
     assert config.environment.type == "wall" and config.environment.stiffness == 3000.0
     p = predict(config, Mechanism.from_urdf(None, loops=DELTA))
     assert p.stable and (p.k_max_sampled is None or p.k_max_sampled >= 1.25 * 3000.0)
+
+
+def test_a_stiffness_above_the_analysed_range_warns_with_the_mode_that_grows():
+    """The tuned wall law at 1.9e5 N/m: stable over the analysed 0-20000 N/m, unstable at the
+    configured k. The warning (it was a TypeError) names the range and the mode at the configured
+    k; a second analysis whose range reaches that k finds the boundary between the two and the
+    same spectral radius there."""
+    from haptic_pin.simulation.config import load_config
+    from haptic_pin.stability.predictive import predict, stability_warning
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    config = load_config(ROOT / "examples" / "delta" / "delta_wall_3000.toml").replace(
+        {"environment": {"stiffness": 1.9e5}})
+    p = predict(config, mech, refine=False)
+    assert not p.stable and p.k_max_sampled is None  # stable over the range, unstable above it
+    warning = stability_warning(config, mech)
+    mode = p.linearised.mode(p.k_configured)
+    assert "stable to 20000 N/m, the top of the analysed range" in warning
+    assert f"|z| = {mode['abs_z']:.5g}" in warning and mode["abs_z"] > 1.0
+    wide = predict(config, mech, k_range=(0.0, 2.0e5), refine=False)
+    assert 2.0e4 < wide.k_max_sampled < 1.9e5
+    assert wide.spectral_radius == pytest.approx(p.spectral_radius, rel=1e-9)

@@ -1071,9 +1071,13 @@ def stability_warning(config, mech=None) -> str | None:
         return f"the loop that runs could not be analysed: {exc}"
     if p.stable:
         return None
-    k = "every k" if not p.k_max_sampled else f"k above {p.k_max_sampled:.5g} N/m"
-    mode = p.unstable_mode
-    return (f"the loop that runs is unstable at k = {p.k_configured:g} N/m (unstable for {k}: a "
+    if p.k_max_sampled is None:  # the configured k lies above the analysed range, stable throughout
+        where = f"stable to {p.k_range[1]:g} N/m, the top of the analysed range; here"
+        mode = p.linearised.mode(p.k_configured)
+    else:
+        where = "unstable for " + ("every k" if not p.k_max_sampled else f"k above {p.k_max_sampled:.5g} N/m")
+        mode = p.unstable_mode
+    return (f"the loop that runs is unstable at k = {p.k_configured:g} N/m ({where}: a "
             f"{mode['frequency']:.3g} Hz mode, |z| = {mode['abs_z']:.5g})")
 
 
