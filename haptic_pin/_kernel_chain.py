@@ -367,9 +367,11 @@ class KernelChain(ClosedChain):
         return M_m, V_m, G_m
 
     # ------------------------------------------------------------------ one call from the independent state
-    # These take the user's arrays unchecked: the kernel reads them in place when they are finite
-    # float64 vectors of n_ind, and otherwise (a wrong size, a NaN, a list, ...) they return None,
-    # after which the caller runs the full checks (which raise the InputError) and calls again.
+    # These take the user's arrays unchecked: the kernel reads them in place when they are finite,
+    # aligned, C-contiguous, native-byte-order float64 vectors of n_ind, and otherwise (a wrong
+    # size, a NaN, a list, None, a strided or unaligned view, ...) they return None, after which
+    # the caller runs the full checks (which raise the InputError), makes the arrays such vectors
+    # and calls again.
     # The results are new arrays made by the kernel (the caller owns them).
     def inverse_dynamics_ind(self, q_ind, v_ind, a_ind) -> np.ndarray | None:
         """Closure, S, drift and S^T rnea in one call (``Mechanism.inverse_dynamics``): tau_ind

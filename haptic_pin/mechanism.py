@@ -548,9 +548,10 @@ class Mechanism:
 
 
 def _contiguous(*vectors: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The checked vectors as C-contiguous arrays, as the kernel's one-call entries read them in
-    place (``as_vector`` passes a strided or broadcast float64 view through as it is)."""
-    return tuple(np.ascontiguousarray(x) for x in vectors)
+    """The checked vectors as aligned C-contiguous float64 arrays, as the kernel's one-call
+    entries read them in place (``as_vector`` passes a strided, broadcast or unaligned float64
+    view through as it is)."""
+    return tuple(np.require(x, np.float64, "CA") for x in vectors)
 
 
 def _rebuild(urdf_path, spec, backend, params, warm) -> Mechanism:

@@ -38,8 +38,12 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
-// The one-call entries' boundary (below): NumPy's C API, initialised in NB_MODULE.
+// The one-call entries' boundary (below): NumPy's C API, initialised in NB_MODULE (_import_array).
+// Its function table is static to this translation unit: no other file of the module may use the
+// C API without PY_ARRAY_UNIQUE_SYMBOL / NO_IMPORT_ARRAY (it would read an uninitialised table).
+// Built against NumPy 2's headers for NumPy >= 1.23 at run time (the package requires >= 1.24).
 #define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#define NPY_TARGET_VERSION NPY_1_23_API_VERSION
 #include <numpy/arrayobject.h>
 
 #include "chain_api.hpp"
@@ -74,7 +78,8 @@ constexpr int BAD_INPUT = 4;
 // cost 0.7 us and the wrapper's four np.empty 0.6 us; the bare call is now 0.05 us.
 
 // The data of x when it is a numpy float64 vector of n finite values, aligned, native byte order,
-// contiguous; else nullptr (the wrapper then checks and converts, and calls again).
+// contiguous (read-only is fine); else nullptr, None included (the wrapper then checks and
+// converts, and calls again).
 const double *vector_in(nb::handle x, npy_intp n) {
   PyObject *o = x.ptr();
   if (!PyArray_Check(o)) return nullptr;
@@ -1292,8 +1297,11 @@ NB_MODULE(_kernel, m) {
       .def("gravity", &Chain::gravity_terms)
       .def("inverse_dynamics", &Chain::inverse_dynamics)
       .def("task_terms", &Chain::task_terms)
-      .def("inverse_dynamics_ind", &Chain::inverse_dynamics_ind)  // (nb::handle: read in place, vector_in)
-      .def("forward_dynamics_ind", &Chain::forward_dynamics_ind)
-      .def("task_dynamics_ind", &Chain::task_dynamics_ind);
+      // (nb::handle: read in place by vector_in; .none(): None reaches it too, as bad input)
+      .def("inverse_dynamics_ind", &Chain::inverse_dynamics_ind, nb::arg("q_ind").none(), nb::arg("v_ind").none(),
+           nb::arg("a_ind").none())
+      .def("forward_dynamics_ind", &Chain::forward_dynamics_ind, nb::arg("q_ind").none(), nb::arg("v_ind").none(),
+           nb::arg("tau_ind").none())
+      .def("task_dynamics_ind", &Chain::task_dynamics_ind, nb::arg("q_ind").none(), nb::arg("v_ind").none());
   bind_loop(m);
 }

@@ -175,10 +175,18 @@ def test_task_terms_refused_the_same_way_without_a_joint_per_task_row(pair):
             mech.task_dynamics(q_ind, v_ind)
 
 
+def _unaligned(x):
+    """x as the float64 field of a packed record (one byte of flag before it): not aligned."""
+    record = np.zeros(2, dtype=[("flag", "u1"), ("x", f"{len(x)}f8")])
+    record[1]["x"] = x
+    return record[1]["x"]
+
+
 def test_one_call_entries_take_any_array_a_user_passes():
-    """The one-call entries read a finite float64 C-contiguous vector in place; anything else
-    (a list, ints, float32, a strided view, big-endian, read-only, a 0-stride broadcast) goes
-    through the checks and a conversion, with the same results. The results are new arrays."""
+    """The one-call entries read a finite, aligned, C-contiguous, native float64 vector in place
+    (read-only too); anything else (a list, ints, float32, a strided view, big-endian, a 0-stride
+    broadcast, an unaligned field of a packed record) goes through the checks and a conversion,
+    with the same results; None is an InputError. The results are new arrays."""
     kernel, python = Mechanism.default(backend="kernel"), Mechanism.default(backend="python")
     q_ind = python.inverse_kinematics([0.01, 0.17, 0.2, 0.1, -0.1])
     v_ind = np.array([0.5, -0.3, 1.0, 0.5, -1.0])
@@ -194,7 +202,9 @@ def test_one_call_entries_take_any_array_a_user_passes():
         "read-only": readonly,
         "broadcast": np.broadcast_to(np.float64(0.5), (5,)),
         "ints": np.array([1, 0, -1, 2, 0]),
+        "unaligned": _unaligned(v_ind),
     }
+    assert not variants["unaligned"].flags.aligned
     for name, v in variants.items():
         v64 = np.asarray(v, dtype=float)
         for mech in (kernel, python):
@@ -202,6 +212,11 @@ def test_one_call_entries_take_any_array_a_user_passes():
             assert_close(mech.forward_dynamics(q_ind, v, v), python.forward_dynamics(q_ind, v64, v64), name)
             for x, y in zip(mech.task_dynamics(q_ind, v), python.task_dynamics(q_ind, v64)):
                 assert_close(x, y, name)
+    for mech in (kernel, python):
+        for call in (lambda m=mech: m.task_dynamics(q_ind, None), lambda m=mech: m.inverse_dynamics(None, v_ind, v_ind),
+                     lambda m=mech: m.forward_dynamics(q_ind, v_ind, None)):
+            with pytest.raises(InputError):
+                call()
     first, second = kernel.task_dynamics(q_ind, v_ind), kernel.task_dynamics(q_ind + 1e-3, v_ind)
     for a, b in zip(first, second):
         assert a.flags.c_contiguous and a.flags.owndata and a.dtype == np.float64
