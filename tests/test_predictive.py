@@ -333,3 +333,16 @@ def test_the_session_pose_memo_gives_what_the_session_gives(mech):
         first[0] += 1.0  # a caller's change does not reach the memo
         np.testing.assert_array_equal(predictive.operating_point(config, mech).pose, session.pose[k])
     assert len(predictive._SESSION_POSES) == 2
+
+
+def test_the_mode_just_above_k_max_is_unstable_on_the_linearisation_that_found_k_max(mech):
+    """With refine, k_max comes from the loop re-linearised at k_max; the mode reported just
+    above it is that loop's (on the configured k's linearisation it could read |z| < 1), and
+    equals a direct evaluation there."""
+    p = P.predict(DEFAULT, mech)
+    assert p.k_max_sampled is not None and p.unstable_mode["abs_z"] > 1.0
+    at_k_max = P.linearise(P._with_stiffness(DEFAULT, p.k_max_sampled), mech, p.operating_point.pose)[0]
+    k = p.k_max_sampled * (1 + 1e-3)
+    # (a second linearisation: its finite-difference Jacobians start from another warm start, ~1e-9)
+    assert p.unstable_mode["abs_z"] == pytest.approx(at_k_max.mode(k)["abs_z"], rel=1e-7)
+    assert at_k_max.radius(np.array([0.999 * p.k_max_sampled]))[0] < 1.0

@@ -741,15 +741,17 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
         raise ConfigError(f"the stiffness range must be finite with 0 <= k_min < k_max, got {k_range}", "k_range")
     lin, point = linearise(config, mech, pose, substeps, exact_zoh, fast)
     k_max = _first_unstable(lin, k_lo, k_hi, fast=fast)
+    at_k_max = lin  # the linearisation k_max was found on (its mode just above k_max is unstable)
     if refine and k_max is not None and k_max > k_lo:
         lin_at = linearise(_with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh, fast)[0]
         k_ref = _first_unstable(lin_at, max(k_lo, 0.8 * k_max), min(k_hi, 1.25 * k_max), fast=fast)
-        k_max = k_ref if k_ref is not None else k_max
+        if k_ref is not None:
+            k_max, at_k_max = k_ref, lin_at
     k_conf = lin.k0
     radius = float(lin.radius(np.array([k_conf]))[0])
     mode = None
     if k_max is not None:
-        mode = lin.mode(max(k_max * (1 + 1e-3), k_max + 1e-6))
+        mode = at_k_max.mode(max(k_max * (1 + 1e-3), k_max + 1e-6))
     return StabilityPrediction(k_conf, radius < 1.0, radius, k_max, mode, (k_lo, k_hi), point, lin)
 
 
