@@ -118,10 +118,7 @@ class TaskSpace:
     @cached_property
     def _basis_translation(self) -> np.ndarray | None:
         """The world coordinate index of each translation row when all are world axes, else None."""
-        axes = self.translation_axes
-        if np.all(np.isin(axes, (0.0, 1.0))) and np.all(axes.sum(axis=1) == 1.0):
-            return np.argmax(axes, axis=1)
-        return None
+        return _unit_columns(self.translation_axes)
 
     @cached_property
     def selection(self) -> np.ndarray:
@@ -135,10 +132,7 @@ class TaskSpace:
     @cached_property
     def _row_index(self) -> np.ndarray | None:
         """When every row is a coordinate axis: the index of each row in [pdot; omega] (6,), else None."""
-        P = self.selection
-        if np.all(np.isin(P, (0.0, 1.0))) and np.all(P.sum(axis=1) == 1.0):
-            return np.argmax(P, axis=1)
-        return None
+        return _unit_columns(self.selection)
 
     @cached_property  # (read in every dynamics evaluation of the coupled loop: ~8 us computed)
     def is_paper(self) -> bool:
@@ -277,6 +271,14 @@ class TaskSpace:
             return cls(tuple(rows), str(table.get("angles", "zyx")))
         except ModelError as exc:
             raise ModelError(f"{where}{exc}", path) from None
+
+
+def _unit_columns(rows: np.ndarray) -> np.ndarray | None:
+    """The column index of each row's single 1 when every row of ``rows`` (m, k) is a unit
+    coordinate vector, shape (m,); else None."""
+    if np.all(np.isin(rows, (0.0, 1.0))) and np.all(rows.sum(axis=1) == 1.0):
+        return np.argmax(rows, axis=1)
+    return None
 
 
 PAPER_TASK = TaskSpace(
