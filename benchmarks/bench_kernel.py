@@ -32,13 +32,9 @@ from bench_mechanism import along_path, median_us
 from bench_simulation import tick_costs
 
 from haptic_pin import Mechanism
-from haptic_pin.control import ClosedLoopController
-from haptic_pin.environment import FULL_SCALE
 from haptic_pin.session import generate_session
 from haptic_pin.simulation import SimulationConfig, load_config, simulate
-from haptic_pin.simulation.coupled import CoupledLoop, Hand
-from haptic_pin.simulation.device import Drives, ForceSensor, JointEstimator
-from haptic_pin.simulation.kernel_loop import CompiledLoop
+from haptic_pin.simulation.loop import build_loop
 
 BACKENDS = ("kernel", "python")
 HAPTIC = Path(sys.executable).with_name("haptic")
@@ -91,14 +87,8 @@ def compiled_tick_us(n: int = 3000) -> float:
     config = SimulationConfig()
     mech = Mechanism.default()
     traj = generate_session(n / 1000.0 + 0.5, 1000.0, seed=0).joint_trajectory(mech.clone())
-    controller = ClosedLoopController(mech.clone(), config.environment, config.controller, FULL_SCALE)
-    drives = Drives(mech.actuators, config.device)
-    estimator = JointEstimator(config.encoder, drives.ratio, 1e-3)
-    sensor = ForceSensor(config.sensor, 1e-3, np.random.default_rng(0))
-    loop = CoupledLoop(controller, mech.with_mass_scale(1.1), drives, estimator, sensor, Hand.from_config(config.hand),
-                       1e-3, 1)
-    loop.start(traj.q[0], traj.v[0], traj.a[0])
-    compiled = CompiledLoop(loop, config.environment)
+    compiled = build_loop(config.replace({"control": "closed", "mode": "coupled"}), mech, backend="compiled",
+                          start=(traj.q[0], traj.v[0], traj.a[0]))
     out, reading = np.empty(5), np.zeros(5)
     clock, samples = time.perf_counter, []
     for k in range(n):

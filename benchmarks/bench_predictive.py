@@ -19,6 +19,7 @@ import pinocchio as pin
 from haptic_pin import Mechanism
 from haptic_pin.simulation import SimulationConfig
 from haptic_pin.simulation.coupled import HandReference
+from haptic_pin.simulation.loop import build_loop, small_signal_config
 from haptic_pin.stability import predictive as P
 from haptic_pin.stability.zwidth import zwidth
 
@@ -37,9 +38,9 @@ def main(quick: bool):
     config = SimulationConfig().replace({"mode": "coupled", "control": "closed"})
     P.predict(config, mech)  # warm the imports
     # the unit costs the analysis is made of
-    small = P._analysis_config(config)
+    small = small_signal_config(config)
     point = P.operating_point(small, mech)
-    loop, _ = P._build_loop(small, mech, 331.0, 0.4, None)
+    loop = build_loop(small, mech, small_signal=True, gains=(331.0, 0.4), backend="python")
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
     x = P._initial_state(loop, point)

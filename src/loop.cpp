@@ -417,6 +417,9 @@ class CoupledLoop {
   int n_task() const { return m_; }
   int delay() const { return delay_; }
   bool saturated() const { return saturated_; }
+  // The wrench on the hand at the end of the last physics period [N, N m] (m; empty before one),
+  // what the sensor read then (CoupledLoop.last_wrench).
+  std::vector<double> last_wrench() const { return list(wrench_); }
 
   // CoupledLoop.start: the device at (q, v, a), the law and the sensor's reading fresh (the
   // encoders' filters are not reset, as in Python).
@@ -1105,6 +1108,7 @@ void bind_loop(nb::module_ &m) {
       .def_prop_ro("n_task", &CoupledLoop::n_task)
       .def_prop_ro("delay", &CoupledLoop::delay)
       .def_prop_ro("saturated", &CoupledLoop::saturated)
+      .def_prop_ro("last_wrench", &CoupledLoop::last_wrench)
       .def("start", &CoupledLoop::start)
       .def("get_state", &CoupledLoop::get_state)
       .def("set_state", &CoupledLoop::set_state)

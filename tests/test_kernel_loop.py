@@ -22,6 +22,7 @@ from haptic_pin.passivity import PassivityLayer
 from haptic_pin.simulation import SimulationConfig, load_config, runner, simulate
 from haptic_pin.simulation.coupled import CoupledLoop, Hand, HandReference
 from haptic_pin.simulation.kernel_loop import CompiledLoop, compiled_loop, unsupported
+from haptic_pin.simulation.loop import build_loop
 
 ROOT = Path(__file__).resolve().parent.parent
 FORCE_ATOL = 1e-9  # [N, N m]
@@ -61,11 +62,9 @@ class _Setup:
         task = self.mech.task
         controller = make_law(law or config.control, self.mech.clone(), config.environment, config.controller,
                               task.full_scale, passivity)
-        period, drives, estimator, sensor = runner._instruments(controller, config, np.random.default_rng(seed))
-        loop = CoupledLoop(controller, self.true_mech.clone(), drives, estimator, sensor,
-                           Hand.from_config(config.hand, task), period, config.substeps)
-        loop.start(self.traj.q[0], self.traj.v[0], self.traj.a[0])
-        return loop
+        return build_loop(config, self.mech, controller=controller, backend="python",
+                          rng=np.random.default_rng(seed), start=(self.traj.q[0], self.traj.v[0], self.traj.a[0]),
+                          true_mech=self.true_mech.clone())
 
     def target(self, k):
         p, r, v = self.reference

@@ -10,6 +10,7 @@ from haptic_pin import Mechanism
 from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import SimulationConfig, simulate
 from haptic_pin.simulation.coupled import HandReference
+from haptic_pin.simulation.loop import build_loop, small_signal_config
 from haptic_pin.stability import predictive as P
 
 IDEAL = SimulationConfig.ideal(mode="coupled", control="closed")
@@ -38,12 +39,13 @@ def _growth(config, mech, prediction, factor, duration=2.5):
     return late / early
 
 
-def test_the_map_two_ways(mech):
+@pytest.mark.parametrize("backend", ["python", "compiled"])
+def test_the_map_two_ways(mech, backend):
     """The Jacobian composed from the tick's and the plant's equals central differences of whole
-    periods of the simulator's step."""
-    small = P._analysis_config(DEFAULT)
+    periods of the simulator's step (on the Python loop and on the compiled one)."""
+    small = small_signal_config(DEFAULT)
     point = P.operating_point(small, mech, [0.0, 0.16, 0.1, 0.05, 0.0])
-    loop, _ = P._build_loop(small, mech, 331.0, 0.4, None)
+    loop = build_loop(small, mech, small_signal=True, gains=(331.0, 0.4), backend=backend)
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
     x, found = P._equilibrium(loop, point, reference)
@@ -246,8 +248,7 @@ def test_the_environment_terms_along_the_states_that_see_it(mech):
         for name in ("Ak", "Ab"):
             a, b = getattr(fast, name), getattr(slow, name)
             assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max(), name
-        small = P._analysis_config(config)
-        loop, _ = P._build_loop(small, mech, 331.0, 0.4, None)
+        loop = build_loop(config, mech, small_signal=True, gains=(331.0, 0.4))
         loop.set_state_vector(fast.x_eq)
         columns = P._environment_columns(loop, P._tick_jacobian(loop, fast.x_eq)[1])
         layout = fast.layout

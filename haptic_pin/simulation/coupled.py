@@ -218,6 +218,11 @@ class CoupledLoop:
         self.controller.set_memory({k[4:]: v for k, v in values.items() if k.startswith("law_")})
         self.saturated = False
 
+    def set_environment(self, environment) -> None:
+        """The law's virtual environment (F_des) replaced by ``environment`` (same class and task
+        rows; e.g. ``environment.with_gains(k, b)``), the state kept."""
+        self.controller.environment = environment
+
     # ------------------------------------------------------------------ the loop
     def tick(self) -> np.ndarray:
         """The control tick: encoders, state, law, drives. Returns the torque the drives apply

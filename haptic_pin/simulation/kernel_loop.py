@@ -271,6 +271,7 @@ class CompiledLoop:
             [int(bool(f)) for f in flags],
         )
         self.n_ind, self.n_task, self.n_translation, self.closed = n, m, len(task.translation), closed
+        self._memory = self._memory_names()
         self.pull()
 
     # ------------------------------------------------------------------ the loop's state
@@ -473,3 +474,136 @@ class CompiledLoop:
     def _raise(self, status: int) -> None:
         if status:
             raise self._error(status)
+
+    # ------------------------------------------------------------------ the Loop protocol
+    # (haptic_pin.simulation.loop.Loop: the declared state the simulator iterates and the
+    # analysis linearises, laid out as the Python loop's CoupledLoop.state_layout)
+    @property
+    def twin(self) -> CoupledLoop:
+        """The Python loop this one was built from (its parameters; its state is not kept in step:
+        :meth:`push` gives it this one's)."""
+        return self.loop
+
+    def state_layout(self) -> dict:
+        """:meth:`CoupledLoop.state_layout <haptic_pin.simulation.coupled.CoupledLoop.state_layout>`
+        (the same names, sizes and order)."""
+        return self.loop.state_layout()
+
+    def state_vector(self) -> np.ndarray:
+        """Every state of the loop at a tick boundary, laid out as :meth:`state_layout`, shape
+        (n_state,): the Python loop's :meth:`~haptic_pin.simulation.coupled.CoupledLoop.state_vector`
+        of the same state."""
+        (q, v, a, started, est_q, est_v, est_a, _, reading, _, _, _, primed, pending, integral, has_previous,
+         previous) = self._kernel.get_state()
+        parts = [q, v, a]
+        if not self.loop.estimator.exact:
+            parts += [est_q, est_v, est_a]
+        parts.append(reading)
+        if self.loop.delay:
+            parts.append(pending if primed else [0.0] * len(pending))
+        for name in self._memory:
+            parts.append(integral if name == "integral" else previous if has_previous else [0.0] * self.n_task)
+        return np.concatenate(parts)
+
+    def set_state_vector(self, x: np.ndarray) -> None:
+        """Set every state from ``x`` laid out as :meth:`state_layout` (the sensor's filter state
+        is the reading, the saturation flag cleared: as the Python loop's
+        :meth:`~haptic_pin.simulation.coupled.CoupledLoop.set_state_vector`)."""
+        n, m, delay = self.n_ind, self.n_task, self.loop.delay
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        q, v, a = x[:n], x[n : 2 * n], x[2 * n : 3 * n]
+        i = 3 * n
+        exact = self.loop.estimator.exact
+        if exact:
+            est = (np.zeros(n),) * 3
+        else:
+            est, i = (x[i : i + n], x[i + n : i + 2 * n], x[i + 2 * n : i + 3 * n]), i + 3 * n
+        reading, i = x[i : i + m], i + m
+        pending, i = (x[i : i + delay * n], i + delay * n) if delay else (np.zeros(0), i)
+        memory = {}
+        for name in self._memory:
+            memory[name], i = x[i : i + m], i + m
+        zeros = np.zeros(m)
+        integral, previous = memory.get("integral", zeros), memory.get("previous_error")
+        self._kernel.set_state(q, v, a, not exact, *est, True, reading, True, reading, False, bool(delay), pending,
+                               integral, previous is not None, zeros if previous is None else previous)
+
+    def _memory_names(self) -> tuple:
+        """The law's memory in the state vector, in its order (``controller.memory()``'s keys)."""
+        names = tuple(self.loop.controller.memory())
+        unknown = set(names) - {"integral", "previous_error"}
+        if unknown:  # (unsupported() refuses the laws that keep other memory)
+            raise ValueError(f"the compiled loop does not keep the law's {sorted(unknown)}")
+        return names
+
+    def step(self, reference, environment=None):
+        """One control period: :meth:`tick`, then :meth:`physics` with the torque held
+        (:meth:`CoupledLoop.step <haptic_pin.simulation.coupled.CoupledLoop.step>`).
+
+        Returns:
+            (tau_applied [N m] (n_ind,), F_T at t_k (n_task,), F_des at the true state at t_k
+            (n_task,), q at t_k [rad] (n_ind,)).
+        """
+        q_start = self.q
+        tau = self.tick()
+        f_user, f_des = self.physics(tau, reference)
+        return tau, f_user, f_des, q_start
+
+    def set_environment(self, environment) -> None:
+        """The law's virtual environment (F_des) replaced by ``environment`` (same class and task;
+        e.g. ``environment.with_gains(k, b)``): the kernel's constants rebuilt, the state kept."""
+        x = self.state_vector()
+        self.loop.controller.environment = environment
+        self.__init__(self.loop, environment)
+        self.set_state_vector(x)
+
+    # the device's state at the tick boundary, and what the analysis reads of the loop's parameters
+    @property
+    def q(self) -> np.ndarray:
+        """The device's independent joint angles [rad], shape (n_ind,)."""
+        return np.array(self._kernel.get_state()[0])
+
+    @property
+    def v(self) -> np.ndarray:
+        """Their velocities [rad/s], shape (n_ind,)."""
+        return np.array(self._kernel.get_state()[1])
+
+    @property
+    def a(self) -> np.ndarray:
+        """Their accelerations at the last physics step's end [rad/s^2], shape (n_ind,)."""
+        return np.array(self._kernel.get_state()[2])
+
+    @property
+    def reading(self) -> np.ndarray:
+        """The sensor's last reading the law takes [N, N m], shape (n_task,)."""
+        return np.array(self._kernel.get_state()[8])
+
+    @property
+    def last_wrench(self) -> np.ndarray | None:
+        """The wrench on the hand at the last period's end [N, N m], shape (n_task,) (None before
+        the first period, as the Python loop's)."""
+        wrench = self._kernel.last_wrench
+        return np.array(wrench) if len(wrench) else None
+
+    n = property(lambda self: self.n_ind, doc="Independent joints.")
+    period = property(lambda self: self.loop.period, doc="Control period T [s].")
+    substeps = property(lambda self: self.loop.substeps, doc="Physics steps per period.")
+    delay = property(lambda self: self.loop.delay, doc="Periods of command delay.")
+    controller = property(lambda self: self.loop.controller, doc="The law (its parameters).")
+    true_mech = property(lambda self: self.loop.true_mech, doc="The simulated device.")
+    drives = property(lambda self: self.loop.drives, doc="The drives (their parameters).")
+    estimator = property(lambda self: self.loop.estimator, doc="The encoders (their parameters).")
+    sensor = property(lambda self: self.loop.sensor, doc="The F/T sensor (its parameters and noise stream).")
+    hand = property(lambda self: self.loop.hand, doc="The hand beyond the sensor.")
+
+    def acceleration(self, *args, **kwargs):
+        """The Python loop's continuous-time dynamics
+        (:meth:`CoupledLoop.acceleration <haptic_pin.simulation.coupled.CoupledLoop.acceleration>`:
+        stateless; the exact-ZOH linearisation reads it)."""
+        return self.loop.acceleration(*args, **kwargs)
+
+    def start(self, q_ind, v_ind, a_ind) -> None:
+        """:meth:`CoupledLoop.start <haptic_pin.simulation.coupled.CoupledLoop.start>`: the
+        device at (q, v, a), instruments and law fresh."""
+        self.loop.start(q_ind, v_ind, a_ind)
+        self.pull()

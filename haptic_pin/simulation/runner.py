@@ -42,17 +42,17 @@ import numpy as np
 import pinocchio as pin
 
 from ..config import SimulationConfig, laws_of
-from ..control import LAWS, OpenLoopController, make_law
+from ..control import OpenLoopController
 from ..exceptions import ConfigError, HapticError, HapticWarning, LoopClosureError
 from ..mechanism import Mechanism
 from ..observer import law_observer
-from ..passivity import PassivityLayer
 from ..session import JointTrajectory, Session
 from ..taskspace import PAPER_TASK
 from .checks import warn_run
 from .coupled import CoupledLoop, HandReference, coupled_hand
 from .device import Drives, ForceSensor, JointEstimator
-from .kernel_loop import compiled_loop, estimates_along, replay_force_loop
+from .kernel_loop import CompiledLoop, estimates_along, replay_force_loop
+from .loop import build_law, build_loop, law_seed
 from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
 from .rendering import rendering_metrics
 from .sessions import make_session
@@ -375,28 +375,19 @@ def simulate(
     else:
         reference = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
-    seeds = dict(zip(LAWS, np.random.SeedSequence(config.seed).spawn(len(LAWS))))  # one stream per law
     loops = {}
+    law_config = resolved_damper(config, mech)  # (the passivity damper's filter chosen once for the laws)
     for law in laws_of(config):
         name = result_name(law)
         t0 = _time.perf_counter()
-        passivity = _passivity_layer(config, mech) if config.passivity.mode != "off" else None
         # the model given, with its own warm starts
-        controller = make_law(
-            law,
-            ctrl_model.clone(),
-            env,
-            config.controller,
-            mech.task.full_scale,
-            passivity,
-            torque_compensation,
-            law_observer(config, mech),
-        )
-        rng = np.random.default_rng(seeds[law])
+        controller = build_law(law_config, mech, law, model=ctrl_model.clone(), environment=env,
+                               torque_compensation=torque_compensation)
+        rng = np.random.default_rng(law_seed(config, law))  # one stream per law
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:
-            loop = _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress)
+            loop = _run_coupled(name, controller, config, mech, reference, traj, true_mech, rng, progress)
         metrics = force_error_metrics(traj.time, loop.error, config.steady_start,
                                       task=None if mech.task.is_paper else mech.task)
         loops[name] = dataclasses.replace(loop, metrics=metrics, joints=tuple(mech.independent_joints))
@@ -410,24 +401,21 @@ def simulate(
     return SimulationResult(config, session, traj, loops, wall, mech.task, tuple(mech.independent_joints))
 
 
-def _passivity_layer(config: SimulationConfig, mech) -> PassivityLayer:
-    """The configured passivity layer, told what the instruments are: the sensor's filter (which
-    its observer inverts) and bias (its drift bound), the encoders' resolution; with
-    ``velocity_cutoff_from_modes`` its damper's filter chosen from the loop's unstable modes."""
-    layer_config = config.passivity
-    if layer_config.velocity_cutoff_from_modes:
-        layer_config = dataclasses.replace(layer_config, velocity_cutoff=_damper_cutoff(config, mech))
-    resolution = JointEstimator(config.encoder, Drives(mech.actuators, config.device).ratio, 1.0).resolution
-    return PassivityLayer(layer_config, 1.0 / config.rate, config.device.delay, mech.task,
-                          sensor_bandwidth=config.sensor.bandwidth, bias_bound=np.abs(config.sensor.bias),
-                          resolution=resolution)
+def resolved_damper(config: SimulationConfig, mech) -> SimulationConfig:
+    """``config`` with ``passivity.velocity_cutoff_from_modes`` resolved: the damper's velocity
+    cut-off [Hz] chosen from the coupled loop's unstable modes (the configured one when there is
+    none it can hold), the option then cleared; unchanged without it. A warning names the
+    unstable modes the damper cannot hold."""
+    layer = config.passivity
+    if layer.mode == "off" or not layer.velocity_cutoff_from_modes:
+        return config
+    return config.replace({"passivity": {"velocity_cutoff": _damper_cutoff(config, mech),
+                                         "velocity_cutoff_from_modes": False}})
 
 
 def _damper_cutoff(config: SimulationConfig, mech) -> float:
-    """The passivity damper's velocity cut-off [Hz] chosen from the coupled loop's unstable
-    modes (the configured one when there is none it can hold); a warning names the unstable
-    modes it cannot hold."""
-    from ..stability.damper import choose_velocity_cutoff
+    """The passivity damper's velocity cut-off [Hz] chosen from the coupled loop's unstable modes."""
+    from ..stability.damper import choose_velocity_cutoff  # (the analysis: only for this option)
 
     mask, limit = config.passivity.for_task(mech.task)
     limit = float(limit[mask].min())
@@ -435,13 +423,13 @@ def _damper_cutoff(config: SimulationConfig, mech) -> float:
         cutoff, _, not_held = choose_velocity_cutoff(config.replace({"mode": "coupled"}), mech, limit)
     except HapticError as exc:  # (e.g. a loop the analysis cannot linearise)
         warnings.warn(f"the passivity damper's filter could not be chosen from the loop's modes ({exc}): it stays at "
-                      f"{config.passivity.velocity_cutoff:g} Hz", HapticWarning, stacklevel=3)
+                      f"{config.passivity.velocity_cutoff:g} Hz", HapticWarning, stacklevel=4)
         return config.passivity.velocity_cutoff
     if not_held:
         modes = ", ".join(f"{m.frequency:.0f} Hz (|z| = {m.abs_z:.5f})" for m in not_held)
         warnings.warn(f"the passivity layer's damper cannot hold the loop's unstable mode(s) {modes}: no velocity "
                       f"filter lets a damping within its limit ({limit:.3g} N s/m) bring them inside the unit circle",
-                      HapticWarning, stacklevel=3)
+                      HapticWarning, stacklevel=4)
     return config.passivity.velocity_cutoff if cutoff is None else cutoff
 
 
@@ -457,14 +445,6 @@ def progress_total(config: SimulationConfig, session: Session | None = None) -> 
     n = int(np.floor(duration * config.rate + 1e-9)) + 1
     loops = 2 if config.control == "both" else 1
     return n * (1 + 2 * (config.mode == "replay") + loops)
-
-
-def _instruments(controller, config: SimulationConfig, rng):
-    period = 1.0 / config.rate
-    drives = Drives(controller.mech.actuators, config.device)
-    estimator = JointEstimator(config.encoder, drives.ratio, period)
-    sensor = ForceSensor(config.sensor, period, rng)
-    return period, drives, estimator, sensor
 
 
 def _run_replay(name, controller, config, traj, plant, estimates, rng, progress) -> LoopResult:
@@ -520,15 +500,6 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
                       passivity=record.arrays())
 
 
-def _coupled_loop(controller, config, true_mech, rng, start) -> CoupledLoop:
-    """The coupled loop of one law, its device at ``start`` = (q, v, a) [rad, rad/s, rad/s^2]."""
-    period, drives, estimator, sensor = _instruments(controller, config, rng)
-    hand = coupled_hand(config, controller.mech.task)  # the device's handle and the hand, beyond the sensor
-    loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, config.substeps)
-    loop.start(*start)
-    return loop
-
-
 @dataclass(frozen=True)
 class CoupledSetup:
     """A coupled run of one law as :func:`simulate` prepares it (:func:`coupled_setup`)."""
@@ -574,26 +545,23 @@ def coupled_setup(config: SimulationConfig, mech: Mechanism, law: str, session: 
     env = config.environment.for_task(mech.task)
     if device:
         reference = _reference(true_mech.clone(), traj)
-    seeds = dict(zip(LAWS, np.random.SeedSequence(config.seed).spawn(len(LAWS))))
-    passivity = _passivity_layer(config, mech) if config.passivity.mode != "off" else None
-    controller = make_law(law, mech.clone(), env, config.controller, mech.task.full_scale, passivity, None,
-                          law_observer(config, mech))
     zero = np.zeros(mech.n_ind)
     start = (traj.q[0], traj.v[0], traj.a[0]) if device else (mech.home, zero, zero)
-    loop = _coupled_loop(controller, config, true_mech, np.random.default_rng(seeds[law]), start)
+    config = resolved_damper(config, mech)
+    loop = build_loop(config, mech, law=law, backend="python", start=start, true_mech=true_mech)
     return CoupledSetup(config, session if device else None, traj, reference, loop, env)
 
 
-def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
-    loop = _coupled_loop(controller, config, true_mech, rng, (traj.q[0], traj.v[0], traj.a[0]))
+def _run_coupled(name, controller, config, mech, reference, traj, true_mech, rng, progress) -> LoopResult:
+    loop = build_loop(config, mech, controller=controller, rng=rng, start=(traj.q[0], traj.v[0], traj.a[0]),
+                      true_mech=true_mech)
     n, n_ind, n_task = len(traj.time), controller.mech.n_ind, controller.mech.task.n
     f_user, f_sensor, f_des = (np.full((n, n_task), np.nan) for _ in range(3))
     tau_out, q_out = np.full((n, n_ind), np.nan), np.full((n, n_ind), np.nan)
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
-    compiled = compiled_loop(loop, config.environment)  # (None: a law or option only the Python loop covers)
-    if compiled is not None:
-        out = compiled.run(ref_p, ref_r, ref_v, progress=progress)
+    if isinstance(loop, CompiledLoop):  # (else a law or option only the Python loop covers)
+        out = loop.run(ref_p, ref_r, ref_v, progress=progress)
         diverged = None if out["diverged"] is None else float(traj.time[out["diverged"]])
         return LoopResult(name, out["f_des"], out["f_user"], out["f_sensor"], out["tau"], out["q"], out["saturated"],
                           diverged_at=diverged)

@@ -55,6 +55,7 @@ from scipy.optimize import brentq
 from ..environment import FULL_SCALE
 from ..exceptions import ConfigError, HapticError, LoopClosureError, WorkspaceError
 from ..identification._threads import single_blas_thread
+from ..simulation.loop import build_loop, small_signal_config
 
 __all__ = [
     "LinearisedLoop",
@@ -230,39 +231,6 @@ def _offset(layout: dict, name: str) -> int:
 
 
 # ---------------------------------------------------------------------------- building the loop
-def _analysis_config(config):
-    """The config of the small-signal loop (see the module docstring)."""
-    changes = {"sensor": {"noise": [0.0] * config.axes}, "device": {"saturation": False, "zero_order_hold": True}}
-    changes["device"]["coulomb_friction"] = [0.0] * 5
-    return config.replace(changes)
-
-
-def _build_loop(config, mech, k: float, b: float, substeps: int | None, own: bool = False):
-    """A :class:`CoupledLoop` of the small-signal config with translational (k, b); the law's
-    model is a copy of ``mech``, or ``mech`` itself when ``own`` (a copy the caller made)."""
-    from ..config import laws_of
-    from ..control import make_law
-    from ..simulation.coupled import CoupledLoop, coupled_hand
-    from ..simulation.device import Drives, ForceSensor, JointEstimator
-
-    config = config.for_joints(mech.independent_joints, mech.actuators).for_task(mech.task)
-    env = config.environment.with_gains(k, b)
-    law = laws_of(config)[-1]  # "both": the closed loop
-    from ..observer import law_observer
-
-    model = mech if own else mech.clone()
-    controller = make_law(law, model, env, config.controller, mech.task.full_scale, observer=law_observer(config, mech))
-    # (no passivity layer)
-    true_mech = mech.with_mass_scale(config.device.mass_scale)
-    period = 1.0 / config.rate
-    drives = Drives(mech.actuators, config.device)
-    estimator = JointEstimator(config.encoder, drives.ratio, period, quantise=False)
-    sensor = ForceSensor(config.sensor, period, np.random.default_rng(0))
-    hand = coupled_hand(config, mech.task)  # the device's handle and the hand, beyond the sensor
-    loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, substeps or config.substeps)
-    return loop, env
-
-
 _SESSION_POSES: dict = {}  # generated sessions' analysis poses, by what generates them (a memo)
 
 
@@ -396,7 +364,7 @@ def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bo
     n = loop.n
     z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
     h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
-    m = len(loop.last_wrench) if getattr(loop, "last_wrench", None) is not None else loop.true_mech.task.n
+    m = loop.true_mech.task.n  # (the wrench on the hand: one entry per task row)
     P = np.empty((3 * n + m, 3 * n))
 
     def outputs(z):
@@ -485,7 +453,9 @@ def _chord_jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> 
 
 def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     """A first guess of the equilibrium: at rest at the pose, the estimator there, the sensor
-    reading F_des + bias, the law's memory zero."""
+    reading F_des + bias, the law's memory zero (computed on the Python loop: it reads the law's
+    own memory)."""
+    loop = getattr(loop, "twin", loop)
     zero = np.zeros(loop.n)
     loop.start(point.q_ind, zero, zero)
     st = loop.controller.mech.chain.state(point.q_ind, zero, False)
@@ -594,7 +564,8 @@ def _check_drives(loop, x, point) -> None:
 
 # ---------------------------------------------------------------------------- the analysis
 def linearise(config, mech=None, pose=None, substeps: int | None = None,
-              exact_zoh: bool = False, fast: bool = True) -> tuple[LinearisedLoop, OperatingPoint]:
+              exact_zoh: bool = False, fast: bool = True,
+              backend: str = "auto") -> tuple[LinearisedLoop, OperatingPoint]:
     """Linearise the simulated coupled loop about its equilibrium at an operating pose.
 
     Args:
@@ -604,6 +575,9 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         pose: task pose (5,) or None (see :func:`operating_point`).
         substeps: physics steps per period (default: the config's).
         exact_zoh: discretise the linearised plant exactly instead of the substep integrator.
+        backend: the loop linearised (:func:`~haptic_pin.simulation.loop.build_loop`): "auto"
+            the compiled loop the simulator runs where the kernel covers the law (else the
+            Python reference), "python", "compiled".
         fast: False finds the equilibrium by Newton on the full Jacobian (:func:`_jacobian`)
             instead of its cheaper approximation (:func:`_chord_jacobian`): the former, slower
             path that the tests compare the default with.
@@ -617,7 +591,7 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     # solution, and the caller's stays as it was (so the result does not depend on its history)
     mech = Mechanism.from_config(config) if mech is None else _fresh_copy(mech)
     with single_blas_thread():  # small matrices: OpenBLAS's threads only spin (expm: 0.02 -> 16 ms loaded)
-        return _linearise(config, mech, pose, substeps, exact_zoh, fast)
+        return _linearise(config, mech, pose, substeps, exact_zoh, fast, backend)
 
 
 _COPIES: dict = {}
@@ -625,38 +599,39 @@ _COPIES: dict = {}
 its copy, the copy's warm state as built)} (see :func:`_fresh_copy`)."""
 
 
-def _fresh_copy(mech):
+def _fresh_copy(mech, mass_scale: float | None = None):
     """What ``mech.clone()`` returns (the same model parameters, the closure's warm state as
-    built), without rebuilding the model from its files each call (~2 ms): a copy kept per
-    thread (a Dask worker may run several), caller mechanism and model parameters, its warm
-    state reset to the built one on each call (the state a Mechanism pickles: all a result
-    depends on)."""
+    built), or ``mech.with_mass_scale(mass_scale)`` (the true device), without rebuilding the
+    model from its files each call (~2-9 ms): a copy kept per thread (a Dask worker may run
+    several), caller mechanism, model parameters and scale, its warm state reset to the built one
+    on each call (the state a Mechanism pickles: all a result depends on)."""
     model = mech.model
     params = np.concatenate([model.inertias[i].toDynamicParameters() for i in range(1, model.njoints)]
                             + [model.armature, model.gravity.vector])
-    key = (threading.get_ident(), id(mech), params.tobytes())
+    key = (threading.get_ident(), id(mech), params.tobytes(), mass_scale)
     entry = _COPIES.get(key)
     if entry is None:
-        if len(_COPIES) >= 8:
+        if len(_COPIES) >= 16:
             _COPIES.clear()
-        copy = mech.clone()
+        copy = mech.clone() if mass_scale is None else mech.with_mass_scale(mass_scale)
         entry = _COPIES[key] = (mech, copy, copy.chain.warm_state())  # (mech held: its id stays its own)
     entry[1].chain.set_warm_state(entry[2])
     return entry[1]
 
 
-def _linearise(config, mech, pose, substeps, exact_zoh, fast):
+def _linearise(config, mech, pose, substeps, exact_zoh, fast, backend):
     config = config.for_joints(mech.independent_joints).for_task(mech.task)  # (a named grip as its numbers)
     released = released_handle(config, mech.task)
     if released:
         config, pose = _released_operating_config(config, mech, pose)
-    small = _analysis_config(config)
+    small = small_signal_config(config)
     point = operating_point(small, mech, pose)
     if released:
         point = dataclasses.replace(point, source=point.source + ", relaxed to where the environment pushes nothing "
                                     "(the handle released rests there)")
     k0, b0 = config.environment.translational_gains()
-    loop, _ = _build_loop(small, mech, k0, b0, substeps, own=True)
+    loop = build_loop(small, mech, small_signal=True, gains=(k0, b0), substeps=substeps, own_model=True,
+                      backend=backend, true_mech=_fresh_copy(mech, small.device.mass_scale))
     position, rotation = mech.tool_pose(point.q_ind)
     reference = _still_reference(mech, position, rotation)
     try:
@@ -675,12 +650,12 @@ def _linearise(config, mech, pose, substeps, exact_zoh, fast):
         # k and b reach the map only through the law's environment: the same loop with it swapped
         # (differentiated along the states that can see it only, unless ``fast`` is False)
         columns = _environment_columns(loop, tick0[1]) if fast else None
-        law, env0 = loop.controller, loop.controller.environment
+        env0 = loop.controller.environment
         tick_at = {}
         for name, (k, b) in {"k": (k0 + dk, b0), "b": (k0, b0 + db)}.items():
-            law.environment = env0.with_gains(k, b)
+            loop.set_environment(env0.with_gains(k, b))
             tick_at[name] = _tick_jacobian(loop, x_eq, columns=columns, base=tick0)
-        law.environment = env0
+        loop.set_environment(env0)
         Ak = (_compose(loop, *tick_at["k"], P) - A0) / dk
         Ab = (_compose(loop, *tick_at["b"], P) - A0) / db
     except (LoopClosureError, np.linalg.LinAlgError) as exc:
@@ -747,7 +722,7 @@ def _released_operating_config(config, mech, pose):
     # rest; its small-signal stability is that of the loop without it
     config = config.replace({"sensor": {"bias": [0.0] * config.axes}})
     if pose is None:
-        pose = _session_pose(_analysis_config(config), mech.task)[0]
+        pose = _session_pose(small_signal_config(config), mech.task)[0]
     return config, rest_pose(config, mech.task, pose)
 
 
@@ -894,14 +869,17 @@ def _first_unstable_reference(radius, ks) -> float | None:
 
 
 def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int | None = None,
-            exact_zoh: bool = False, refine: bool = True, fast: bool = True) -> StabilityPrediction:
+            exact_zoh: bool = False, refine: bool = True, fast: bool = True,
+            backend: str = "auto") -> StabilityPrediction:
     """k_max [N/m] of the simulated coupled loop over a factor on its translational stiffness.
 
     The environment's x and y stiffness are set to one k swept over ``k_range`` (the rotational
     stiffness and all damping as configured); k_max is the first k at which the spectral radius
     reaches 1. With ``refine`` the equilibrium is re-solved at the k_max found and the search
     repeated there (the equilibrium moves with k). ``fast`` False: the former, slower numerics
-    (see :func:`linearise`, :func:`_first_unstable`), to compare with.
+    (see :func:`linearise`, :func:`_first_unstable`), to compare with. ``backend``: the loop
+    linearised (:func:`~haptic_pin.simulation.loop.build_loop`: by default the compiled loop the
+    simulator runs where the kernel covers the law, else the Python reference).
 
     Raises:
         LinearisationError, ConfigError.
@@ -909,14 +887,14 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     k_lo, k_hi = (float(k_range[0]), float(k_range[1]))
     if not (np.isfinite(k_lo) and np.isfinite(k_hi) and 0 <= k_lo < k_hi):
         raise ConfigError(f"the stiffness range must be finite with 0 <= k_min < k_max, got {k_range}", "k_range")
-    lin, point = linearise(config, mech, pose, substeps, exact_zoh, fast)
+    lin, point = linearise(config, mech, pose, substeps, exact_zoh, fast, backend)
     k_search = k_lo
     if k_lo == 0.0 and lin.assumptions[4].startswith("the handle released"):
         k_search = min(1.0, k_hi)  # released, k = 0 holds the tool nowhere: a direction free at k = 0 only
     k_max = _first_unstable(lin, k_search, k_hi, fast=fast)
     at_k_max = lin  # the linearisation k_max was found on (its mode just above k_max is unstable)
     if refine and k_max is not None and k_max > k_search:
-        lin_at = linearise(_with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh, fast)[0]
+        lin_at = linearise(_with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh, fast, backend)[0]
         k_ref = _first_unstable(lin_at, max(k_search, 0.8 * k_max), min(k_hi, 1.25 * k_max), fast=fast)
         if k_ref is not None:
             k_max, at_k_max = k_ref, lin_at
@@ -1331,7 +1309,8 @@ def _simulated_loop(cfg, mech, k: float, point, seed: int, quantise: bool = True
     reference at the operating point (``quantise`` False: the encoders' filters on exact angles)."""
     from ..simulation.device import Drives, ForceSensor, JointEstimator
 
-    loop, _ = _build_loop(cfg.replace({"sensor": {}}), mech, k, cfg.environment.translational_gains()[1], None)
+    loop = build_loop(cfg.replace({"sensor": {}}), mech, small_signal=True,
+                      gains=(k, cfg.environment.translational_gains()[1]), backend="python")
     loop.estimator = JointEstimator(cfg.encoder, loop.drives.ratio, loop.period, quantise)  # as simulated
     loop.sensor = ForceSensor(cfg.sensor, loop.period, np.random.default_rng(seed))  # with its noise
     loop.drives = Drives(mech.actuators, cfg.device)  # Coulomb friction and the current limit
