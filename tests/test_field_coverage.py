@@ -28,13 +28,12 @@ PERIODS = 30
 BASE = {"mode": "coupled", "control": "closed", "session": {"duration": 0.1}}
 SECTIONS = ("device", "encoder", "sensor", "controller", "hand", "passivity", "environment")
 TOP = ("rate", "substeps", "seed")
-# fields the coupled loop does not read, and why (the check still runs them: both loops agree)
+# fields the coupled loop does not read, and why: checked to leave the Python loop's periods as
+# they are (the others are checked to be followed by the compiled loop, or refused)
 NOT_READ = {
     "device.zero_order_hold": "coupled mode holds every command (false is refused by simulate)",
     "environment.probe_depth": "the analysis' operating point, not the loop",
-    "environment.approach": "the generated session's approach, not the loop",
-    "passivity.velocity_cutoff_from_modes": "resolved before the loop is built",
-    "seed": "the sensor's noise stream: the same stream in both loops",
+    "environment.approach": "the generated session's approach (the hand's reference), not the loop",
 }
 
 
@@ -92,9 +91,10 @@ def _setup(config, mech):
     return _SETUPS[key]
 
 
-def _both(config, mech):
-    """(the auto loop's periods or its refusal, the Python loop's periods)."""
-    start, reference = _setup(config, mech)
+def _both(config, mech, session_of=None):
+    """(the auto loop's periods or its refusal, the Python loop's periods) on the session of
+    ``session_of`` (default: of ``config``)."""
+    start, reference = _setup(config if session_of is None else session_of, mech)
     config = runner.resolved_damper(config.replace({"control": "closed"}), mech)
     python = build_loop(config, mech, law="closed", backend="python", start=start)
     auto = build_loop(config, mech, law="closed", start=start)
@@ -155,6 +155,8 @@ def test_each_field_is_honoured_or_refused_by_the_compiled_loop(device, field, m
         break
     else:
         pytest.skip(f"{key}: no value runs ({'; '.join(tried) or 'none to try'})")
+    if key in NOT_READ:
+        np.testing.assert_array_equal(python, _both(config, mechs[device], session_of=changed)[1], err_msg=key)
     if isinstance(auto, str):
         assert auto, f"{key}: the Python loop ran without a reason"
         return
