@@ -123,3 +123,42 @@ def test_the_analysis_of_the_compiled_loop_is_the_python_loops(which, request):
     np.testing.assert_allclose(compiled.linearised.x_eq, python.linearised.x_eq, rtol=1e-9, atol=1e-12)
     # the default is the compiled loop (what simulate runs)
     assert P.predict(config, mech).k_max_sampled == compiled.k_max_sampled
+
+
+@pytest.mark.slow
+def test_replay_is_a_loop_whose_plant_is_the_motion(paper):
+    """The replay's force loop as a Loop: a state saved mid-run and set again repeats the run
+    from there to the last bit (the sensor noiseless: its stream is not state), and its periods
+    are the compiled replay's."""
+    from haptic_pin.simulation.device import Drives, ForceSensor
+    from haptic_pin.simulation.kernel_loop import replay_force_loop
+    from haptic_pin.simulation.loop import build_law
+    from haptic_pin.simulation.replay import ReplayEstimates, ReplayLoop, ReplayPlant
+    from haptic_pin.simulation.sessions import make_session
+
+    config = SimulationConfig().replace({"session": {"duration": 0.3}, "control": "closed", "device": {"delay": 1},
+                                         "sensor": {"noise": [0.0] * 5}})
+    config = config.for_joints(paper.independent_joints, paper.actuators).for_task(paper.task)
+    traj = make_session(config, paper.task).joint_trajectory(paper.clone())
+    env = config.environment.for_task(paper.task)
+    plant = ReplayPlant(paper.with_mass_scale(config.device.mass_scale), Drives(paper.actuators, config.device), env,
+                        traj, None)
+    law = build_law(config, paper, "closed", environment=env)
+    estimates = ReplayEstimates(law, config, plant, traj, None)
+    loop = ReplayLoop(law, plant.drives, ForceSensor(config.sensor, 1e-3, np.random.default_rng(0)), 1e-3, True,
+                      plant, estimates)
+    assert isinstance(loop, Loop)
+    loop.start()
+    rows = [np.concatenate(loop.step(k)[:3]) for k in range(150)]
+    x = loop.state_vector()
+    assert len(x) == sum(loop.state_layout().values()) and set(loop.state_layout()) == {
+        "tau", "reading", "pending_0", "law_integral"}
+    n = len(traj.time)
+    first = [np.concatenate(loop.step(k)[:3]) for k in range(150, n)]
+    loop.set_state_vector(x)
+    again = [np.concatenate(loop.step(k)[:3]) for k in range(150, n)]
+    np.testing.assert_array_equal(np.array(again), np.array(first))
+    f_user, f_sensor, tau, _ = replay_force_loop(law, plant.drives, ForceSensor(config.sensor, 1e-3,
+                                                 np.random.default_rng(0)), 1e-3, True, plant, estimates)
+    np.testing.assert_allclose(np.array(rows + first)[:, :5], tau, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(np.array(rows + first)[:, 5:10], f_user, rtol=0, atol=1e-9)

@@ -22,7 +22,7 @@ Anything else runs the Python loop (:func:`unsupported` says why): the Python ba
 layer, inertia "observer", a torque compensation, a law, environment or instrument of another
 class, models or a hand on different task rows.
 
-Replay: :func:`replay_force_loop` runs ``runner._run_replay``'s force loop (the sensor, F_in,
+Replay: :func:`replay_force_loop` runs :class:`~.replay.ReplayLoop`'s force loop (the sensor, F_in,
 the drives, the delay line, with or without the hold) on the terms precomputed along the motion,
 for the same laws (any inertia option and torque compensation: those are in the precomputed
 terms), the passivity layer excepted; :func:`estimates_along` is the encoders' filters along a
@@ -143,7 +143,7 @@ def _lists(arrays: dict) -> dict:
 
 
 def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: float, hold: bool, plant, estimates):
-    """``runner._run_replay``'s force loop in one compiled call, on the terms precomputed along
+    """:class:`~.replay.ReplayLoop` along a whole motion in one compiled call, on the terms precomputed along
     the motion (``plant``: J^-T, the torque the device takes, F_des; ``estimates``: the law's
     model torque, J^T, F_des): (F_T (N, n_task), the readings (N, n_task), the applied torque (N, n_ind),
     saturated (N,)), or None when the law is not covered (a passivity layer, a law of another

@@ -39,7 +39,6 @@ import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
-import pinocchio as pin
 
 from ..config import SimulationConfig, laws_of
 from ..control import OpenLoopController
@@ -50,11 +49,12 @@ from ..session import JointTrajectory, Session
 from ..taskspace import PAPER_TASK
 from .checks import warn_run
 from .coupled import CoupledLoop, HandReference, coupled_hand
-from .device import Drives, ForceSensor, JointEstimator
-from .kernel_loop import CompiledLoop, estimates_along, replay_force_loop
+from .device import Drives, ForceSensor
+from .kernel_loop import CompiledLoop, replay_force_loop
 from .loop import build_law, build_loop, law_seed
 from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
 from .rendering import rendering_metrics
+from .replay import ReplayEstimates, ReplayLoop, ReplayPlant
 from .sessions import make_session
 
 __all__ = ["CoupledSetup", "LoopResult", "SimulationResult", "coupled_setup", "simulate"]
@@ -239,56 +239,6 @@ class SimulationResult:
         return out
 
 
-class _Plant:
-    """The real device along a recorded motion (replay), per sample: J^-T, the joint torques
-    its own dynamics and friction take, tau_needed + tau_friction [N m], and F_des (F_r at the
-    true pose). They depend on the motion only, so both control laws share them, and the
-    drives (stateless) that turn the laws' commands into torques."""
-
-    def __init__(self, true_mech: Mechanism, drives: Drives, environment, traj: JointTrajectory, progress):
-        self.drives = drives
-        self.states = states = true_mech.chain.states(traj.q, traj.v, traj.configuration, progress)
-        needed = true_mech.chain.inverse_dynamics_along(states, traj.a)
-        self.tau_taken = drives.friction(traj.v) + needed  # (N, n_ind)
-        self.jac_inv_t = np.linalg.inv(states.jacobian.transpose(0, 2, 1))  # (N, n_task, n_task)
-        velocity = np.einsum("kij,kj->ki", states.jacobian, traj.v)
-        self.f_des = environment.wrenches(states.position_tool_in_world, states.rotation_tool_to_world, velocity)
-
-
-class _Estimates:
-    """What the controller computes from its encoders along a replayed motion, per sample. The
-    estimates (quantised angles, filtered differences) are of the imposed motion alone, so the
-    terms of the law that need the mechanism are the same for both laws and computed once:
-    J^T, the computed torque without the wrench, J^T (M_m vdot + V_m + G_m) = M_ind a + h_ind
-    [N m], and F_des at the estimated pose and velocity. Only the force loop, cheap, runs tick
-    by tick."""
-
-    def __init__(self, controller: OpenLoopController, config: SimulationConfig, plant: _Plant, traj, progress):
-        mech = controller.mech
-        estimator = JointEstimator(config.encoder, plant.drives.ratio, 1.0 / config.rate)
-        estimates = estimates_along(estimator, traj.q, traj.v, traj.a) if mech.backend == "kernel" else None
-        q_e, v_e, a_e = estimates if estimates is not None else estimator.along(traj.q, traj.v, traj.a)
-        # what the law compensates the inertia for (its Kalman filter runs on the angles alone)
-        a_ff = (
-            controller.observer.along(q_e)
-            if controller.observer is not None
-            else controller.feed_forward_acceleration(a_e)
-        )
-        # the loops close near the true configurations, moved to first order: q + S (q_e - q)
-        true = plant.states
-        step = np.einsum("kij,kj->ki", true.S, q_e - traj.q)
-        if mech.chain.is_vector_space:
-            guess = true.q + step
-        else:  # (q on the manifold: continuous, spherical joints)
-            guess = np.array([pin.integrate(mech.model, q, dq) for q, dq in zip(true.q, step)])
-        states = mech.chain.states(q_e, v_e, guess, progress)
-        self.tau_model = mech.chain.inverse_dynamics_along(states, a_ff)  # (N, n_ind)
-        self.jac_t = np.ascontiguousarray(states.jacobian.transpose(0, 2, 1))  # (N, n_ind, 5)
-        self.f_des = controller.desired_wrenches(states, v_e)  # (N, 5)
-        self.jacobian, self.q_ind = states.jacobian, q_e  # (for a passivity layer) (N, 5, n_ind), (N, n_ind)
-        self.v = v_e  # (N, n_ind), for a torque compensation
-
-
 def _check_arguments(config, mech, session, progress, controller_mech, torque_compensation) -> None:
     """:func:`simulate`'s arguments of the right kinds, or a ConfigError saying what to pass."""
     if config is not None and not isinstance(config, SimulationConfig):
@@ -366,9 +316,9 @@ def simulate(
     # the controller's estimates of it (replay), or the hand's reference (coupled)
     ctrl_model = controller_mech or mech
     if config.mode == "replay":
-        plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
+        plant = ReplayPlant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
         law = OpenLoopController(ctrl_model.clone(), env, config.controller, observer=law_observer(config, mech))
-        estimates = _Estimates(law, config, plant, traj, progress)
+        estimates = ReplayEstimates(law, config, plant, traj, progress)
         if torque_compensation is not None:  # (tau + f(v_e)) / gain, on the precomputed terms
             estimates.tau_model = torque_compensation(estimates.tau_model, estimates.v)
             estimates.jac_t = estimates.jac_t / np.asarray(torque_compensation.gain)[:, None]
@@ -457,10 +407,7 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     n_task = controller.mech.task.n
     f_user, f_sensor, tau_out = np.empty((n, n_task)), np.empty((n, n_task)), np.empty((n, controller.mech.n_ind))
     saturated = np.zeros(n, dtype=bool)
-    hold = config.device.zero_order_hold
-    jac_inv_t, taken = plant.jac_inv_t, plant.tau_taken
-    tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
-    force_command = controller.force_command
+    hold = config.device.zero_order_hold  # (the plant sees the command held since the last sample)
     layer = controller.passivity
     compiled = replay_force_loop(controller, drives, sensor, period, hold, plant, estimates)
     if compiled is not None:  # (None: a law or option only the Python loop covers)
@@ -469,31 +416,11 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
             progress(n)
         return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
     record = _PassivityRecord(n, layer)
-    controller.reset()
-    # the device starts with the open-loop command of the first sample (no error yet); without
-    # the hold, the first tick's reading (the previous sample's) is of that command too
-    tau_applied, sat = drives.apply(tau_model[0] + jac_t[0] @ f_des[0])
-    reading = None if hold else sensor.read(jac_inv_t[0] @ (tau_applied - taken[0]))
-    pending = [tau_applied] * drives.delay  # the delay line: commands not applied yet, oldest first
+    loop = ReplayLoop(controller, drives, sensor, period, hold, plant, estimates)
+    loop.start()
     for k in range(n):
-        if hold:  # the wrench at t_k comes from the command held since t_(k-1)
-            wrench = jac_inv_t[k] @ (tau_applied - taken[k])
-            reading = sensor.read(wrench)
-        reference, of_reading = f_des[k], None if hold else (f_des[k - 1] if k else f_des[0])
-        if layer is not None:  # its damping joins the reference, as in the law's command
-            reference = layer.apply(reference, reading, estimates.jacobian[k], estimates.q_ind[k])
-            of_reading = None if of_reading is None else of_reading + layer.added
-            record.add(k, layer)
-        # without the hold the reading is the previous sample's: compared with that sample's F_des
-        f_in = force_command(reference, reading, sat, period, of_reading)
-        tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
-        if pending:
-            pending.append(tau_applied)
-            tau_applied = pending.pop(0)
-        if not hold:
-            wrench = jac_inv_t[k] @ (tau_applied - taken[k])
-            reading = sensor.read(wrench)
-        f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
+        tau_out[k], f_user[k], f_sensor[k], saturated[k] = loop.step(k)
+        record.add(k, layer)
         if progress is not None and k % 500 == 499:
             progress(500)
     return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated,
