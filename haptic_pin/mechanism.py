@@ -77,7 +77,13 @@ class Mechanism:
         self.backend = backend
         self.urdf_path = str(urdf_path)
         self.spec = spec
-        self.model = build_model(self.urdf_path, spec)
+        self._assemble(build_model(self.urdf_path, spec), None)
+
+    def _assemble(self, model, home) -> None:
+        """The chain, its backend and every derived table on ``model`` (parsed and checked from
+        the files, or a copy of an assembled mechanism's); ``home`` None finds the home pose."""
+        spec, backend = self.spec, self.backend
+        self.model = model
         self.data = self.model.createData()
         self.task: TaskSpace = spec.task or PAPER_TASK
         self.loop_links = [(loop.link_a, loop.link_b) for loop in spec.loops]
@@ -113,7 +119,7 @@ class Mechanism:
         self.upper_limits = np.where(unset, np.inf, upper)
         """Upper limits of q_ind, shape (n_ind,)."""
         self.mobility = self.chain.mobility
-        self.home = self._find_home()
+        self.home = self._find_home() if home is None else np.array(home, dtype=float)
         self.chain.set_home(self.chain.close(self.home))
         offset = self.chain.dropped_residual(self.chain.home_configuration) if self.chain.n_rows else 0.0
         if offset > 1e-9:
@@ -203,13 +209,15 @@ class Mechanism:
         Args:
             backend: the copy's backend (default: this one's).
         """
-        other = Mechanism(self.urdf_path, self.spec, backend or self.backend)
-        model = other.model
-        for i in range(1, model.njoints):
-            model.inertias[i] = self.model.inertias[i].copy()
-        model.armature = self.model.armature.copy()
-        model.gravity = self.model.gravity.copy()
-        other.sync_backend()
+        return self._copy(self.model.copy(), backend or self.backend)
+
+    def _copy(self, model, backend: str) -> Mechanism:
+        """A mechanism of these files on ``model`` (a copy of this one's, perhaps edited): the
+        files were parsed and checked when this one was built, so the copy starts from the model
+        and this one's home pose, not from the files."""
+        other = object.__new__(Mechanism)
+        other.backend, other.urdf_path, other.spec = backend, self.urdf_path, self.spec
+        other._assemble(model, self.home)
         return other
 
     def sync_backend(self) -> None:
@@ -234,12 +242,11 @@ class Mechanism:
         """
         if not np.isfinite(scale) or scale <= 0:
             raise ModelError(f"mass scale must be > 0, got {scale}")
-        other = self.clone()
-        for i in range(1, other.model.njoints):
-            inertia = other.model.inertias[i]
-            other.model.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever, scale * inertia.inertia)
-        other.sync_backend()
-        return other
+        model = self.model.copy()
+        for i in range(1, model.njoints):
+            inertia = model.inertias[i]
+            model.inertias[i] = pin.Inertia(scale * inertia.mass, inertia.lever, scale * inertia.inertia)
+        return self._copy(model, self.backend)
 
     def _last_link(self) -> str:
         bodies = [f for f in self.model.frames if f.type == pin.FrameType.BODY]

@@ -9,6 +9,7 @@ period from the same state along 2 s sessions (the map the simulation iterates, 
 and whole 2 s sessions are compared where rounding is not amplified (Coulomb friction off)."""
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -140,7 +141,7 @@ def test_whole_session_equals_the_python_loop(backend, coulomb, monkeypatch):
     a single linearised step made two implementations drift apart by 5e-2 N within 2 s.)"""
     config = _config({} if coulomb else {"device": {"coulomb_friction": [0.0] * 5}})
     compiled = simulate(config, mech=Mechanism.default())
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, environment: None)
+    monkeypatch.setattr(runner, "build_loop", functools.partial(build_loop, backend="python"))
     reference = simulate(config, mech=Mechanism.default(backend=backend))
     for name, loop in compiled.loops.items():
         ref = reference.loops[name]
@@ -161,11 +162,11 @@ def test_whole_delta_session_equals_the_python_loop(environment, monkeypatch):
     config = load_config(DELTA_SIM).replace({"session": {"duration": 2.0}, "control": "closed",
                                              "environment": environment})
     ran = []
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: ran.append(1) or compiled_loop(loop, env))
+    monkeypatch.setattr(runner, "build_loop", lambda *args, **kw: ran.append(type(built := build_loop(*args, **kw)))
+                        or built)
     compiled = simulate(config, mech=Mechanism.from_urdf(None, loops=DELTA))
-    assert ran and unsupported(_Setup(config, mech=Mechanism.from_urdf(None, loops=DELTA)).loop(),
-                               config.environment) is None
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: None)
+    assert ran == [CompiledLoop]
+    monkeypatch.setattr(runner, "build_loop", functools.partial(build_loop, backend="python"))
     reference = simulate(config, mech=Mechanism.from_urdf(None, loops=DELTA))
     loop, ref = compiled.loops["closed_loop"], reference.loops["closed_loop"]
     for field in ("f_des", "f_user", "f_sensor"):

@@ -320,7 +320,7 @@ def test_the_reused_copy_gives_what_a_fresh_clone_gives(backend, monkeypatch):
     first = P.config_stability(IDEAL, mech)
     P.predict(DEFAULT, mech, pose=[0.0, 0.16, 0.1, 0.05, 0.0], refine=False)  # the copy's closure elsewhere
     again = P.config_stability(IDEAL, mech)
-    monkeypatch.setattr(P, "_fresh_copy", lambda m: m.clone())
+    monkeypatch.setattr(P, "_fresh_copy", lambda m, s=None: m.clone() if s is None else m.with_mass_scale(s))
     assert first == again == P.config_stability(IDEAL, mech)
     heavier = mech.with_mass_scale(1.1)  # another mechanism: its own copy
     monkeypatch.undo()
