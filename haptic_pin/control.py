@@ -37,6 +37,7 @@ import numpy as np
 
 from .config import ControllerConfig
 from .environment import VirtualEnvironment
+from .filters import low_pass_pole
 from .kinematics import ChainState, ChainStates
 
 __all__ = [
@@ -75,7 +76,7 @@ def force_loop_poles(kp: float, ki: float, kd: float, period: float, sensor_band
     Returns:
         the roots of the characteristic polynomial; the loop is stable iff all |z| < 1.
     """
-    alpha = 0.0 if not np.isfinite(sensor_bandwidth) else float(np.exp(-2.0 * np.pi * sensor_bandwidth * period))
+    alpha = low_pass_pole(sensor_bandwidth, period)
     # 1 + z^-1 * (1 - alpha) z / (z - alpha) * C(z) = 0, multiplied by z (z - 1) (z - alpha):
     #   z (z - 1)(z - alpha) + (1 - alpha) [kp z (z - 1) + ki T z^2 + kd/T (z - 1)^2] = 0
     # (without the integral every term has the factor z - 1: divided out, or it is a spurious root)
@@ -267,7 +268,7 @@ class ClosedLoopController(OpenLoopController):
         g = self.gains
         if g.bias_cutoff:
             if self._last_f_in is not None and not saturated:
-                smoothing = 1.0 - np.exp(-2.0 * np.pi * g.bias_cutoff * period)
+                smoothing = 1.0 - low_pass_pole(g.bias_cutoff, period)
                 self.bias = self.bias + smoothing * ((f_sensor - self._last_f_in) - self.bias)
             f_sensor = f_sensor - self.bias
         error = (f_des if f_des_of_reading is None else f_des_of_reading) - f_sensor

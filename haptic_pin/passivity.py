@@ -88,6 +88,7 @@ from typing import Literal
 import numpy as np
 
 from .exceptions import ConfigError
+from .filters import low_pass_pole
 from .schema import Boolean, Name, NonNegative, PositiveOrInf, number, record
 from .taskspace import PAPER_TASK
 
@@ -182,7 +183,7 @@ class PassivityConfig:
 
 def _smoothing(cutoff: float, period: float) -> float:
     """The gain 1 - exp(-2 pi f_c T) of a first-order low-pass at f_c [Hz] (1: none, f_c = inf)."""
-    return 1.0 if not np.isfinite(cutoff) else float(1.0 - np.exp(-2.0 * np.pi * cutoff * period))
+    return 1.0 - low_pass_pole(cutoff, period)
 
 
 class PassivityLayer:
@@ -216,7 +217,7 @@ class PassivityLayer:
         self._smoothing = _smoothing(config.velocity_cutoff, period)
         self._observer_gain = _smoothing(config.observer_cutoff, period)
         invert = config.invert_sensor_filter and np.isfinite(sensor_bandwidth)
-        self._sensor_pole = float(np.exp(-2.0 * np.pi * sensor_bandwidth * period)) if invert else 0.0
+        self._sensor_pole = low_pass_pole(sensor_bandwidth, period) if invert else 0.0
         bias = config.bias_bound if config.bias_bound is not None else bias_bound
         bias = np.zeros(task.n) if bias is None else np.abs(np.asarray(bias, dtype=float))
         self.bias_bound = np.where(self.mask, bias, 0.0)

@@ -29,6 +29,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..exceptions import ConfigError
+from ..filters import low_pass_pole
 
 __all__ = ["ReducedLoop", "reduced_loop"]
 
@@ -267,16 +268,15 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
     row = int(task.translation[int(np.argmax(np.abs(e[task.translation])))])  # (the hand is isotropic there)
     T = 1.0 / config.rate
     exact = all(c == 0 for c in config.encoder.counts_per_rev)
-    alpha = (lambda f: float(np.exp(-2 * np.pi * f * T)))  # noqa: E731
     closed = config.control != "open"
     g = config.controller
     return ReducedLoop(
         M_a=float(M_a), M_hat=float(M_hat), B_a=B_a,
         m_h=float(hand.mass[row]), k_h=float(hand.stiffness[row]), b_h=float(hand.damping[row]), gain=gain,
         kp=g.kp if closed else 0.0, ki=g.ki if closed else 0.0, kd=g.kd if closed else 0.0,
-        alpha_v=None if exact else alpha(config.encoder.velocity_cutoff),
-        alpha_a=None if exact else alpha(config.encoder.acceleration_cutoff),
-        alpha_s=0.0 if not np.isfinite(config.sensor.bandwidth) else alpha(config.sensor.bandwidth),
+        alpha_v=None if exact else low_pass_pole(config.encoder.velocity_cutoff, T),
+        alpha_a=None if exact else low_pass_pole(config.encoder.acceleration_cutoff, T),
+        alpha_s=low_pass_pole(config.sensor.bandwidth, T),
         period=T, delay=int(getattr(config.device, "delay", 0)), axis=tuple(e[:2] if task.is_paper else e),
         feed_forward=g.inertia == "full",
     )
