@@ -259,14 +259,14 @@ def test_the_environment_terms_along_the_states_that_see_it(mech):
 @pytest.mark.parametrize("name", ["default", "ideal", "bone"])
 @pytest.mark.slow
 def test_the_strided_scan_finds_the_full_scans_k_max(name, mech):
-    """_first_unstable over the Z-width's damping values and the refinement's narrow ranges: the
-    4-strided scan with Brent's root against the full scan with bisection (to 1e-8)."""
+    """LinearisedLoop.first_unstable over the Z-width's damping values and the refinement's narrow
+    ranges: the 4-strided scan with Brent's root against the full scan (the root to 1e-8)."""
     config = _bone() if name == "bone" else FAST_CONFIGS[name]
     lin, _ = P.linearise(config, mech.clone())
     for b in (None, 0.0, 2.0, 10.0, 20.0):
         for lo, hi in ((0.0, 20000.0), (300.0, 900.0), (100.0, 5000.0), (0.0, 0.5)):
-            fast = P._first_unstable(lin, lo, hi, b=b)
-            slow = P._first_unstable(lin, lo, hi, b=b, fast=False)
+            fast = lin.first_unstable(lo, hi, b=b)
+            slow = lin.first_unstable(lo, hi, b=b, fast=False)
             assert (fast is None) == (slow is None), (b, lo, hi)
             if slow is not None:
                 assert fast == pytest.approx(slow, rel=2e-8), (b, lo, hi)

@@ -50,12 +50,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.optimize import brentq
 
 from ..environment import FULL_SCALE
 from ..exceptions import ConfigError, HapticError, LoopClosureError, WorkspaceError
 from ..identification._threads import single_blas_thread
 from ..simulation.loop import build_loop, small_signal_config
+from .ksearch import AffineFamily, first_unstable
 
 __all__ = [
     "LinearisedLoop",
@@ -157,15 +157,24 @@ class LinearisedLoop:
     def radius(self, ks, bs=None) -> np.ndarray:
         """Spectral radius of A(k, b) for arrays of k (and b), shape like ``ks`` (the neutral
         eigenvalues left out)."""
-        ks = np.asarray(ks, dtype=float)
-        bs = np.full_like(ks, self.b0) if bs is None else np.broadcast_to(np.asarray(bs, dtype=float), ks.shape)
-        stack = (
-            self.A0[None]
-            + (ks.ravel() - self.k0)[:, None, None] * self.Ak[None]
-            + (bs.ravel() - self.b0)[:, None, None] * self.Ab[None]
-        )
-        w = np.linalg.eigvals(stack)
-        return np.where(self._kept(w), np.abs(w), 0.0).max(axis=1).reshape(ks.shape)
+        w = np.linalg.eigvals(AffineFamily(self.A0, self.Ak, self.Ab, self.k0, self.b0).stack(ks, bs))
+        return np.where(self._kept(w), np.abs(w), 0.0).max(axis=1).reshape(np.shape(ks))
+
+    def first_unstable(self, k_lo: float, k_hi: float, b=None, points: int = 120, fast: bool = True) -> float | None:
+        """The lowest k [N/m] in [k_lo, k_hi] with spectral radius >= 1 at damping b [N s/m]
+        (default b0) (:func:`.ksearch.first_unstable`): over k_lo and ``points`` k geometric from
+        1 N/m to k_hi, scanned at every ``_STRIDE``-th k, ``_CHUNK`` at a time, then Brent's root
+        (1e-10 relative). ``fast`` False: the full scan, the root to 1e-8 relative (the former
+        scan, which the tests compare this one with)."""
+        ks = np.concatenate(([k_lo], np.geomspace(max(k_lo, 1.0), k_hi, points))) if k_hi > 1 else np.linspace(
+            k_lo, k_hi, points)
+
+        def radius(k):
+            return self.radius(k, None if b is None else np.full_like(k, b))
+
+        if not fast:
+            return first_unstable(radius, ks, xtol=1e-8)
+        return first_unstable(radius, ks, _STRIDE, _CHUNK, xtol=1e-12, rtol=1e-10)
 
     def eigenmode(self, k: float, b: float | None = None) -> tuple[complex, np.ndarray]:
         """The least stable eigenvalue z of A(k, b) (the neutral ones left out) and its
@@ -772,6 +781,8 @@ def rest_pose(config, task, pose) -> np.ndarray:
     return pose
 
 
+_STRIDE = 4  # every 4th grid k scanned first (see LinearisedLoop.first_unstable)
+_CHUNK = 8  # scanned k per eigenvalue batch
 _NEUTRAL_TOLERANCE = 1e-8
 """|z - 1| below which an eigenvalue counts as 1 (:func:`_neutral_count`): the finite
 differences' rounding puts a neutral one within ~1e-10 of it; the slowest real modes of the loops
@@ -802,72 +813,6 @@ def _with_stiffness(config, k: float):
     return dataclasses.replace(config, environment=config.environment.with_gains(k))
 
 
-def _first_unstable(lin: LinearisedLoop, k_lo: float, k_hi: float, b=None, points: int = 120,
-                    fast: bool = True) -> float | None:
-    """The lowest k in [k_lo, k_hi] with spectral radius >= 1: the first unstable k of a grid
-    (k_lo and ``points`` k geometric from 1 N/m to k_hi), then the root of radius = 1 in the
-    grid interval below it (Brent's method, 1e-10 relative).
-
-    The grid is scanned from below at every ``_STRIDE``-th k, a chunk at a time (no k above the
-    first unstable one is evaluated), then at the k between the last stable and the first
-    unstable of those: the grid interval of the full scan unless a whole unstable window lies
-    between two scanned k (a ratio k_hi^(_STRIDE / points), 1.39 for the defaults).
-    ``fast`` False: the full scan then bisection to 1e-8 relative (the former algorithm, which
-    the tests compare this one with)."""
-    ks = np.concatenate(([k_lo], np.geomspace(max(k_lo, 1.0), k_hi, points))) if k_hi > 1 else np.linspace(
-        k_lo, k_hi, points)
-
-    def radius(k):
-        return lin.radius(k, None if b is None else np.full_like(k, b))
-
-    if not fast:
-        return _first_unstable_reference(radius, ks)
-    scanned = np.unique(np.append(np.arange(0, len(ks), _STRIDE), len(ks) - 1))
-    first = None
-    for start in range(0, len(scanned), _CHUNK):
-        chunk = scanned[start : start + _CHUNK]
-        bad = np.nonzero(radius(ks[chunk]) >= 1.0)[0]
-        if len(bad):
-            j = start + int(bad[0])
-            first, below = int(scanned[j]), int(scanned[j - 1]) if j else -1
-            break
-    if first is None:
-        return None
-    between = np.arange(below + 1, first)
-    if len(between):
-        bad = np.nonzero(radius(ks[between]) >= 1.0)[0]
-        first = int(between[bad[0]]) if len(bad) else first
-    if first == 0:
-        return float(ks[0])
-    lo, hi = float(ks[first - 1]), float(ks[first])
-    return float(brentq(lambda k: radius(np.array([k]))[0] - 1.0, lo, hi, xtol=1e-12 * hi, rtol=1e-10))
-
-
-_STRIDE = 4  # every 4th grid k scanned first (see _first_unstable)
-_CHUNK = 8  # scanned k per eigenvalue batch
-
-
-def _first_unstable_reference(radius, ks) -> float | None:
-    """:func:`_first_unstable` by the full scan of ``ks`` and bisection to 1e-8 relative."""
-    r = radius(ks)
-    bad = np.nonzero(r >= 1.0)[0]
-    if len(bad) == 0:
-        return None
-    i = int(bad[0])
-    if i == 0:
-        return float(ks[0])
-    lo, hi = ks[i - 1], ks[i]
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        if radius(np.array([mid]))[0] >= 1.0:
-            hi = mid
-        else:
-            lo = mid
-        if hi - lo <= 1e-8 * hi:
-            break
-    return float(0.5 * (lo + hi))
-
-
 def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int | None = None,
             exact_zoh: bool = False, refine: bool = True, fast: bool = True,
             backend: str = "auto") -> StabilityPrediction:
@@ -877,7 +822,7 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     stiffness and all damping as configured); k_max is the first k at which the spectral radius
     reaches 1. With ``refine`` the equilibrium is re-solved at the k_max found and the search
     repeated there (the equilibrium moves with k). ``fast`` False: the former, slower numerics
-    (see :func:`linearise`, :func:`_first_unstable`), to compare with. ``backend``: the loop
+    (see :func:`linearise`, :meth:`LinearisedLoop.first_unstable`), to compare with. ``backend``: the loop
     linearised (:func:`~haptic_pin.simulation.loop.build_loop`: by default the compiled loop the
     simulator runs where the kernel covers the law, else the Python reference).
 
@@ -891,11 +836,11 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     k_search = k_lo
     if k_lo == 0.0 and lin.assumptions[4].startswith("the handle released"):
         k_search = min(1.0, k_hi)  # released, k = 0 holds the tool nowhere: a direction free at k = 0 only
-    k_max = _first_unstable(lin, k_search, k_hi, fast=fast)
+    k_max = lin.first_unstable(k_search, k_hi, fast=fast)
     at_k_max = lin  # the linearisation k_max was found on (its mode just above k_max is unstable)
     if refine and k_max is not None and k_max > k_search:
         lin_at = linearise(_with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh, fast, backend)[0]
-        k_ref = _first_unstable(lin_at, max(k_search, 0.8 * k_max), min(k_hi, 1.25 * k_max), fast=fast)
+        k_ref = lin_at.first_unstable(max(k_search, 0.8 * k_max), min(k_hi, 1.25 * k_max), fast=fast)
         if k_ref is not None:
             k_max, at_k_max = k_ref, lin_at
     k_conf = lin.k0

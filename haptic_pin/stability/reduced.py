@@ -30,6 +30,7 @@ from scipy.linalg import expm
 
 from ..exceptions import ConfigError
 from ..filters import low_pass_pole
+from .ksearch import AffineFamily, first_unstable
 
 __all__ = ["ReducedLoop", "reduced_loop"]
 
@@ -120,26 +121,13 @@ class ReducedLoop:
 
     def radius(self, ks, b: float = 0.0) -> np.ndarray:
         """Spectral radius of A(k, b) for every k (A is affine in k), shape like ``ks``."""
-        ks = np.asarray(ks, dtype=float)
-        a0, a1 = self.sampled_matrix(0.0, b), self.sampled_matrix(1.0, b)
-        stack = a0[None] + ks.ravel()[:, None, None] * (a1 - a0)[None]
-        return np.abs(np.linalg.eigvals(stack)).max(axis=1).reshape(ks.shape)
+        a0 = self.sampled_matrix(0.0, b)
+        return AffineFamily(a0, self.sampled_matrix(1.0, b) - a0).radius(ks)
 
     def k_max_sampled(self, b: float = 0.0, k_hi: float = 1e5) -> float | None:
-        """The first k [N/m] at which the sampled loop is unstable (0: at k = 0; None: stable to k_hi)."""
-        ks = np.concatenate(([0.0], np.geomspace(1.0, k_hi, 500)))
-        r = self.radius(ks, b)
-        bad = np.nonzero(r >= 1.0)[0]
-        if len(bad) == 0:
-            return None
-        i = int(bad[0])
-        if i == 0:
-            return 0.0
-        lo, hi = ks[i - 1], ks[i]
-        while hi - lo > 1e-10 * hi:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if self.radius([mid], b)[0] >= 1.0 else (mid, hi)
-        return 0.5 * (lo + hi)
+        """The first k [N/m] at which the sampled loop is unstable (0: at k = 0; None: stable to
+        k_hi): over 0 and 500 k geometric from 1 N/m to k_hi, then the root to 1e-10 relative."""
+        return first_unstable(lambda k: self.radius(k, b), np.concatenate(([0.0], np.geomspace(1.0, k_hi, 500))))
 
     # ------------------------------------------------------------------ continuous
     def continuous_matrices(self, b: float = 0.0) -> tuple[np.ndarray, np.ndarray]:

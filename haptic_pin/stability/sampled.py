@@ -25,7 +25,7 @@ from scipy.linalg import expm
 
 from ..exceptions import ConfigError
 from .loop import TABLE_1, LoopParameters
-from .margins import bisect_boundary
+from .ksearch import first_unstable
 
 __all__ = [
     "closed_loop_matrices",
@@ -189,23 +189,15 @@ def k_margin_sampled(
 ) -> float | None:
     """Stiffness margin of the sampled loop [N/m]: stable for k in (k_min, k_max).
 
-    A log-spaced sweep finds the first unstable k; bisection on the spectral radius then fixes
-    k_max to 1e-10 relative. Returns 0.0 when unstable already just above k_min and None when
-    stable over the whole search range (up to ``k_search_max``).
+    A log-spaced sweep finds the first unstable k, Brent's root of spectral radius = 1 then fixes
+    k_max to 1e-10 relative (:func:`.ksearch.first_unstable`). Returns 0.0 when unstable already
+    just above k_min and None when stable over the whole search range (up to ``k_search_max``).
     """
     start = max(k_min, 1e-6)
     ks = np.concatenate(([start * (1 + 1e-9)], np.geomspace(max(start, 1e-3), k_search_max, points)))
     ks = np.unique(ks[ks > k_min])
-    unstable = spectral_radius(p, model, ks, sample_time, delay) >= 1.0
-    if unstable[0]:
-        return 0.0
-    if not unstable.any():
-        return None
-    i = int(np.argmax(unstable))
-    lo, _ = bisect_boundary(
-        lambda k: spectral_radius(p, model, [k], sample_time, delay)[0] < 1.0, ks[i - 1], ks[i], rel=1e-10
-    )
-    return float(lo)
+    k = first_unstable(lambda k: spectral_radius(p, model, k, sample_time, delay), ks)
+    return 0.0 if k == ks[0] else k  # (unstable at the grid's first k, just above k_min)
 
 
 def step_response_sampled(

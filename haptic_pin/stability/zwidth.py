@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..exceptions import ConfigError
-from .predictive import _first_unstable, linearise
+from .predictive import linearise
 from .reduced import reduced_loop
 
 __all__ = ["ZWidth", "zwidth"]
@@ -69,7 +69,7 @@ def zwidth(config, mech=None, pose=None, b_range=(0.0, 20.0), k_range=(0.0, 2000
     ks = np.linspace(k_lo, k_hi, points)
     kk, bb = np.meshgrid(ks, bs, indexing="ij")
     radius = lin.radius(kk, bb)
-    k_samp = np.array([_nan_none(_first_unstable(lin, k_lo, k_hi, b=b)) for b in bs])
+    k_samp = np.array([_nan_none(lin.first_unstable(k_lo, k_hi, b=b)) for b in bs])
     reduced = reduced_loop(config, mech, point.pose)
     fine = np.linspace(k_lo, k_hi, 2001)
     k_cont = []
