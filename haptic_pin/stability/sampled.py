@@ -24,8 +24,8 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..exceptions import ConfigError
-from .loop import TABLE_1, LoopParameters
 from .ksearch import first_unstable
+from .loop import TABLE_1, LoopParameters
 
 __all__ = [
     "closed_loop_matrices",
