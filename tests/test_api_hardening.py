@@ -116,9 +116,9 @@ def test_one_det_for_both_stability_modules():
     """margins' Hurwitz determinants are loop's polynomial determinant; checked against
     numpy's determinant of the Hurwitz matrix at sample values of k."""
     from haptic_pin.stability import margins
-    from haptic_pin.stability.loop import _det
+    from haptic_pin.stability.loop import polynomial_det
 
-    assert not hasattr(margins, "_det_poly") and margins._det is _det
+    assert not hasattr(margins, "_det_poly") and margins.polynomial_det is polynomial_det
     p0, p1 = np.array([1.0, 3.0, 2.0, 5.0, 1.0]), np.array([0.0, 0.0, 1.0, 0.5, 2.0])
     conditions = dict(margins.hurwitz_conditions(p0, p1))
     for k in (0.0, 0.7, 3.0):

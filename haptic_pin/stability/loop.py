@@ -103,7 +103,7 @@ TABLE_1 = LoopParameters()
 # polynomials are numpy.polynomial coefficient arrays, LOWEST power first, inside this module.
 
 
-def _det(matrix: list[list[np.ndarray]]) -> np.ndarray:
+def polynomial_det(matrix: list[list[np.ndarray]]) -> np.ndarray:
     """Determinant of a small square matrix of polynomials (Laplace expansion on the first row)."""
     n = len(matrix)
     if n == 1:
@@ -113,7 +113,7 @@ def _det(matrix: list[list[np.ndarray]]) -> np.ndarray:
         if not np.any(matrix[0][j]):
             continue
         minor = [row[:j] + row[j + 1 :] for row in matrix[1:]]
-        term = P.polymul(matrix[0][j], _det(minor))
+        term = P.polymul(matrix[0][j], polynomial_det(minor))
         total = P.polyadd(total, term) if j % 2 == 0 else P.polysub(total, term)
     return total
 
@@ -121,7 +121,7 @@ def _det(matrix: list[list[np.ndarray]]) -> np.ndarray:
 def _solve(matrix, rhs, index: int) -> tuple[np.ndarray, np.ndarray]:
     """Cramer's rule: signal ``index`` of A w = rhs as (numerator, denominator), lowest power first."""
     replaced = [row[:index] + [b] + row[index + 1 :] for row, b in zip(matrix, rhs)]
-    return _det(replaced), _det(matrix)
+    return polynomial_det(replaced), polynomial_det(matrix)
 
 
 def _equations(p: LoopParameters, model: str, source: str, integral: bool | None = None):
@@ -166,14 +166,15 @@ def _equations(p: LoopParameters, model: str, source: str, integral: bool | None
     raise ConfigError(f"model must be one of {MODELS}, got {model!r}", key="model")
 
 
-def _highest_first(coeffs: np.ndarray) -> np.ndarray:
+def highest_first(coeffs: np.ndarray) -> np.ndarray:
+    """Coefficients lowest power first -> highest first, leading zeros trimmed ([0.0] for zero)."""
     c = np.trim_zeros(np.asarray(coeffs, dtype=float)[::-1], "f")
     return c if len(c) else np.zeros(1)
 
 
 def _normalised(num: np.ndarray, den: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Highest power first, signs fixed so that the denominator's lowest nonzero term is positive."""
-    num, den = _highest_first(num), _highest_first(den)
+    num, den = highest_first(num), highest_first(den)
     lowest = den[np.flatnonzero(den)[-1]]
     if lowest < 0:
         num, den = -num, -den
@@ -204,7 +205,7 @@ def raw_characteristic(p: LoopParameters, model: str, integral: bool | None = No
     """det A(s) as derived, LOWEST power first, no sign normalisation (``integral``: as
     :func:`_equations`; a family over a gain scale keeps one form)."""
     matrix, _, _ = _equations(p, model, "hand", integral)
-    return _det(matrix)
+    return polynomial_det(matrix)
 
 
 def step_input_response(

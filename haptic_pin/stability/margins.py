@@ -17,7 +17,7 @@ import numpy as np
 from numpy.polynomial import Polynomial
 
 from ..exceptions import ConfigError
-from .loop import TABLE_1, LoopParameters, _det, _highest_first, raw_characteristic
+from .loop import TABLE_1, LoopParameters, highest_first, polynomial_det, raw_characteristic
 from .routh import routh
 
 __all__ = [
@@ -54,7 +54,7 @@ def affine_polynomials(at) -> tuple[np.ndarray, np.ndarray]:
 
 def affine_in_k(p: LoopParameters, model: str) -> tuple[np.ndarray, np.ndarray]:
     """(p0, p1), highest power first, with p(s; k) = p0 + k p1 (leading coefficient positive)."""
-    return affine_polynomials(lambda k: _highest_first(raw_characteristic(p.with_(k=k), model)))
+    return affine_polynomials(lambda k: highest_first(raw_characteristic(p.with_(k=k), model)))
 
 
 def bisect_boundary(stable, lo: float, hi: float, rel: float = 1e-15, max_steps: int = 200) -> tuple[float, float]:
@@ -92,7 +92,7 @@ def hurwitz_conditions(p0: np.ndarray, p1: np.ndarray) -> list[tuple[str, Polyno
     for j in range(2, n):
         # Hurwitz matrix H[r][c] = a_{2c - r + 1} in the a_n-first indexing
         minor = [[a(2 * col - row + 1) for col in range(j)] for row in range(j)]
-        conditions.append((f"Delta_{j}", Polynomial(_det(minor))))
+        conditions.append((f"Delta_{j}", Polynomial(polynomial_det(minor))))
     return conditions
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..exceptions import ConfigError
-from .loop import TABLE_1, LoopParameters, _highest_first, raw_characteristic
+from .loop import TABLE_1, LoopParameters, highest_first, raw_characteristic
 from .margins import affine_in_k, affine_polynomials, bisect_boundary
 from .routh import routh
 
@@ -72,7 +72,7 @@ def _polys(p: LoopParameters, model: str, parameter: str):
         return affine_in_k(p, model)
     if parameter == "gain":  # p(g) = det with the gains scaled by g: affine in g
         return affine_polynomials(
-            lambda g: _highest_first(
+            lambda g: highest_first(
                 raw_characteristic(p.with_(Kp=g * p.Kp, Ki=g * p.Ki, Kd=g * p.Kd), model, integral=bool(p.Ki))
             )
         )
