@@ -20,6 +20,7 @@ from haptic_pin import Mechanism
 from haptic_pin.simulation import SimulationConfig
 from haptic_pin.simulation.coupled import HandReference
 from haptic_pin.simulation.loop import build_loop, small_signal_config
+from haptic_pin.stability import linearisation as L
 from haptic_pin.stability import predictive as P
 from haptic_pin.stability.zwidth import zwidth
 
@@ -43,8 +44,8 @@ def main(quick: bool):
     loop = build_loop(small, mech, small_signal=True, gains=(331.0, 0.4), backend="python")
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
-    x = P._initial_state(loop, point)
-    period = timed(lambda: [P._period(loop, x, reference) for _ in range(200)], 3) / 200
+    x = L._initial_state(loop, point)
+    period = timed(lambda: [L._period(loop, x, reference) for _ in range(200)], 3) / 200
     q = mech.full_configuration(point.q_ind)
     v = np.zeros(mech.model.nv)
     rnea = timed(lambda: [pin.rnea(mech.model, mech.data, q, v, v) for _ in range(2000)], 3) / 2000

@@ -60,7 +60,7 @@ _LAZY = {
     "simulate": "simulation",
     "SimulationConfig": "config",
     "load_config": "config",
-    "predict": "stability.predictive",
+    "predict": "stability.prediction",
     "zwidth": "stability.zwidth",
     "tune": "tuning",
     "identify": "identification.pipeline",

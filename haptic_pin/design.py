@@ -75,7 +75,7 @@ def check_task(mech: Mechanism) -> None:
     )
 
 
-def _declared_workspace(mech: Mechanism):
+def declared_workspace(mech: Mechanism):
     """(centre, size) [m] of the sidecar's workspace along the task's translation rows."""
     spec = mech.spec
     if mech.n_ind != mech.task.n or spec.workspace_centre is None or spec.workspace_size is None:
@@ -104,7 +104,7 @@ def workspace_report(mech: Mechanism, points: int = 5, peak_wrench=None) -> Work
     Raises:
         ModelError: the mechanism's joints do not match its task rows, or it declares no workspace.
     """
-    centre, size = _declared_workspace(mech)
+    centre, size = declared_workspace(mech)
     task = mech.task
     peak_wrench = task.full_scale if peak_wrench is None else np.asarray(peak_wrench, dtype=float)
     ranges = mech.spec.orientation_range or (0.0, 0.0, 0.0)
@@ -156,7 +156,7 @@ def planar_map(mech: Mechanism, nx: int = 21, ny: int = 21, margin: float = 0.02
     Raises:
         ModelError: the mechanism has no five-dof task space or declares no workspace.
     """
-    (cx, cy), (sx, sy) = _declared_workspace(mech)
+    (cx, cy), (sx, sy) = declared_workspace(mech)
     xs = np.linspace(cx - sx / 2 - margin, cx + sx / 2 + margin, nx)
     ys = np.linspace(cy - sy / 2 - margin, cy + sy / 2 + margin, ny)
     peak = np.array([a.peak_joint_torque for a in mech.actuators])

@@ -143,12 +143,13 @@ def test_neutral_eigenvalues_are_left_out_as_a_reduced_matrix_says():
     (rows of A equal to unit rows, eigenvalues exactly 1). The radius and mode leave them out;
     the reference: the same matrices with those states' rows and columns deleted."""
     from haptic_pin.stability import predictive as P
+    from haptic_pin.stability.linearised import layout_offset
 
     mech = Mechanism.default()
     config = SimulationConfig.ideal(mode="coupled", control="closed").replace({"controller": {"rotation_scale": 0.0}})
     lin, _ = P.linearise(config, mech)
     assert lin.neutral == 3 and any("neutral" in a for a in lin.assumptions)
-    start = P._offset(lin.layout, "law_integral")
+    start = layout_offset(lin.layout, "law_integral")
     frozen = np.arange(start + 2, start + 5)
     np.testing.assert_allclose(lin.A0[frozen], np.eye(len(lin.A0))[frozen], atol=1e-12)
     keep = np.setdiff1d(np.arange(len(lin.A0)), frozen)

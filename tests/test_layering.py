@@ -13,8 +13,7 @@ def test_the_graph_reader_sees_relative_and_local_imports(graph):
     # a known top-level arrow, a known function-local one, and a re-export left out
     assert "haptic_pin.rotations" in graph.top["haptic_pin.taskspace"]
     assert "haptic_pin.path" in graph.top["haptic_pin.session"]
-    assert ("haptic_pin.stability.damper", "haptic_pin.stability.predictive") in {
-        (m, t) for m, t, _ in graph.local}
+    assert ("haptic_pin.simulation.runner", "haptic_pin.stability.damper") in {(m, t) for m, t, _ in graph.local}
     assert not graph.graph().has_edge("haptic_pin.stability", "haptic_pin.stability.predictive")
 
 

@@ -11,7 +11,10 @@ from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import SimulationConfig, simulate
 from haptic_pin.simulation.coupled import HandReference
 from haptic_pin.simulation.loop import build_loop, small_signal_config
+from haptic_pin.stability import linearisation as L
 from haptic_pin.stability import predictive as P
+from haptic_pin.stability.linearised import layout_offset
+from haptic_pin.stability.operating import with_stiffness
 
 IDEAL = SimulationConfig.ideal(mode="coupled", control="closed")
 DEFAULT = SimulationConfig().replace({"mode": "coupled", "control": "closed"})
@@ -48,17 +51,17 @@ def test_the_map_two_ways(mech, backend):
     loop = build_loop(small, mech, small_signal=True, gains=(331.0, 0.4), backend=backend)
     position, rotation = mech.tool_pose(point.q_ind)
     reference = HandReference.still(position[:2].copy(), rotation.copy())
-    x, found = P._equilibrium(loop, point, reference)
+    x, found = L._equilibrium(loop, point, reference)
     assert found
-    composed = P._jacobian(loop, x, reference)
-    h = P._steps(loop, x)
+    composed = L._jacobian(loop, x, reference)
+    h = L._steps(loop, x)
     whole = np.empty_like(composed)
     for i in range(len(x)):
         e = np.zeros(len(x))
         e[i] = h[i]
-        whole[:, i] = (P._period(loop, x + e, reference) - P._period(loop, x - e, reference)) / (2 * h[i])
+        whole[:, i] = (L._period(loop, x + e, reference) - L._period(loop, x - e, reference)) / (2 * h[i])
     assert np.allclose(composed, whole, rtol=1e-5, atol=1e-6 * np.abs(whole).max())
-    assert np.all(np.abs(P._period(loop, x, reference) - x) <= 1e-9 * np.maximum(1, np.abs(x)))  # equilibrium
+    assert np.all(np.abs(L._period(loop, x, reference) - x) <= 1e-9 * np.maximum(1, np.abs(x)))  # equilibrium
 
 
 @pytest.mark.parametrize("config", [IDEAL, DEFAULT], ids=["ideal", "default"])
@@ -250,9 +253,9 @@ def test_the_environment_terms_along_the_states_that_see_it(mech):
             assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max(), name
         loop = build_loop(config, mech, small_signal=True, gains=(331.0, 0.4))
         loop.set_state_vector(fast.x_eq)
-        columns = P._environment_columns(loop, P._tick_jacobian(loop, fast.x_eq)[1])
+        columns = L._environment_columns(loop, L._tick_jacobian(loop, fast.x_eq)[1])
         layout = fast.layout
-        seen = {name for name, size in layout.items() if P._offset(layout, name) in columns}
+        seen = {name for name, size in layout.items() if layout_offset(layout, name) in columns}
         assert "q" in seen and not seen & {"reading", "law_integral", "pending_0", "a"}
 
 
@@ -284,13 +287,13 @@ def test_a_stiff_viscous_friction_falls_back_to_the_simulators_plant(mech, monke
     viscous = np.array(DEFAULT.device.viscous_friction, dtype=float)
     viscous[4] += 0.5 / ratio[4] ** 2  # (the config's viscous friction is at the motor shaft)
     config = DEFAULT.replace({"device": {"viscous_friction": viscous.tolist()}})
-    chords, chord = [], P._chord_jacobian
+    chords, chord = [], L._chord_jacobian
 
     def spy(*args, exact_zoh=False):
         chords.append(exact_zoh)
         return chord(*args, exact_zoh=exact_zoh)
 
-    monkeypatch.setattr(P, "_chord_jacobian", spy)
+    monkeypatch.setattr(L, "_chord_jacobian", spy)
     fast = P.predict(config, mech.clone(), refine=False)
     assert chords[0] and not chords[-1]
     _same_prediction(fast, P.predict(config, mech.clone(), refine=False, fast=False))
@@ -320,7 +323,7 @@ def test_the_reused_copy_gives_what_a_fresh_clone_gives(backend, monkeypatch):
     first = P.config_stability(IDEAL, mech)
     P.predict(DEFAULT, mech, pose=[0.0, 0.16, 0.1, 0.05, 0.0], refine=False)  # the copy's closure elsewhere
     again = P.config_stability(IDEAL, mech)
-    monkeypatch.setattr(P, "_fresh_copy", lambda m: m.clone())
+    monkeypatch.setattr(L, "_fresh_copy", lambda m, s=None: m.clone() if s is None else m.with_mass_scale(s))
     assert first == again == P.config_stability(IDEAL, mech)
     heavier = mech.with_mass_scale(1.1)  # another mechanism: its own copy
     monkeypatch.undo()
@@ -332,9 +335,9 @@ def test_the_session_pose_memo_gives_what_the_session_gives(mech):
     pose as a fresh session's, a new one when the seed changes, and the memo never hands out its
     own array."""
     from haptic_pin.simulation.runner import make_session
-    from haptic_pin.stability import predictive
+    from haptic_pin.stability import operating, predictive
 
-    predictive._SESSION_POSES.clear()
+    operating._SESSION_POSES.clear()
     for seed in (0, 3):
         config = SimulationConfig().replace({"mode": "coupled", "seed": seed})
         session = make_session(config, mech.task)
@@ -345,7 +348,7 @@ def test_the_session_pose_memo_gives_what_the_session_gives(mech):
         np.testing.assert_array_equal(second, session.pose[k])
         first[0] += 1.0  # a caller's change does not reach the memo
         np.testing.assert_array_equal(predictive.operating_point(config, mech).pose, session.pose[k])
-    assert len(predictive._SESSION_POSES) == 2
+    assert len(operating._SESSION_POSES) == 2
 
 
 def test_the_mode_just_above_k_max_is_unstable_on_the_linearisation_that_found_k_max(mech):
@@ -354,7 +357,7 @@ def test_the_mode_just_above_k_max_is_unstable_on_the_linearisation_that_found_k
     equals a direct evaluation there."""
     p = P.predict(DEFAULT, mech)
     assert p.k_max_sampled is not None and p.unstable_mode["abs_z"] > 1.0
-    at_k_max = P.linearise(P._with_stiffness(DEFAULT, p.k_max_sampled), mech, p.operating_point.pose)[0]
+    at_k_max = P.linearise(with_stiffness(DEFAULT, p.k_max_sampled), mech, p.operating_point.pose)[0]
     k = p.k_max_sampled * (1 + 1e-3)
     # (a second linearisation: its finite-difference Jacobians start from another warm start, ~1e-9)
     assert p.unstable_mode["abs_z"] == pytest.approx(at_k_max.mode(k)["abs_z"], rel=1e-7)

@@ -9,9 +9,11 @@
   virtual wall's exact boundary.
 * :mod:`.analysis` — everything at once; :mod:`.plots` — the figures.
 * :mod:`.predictive` — the loop that ``haptic simulate`` runs (five dofs, the law with its
-  filters, the hand), linearised from the simulator's own step; :mod:`.reduced` — its 1-dof
-  reduction; :mod:`.buzz` — where the stable region buzzes, by short coupled runs against a
-  force-detection threshold (these three import the simulator, and Pinocchio, when first used).
+  filters, the hand), linearised from the simulator's own step (its names, gathered from
+  :mod:`.operating`, :mod:`.linearisation`, :mod:`.prediction`, :mod:`.maps`, :mod:`.describing`,
+  :mod:`.nonlinear`); :mod:`.reduced` — its 1-dof reduction; :mod:`.buzz` — where the stable
+  region buzzes, by short coupled runs against a force-detection threshold (these import the
+  simulator, and Pinocchio, when first used); :mod:`.ksearch` — the first unstable k of them all.
 
 What it says about the paper's claims (``haptic stability``; M = 0.27 kg, B = 0.2 N s/m, hand
 200 N/m and 2 N s/m): in continuous time, both readings are stable for every k > 0 with the
@@ -30,12 +32,12 @@ from .routh import RouthResult, hurwitz_cubic, hurwitz_quartic, routh
 from .sampled import k_margin_sampled, spectral_radius, step_response_sampled, virtual_wall_k_max
 
 _LAZY = {  # the loop that runs needs the simulator (and Pinocchio): imported when asked for
-    "config_stability": "predictive",
-    "predict": "predictive",
-    "zwidth": "predictive",
-    "stiffness_map": "predictive",
-    "limiting_factors": "predictive",
-    "LinearisationError": "predictive",
+    "config_stability": "prediction",
+    "predict": "prediction",
+    "zwidth": "zwidth",
+    "stiffness_map": "maps",
+    "limiting_factors": "prediction",
+    "LinearisationError": "operating",
     "reduced_loop": "reduced",
     "BuzzMap": "buzz",
     "buzz_map": "buzz",

@@ -22,6 +22,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..identification._threads import single_blas_thread
+from ..mechanism import Mechanism
+from ..perception import pen_hold_threshold
+from ..session import Session, min_jerk
+from ..simulation import simulate
+from ..taskspace import PAPER_TASK
+from .operating import tool_point
+
 __all__ = ["BuzzMap", "buzz_map", "contact_session"]
 
 
@@ -96,14 +104,10 @@ def contact_session(config, pose, depth: float = 0.002, ramp: float = 0.3, hold:
     Returns:
         :class:`~haptic_pin.session.Session` at the config's rate.
     """
-    from ..session import Session, min_jerk
-    from ..taskspace import PAPER_TASK
-    from .predictive import _pose_point
-
     task = task or PAPER_TASK
     pose = np.array(pose, dtype=float)
     env = config.environment.for_task(task)
-    point = _pose_point(task, pose)
+    point = tool_point(task, pose)
     normal = env.contact_normal(point)
     if hasattr(env, "depth"):  # a one-sided wall or sphere: from just outside it
         start = max(float(env.depth(point[None])[0]), 0.0) + clearance
@@ -136,10 +140,6 @@ def buzz_map(config, z, mech=None, k_points: int = 5, b_points: int = 4, depth: 
     Returns:
         :class:`BuzzMap`.
     """
-    from ..identification._threads import single_blas_thread
-    from ..mechanism import Mechanism
-    from ..perception import pen_hold_threshold
-
     mech = mech or Mechanism.default()
     stable_k = np.nonzero((z.radius < 1.0).any(axis=1))[0]  # the k rows stable at some b
     top = int(stable_k.max()) if stable_k.size else len(z.ks) - 1
@@ -159,8 +159,6 @@ def buzz_map(config, z, mech=None, k_points: int = 5, b_points: int = 4, depth: 
 
 def _run_points(base, z, mech, session, ik, ib, simulated, diverged, maps, progress):
     """One coupled run per linearly stable point, its results written into the maps."""
-    from ..simulation import simulate
-
     ratio, band, p2p, saturated, displacement = maps
     for r, i in enumerate(ik):
         for c, j in enumerate(ib):

@@ -31,6 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..passivity import default_damping_limit
+from .linearisation import linearise
+
 __all__ = ["CUTOFFS", "SLACK", "DamperMode", "choose_velocity_cutoff", "damper_modes"]
 
 CUTOFFS = (10.0, 20.0, 30.0, 50.0, 100.0, 200.0, float("inf"))
@@ -75,8 +78,6 @@ def damper_modes(config, mech=None, cutoffs=CUTOFFS, pose=None) -> list[DamperMo
     Raises:
         LinearisationError, ConfigError: as :func:`~haptic_pin.stability.predictive.linearise`.
     """
-    from .predictive import linearise
-
     out = []
     base = config.replace({"passivity": {"mode": "off"}})
     for cutoff in cutoffs:
@@ -118,8 +119,6 @@ def choose_velocity_cutoff(config, mech=None, limit: float | None = None, cutoff
         modes it holds, ``not_held`` the rows (at the chosen cut-off, or the lowest candidate
         when none is chosen) of those no filter lets it hold.
     """
-    from ..passivity import default_damping_limit
-
     modes = damper_modes(config, mech, cutoffs, pose)
     if limit is None:
         limit = float(default_damping_limit(*(() if mech is None else (mech.task,)))[0])

@@ -15,7 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .predictive import LinearisationError, predict, released_drift
+from ..hands import hand_set
+from ..mechanism import Mechanism
+from .operating import LinearisationError, released_drift
+from .prediction import predict
 
 __all__ = ["HandCaseStability", "HandSetStability", "hand_set_stability"]
 
@@ -98,9 +101,6 @@ def hand_set_stability(config, mech=None, pose=None, k_range=(0.0, 20000.0), pro
     Raises:
         LinearisationError: the configured hand cannot be analysed (the others are recorded).
     """
-    from ..hands import hand_set
-    from ..mechanism import Mechanism
-
     mech = mech or Mechanism.default()
     config = config.for_joints(mech.independent_joints)
     cases = hand_set(config, mech.task)

@@ -30,7 +30,11 @@ from scipy.linalg import expm
 
 from ..exceptions import ConfigError
 from ..filters import low_pass_pole
+from ..mechanism import Mechanism
+from ..simulation.coupled import coupled_hand
+from ..simulation.device import Drives
 from .ksearch import AffineFamily, first_unstable
+from .operating import operating_point
 
 __all__ = ["ReducedLoop", "reduced_loop"]
 
@@ -216,10 +220,6 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
         axis: unit direction in the world x-y plane, shape (2,); default the path's normal at
             the pose (where the tissue's stiffness acts).
     """
-    from ..mechanism import Mechanism
-    from ..simulation.device import Drives
-    from .predictive import operating_point
-
     mech = mech or Mechanism.from_config(config)
     point = operating_point(config, mech, pose)
     task = mech.task
@@ -250,8 +250,6 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
     jac_inv = np.linalg.inv(jac)
     B_a = float(e @ jac_inv.T @ np.diag(drives.viscous) @ jac_inv @ e)
     gain = float(np.mean(drives._demand_gain))
-    from ..simulation.coupled import coupled_hand
-
     hand = coupled_hand(config, task)  # everything beyond the sensor: the device's handle and the hand
     row = int(task.translation[int(np.argmax(np.abs(e[task.translation])))])  # (the hand is isotropic there)
     T = 1.0 / config.rate

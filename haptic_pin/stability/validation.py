@@ -20,7 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .predictive import perturbed_response, pressing_session, rest_pose
+from ..simulation import simulate
+from .nonlinear import perturbed_response, pressing_session
+from .operating import rest_pose
 
 __all__ = ["boundary_check", "agrees"]
 
@@ -56,8 +58,6 @@ def boundary_check(config, prediction, factor: float, mech, pressing: float | No
             than the least stable at this k (from the equilibrium only).
         cap: the longest run [s].
     """
-    from ..simulation import simulate
-
     k = factor * prediction.k_max_sampled
     frequency = prediction.unstable_mode["frequency"] if follow_boundary_mode else None
     z = _mode_z(prediction, k, frequency)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..exceptions import ConfigError
-from .predictive import linearise
+from .linearisation import linearise
 from .reduced import reduced_loop
 
 __all__ = ["ZWidth", "zwidth"]
