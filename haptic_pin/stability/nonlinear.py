@@ -96,6 +96,19 @@ def _simulated_loop(cfg, mech, k: float, point, seed: int, quantise: bool = True
     return loop, still_reference(mech, position, rotation)
 
 
+def _stepped(loop, reference, steps: int) -> np.ndarray:
+    """The joint angles [rad] (steps, n_ind) of the Python loop at each period from its state, NaN
+    after it left the workspace."""
+    q = np.full((steps, loop.n), np.nan)
+    for i in range(steps):
+        q[i] = loop.q
+        try:
+            loop.step(reference)
+        except (LoopClosureError, np.linalg.LinAlgError):
+            break
+    return q
+
+
 def mode_response(config, k: float, amplitude: float, duration: float = 2.0, mech=None, pose=None, seed: int = 0):
     """The nonlinear check of :func:`predict_with_coulomb`: the simulated coupled loop with every
     imperfection of ``config`` (Coulomb friction, quantised encoders, sensor noise, current limit)
@@ -118,15 +131,8 @@ def mode_response(config, k: float, amplitude: float, duration: float = 2.0, mec
     loop, reference = _simulated_loop(cfg, mech, k, point, seed)
     loop.set_state_vector(lin.x_eq + v.real)
     steps = int(round(duration / loop.period))
-    swing = np.full(steps, np.nan)
     q_eq = lin.x_eq[:n]
-    for i in range(steps):
-        swing[i] = row @ (loop.q - q_eq)
-        try:
-            loop.step(reference)
-        except (LoopClosureError, np.linalg.LinAlgError):
-            break
-    return np.arange(steps) * loop.period, swing
+    return np.arange(steps) * loop.period, np.array([row @ (q - q_eq) for q in _stepped(loop, reference, steps)])
 
 
 def released_response(config, k: float, amplitude: float, duration: float = 2.0, mech=None, pose=None,
@@ -176,19 +182,13 @@ def perturbed_response(config, k: float, amplitude: float, duration: float = 2.0
     loop, reference = _simulated_loop(cfg, mech, k, point, seed, quantise)
     loop.set_state_vector(lin.x_eq + v.real)
     steps = int(round(duration / loop.period))
-    q = np.full((steps, n), np.nan)
     compiled = compiled_loop(loop, loop.controller.environment)
     if compiled is not None:
         tile = lambda a: np.tile(a, (steps,) + (1,) * a.ndim)  # noqa: E731
-        out = compiled.run(tile(reference.position), tile(reference.rotation), tile(reference.velocity))
-        q[:] = out["q"]
+        q = np.asarray(compiled.run(tile(reference.position), tile(reference.rotation), tile(reference.velocity))["q"],
+                       dtype=float)
     else:
-        for i in range(steps):
-            q[i] = loop.q
-            try:
-                loop.step(reference)
-            except (LoopClosureError, np.linalg.LinAlgError):
-                break
+        q = _stepped(loop, reference, steps)
     basis, r = np.linalg.qr(np.column_stack((v[:n].real, v[:n].imag)))
     basis = basis[:, np.abs(np.diag(r)) > 1e-6 * np.abs(r).max()]  # (a real mode: one column)
     return np.arange(steps) * loop.period, np.linalg.norm(basis.T @ (q - lin.x_eq[:n]).T, axis=0)
