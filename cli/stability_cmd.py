@@ -1,4 +1,6 @@
-"""``haptic stability``: the paper's 1-dof readings (Sec. 5) and the loop that runs."""
+"""``haptic stability``: two analyses, each a library report printed here -- the paper's 1-dof
+readings (Sec. 5; :func:`haptic_pin.stability.analyse`) and the loop that runs (the predictive
+analysis; :func:`haptic_pin.stability.running.analyse_running_loop`)."""
 
 from __future__ import annotations
 
@@ -9,37 +11,12 @@ import click
 import numpy as np
 
 from haptic_pin import ConfigError
-from haptic_pin.stability import (
-    TABLE_1,
-    LoopParameters,
-    analyse,
-    root_locus,
-    stability_map,
-    step_input_response,
-    step_response_sampled,
-)
+from haptic_pin.stability import TABLE_1, analyse
+from haptic_pin.stability.analysis import READINGS
 
 from ._common import Quantity, backend_option, gain, load_mechanism, mechanism_options, to_json
 from ._output import result_folder
 
-_D = TABLE_1
-READINGS = {
-    "paper": "the paper's reading of Fig. 12 (gives Eq. 18): the plant 1/P, no acceleration feed-forward, "
-    "no filters, no hand",
-    "physical": "Eq. 13's device held by a massless hand (spring-damper), ideal sensor; no feed-forward, no filters",
-    "reduced": "the simulated law along the path's normal: task inertia, hand mass-spring-damper, the law's "
-    "feed-forward with its filter, sensor filter, PI(D), hold, delay (1 dof of the loop that runs)",
-}
-_FIGURES = ("root_locus.png", "k_sweep.png", "step_response.png", "stability_map.png")
-_LOOP_FILES = (
-    "loop_k_sweep.png",
-    "root_locus_reduced.png",
-    "zwidth.png",
-    "zwidth.csv",
-    "zwidth.json",
-    "stiffness_map.png",
-    "stiffness_map.npz",
-)
 _LOOP_ONLY = ("device_mass", "device_damping", "virtual_mass", "hand_stiffness", "hand_damping")
 
 
@@ -106,21 +83,13 @@ _help = {
     type=Quantity(0.0, 1e6, "N s/m"),
     help="Device viscous friction B [N s/m] (paper/physical).  [default: 0.2]",
 )
-@click.option(
-    "--kp", type=gain("kp"), help="Proportional force gain K_p [-].  [default: 1000, or the config's]"
-)
-@click.option(
-    "--ki", type=gain("ki"), help="Integral force gain K_i [1/s].  [default: 100, or the config's]"
-)
-@click.option(
-    "--kd", type=gain("kd"), help="Derivative force gain K_d [s].  [default: 0, or the config's]"
-)
+@click.option("--kp", type=gain("kp"), help="Proportional force gain K_p [-].  [default: 1000, or the config's]")
+@click.option("--ki", type=gain("ki"), help="Integral force gain K_i [1/s].  [default: 100, or the config's]")
+@click.option("--kd", type=gain("kd"), help="Derivative force gain K_d [s].  [default: 0, or the config's]")
 @click.option(
     "--hand-stiffness", type=Quantity(0.0, 1e9, "N/m"), help="Hand stiffness [N/m] (physical).  [default: 200]"
 )
-@click.option(
-    "--hand-damping", type=Quantity(0.0, 1e6, "N s/m"), help="Hand damping [N s/m] (physical).  [default: 2]"
-)
+@click.option("--hand-damping", type=Quantity(0.0, 1e6, "N s/m"), help="Hand damping [N s/m] (physical).  [default: 2]")
 @click.option(
     "--sample-time",
     type=Quantity(1e-7, 1.0, "s"),
@@ -205,14 +174,8 @@ def stability(config_file, pose, model, urdf, loops, backend, out, force, no_plo
     stiffness, the unstable mode, and what limits it. Another mechanism (--urdf/--loops, e.g.
     examples/delta/delta.toml) takes a --config for its task, e.g. a wall.
     """
-    loop_that_runs = (
-        config_file is not None
-        or urdf is not None
-        or loops is not None
-        or model == "reduced"
-        or any(opts[f] for f in ("why", "convergence", "zwidth", "workspace"))
-        or pose is not None
-    )
+    loop_that_runs = (any(x is not None for x in (config_file, urdf, loops, pose)) or model == "reduced"
+                      or any(opts[f] for f in ("why", "convergence", "zwidth", "workspace")))
     lo, hi = opts["k_min"], opts["k_max"]
     if lo is not None and hi is not None and lo >= hi:
         raise click.BadParameter(f"--k-min ({lo}) must be below --k-max ({hi})", param_hint="--k-min")
@@ -226,11 +189,11 @@ def stability(config_file, pose, model, urdf, loops, backend, out, force, no_plo
             )
         _loop_that_runs(config, config_file, mech, pose, model, out, force, files, as_json, opts)
     else:
-        _one_dof(model or "paper", out, force, files, as_json, opts)
+        _paper_readings(model or "paper", out, force, files, as_json, opts)
 
 
-# ---------------------------------------------------------------------------- the 1-dof readings
-def _one_dof(model, out, force, files, as_json, o):
+# ---------------------------------------------------------------------------- the paper's 1-dof readings
+def _paper_readings(model, out, force, files, as_json, o):
     k_min = 1.0 if o["k_min"] is None else o["k_min"]
     k_max = 1e4 if o["k_max"] is None else o["k_max"]
     if k_min <= 0 and o["log"]:
@@ -238,48 +201,19 @@ def _one_dof(model, out, force, files, as_json, o):
     if k_min >= k_max:
         raise click.BadParameter(f"--k-min ({k_min}) must be below --k-max ({k_max})", param_hint="--k-min")
     pick = lambda name, default: default if o[name] is None else o[name]  # noqa: E731
-    p = LoopParameters(
-        M=pick("device_mass", _D.M),
-        B=pick("device_damping", _D.B),
-        m=pick("virtual_mass", _D.m),
-        b=pick("b", _D.b),
-        k=pick("k", _D.k),
-        Kp=pick("kp", _D.Kp),
-        Ki=pick("ki", _D.Ki),
-        Kd=pick("kd", _D.Kd),
-        k_hand=pick("hand_stiffness", _D.k_hand),
-        b_hand=pick("hand_damping", _D.b_hand),
-    )
+    fields = {"device_mass": "M", "device_damping": "B", "virtual_mass": "m", "b": "b", "k": "k", "kp": "Kp",
+              "ki": "Ki", "kd": "Kd", "hand_stiffness": "k_hand", "hand_damping": "b_hand"}  # option: parameter
+    p = TABLE_1.with_(**{field: o[name] for name, field in fields.items() if o[name] is not None})
     sample_time, delay = pick("sample_time", 1e-3), pick("delay", 0)
     # the folder is checked (and staged) before computing; a Ctrl-C or a failure leaves nothing
-    folder = result_folder(out, force, "stability", _FIGURES) if files else None
+    folder = result_folder(out, force, "stability", _output().READINGS_FILES) if files else None
     with folder if folder is not None else contextlib.nullcontext():
         report = analyse(p, model, sample_time, delay, (k_min, k_max), o["points"], o["log"])
         if folder is not None:
             with folder.writing() as staging:
-                _figures(staging, p, model, report, sample_time, delay, k_min, k_max)
-    data = {
-        "model": model,
-        "assumes": READINGS[model],
-        "numerator": report.numerator,
-        "denominator": report.denominator,
-        "characteristic_polynomial": report.characteristic_polynomial,
-        "routh_array": report.routh_array,
-        "sign_changes": report.sign_changes,
-        "stable": report.stable,
-        "k_max_continuous": report.k_max_continuous,
-        "k_max_continuous_reason": report.k_max_continuous_reason,
-        "k_max_sampled": report.k_max_sampled,
-        "stable_range_continuous": report.interval_continuous,
-        "stable_range_sampled": report.interval_sampled,
-        "sample_time": sample_time,
-        "delay": delay,
-        "paper_claims": {f"{k_:g}": v for k_, v in report.claims.items()},
-        "parameters": report.parameters,
-        "figures": None if folder is None else str(folder.path),
-    }
+                _output().write_readings_figures(staging, p, report, k_min, k_max)
     if as_json:
-        click.echo(to_json(data))
+        click.echo(to_json(report.to_dict() | {"figures": None if folder is None else str(folder.path)}))
         return
     click.echo(f"1-dof force loop, {model} model, k = {p.k:g} N/m")
     click.echo(f"assumes: {READINGS[model]}")
@@ -319,35 +253,6 @@ def _range_text(interval, k, top=None):
     return f"stable for k from {low:.6g} to {high_text} (around k = {k:g} N/m)"
 
 
-def _figures(folder, p, model, report, sample_time, delay, k_min, k_max):
-    import matplotlib.pyplot as plt
-
-    from haptic_pin.stability.plots import plot_k_sweep, plot_root_locus, plot_stability_map, plot_step
-
-    locus = root_locus(p, model, "gain")
-    fig = plot_root_locus(
-        locus,
-        f"Root locus over g: (K_p, K_i, K_d) = g x ({p.Kp:g}, {p.Ki:g}, {p.Kd:g}) ({model})",
-        nominal=(1.0, np.roots(report.characteristic_polynomial)),
-    )
-    fig.savefig(folder / "root_locus.png", dpi=110)
-    fig = plot_k_sweep(report)
-    fig.savefig(folder / "k_sweep.png", dpi=110)
-    t, y, _ = step_input_response(p, model, duration=0.3)
-    curves = [(t, y, "continuous")]
-    ts, ys = step_response_sampled(p, model, sample_time, delay, duration=0.3)
-    curves.append((ts, ys, f"sampled T = {sample_time:g} s"))
-    fig = plot_step(curves)
-    fig.savefig(folder / "step_response.png", dpi=110)
-    ks = np.geomspace(max(k_min, 1e-3), k_max, 80)
-    gains = np.geomspace(0.1, 10000, 60)
-    cont = stability_map(p, model, ks, "Kp", gains)
-    samp = stability_map(p, model, ks, "Kp", gains, sample_time, delay)
-    fig = plot_stability_map(ks, "K_p [-]", gains, cont, samp, sample_time, nominal=(p.k, p.Kp))
-    fig.savefig(folder / "stability_map.png", dpi=110)
-    plt.close("all")
-
-
 # ---------------------------------------------------------------------------- the loop that runs
 def _loop_config(config_file, o):
     from haptic_pin.simulation import SimulationConfig, load_config
@@ -385,104 +290,54 @@ def _loop_that_runs(config, config_file, mech, pose, model, out, force, files, a
             f"the default config is the paper device's (five task rows, the urethra path): give a --config for the "
             f"task {', '.join(mech.task.axes)} (e.g. examples/delta/delta_sim.toml)"
         )
-    config = config.for_joints(mech.independent_joints, mech.actuators).for_task(mech.task)
     if o["workspace"] and config.environment.type not in ("urethra", "wall"):
         raise ConfigError(
             f"--workspace maps k_max along the paper's urethra path or over a wall; not a {config.environment.type} "
             "(--zwidth and --pose work on any environment)"
         )
     k_range = (0.0 if o["k_min"] is None else o["k_min"], 2e4 if o["k_max"] is None else o["k_max"])
-    folder = result_folder(out, force, "stability", _LOOP_FILES) if files else None
+    folder = result_folder(out, force, "stability", _output().LOOP_FILES) if files else None
     with folder if folder is not None else contextlib.nullcontext():
-        _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o)
+        # (imported here: the simulator, which the 1-dof readings do without)
+        from haptic_pin.stability.running import analyse_running_loop
 
-
-def _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o):
-    from haptic_pin.stability import predictive
-    from haptic_pin.stability.reduced import reduced_loop
-    from haptic_pin.stability.zwidth import zwidth as zwidth_of
-
-    prediction = predictive.predict(config, mech, pose, k_range)
-    point = prediction.operating_point
-    reduced = reduced_loop(config, mech, point.pose)
-    b = config.environment.translational_gains()[1]
-    k_red = reduced.k_max_sampled(b=b, k_hi=k_range[1])
-    g = config.controller
-    law = (
-        "open-loop law (Eq. 9)"
-        if config.control == "open"
-        else (f"PI(D) law (Eq. 12: K_p = {g.kp:g}, K_i = {g.ki:g} 1/s, K_d = {g.kd:g} s)")
-    )
-    data = {
-        "loop_that_runs": prediction.to_dict(),
-        "mechanism": mech.urdf_path,
-        "task": list(mech.task.axes),
-        "environment": config.environment.type,
-        "law": law,
-        "rate": config.rate,
-        "delay": config.device.delay,
-        "reduced": {
-            "assumes": READINGS["reduced"],
-            "axis": list(reduced.axis),
-            "mass": reduced.M_a,
-            "model_mass": reduced.M_hat,
-            "k_max_sampled": k_red,
-        },
-        "figures": None if folder is None else str(folder.path),
-    }
-    if model == "reduced":
-        p0, p1 = reduced.characteristic_polynomial(b)
-        from haptic_pin.stability import routh
-
-        k_conf = prediction.k_configured
-        r = routh(p0 + k_conf * p1)
-        data["reduced"].update(
-            characteristic_polynomial=(p0 + k_conf * p1),
-            routh_array=r.array,
-            sign_changes=r.sign_changes,
-            continuous_stable=r.stable,
-        )
-    lines = []
-    if o["why"]:
-        data["why"] = predictive.limiting_factors(config, mech, point.pose, k_range)
-    if o["convergence"]:
-        data["convergence"] = predictive.substep_convergence(config, mech, point.pose, k_range)
-    if o["amplitude"] is not None:
-        data["coulomb"] = predictive.predict_with_coulomb(config, o["amplitude"], mech, point.pose, k_range)
-    z = m = buzz = None
-    if o["zwidth"]:
-        z = zwidth_of(config, mech, point.pose, (0.0, o["b_max"]), k_range, points=20)
-        data["zwidth"] = z.to_dict()
-        if o["buzz_points"]:
-            from haptic_pin.stability.buzz import buzz_map
-
-            say = None if as_json else (lambda message: click.echo(f"  {message}", err=True))
-            buzz = buzz_map(config, z, mech, o["buzz_points"], o["buzz_points"], progress=say)
-            data["zwidth"]["buzz"] = buzz.to_dict()
-    hand_set = None
-    if o["hand_set"]:
-        from haptic_pin.stability.handset import hand_set_stability
-
-        hand_set = hand_set_stability(config, mech, point.pose, k_range)
-        data["hand_set"] = hand_set.to_dict()
-    if o["workspace"]:
-        m = predictive.stiffness_map(config, mech, o["grid"], o["grid"], k_range=k_range)
-        data["workspace"] = {"x": m.xs, "y": m.ys, "coordinates": list(m.coordinates), "k_max": m.k_max,
-                             "minimum": m.minimum}
-    if folder is not None:
-        with folder.writing() as staging:
-            _loop_figures(staging, prediction, reduced, b, k_range, z, m, model == "reduced", mech.task, buzz)
+        say = None if as_json else (lambda message: click.echo(f"  {message}", err=True))
+        report = analyse_running_loop(
+            config, mech, pose, k_range, reduced_details=model == "reduced", why=o["why"],
+            convergence=o["convergence"], amplitude=o["amplitude"], b_max=o["b_max"] if o["zwidth"] else None,
+            buzz_points=o["buzz_points"], hand_set=o["hand_set"], workspace_grid=o["grid"] if o["workspace"] else None,
+            progress=say)
+        if folder is not None:
+            with folder.writing() as staging:
+                _output().write_loop_files(staging, report)
     if as_json:
-        click.echo(to_json(data))
+        click.echo(to_json(report.to_dict() | {"figures": None if folder is None else str(folder.path)}))
         return
+    click.echo("\n".join(_loop_lines(report) + ([f"files in {folder.path}/"] if folder else [])))
+
+
+def _output():
+    """haptic_pin.stability.output, imported when files are written (it imports matplotlib)."""
+    from haptic_pin.stability import output
+
+    return output
+
+
+def _loop_lines(report) -> list[str]:
+    """The loop that runs' report as text."""
+    from haptic_pin.stability.prediction import describe_mode  # (the simulator: see _loop_that_runs)
+
+    prediction, k_range, task = report.prediction, report.k_range, report.task
+    point = prediction.operating_point
     fmt = lambda v: "none in range" if v is None else f"{v:.5g} N/m"  # noqa: E731
     pose_text = ", ".join(f"{x:.4g}" for x in point.pose)
+    config = report.config
     urethra = config.environment.type == "urethra"
     stiffness = "x and y stiffness" if urethra else f"the {config.environment.type}'s stiffness"
     normal = "the path's normal" if urethra else f"the {config.environment.type}'s normal"
-    lines += [
-        f"the loop that runs: coupled mode, {law}, {config.rate:g} Hz, delay {config.device.delay}",
-        f"pose [{', '.join(mech.task.axes)}] = [{pose_text}] ({point.source}), the hand holding still",
+    lines = [
+        f"the loop that runs: coupled mode, {report.law}, {config.rate:g} Hz, delay {config.device.delay}",
+        f"pose [{', '.join(task.axes)}] = [{pose_text}] ({point.source}), the hand holding still",
         "small-signal model: " + "; ".join(prediction.linearised.assumptions),
         f"k = {prediction.k_configured:g} N/m (configured): {'stable' if prediction.stable else 'UNSTABLE'}, "
         f"spectral radius {prediction.spectral_radius:.6f}",
@@ -493,7 +348,7 @@ def _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o):
         mode = prediction.unstable_mode
         lines.append(
             f"k_max sampled: UNSTABLE at every k from {k_range[0]:g} N/m "
-            f"({predictive.describe_mode(mode, config.rate)}, largest on {mode['axis']} relative to full scale)"
+            f"({describe_mode(mode, config.rate)}, largest on {mode['axis']} relative to full scale)"
         )
     else:
         mode = prediction.unstable_mode
@@ -505,48 +360,42 @@ def _loop_that_runs_in(folder, config, mech, pose, model, k_range, as_json, o):
             f"  just above: a {mode['frequency']:.4g} Hz mode, largest on {mode['axis']} relative to full scale, "
             f"|z| = {mode['abs_z']:.7g} per sample"
         )
-    lines.append(f"1-dof reduction along {normal} (--model reduced): k_max {fmt(k_red)}")
-    if model == "reduced":
-        red = data["reduced"]
+    lines.append(f"1-dof reduction along {normal} (--model reduced): k_max {fmt(report.k_max_reduced)}")
+    if (r := report.reduced_routh) is not None:
         lines.append("  continuous-time Routh array at the configured k:")
-        for i, row in enumerate(red["routh_array"]):
-            lines.append(f"    s^{len(red['routh_array']) - 1 - i}: " + "  ".join(f"{x:12.6g}" for x in row))
+        for i, row in enumerate(r.array):
+            lines.append(f"    s^{len(r.array) - 1 - i}: " + "  ".join(f"{x:12.6g}" for x in row))
+        lines.append(f"  continuous time: {'stable' if r.stable else 'UNSTABLE'} ({r.sign_changes} sign changes)")
+    if (c := report.coulomb) is not None:
         lines.append(
-            f"  continuous time: {'stable' if red['continuous_stable'] else 'UNSTABLE'} "
-            f"({red['sign_changes']} sign changes)"
+            f"with the Coulomb friction, a {1e3 * c['amplitude']:g} mm swing at the tool (describing function): "
+            f"k_max {fmt(c['k_max_sampled'])} (larger swings: lower, down to the line above)"
         )
-    if o["amplitude"] is not None:
-        lines.append(
-            f"with the Coulomb friction, a {1e3 * o['amplitude']:g} mm swing at the tool (describing function): "
-            f"k_max {fmt(data['coulomb']['k_max_sampled'])} (larger swings: lower, down to the line above)"
-        )
-    if o["why"]:
+    if report.why is not None:
         lines.append("what limits k_max (each element made ideal in turn):")
-        lines += [f"  {row['element']:42s} {fmt(row['k_max_sampled'])}" for row in data["why"]]
-    if o["convergence"]:
+        lines += [f"  {row['element']:42s} {fmt(row['k_max_sampled'])}" for row in report.why]
+    if report.convergence is not None:
         lines.append("integrator convergence:")
-        lines += [f"  {row['integrator']:42s} {fmt(row['k_max_sampled'])}" for row in data["convergence"]]
-    if z is not None:
+        lines += [f"  {row['integrator']:42s} {fmt(row['k_max_sampled'])}" for row in report.convergence]
+    if (z := report.zwidth) is not None:
         lines.append(
             f"Z-width: k_max {fmt(_none(z.k_max_sampled[0]))} at b = 0 to {fmt(_none(z.k_max_sampled[-1]))} "
             f"at b = {z.b[-1]:g} N s/m; passive only below {max(0.0, z.k_max_passive[0]):.3g} N/m"
         )
-    if buzz is not None:
-        lines.append(_buzz_line(buzz))
-    if m is not None:
+    if report.buzz is not None:
+        lines.append(_buzz_line(report.buzz))
+    if (m := report.workspace) is not None:
         lines.append(
             f"workspace ({len(m.xs)} x {len(m.ys)} poses over {', '.join(m.coordinates)}): the stiffest wall stable "
             f"everywhere {m.minimum:.5g} N/m"
         )
-    if hand_set is not None:
-        lines += _hand_set_lines(hand_set)
+    if report.hand_set is not None:
+        lines += _hand_set_lines(report.hand_set)
     lines.append(
         "(the paper's readings: haptic stability --model paper|physical; they leave out this law's "
         "feed-forward, filters and the hand's mass)"
     )
-    if folder is not None:
-        lines.append(f"files in {folder.path}/")
-    click.echo("\n".join(lines))
+    return lines
 
 
 def _none(x):
@@ -604,52 +453,3 @@ def _buzz_line(buzz) -> str:
         text += (f"; the buzz on the hand is felt at {int(felt.sum())} of {int(ran.sum())} "
                  f"({levels.min():.0f} to {levels.max():.0f} dB over {buzz.threshold})")
     return text
-
-
-def _loop_figures(folder, prediction, reduced, b, k_range, z, m, locus=False, task=None, buzz=None):
-    import matplotlib.pyplot as plt
-
-    from haptic_pin.stability.plots import plot_loop_sweep, plot_stiffness_map, plot_zwidth
-
-    ks = np.linspace(k_range[0], k_range[1], 400)
-    paper = task is None or task.is_paper
-    label = "five-dof loop that runs" if paper else f"{task.n}-row loop that runs ({', '.join(task.axes)})"
-    fig = plot_loop_sweep(
-        ks, prediction.linearised.radius(ks), reduced.radius(ks, b), prediction.k_max_sampled, prediction.k_configured,
-        label,
-    )
-    fig.savefig(folder / "loop_k_sweep.png", dpi=110)
-    if locus:  # the 1-dof reduction's continuous closed-loop poles over k
-        from haptic_pin.stability.plots import plot_root_locus
-        from haptic_pin.stability.rootlocus import RootLocus, _match_branches, batched_roots
-
-        p0, p1 = reduced.characteristic_polynomial(b)
-        values = np.geomspace(1.0, k_range[1], 300)
-        loci = _match_branches(batched_roots(p0, p1, values))
-        stable = np.all(loci.real < 0, axis=1)
-        changes = np.nonzero(np.diff(stable.astype(int)))[0] + 1
-        crossings = [(float(values[i]), "enters" if not stable[i] else "leaves") for i in changes]
-        crossing = None if stable.all() else float(values[int(np.argmin(stable))])
-        crossing_poles = None if crossing is None else loci[int(np.argmin(stable))]
-        fig = plot_root_locus(
-            RootLocus("k", values, loci, crossing, crossing_poles, crossings),
-            "Root locus over k [N/m]: the 1-dof reduction, continuous time",
-        )
-        fig.savefig(folder / "root_locus_reduced.png", dpi=110)
-    if z is not None:
-        fig = plot_zwidth(z, b, buzz=buzz) if paper else plot_zwidth(z, b, paper=(), buzz=buzz)
-        fig.savefig(folder / "zwidth.png", dpi=110)
-        rows = np.column_stack((z.b, z.k_max_sampled, z.k_max_continuous, z.k_max_passive))
-        np.savetxt(
-            folder / "zwidth.csv",
-            rows,
-            delimiter=",",
-            comments="",
-            header="b [N s/m],k_max_sampled [N/m],k_max_continuous [N/m],k_max_passive [N/m]",
-        )
-        (folder / "zwidth.json").write_text(to_json(z.to_dict() | ({} if buzz is None else {"buzz": buzz.to_dict()})))
-    if m is not None:
-        fig = plot_stiffness_map(m)
-        fig.savefig(folder / "stiffness_map.png", dpi=110)
-        np.savez(folder / "stiffness_map.npz", x=m.xs, y=m.ys, k_max=m.k_max, frequency=m.frequency, axis=m.axis)
-    plt.close("all")

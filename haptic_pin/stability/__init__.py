@@ -7,21 +7,17 @@
 * :mod:`.rootlocus` — root loci over a controller gain scale or over k.
 * :mod:`.sampled` — ZOH, discrete PID and environment, n-sample delay; k_max(T, delay); the
   virtual wall's exact boundary.
-* :mod:`.analysis` — everything at once; :mod:`.plots` — the figures.
+* :mod:`.analysis` — the paper's 1-dof readings at once (``haptic stability``); :mod:`.plots` — the
+  figures; :mod:`.output` — the command's files.
 * :mod:`.predictive` — the loop that ``haptic simulate`` runs (five dofs, the law with its
   filters, the hand), linearised from the simulator's own step (its names, gathered from
   :mod:`.operating`, :mod:`.linearisation`, :mod:`.prediction`, :mod:`.maps`, :mod:`.describing`,
   :mod:`.nonlinear`); :mod:`.reduced` — its 1-dof reduction; :mod:`.buzz` — where the stable
-  region buzzes, by short coupled runs against a force-detection threshold (these import the
-  simulator, and Pinocchio, when first used); :mod:`.ksearch` — the first unstable k of them all.
+  region buzzes, by short coupled runs against a force-detection threshold; :mod:`.running` —
+  all of it as ``haptic stability --config`` reports it (these import the simulator, and
+  Pinocchio, when first used); :mod:`.ksearch` — the first unstable k of them all.
 
-What it says about the paper's claims (``haptic stability``; M = 0.27 kg, B = 0.2 N s/m, hand
-200 N/m and 2 N s/m): in continuous time, both readings are stable for every k > 0 with the
-Table 1 gains, so 331 and 2483 N/m hold. Sampled at 1 kHz with K_p = 1000 neither reading is
-stable at 2483 N/m (the physical loop is unstable at any k; the paper's reading keeps only
-k < 119 N/m without delay), so the claims do not survive sampling with those gains. With
-K_p of 5-100 the physical loop at 1 kHz has k_max of 3200-4400 N/m without delay (both claims
-hold) and 900-1200 N/m with a one-sample delay (331 holds, 2483 does not).
+What it says about the paper's claims: the README's table of claims and docs/guide/checks.md.
 """
 
 from .analysis import PAPER_STIFFNESSES, StabilityReport, analyse, stability_map

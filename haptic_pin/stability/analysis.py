@@ -11,10 +11,18 @@ from .margins import k_margin, stable_over_k
 from .routh import routh
 from .sampled import k_margin_sampled, spectral_radius
 
-__all__ = ["PAPER_STIFFNESSES", "StabilityReport", "analyse", "stability_map"]
+__all__ = ["PAPER_STIFFNESSES", "READINGS", "StabilityReport", "analyse", "stability_map"]
 
 PAPER_STIFFNESSES = (331.0, 2483.0)
 """The paper's claims: stable at soft tissue (331 N/m) and bone-like (2483 N/m) stiffness."""
+READINGS = {
+    "paper": "the paper's reading of Fig. 12 (gives Eq. 18): the plant 1/P, no acceleration feed-forward, "
+    "no filters, no hand",
+    "physical": "Eq. 13's device held by a massless hand (spring-damper), ideal sensor; no feed-forward, no filters",
+    "reduced": "the simulated law along the path's normal: task inertia, hand mass-spring-damper, the law's "
+    "feed-forward with its filter, sensor filter, PI(D), hold, delay (1 dof of the loop that runs)",
+}
+"""What each 1-dof reading assumes (``reduced``: :mod:`.reduced`, the loop that runs along one axis)."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +59,18 @@ class StabilityReport:
     unbounded; None: unstable at p.k)."""
     interval_sampled: tuple | None = None
     """The same for the sampled loop (searched over 1e-3 .. 1e8 N/m)."""
+
+    def to_dict(self) -> dict:
+        """The report as ``haptic stability --json`` prints it (arrays as arrays)."""
+        return {
+            "model": self.model, "assumes": READINGS[self.model], "numerator": self.numerator,
+            "denominator": self.denominator, "characteristic_polynomial": self.characteristic_polynomial,
+            "routh_array": self.routh_array, "sign_changes": self.sign_changes, "stable": self.stable,
+            "k_max_continuous": self.k_max_continuous, "k_max_continuous_reason": self.k_max_continuous_reason,
+            "k_max_sampled": self.k_max_sampled, "stable_range_continuous": self.interval_continuous,
+            "stable_range_sampled": self.interval_sampled, "sample_time": self.sample_time, "delay": self.delay,
+            "paper_claims": {f"{k:g}": v for k, v in self.claims.items()}, "parameters": self.parameters,
+        }
 
 
 def _interval(stable, k: float, lo: float = 1e-3, hi: float = 1e8, points: int = 800):

@@ -1,12 +1,6 @@
-"""Stability of the loop that runs (the predictive analysis), its public names in one place:
-
-* :mod:`.operating` -- the operating point, the released handle's rest;
-* :mod:`.linearisation` -- the sampled closed-loop map of the simulated coupled system, linearised
-  by finite differences of the simulator's own period; :mod:`.linearised` its result, affine in
-  the environment's k and b; :mod:`.ksearch` the first unstable k;
-* :mod:`.prediction` -- k_max and its unstable mode, what limits it, the warning before a run;
-* :mod:`.maps` -- k_max over the workspace; :mod:`.describing` -- with the Coulomb friction;
-* :mod:`.nonlinear` -- the nonlinear checks of a prediction.
+"""Stability of the loop that runs (the predictive analysis): its public names, from
+:mod:`.operating`, :mod:`.linearisation` (:mod:`.linearised` its result), :mod:`.prediction`,
+:mod:`.maps`, :mod:`.describing` and :mod:`.nonlinear`.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ from .loop import TABLE_1, LoopParameters, highest_first, raw_characteristic
 from .margins import affine_in_k, affine_polynomials, bisect_boundary
 from .routh import routh
 
-__all__ = ["RootLocus", "batched_roots", "root_locus"]
+__all__ = ["RootLocus", "batched_roots", "grid_root_locus", "root_locus"]
 
 
 def batched_roots(p0: np.ndarray, p1: np.ndarray, gains: np.ndarray) -> np.ndarray:
@@ -105,3 +105,15 @@ def root_locus(
     crossing = next((value for value, way in crossings if way == "enters"), None)
     poles = np.roots(p0 + crossing * p1) if crossing is not None else None
     return RootLocus(parameter, values, loci, crossing, poles, crossings)
+
+
+def grid_root_locus(p0: np.ndarray, p1: np.ndarray, values: np.ndarray, parameter: str = "k") -> RootLocus:
+    """Root locus of p0 + g p1 (highest power first) over ``values`` (N,), its stability read off
+    the roots on the grid itself (no refinement): each crossing at the first value past a change."""
+    loci = _match_branches(batched_roots(p0, p1, values))
+    stable = np.all(loci.real < 0, axis=1)
+    crossings = [(float(values[i]), "enters" if not stable[i] else "leaves")
+                 for i in np.nonzero(np.diff(stable.astype(int)))[0] + 1]
+    first = int(np.argmin(stable))
+    crossing = None if stable.all() else float(values[first])
+    return RootLocus(parameter, values, loci, crossing, None if crossing is None else loci[first], crossings)
