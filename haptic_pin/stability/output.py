@@ -5,6 +5,7 @@ figures, and the loop that runs' figures, Z-width table and workspace map.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -22,8 +23,10 @@ from .plots import (
     plot_zwidth,
 )
 from .rootlocus import root_locus
-from .running import RunningLoopReport
 from .sampled import step_response_sampled
+
+if TYPE_CHECKING:  # (the loop that runs imports the simulator, which the 1-dof readings' figures do without)
+    from .running import RunningLoopReport
 
 __all__ = ["LOOP_FILES", "READINGS_FILES", "write_loop_files", "write_readings_figures"]
 
