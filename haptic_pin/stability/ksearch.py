@@ -1,6 +1,6 @@
 """The first unstable stiffness of a sampled loop: the lowest k of a grid at which the spectral
 radius of the loop's map reaches 1, then the root of radius(k) = 1 in the grid interval below it
-(Brent's method, :func:`scipy.optimize.brentq`). One search for the loop that runs
+(Brent's method, :func:`scipy.optimize.brentq`, or bisection). One search for the loop that runs
 (:class:`.linearised.LinearisedLoop`), its 1-dof reduction (:class:`.reduced.ReducedLoop`) and the
 sampled 1-dof loop of the paper (:func:`.sampled.k_margin_sampled`); the first two are an affine
 family in the virtual environment's stiffness and damping (:class:`AffineFamily`).
@@ -11,6 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from .margins import bisect_boundary
 
 __all__ = ["AffineFamily", "first_unstable"]
 
@@ -42,11 +44,14 @@ class AffineFamily:
 
 
 def first_unstable(radius, ks: np.ndarray, stride: int = 1, chunk: int | None = None, xtol: float = 1e-10,
-                   rtol: float = 4 * np.finfo(float).eps) -> float | None:
+                   rtol: float = 4 * np.finfo(float).eps, bisect: bool = False, start=None) -> float | None:
     """The lowest k [N/m] at which the spectral radius reaches 1 over the increasing grid ``ks``
-    (N,): None when below 1 on the whole grid, ks[0] when not below 1 there, else the root of
-    radius = 1 between the grid's last stable and first unstable k (Brent's method to ``xtol``
-    times the interval's top plus ``rtol`` relative; a radius that is not finite counts as 2).
+    (N,): None when below 1 on the whole grid, ``start`` when not below 1 at ks[0] (default ks[0]),
+    else the root of radius = 1 between the grid's last stable and first unstable k (Brent's
+    method to ``xtol`` times the interval's top plus ``rtol`` relative; a radius that is not
+    finite counts as 2). ``bisect``: bisection instead, to ``xtol`` relative, its stable end
+    returned (:func:`.margins.bisect_boundary`; for the paper's 1-dof readings, whose command
+    scipy.optimize's import would slow down by ~1.2 s, measured on the loaded 2-core machine).
 
     Args:
         radius: vectorised, k (M,) -> the spectral radius at each k (M,).
@@ -72,15 +77,15 @@ def first_unstable(radius, ks: np.ndarray, stride: int = 1, chunk: int | None = 
         bad = np.nonzero(radius(ks[between]) >= 1.0)[0]
         first = int(between[bad[0]]) if len(bad) else first
     if first == 0:
-        return float(ks[0])
+        return float(ks[0]) if start is None else start
 
-    # imported here: scipy.optimize doubles the 1-dof `haptic stability`'s start (python -X importtime:
-    # ~1.0 s on top of scipy.linalg, the 2-core machine loaded), which reaches this module
-    from scipy.optimize import brentq
+    lo, hi = float(ks[first - 1]), float(ks[first])
+    if bisect:
+        return float(bisect_boundary(lambda k: radius(np.array([k]))[0] < 1.0, lo, hi, rel=xtol)[0])
+    from scipy.optimize import brentq  # (here: see ``bisect``; the loop that runs has imported it already)
 
     def excess(k):
         r = radius(np.array([k]))[0]
         return r - 1.0 if np.isfinite(r) else 1.0
 
-    lo, hi = float(ks[first - 1]), float(ks[first])
     return float(brentq(excess, lo, hi, xtol=xtol * hi, rtol=rtol))

@@ -189,15 +189,14 @@ def k_margin_sampled(
 ) -> float | None:
     """Stiffness margin of the sampled loop [N/m]: stable for k in (k_min, k_max).
 
-    A log-spaced sweep finds the first unstable k, Brent's root of spectral radius = 1 then fixes
+    A log-spaced sweep finds the first unstable k; bisection on the spectral radius then fixes
     k_max to 1e-10 relative (:func:`.ksearch.first_unstable`). Returns 0.0 when unstable already
     just above k_min and None when stable over the whole search range (up to ``k_search_max``).
     """
     start = max(k_min, 1e-6)
     ks = np.concatenate(([start * (1 + 1e-9)], np.geomspace(max(start, 1e-3), k_search_max, points)))
     ks = np.unique(ks[ks > k_min])
-    k = first_unstable(lambda k: spectral_radius(p, model, k, sample_time, delay), ks)
-    return 0.0 if k == ks[0] else k  # (unstable at the grid's first k, just above k_min)
+    return first_unstable(lambda k: spectral_radius(p, model, k, sample_time, delay), ks, bisect=True, start=0.0)
 
 
 def step_response_sampled(
