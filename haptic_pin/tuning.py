@@ -31,6 +31,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .exceptions import ConfigError, HapticError
+from .hands import hand_set
+from .mechanism import Mechanism
+from .perception import pen_hold_threshold
+from .simulation import simulate
+from .stability.nonlinear import still_session
+from .stability.operating import LinearisationError, operating_point, rest_pose, with_stiffness
+from .stability.prediction import limiting_factors, predict, stability_warning
+from .taskspace import PAPER_TASK
 
 __all__ = ["TuneResult", "TuningError", "buzz_summary", "describe", "error_summary", "rank_candidates",
            "robust_corners", "tune"]
@@ -68,9 +76,6 @@ def robust_corners(config, task=None) -> list[tuple[str, dict]]:
     friction x0 / x2 with the configured hand (4 corners), then every hand of the published hand
     set of the config's grasp on ``task``'s rows (default: the paper's) but the configured one
     (:func:`haptic_pin.hands.hand_set`: the grips, the spread's 8 corners, the released handle)."""
-    from .hands import hand_set
-    from .taskspace import PAPER_TASK
-
     d = config.device
     out = []
     for mass, friction in itertools.product((0.8, 1.2), (0.0, 2.0)):
@@ -101,10 +106,6 @@ def _law(config, p: dict):
         env = config.environment
         config = dataclasses.replace(config, environment=env.with_gains(env.translational_gains()[0], p["damping"]))
     return config
-
-
-def _with_stiffness(config, k: float):
-    return dataclasses.replace(config, environment=config.environment.with_gains(k))
 
 
 def tune(
@@ -150,9 +151,6 @@ def tune(
         margin x target, with the hand and released (the message names the best k_max found and
         what limits it), or none renders it in the coupled runs.
     """
-    from .mechanism import Mechanism
-    from .stability.predictive import limiting_factors, operating_point
-
     if not (np.isfinite(target) and target > 0):
         raise ConfigError(f"the target stiffness must be a finite number > 0 N/m, got {target}", "target")
     if not (np.isfinite(margin) and margin >= 1):
@@ -241,7 +239,7 @@ def tune(
         passing = kept
     if not passing:
         best_k, best_p = max(analysed, key=lambda t: t[0])
-        rows = limiting_factors(_law(_with_stiffness(coupled, target), best_p), mech, point.pose, (0.0, k_top))
+        rows = limiting_factors(_law(with_stiffness(coupled, target), best_p), mech, point.pose, (0.0, k_top))
         gains = sorted(rows[1:], key=lambda r: -(r["k_max_sampled"] or k_top))[:2]
         limits = "; ".join(f"{r['element']}: {_fmt(r['k_max_sampled'], k_top)}" for r in gains)
         if released_failed:
@@ -289,9 +287,7 @@ def tune(
         key: best[key]
         for key in ("kp", "ki", "rotation_scale", "inertia", "velocity_cutoff", "acceleration_cutoff", "damping")
     }
-    tuned = _with_stiffness(_law(config, law), target).replace({"mode": "coupled", "control": "closed"})
-    from .perception import pen_hold_threshold
-
+    tuned = with_stiffness(_law(config, law), target).replace({"mode": "coupled", "control": "closed"})
     threshold = pen_hold_threshold()
     return TuneResult(tuned, best, ranked, search.evaluated, target, margin,
                       {"name": threshold.name, "source": threshold.describe()})
@@ -308,13 +304,11 @@ class _Search:
         self._cache = {}
 
     def k_max(self, p: dict, cfg=None) -> float:
-        from .stability.predictive import LinearisationError, predict
-
         key = tuple(sorted(p.items())) + ((id(cfg),) if cfg is not None else ())
         if key not in self._cache:
             self.evaluated += 1
             try:
-                found = predict(_law(_with_stiffness(cfg or self.coupled, self.target), p), self.mech, self.pose,
+                found = predict(_law(with_stiffness(cfg or self.coupled, self.target), p), self.mech, self.pose,
                                 (0.0, self.k_top), refine=False).k_max_sampled
                 value = self.k_top if found is None else found
             except LinearisationError:
@@ -326,8 +320,6 @@ class _Search:
 def _coupled_errors(run_cfg, mech, session=None) -> dict:
     """A coupled run's force-error RMS on the translation rows [N], divergence, saturation and
     the buzz on the hand (:func:`_buzz_of`)."""
-    from .simulation import simulate
-
     rows = mech.task.translation
     names = [f"{mech.task.wrench_axes[i]}_rms" for i in rows]
     loop = simulate(run_cfg.replace({"mode": "coupled", "control": "closed"}), mech, session).loops["closed_loop"]
@@ -358,10 +350,8 @@ def _buzz_refusal(errors: dict, buzz_limit: float | None) -> str | None:
 def _rank(search, base, k, p, duration, buzz_limit) -> dict:
     """One candidate's replay and coupled errors, its buzz and its score [N] (the force errors;
     inf: refused, with ``refused`` saying why)."""
-    from .stability.predictive import stability_warning
-
     mech = search.mech
-    run = _with_stiffness(_law(base, p), search.target).replace({"session": {"duration": duration}})
+    run = with_stiffness(_law(base, p), search.target).replace({"session": {"duration": duration}})
     names = [f"{mech.task.wrench_axes[i]}_rms" for i in mech.task.translation]
     errors = {}
     replay_warning = stability_warning(run.replace({"mode": "replay", "control": "closed"}), mech)
@@ -369,8 +359,6 @@ def _rank(search, base, k, p, duration, buzz_limit) -> dict:
         errors["replay"] = {**dict.fromkeys(names, np.inf), "diverged": True, "saturated_fraction": 0.0,
                             "why": replay_warning}
     else:
-        from .simulation import simulate
-
         loop = simulate(run.replace({"mode": "replay", "control": "closed"}), mech).loops["closed_loop"]
         diverged = loop.diverged_at is not None or not np.all(np.isfinite(loop.error))
         rms = (np.full(len(names), np.inf) if diverged
@@ -396,13 +384,10 @@ def _hand_set_runs(search, base, row, duration, buzz_limit) -> list[dict]:
     every imperfection on: [{"hand", "accepted", "why", errors...}]; accepted: not diverged,
     saturated at most 1 % of the time, and -- with a hand, which would feel it -- within
     ``buzz_limit`` (when given)."""
-    from .hands import hand_set
-    from .stability.predictive import rest_pose, still_session
-
     mech = search.mech
     law = {key: row[key] for key in ("kp", "ki", "rotation_scale", "inertia", "velocity_cutoff",
                                      "acceleration_cutoff", "damping")}
-    run = _with_stiffness(_law(base, law), search.target).replace({"session": {"duration": duration}})
+    run = with_stiffness(_law(base, law), search.target).replace({"session": {"duration": duration}})
     out = []
     for case in hand_set(run, mech.task, configured=False):
         cfg = case.apply(run)
