@@ -222,12 +222,12 @@ def test_failed_run_leaves_no_folder(tmp_path):
 
 @pytest.mark.slow
 def test_stability_is_staged_ctrl_c_leaves_nothing(tmp_path, monkeypatch):
-    import haptic_pin.stability.plots as plots
+    import haptic_pin.stability.output as output
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(plots, "plot_step", interrupted)  # after root_locus.png and k_sweep.png
+    monkeypatch.setattr(output, "plot_step", interrupted)  # after root_locus.png and k_sweep.png
     out = tmp_path / "st"
     result = invoke("stability", "--points", "20", "--out", str(out))
     assert result.exit_code == 1 and "Aborted" in result.output
@@ -236,12 +236,12 @@ def test_stability_is_staged_ctrl_c_leaves_nothing(tmp_path, monkeypatch):
 
 @pytest.mark.slow
 def test_stability_json_writes_files_only_with_out(tmp_path, monkeypatch):
-    import haptic_pin.cli.stability_cmd as cmd
+    import haptic_pin.stability.output as output
 
     def figures(folder, *args):  # (the real figures: tests/test_cli_stability.py)
         (folder / "root_locus.png").write_bytes(b"png")
 
-    monkeypatch.setattr(cmd, "_figures", figures)
+    monkeypatch.setattr(output, "write_readings_figures", figures)
     monkeypatch.chdir(tmp_path)
     result = invoke("stability", "--points", "20", "--json")
     assert result.exit_code == 0 and json.loads(result.stdout)["figures"] is None
