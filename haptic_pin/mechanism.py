@@ -79,9 +79,10 @@ class Mechanism:
         self.spec = spec
         self._assemble(build_model(self.urdf_path, spec), None)
 
-    def _assemble(self, model, home) -> None:
+    def _assemble(self, model, home, built=None) -> None:
         """The chain, its backend and every derived table on ``model`` (parsed and checked from
-        the files, or a copy of an assembled mechanism's); ``home`` None finds the home pose."""
+        the files, or a copy of an assembled mechanism's); ``home`` and ``built`` (its closure's
+        warm state as built) None find the home pose."""
         spec, backend = self.spec, self.backend
         self.model = model
         self.data = self.model.createData()
@@ -119,8 +120,14 @@ class Mechanism:
         self.upper_limits = np.where(unset, np.inf, upper)
         """Upper limits of q_ind, shape (n_ind,)."""
         self.mobility = self.chain.mobility
-        self.home = self._find_home() if home is None else np.array(home, dtype=float)
-        self.chain.set_home(self.chain.close(self.home))
+        if built is None:  # (parsed from the files: the home pose found, the closure there)
+            self.home = self._find_home()
+            self.chain.set_home(self.chain.close(self.home))
+            built = self.chain.warm_state()
+        else:  # (a copy: the source's home and its closure's state as built, to the last bit)
+            self.home = np.array(home, dtype=float)
+            self.chain.set_warm_state(built)
+        self._built_warm = built
         offset = self.chain.dropped_residual(self.chain.home_configuration) if self.chain.n_rows else 0.0
         if offset > 1e-9:
             raise LoopError(
@@ -217,7 +224,7 @@ class Mechanism:
         and this one's home pose, not from the files."""
         other = object.__new__(Mechanism)
         other.backend, other.urdf_path, other.spec = backend, self.urdf_path, self.spec
-        other._assemble(model, self.home)
+        other._assemble(model, self.home, self._built_warm)
         return other
 
     def sync_backend(self) -> None:
