@@ -38,7 +38,7 @@ find_package(nanobind CONFIG REQUIRED)
 
 # NOMINSIZE: nanobind would build with -Os. No host flags (-march=native): the shipped Pinocchio
 # libraries are built for plain x86-64, and a different Eigen alignment crashes.
-nanobind_add_module(_kernel NOMINSIZE src/kernel.cpp src/loop.cpp src/rt.cpp)
+nanobind_add_module(_kernel NOMINSIZE src/kernel.cpp src/loop.cpp src/law_elements.cpp src/rt.cpp)
 # the device interface of the real-time loop (src/rt.cpp), shipped beside the module for plugins
 target_include_directories(_kernel PRIVATE haptic_pin/include)
 find_package(Threads REQUIRED)

@@ -255,6 +255,69 @@ class PassivityLayer:
             self._displacement_ring = np.zeros((self.window, n))
             self._variation_ring = self._image_ring = None  # (window, m, n_ind) on the first sample
 
+    def kernel_parameters(self, n_ind: int) -> tuple[dict, dict]:
+        """The layer's constants for the compiled loop (src/law_elements.hpp, ``Passivity``):
+        ({name: value}, {name: array}); ``n_ind`` the joints (the resolution's size)."""
+        scalars = {"passivity_period": self.period, "passivity_per_axis": float(self.per_axis),
+                   "passivity_window": float(self.window), "passivity_in_flight": float(self.in_flight_samples),
+                   "passivity_smoothing": self._smoothing, "passivity_observer_gain": self._observer_gain,
+                   "passivity_sensor_pole": self._sensor_pole, "passivity_energy_margin": self.config.energy_margin,
+                   "passivity_bias_margin": float(bool(self.config.bias_margin)),
+                   "passivity_has_resolution": float(self.resolution is not None)}
+        arrays = {"passivity_mask": self.mask.astype(float), "passivity_limit": self.limit,
+                  "passivity_bias_bound": self.bias_bound,
+                  "passivity_resolution": np.zeros(n_ind) if self.resolution is None else self.resolution}
+        return scalars, arrays
+
+    _STARTED = ("q", "q_filtered", "y", "f")
+    _IMAGE = ("image", "image_first", "variation")
+
+    def kernel_state(self, n_ind: int) -> dict:
+        """The layer's state (the module docstring's **State**) by name, as the compiled loop
+        keeps it: arrays, with zeros and a 0/1 flag ("started", "has_image", "has_rings") for
+        what is None here; ``n_ind`` the joints."""
+        n, m, w = self.task.n, len(self.energy), self.window
+        sizes = {"q": n_ind, "q_filtered": n_ind, "y": n, "f": n}
+        out = {"started": float(self._q is not None), "has_image": float(self._image is not None),
+               "has_rings": float(bool(w) and self._variation_ring is not None), "tick": float(self._tick)}
+        for key in self._STARTED:
+            value = getattr(self, "_" + key)
+            out[key] = np.zeros(sizes[key]) if value is None else value
+        for key in self._IMAGE:
+            value = getattr(self, "_" + key)
+            out[key] = np.zeros((m, n_ind)) if value is None else value
+        out.update(v_filtered=self._v_filtered, energy=self.energy, expected=self.expected,
+                   displacement=self._displacement, in_flight=self._in_flight, bias_term=self.bias_term,
+                   added=self.added, alpha=self.alpha, bound=self.bound, margin=self.margin, shortfall=self.shortfall)
+        rings = out["has_rings"]
+        out.update(power_ring=self._power_ring if w else np.zeros(0),
+                   displacement_ring=self._displacement_ring if w else np.zeros(0),
+                   variation_ring=self._variation_ring if rings else np.zeros((w, m, n_ind)),
+                   image_ring=self._image_ring if rings else np.zeros((w, m, n_ind)))
+        return out
+
+    def set_kernel_state(self, state: dict) -> None:
+        """Set the state :meth:`kernel_state` names (flat arrays or lists of its sizes)."""
+        a = {key: np.array(value, dtype=float).ravel() for key, value in state.items()}
+        n, m, w = self.task.n, len(self.energy), self.window
+        n_ind = len(a["q"])
+        started, has_image, rings = (bool(a[key][0]) for key in ("started", "has_image", "has_rings"))
+        for key in self._STARTED:
+            setattr(self, "_" + key, a[key] if started else None)
+        for key in self._IMAGE:
+            setattr(self, "_" + key, a[key].reshape(m, n_ind) if has_image else None)
+        self._v_filtered, self._displacement = a["v_filtered"], a["displacement"]
+        self.energy, self.expected, self.bias_term, self.added, self.alpha = (
+            a[key] for key in ("energy", "expected", "bias_term", "added", "alpha"))
+        self._in_flight = a["in_flight"].reshape(self.in_flight_samples, m)
+        self._tick = int(a["tick"][0])
+        self.bound, self.margin, self.shortfall = (float(a[key][0]) for key in ("bound", "margin", "shortfall"))
+        if w:
+            self._power_ring = a["power_ring"].reshape(w, m)
+            self._displacement_ring = a["displacement_ring"].reshape(w, n)
+            self._variation_ring, self._image_ring = (
+                a[key].reshape(w, m, n_ind) if rings else None for key in ("variation_ring", "image_ring"))
+
     @property
     def not_passive(self) -> bool:
         """Whether the last sample ended with a deficit the damping could not remove."""

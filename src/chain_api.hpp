@@ -33,6 +33,9 @@ class ChainApi {
   virtual void api_bias(const ChainState &st, Eigen::VectorXd &h_ind) = 0;
   // dynamics.inverse_dynamics: S^T rnea(q, v, S a_ind + drift) (n_ind).
   virtual void api_inverse_dynamics(const ChainState &st, const Eigen::VectorXd &a_ind, Eigen::VectorXd &tau) = 0;
+  // ClosedChain.independent_coordinates(st.q): q_ind of the state's q (n_ind), a continuous
+  // joint's angle unwrapped to the turn nearest the last closure's.
+  virtual void api_independent(const ChainState &st, Eigen::VectorXd &q_ind) const = 0;
 };
 
 }  // namespace haptic

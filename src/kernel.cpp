@@ -727,6 +727,7 @@ class Chain : public haptic::ChainApi {
   void api_bias(const haptic::ChainState &st, VectorXd &h_ind) override {
     h_ind.noalias() = st.S.transpose() * rnea_at(st.q, st.v, st.drift);
   }
+  void api_independent(const haptic::ChainState &st, VectorXd &q_ind) const override { independent_of(st.q, q_ind); }
   void api_inverse_dynamics(const haptic::ChainState &st, const VectorXd &a_ind, VectorXd &tau) override {
     a_.noalias() = st.S * a_ind;
     a_ += st.drift;

@@ -30,6 +30,7 @@
 #include <nanobind/stl/vector.h>
 
 #include "chain_api.hpp"
+#include "law_elements.hpp"
 #include "rt_api.hpp"
 
 namespace nb = nanobind;
@@ -68,19 +69,10 @@ bool finite_of_size(const CVec &x, int n) {
 }
 
 const std::vector<double> &get(const Arrays &arrays, const std::string &key, size_t size) {
-  const auto it = arrays.find(key);
-  if (it == arrays.end()) throw std::invalid_argument("missing array " + key);
-  if (it->second.size() != size)
-    throw std::invalid_argument(key + ": expected " + std::to_string(size) + " entries, got " +
-                                std::to_string(it->second.size()));
-  return it->second;
+  return haptic::array_entry(arrays, key, size);
 }
 
-double get(const Scalars &scalars, const std::string &key) {
-  const auto it = scalars.find(key);
-  if (it == scalars.end()) throw std::invalid_argument("missing scalar " + key);
-  return it->second;
-}
+double get(const Scalars &scalars, const std::string &key) { return haptic::scalar_entry(scalars, key); }
 
 VectorXd vec(const std::vector<double> &x) { return CMapVec(x.data(), Eigen::Index(x.size())); }
 
@@ -182,23 +174,33 @@ struct Environment {
   mutable VectorXd error;
 };
 
-// ClosedLoopController.force_command (Eq. 12: PI(D) with anti-windup and the integral clamp),
-// or OpenLoopController's (F_in = F_des). Its memory: the integral and the previous error.
+// ClosedLoopController.force_command (Eq. 12: PI(D) with anti-windup and the integral clamp, the
+// sensor-bias observer of ``bias_cutoff``), or OpenLoopController's (F_in = F_des). Its memory:
+// the integral, the previous error, the bias estimate and the last F_in.
 struct ForceLaw {
   bool closed = false, anti_windup = true, derivative = false;
   VectorXd kp, ki, kd, limit, integral, previous, error;
   bool has_previous = false;
+  // the sensor-bias observer (closed loop with "bias_smoothing" = 1 - exp(-2 pi f_b T) given)
+  bool bias_on = false, has_last = false;
+  double bias_smoothing = 0.0;
+  VectorXd bias, last_f_in, sensed;
 
   void load(const Arrays &arrays, size_t m, bool closed_law, bool windup, bool use_derivative) {
     closed = closed_law, anti_windup = windup, derivative = use_derivative;
     kp = vec(get(arrays, "kp", m)), ki = vec(get(arrays, "ki", m)), kd = vec(get(arrays, "kd", m));
     limit = vec(get(arrays, "integral_limit", m));
     previous = VectorXd::Zero(Eigen::Index(m));
+    bias_on = closed && arrays.count("bias_smoothing") > 0;
+    if (bias_on) bias_smoothing = get(arrays, "bias_smoothing", 1)[0];
+    last_f_in = sensed = error = VectorXd::Zero(Eigen::Index(m));
     reset();
   }
   void reset() {
     integral.setZero(kp.size());
     has_previous = false;
+    bias.setZero(kp.size());
+    has_last = false;
   }
   // F_in [N, N m] (m) for F_des now, F_des of the reading's instant, the reading, whether a drive
   // saturated at the last tick, the period T [s].
@@ -209,7 +211,15 @@ struct ForceLaw {
       return;
     }
     const Eigen::Index m = f_des.size();
-    error = f_des_of_reading - reading;
+    if (bias_on) {  // the reading's drift while the law's command is steady, low-passed, taken off
+      if (has_last && !saturated)
+        for (Eigen::Index i = 0; i < m; ++i)
+          bias[i] = bias[i] + bias_smoothing * ((reading[i] - last_f_in[i]) - bias[i]);
+      sensed = reading - bias;
+      error = f_des_of_reading - sensed;
+    } else {
+      error = f_des_of_reading - reading;
+    }
     if (!(anti_windup && saturated))
       for (Eigen::Index i = 0; i < m; ++i)
         integral[i] = std::min(std::max(integral[i] + ki[i] * period * error[i], -limit[i]), limit[i]);
@@ -220,6 +230,10 @@ struct ForceLaw {
     }
     previous = error;
     has_previous = true;
+    if (bias_on) {
+      last_f_in = f_in;
+      has_last = true;
+    }
   }
 };
 
@@ -364,6 +378,12 @@ class CoupledLoop {
     hand_k_ = vec(get(arrays, "hand_stiffness", m));
     hand_b_ = vec(get(arrays, "hand_damping", m));
     law_.load(arrays, m, flags[3], flags[4], flags[5]);
+    passivity_.load(scalars, arrays, m_, n_);
+    observer_.load(arrays, n_);
+    compensation_.load(scalars, arrays, n_);
+    q_ind_ = VectorXd::Zero(n_);
+    reference_ = VectorXd::Zero(m_);
+    port_work_ = true_energy_ = passivity_out_ = VectorXd::Zero(m_);
     // the translation rows' world unit vectors (n_lin, 3); a basis vector is read by index
     // (TaskSpace.translation_coordinates)
     const std::vector<double> &axes = get(arrays, "translation_axes", size_t(3 * n_lin_));
@@ -426,6 +446,8 @@ class CoupledLoop {
     need(a.size(), n_, "a");
     q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
     law_.reset();
+    passivity_.reset();
+    observer_.reset();
     has_reading_ = saturated_ = line_.primed = false;
     cached_ = mass_valid_ = false;
   }
@@ -461,6 +483,62 @@ class CoupledLoop {
     law_.previous = CMapVec(previous.data(), m_);
     cached_ = mass_valid_ = false;
   }
+
+  // The law elements' state by name (src/law_elements.hpp; kernel_loop.py's pull and push): the
+  // passivity layer's ("passivity_" + PassivityLayer.kernel_state's names), the acceleration
+  // observer's ("observer_started", "observer_x" (n, 3)), the sensor-bias observer's
+  // ("bias_estimate", "bias_has_last", "bias_last_f_in"): those the loop has.
+  Arrays get_elements() const {
+    Arrays out;
+    if (passivity_.on)
+      for (const auto &[key, value] : passivity_.state()) out["passivity_" + key] = value;
+    if (observer_.on)
+      for (const auto &[key, value] : observer_.state()) out["observer_" + key] = value;
+    if (law_.bias_on) {
+      out["bias_estimate"] = list(law_.bias);
+      out["bias_has_last"] = {law_.has_last ? 1.0 : 0.0};
+      out["bias_last_f_in"] = list(law_.last_f_in);
+    }
+    return out;
+  }
+
+  void set_elements(const Arrays &state) {
+    auto part = [&](const std::string &prefix) {
+      Arrays out;
+      for (const auto &[key, value] : state)
+        if (key.compare(0, prefix.size(), prefix) == 0) out[key.substr(prefix.size())] = value;
+      return out;
+    };
+    if (passivity_.on) passivity_.set_state(part("passivity_"));
+    if (observer_.on) observer_.set_state(part("observer_"));
+    if (law_.bias_on) {
+      law_.bias = vec(get(state, "bias_estimate", size_t(m_)));
+      law_.has_last = get(state, "bias_has_last", 1)[0] != 0.0;
+      law_.last_f_in = vec(get(state, "bias_last_f_in", size_t(m_)));
+    }
+  }
+
+  // The passivity layer's record of run(): from begin_record on, each period's row (the layer's
+  // Passivity::record, then the true port energy up to t_k in its columns, m), and the port work
+  // measured with the physics (CoupledLoop.measure_port_work); end_record returns the rows and stops.
+  void begin_record(int periods) {
+    if (!passivity_.on) throw std::invalid_argument("a record needs the passivity layer");
+    record_.clear();
+    record_.reserve(size_t(std::max(periods, 0)) * record_width());
+    recording_ = measure_ = true;
+    true_energy_.setZero(m_);
+  }
+  int record_width() const { return passivity_.record_width() + passivity_.m; }
+  std::vector<double> end_record() {
+    recording_ = measure_ = false;
+    std::vector<double> out;
+    out.swap(record_);
+    return out;
+  }
+  // The energy the hand put into the device over the last physics period [J] (m), measured when on.
+  bool measure_port_work() const { return measure_; }
+  void set_measure_port_work(bool on) { measure_ = on; }
+  std::vector<double> port_work() const { return list(port_work_); }
 
   // CoupledLoop.tick on the loop's state: the applied torque into tau (n) and the status.
   int tick_state(Arr tau) {
@@ -547,6 +625,14 @@ class CoupledLoop {
       MapVec(f_des.data() + k * m_, m_) = f_des_;
       MapVec(reading.data() + k * m_, m_) = reading_;
       saturated.data()[k] = saturated_;
+      if (recording_) {  // (runner._run_coupled: the layer after tick k, the true energy up to t_k)
+        const size_t at = record_.size(), layer = size_t(passivity_.record_width());
+        record_.resize(at + size_t(record_width()));
+        passivity_.record(record_.data() + at);
+        passivity_.columns(true_energy_, passivity_out_);
+        std::copy(passivity_out_.data(), passivity_out_.data() + passivity_.m, record_.data() + at + layer);
+        true_energy_ += port_work_;
+      }
     }
     return {stop, OK};
   }
@@ -562,7 +648,9 @@ class CoupledLoop {
     cst_.q.resize(nv), cst_.v.resize(nv), cst_.drift.resize(nv), cst_.jdv.resize(m_);
     cst_.S.resize(nv, n_), cst_.jac.resize(m_, n_);
     for (VectorXd *x : {&q_e_, &v_e_, &a_e_, &a_ff_, &tau_applied_, &enc_.q_meas, &enc_.v_new}) x->resize(n_);
-    for (VectorXd *x : {&v_task_, &f_cmd_des_, &f_in_, &law_.error, &env_.error}) x->resize(m_);
+    for (VectorXd *x : {&v_task_, &f_cmd_des_, &f_in_, &law_.error, &env_.error, &reference_, &law_.sensed})
+      x->resize(m_);
+    q_ind_.resize(n_);
   }
 
   // The law tick on a device's sample: its angles q [rad] through the encoders' filters (exact
@@ -660,13 +748,25 @@ class CoupledLoop {
       reading_ = f_cmd_des_;
       has_reading_ = true;
     }
-    law_.command(f_cmd_des_, f_cmd_des_, reading_, saturated_, period_, f_in_);
-    if (inertia_full_)
+    // OpenLoopController.command: the passivity layer's damping joins the reference (the force
+    // loop renders it), the observer's acceleration or the encoders' (inertia "full") or none
+    // feeds the inertia, the torque compensation turns the computed torque into the demand
+    if (passivity_.on || observer_.on) ctrl_.api_independent(cst_, q_ind_);
+    if (passivity_.on) {
+      passivity_.apply(f_cmd_des_, reading_, cst_.jac, q_ind_, reference_);
+      law_.command(reference_, reference_, reading_, saturated_, period_, f_in_);
+    } else {
+      law_.command(f_cmd_des_, f_cmd_des_, reading_, saturated_, period_, f_in_);
+    }
+    if (observer_.on)
+      observer_.update(q_ind_, a_ff_);
+    else if (inertia_full_)
       a_ff_ = a_e_;
     else
       a_ff_.setZero(n_);
     ctrl_.api_inverse_dynamics(cst_, a_ff_, tau_applied_);
     tau_applied_.noalias() += cst_.jac.transpose() * f_in_;
+    if (compensation_.on) compensation_.apply(tau_applied_, v_e_);
     return OK;
   }
 
@@ -817,24 +917,42 @@ class CoupledLoop {
     env_.wrench(pst_.position, pst_.rotation, v_task_, f_des_);
     const double dt = dt_, half = 0.5 * dt;
     VectorXd a1, a2, a3, a4, q2, v2, q3, v3, q4, v4;
+    // with measure_: the port work -int F_T v_t dt as one more state of the RK4 step (the wrench
+    // on the hand times the tool's task velocity at each stage), as CoupledLoop.physics
+    VectorXd *stage = measure_ ? &stage_wrench_ : nullptr;
+    auto power = [&](int i) {
+      if (measure_) stage_power_[i] = -stage_wrench_.cwiseProduct(v_task_);
+    };
+    if (measure_) port_work_.setZero(m_);
     for (int j = 0; j < substeps_; ++j) {  // integrators.rk4_step
       const double t = j * dt;
-      if (!terms(q, v) || (status = acceleration(v, t + 0.0, false, a1, nullptr))) return status ? status : PLANT_CLOSURE;
+      if (!terms(q, v) || (status = acceleration(v, t + 0.0, false, a1, stage))) return status ? status : PLANT_CLOSURE;
+      power(0);
       q2 = q + half * v, v2 = v + half * a1;
-      if (!terms(q2, v2) || (status = acceleration(v2, t + 0.5 * dt, false, a2, nullptr)))
+      if (!terms(q2, v2) || (status = acceleration(v2, t + 0.5 * dt, false, a2, stage)))
         return status ? status : PLANT_CLOSURE;
+      power(1);
       q3 = q + half * v2, v3 = v + half * a2;
-      if (!terms(q3, v3) || (status = acceleration(v3, t + 0.5 * dt, false, a3, nullptr)))
+      if (!terms(q3, v3) || (status = acceleration(v3, t + 0.5 * dt, false, a3, stage)))
         return status ? status : PLANT_CLOSURE;
+      power(2);
       q4 = q + dt * v3, v4 = v + dt * a3;
-      if (!terms(q4, v4) || (status = acceleration(v4, t + dt, false, a4, nullptr)))
+      if (!terms(q4, v4) || (status = acceleration(v4, t + dt, false, a4, stage)))
         return status ? status : PLANT_CLOSURE;
+      power(3);
       q = q + dt / 6.0 * (v + 2.0 * v2 + 2.0 * v3 + v4);
       v = v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+      if (measure_)
+        port_work_ += dt / 6.0 * (stage_power_[0] + 2.0 * stage_power_[1] + 2.0 * stage_power_[2] + stage_power_[3]);
       if (has_friction_) {  // backward Euler on the friction, solved to convergence
         if (!terms(q, v, false)) return PLANT_CLOSURE;
         hand_lhs();
         if ((status = friction_step(lhs_, v, dt, dv_))) return status;
+        if (measure_) {  // the hand, moving with the tool, gives up its kinetic energy to the step
+          jv_.noalias() = pst_.jac * v;
+          jdv_t_.noalias() = pst_.jac * dv_;
+          port_work_ -= hand_mass_.cwiseProduct(jdv_t_).cwiseProduct(jv_ + 0.5 * jdv_t_);
+        }
         v = v + dv_;
       }
     }
@@ -865,6 +983,14 @@ class CoupledLoop {
   VectorXd hand_mass_, hand_k_, hand_b_;
   Environment env_;
   ForceLaw law_;
+  haptic::Passivity passivity_;
+  haptic::AccelerationObserver observer_;
+  haptic::DriveCompensation compensation_;
+  VectorXd q_ind_, reference_;  // the controller's independent coordinates, the force loop's reference
+  // the passivity record of run() (begin_record) and the port work of the physics
+  bool recording_ = false, measure_ = false;
+  std::vector<double> record_;
+  VectorXd port_work_, true_energy_, passivity_out_, stage_wrench_, stage_power_[4], jv_, jdv_t_;
   DriveModel drives_;
   SensorModel sensor_;
   DelayLine line_;
@@ -1002,10 +1128,12 @@ class DeviceStep : public haptic::DeviceModelApi {
 // dynamics and friction take (N, n), the law's model torque M_ind a + h_ind (N, n), its J^T
 // (N, n, m) and F_des at the estimates (N, m); the sensor's white noise per reading (N + 1, m:
 // the last is unused with the hold). Fills F_T, the reading (N, m), the applied torque (N, n)
-// and the saturation (N).
+// and the saturation (N). With a passivity layer (its "passivity_*" constants given): the law's
+// task Jacobian (N, m, n) and its encoders' angles (N, n) along the motion, and the layer's
+// record (N, Passivity::record_width) filled; else those three empty.
 void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, CArr noise, bool noisy,
             const Scalars &scalars, const Arrays &arrays, const std::vector<int> &flags, Arr f_user, Arr f_sensor,
-            Arr tau_out, BoolArr saturated) {
+            Arr tau_out, BoolArr saturated, CArr jacobian, CArr q_ind, Arr record) {
   if (tau_model.ndim() != 2 || f_des.ndim() != 2) throw std::invalid_argument("tau_model and f_des must be 2-D");
   const size_t N = tau_model.shape(0), n = tau_model.shape(1), m = f_des.shape(1);
   need(f_des.shape(0), N, "f_des");
@@ -1021,6 +1149,13 @@ void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, 
   if (N == 0) return;
   ForceLaw law;
   law.load(arrays, m, flags[0], flags[1], flags[2]);
+  haptic::Passivity layer;
+  layer.load(scalars, arrays, int(m), int(n));
+  if (layer.on) {
+    need(jacobian.size(), N * m * n, "jacobian");
+    need(q_ind.size(), N * n, "q_ind");
+    need(record.size(), N * size_t(layer.record_width()), "record");
+  }
   const bool hold = flags[3];
   DriveModel drives{vec(get(arrays, "peak_demand", n)), vec(get(arrays, "demand_gain", n))};
   SensorModel sensor;
@@ -1036,7 +1171,7 @@ void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, 
   auto jit = [&](size_t k) { return CRow(jac_inv_t.data() + k * m * n, mi, ni); };
   size_t draw = 0;
   auto white = [&]() { return noisy ? noise.data() + (draw++) * m : nullptr; };
-  VectorXd tau(ni), wrench(mi), reading(mi), f_in(mi);
+  VectorXd tau(ni), wrench(mi), reading(mi), f_in(mi), reference(mi), of_reading(mi), angles(ni);
   // the device starts with the open-loop command of the first sample (no error yet); without the
   // hold, the first tick's reading (the previous sample's) is of that command too
   tau = row(tau_model, 0, ni);
@@ -1052,9 +1187,20 @@ void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, 
     if (hold) {  // the wrench at t_k comes from the command held since t_(k-1)
       wrench.noalias() = jit(k) * (tau - row(taken, k, ni));
       reading = sensor.read(wrench, white());
-      law.command(fd, fd, reading, sat, period, f_in);
-    } else {  // the reading is the previous sample's: compare it with that sample's F_des
-      law.command(fd, row(f_des, k ? k - 1 : 0, mi), reading, sat, period, f_in);
+    }
+    // without the hold the reading is the previous sample's: compared with that sample's F_des
+    of_reading = hold ? fd : VectorXd(row(f_des, k ? k - 1 : 0, mi));
+    if (layer.on) {  // its damping joins the reference, as in the law's command
+      angles = row(q_ind, k, ni);
+      layer.apply(fd, reading, CRow(jacobian.data() + k * m * n, mi, ni), angles, reference);
+      if (hold)
+        of_reading = reference;
+      else
+        of_reading += layer.added;
+      layer.record(record.data() + k * size_t(layer.record_width()));
+      law.command(reference, of_reading, reading, sat, period, f_in);
+    } else {
+      law.command(fd, of_reading, reading, sat, period, f_in);
     }
     tau = row(tau_model, k, ni);
     tau.noalias() += CRow(jac_t.data() + k * n * m, ni, mi) * f_in;
@@ -1108,6 +1254,13 @@ void bind_loop(nb::module_ &m) {
       .def("start", &CoupledLoop::start)
       .def("get_state", &CoupledLoop::get_state)
       .def("set_state", &CoupledLoop::set_state)
+      .def("get_elements", &CoupledLoop::get_elements)
+      .def("set_elements", &CoupledLoop::set_elements)
+      .def("begin_record", &CoupledLoop::begin_record)
+      .def("end_record", &CoupledLoop::end_record)
+      .def_prop_ro("record_width", &CoupledLoop::record_width)
+      .def_prop_rw("measure_port_work", &CoupledLoop::measure_port_work, &CoupledLoop::set_measure_port_work)
+      .def_prop_ro("port_work", &CoupledLoop::port_work)
       .def("tick", &CoupledLoop::tick_state)
       .def("tick_at", &CoupledLoop::tick_at)
       .def("physics", &CoupledLoop::physics_at)

@@ -287,8 +287,11 @@ def test_options_the_kernel_does_not_cover_run_the_python_loop(monkeypatch):
     setup = _Setup(_config({"session": {"duration": 0.1}}))
     env = setup.config.environment
     assert unsupported(setup.loop(), env) is None
-    layer = PassivityLayer(dataclasses.replace(setup.config.passivity, mode="axis"), 1e-3)
-    assert "passivity" in unsupported(setup.loop(passivity=layer), env)
+    class Layer(PassivityLayer):
+        pass
+
+    layer = Layer(dataclasses.replace(setup.config.passivity, mode="axis"), 1e-3)
+    assert "passivity layer Layer" in unsupported(setup.loop(passivity=layer), env)
     assert "Python backend" in unsupported(_Setup(_config({"session": {"duration": 0.1}}), "python").loop(), env)
 
     class Law(ClosedLoopController):
@@ -316,7 +319,8 @@ def test_options_the_kernel_does_not_cover_run_the_python_loop(monkeypatch):
 
     base = {"mode": "coupled", "control": "closed", "session": {"duration": 0.1}}
     monkeypatch.setattr(CompiledLoop, "run", refuse)
-    for overrides in ({"passivity": {"mode": "axis"}}, {"controller": {"inertia": "observer"}}):
+    for overrides in ({"mechanism": {"backend": "python"}}, {"mechanism": {"backend": "python"}, "passivity": {
+            "mode": "axis"}}):  # (the passivity layer, the observers: tests/test_kernel_elements.py)
         result = simulate(SimulationConfig().replace({**base, **overrides}))
         assert np.all(np.isfinite(result.loops["closed_loop"].f_user))
     monkeypatch.undo()

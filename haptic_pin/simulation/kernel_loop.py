@@ -12,21 +12,27 @@ same numbers); :meth:`CompiledLoop.run` then runs a whole session in one call, a
 Covered (:func:`unsupported` returns None): both models on the compiled backend; the laws
 :class:`~haptic_pin.control.OpenLoopController` (Eq. 9) and
 :class:`~haptic_pin.control.ClosedLoopController` (PI(D), Eq. 12, anti-windup and the integral
-clamp, ``rotation_scale``), inertia "full" or "none"; the drives, the encoders (quantised or
+clamp, ``rotation_scale``, the sensor-bias observer of ``bias_cutoff``), inertia "full", "none" or
+"observer" (:class:`~haptic_pin.observer.KalmanAcceleration`), the passivity layer
+(:class:`~haptic_pin.passivity.PassivityLayer`, its record and the true port energy beside it),
+the torque compensation of an identified model
+(:class:`~haptic_pin.identification.model.DriveCompensation`); the drives, the encoders (quantised or
 exact, filtered), the sensor (bias, white noise, low-pass) and the command delay of
 :mod:`.device`; the :class:`~haptic_pin.simulation.coupled.Hand`; any task space
 (:class:`~haptic_pin.taskspace.TaskSpace`: the paper's five rows, the delta's x, y, z, ...) with
 the law's environment one of :class:`~haptic_pin.environment.VirtualEnvironment` (the paper's
 task), :class:`~haptic_pin.environment.VirtualWall`, :class:`~haptic_pin.environment.VirtualSphere`.
-Anything else runs the Python loop (:func:`unsupported` says why): the Python backend, a passivity
-layer, inertia "observer", a torque compensation, a law, environment or instrument of another
-class, models or a hand on different task rows.
+The law's elements are src/law_elements.cpp, step for step their Python reference's, to rounding
+(the matrix-vector products are Eigen's, not NumPy's BLAS).
+Anything else runs the Python loop (:func:`unsupported` says why): the Python backend, a law,
+environment, observer, passivity layer, torque compensation or instrument of another class,
+models or a hand on different task rows.
 
 Replay: :func:`replay_force_loop` runs ``runner._run_replay``'s force loop (the sensor, F_in,
-the drives, the delay line, with or without the hold) on the terms precomputed along the motion,
-for the same laws (any inertia option and torque compensation: those are in the precomputed
-terms), the passivity layer excepted; :func:`estimates_along` is the encoders' filters along a
-motion (``JointEstimator.along`` without importing scipy.signal).
+the drives, the delay line, with or without the hold, the passivity layer and its record) on the
+terms precomputed along the motion, for the same laws (any inertia option and torque
+compensation: those are in the precomputed terms); :func:`estimates_along` is the encoders'
+filters along a motion (``JointEstimator.along`` without importing scipy.signal).
 
 Threads: a CompiledLoop holds the two chains' compiled objects (their warm starts move with
 every tick); do not share one between threads. It copies the instruments', hand's, law's and
@@ -36,6 +42,8 @@ it after the models are final (``Mechanism.sync_backend`` makes new compiled obj
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from .._kernel_chain import KernelChain
@@ -44,6 +52,8 @@ from .._validation import as_vector
 from ..control import ClosedLoopController, OpenLoopController
 from ..environment import VirtualEnvironment, VirtualSphere, VirtualWall
 from ..exceptions import InputError, LoopClosureError
+from ..observer import KalmanAcceleration
+from ..passivity import PassivityLayer
 from .coupled import CoupledLoop, Hand
 from .device import Drives, ForceSensor, JointEstimator
 
@@ -62,10 +72,14 @@ def unsupported(loop: CoupledLoop, environment) -> str | None:
         return reason
     if not isinstance(loop.true_mech.chain, KernelChain):
         return "the Python backend"
-    if controller.observer is not None or controller.gains.inertia not in ("full", "none"):
+    if controller.gains.inertia not in ("full", "none", "observer"):
         return f'inertia "{controller.gains.inertia}"'
-    if controller.torque_compensation is not None:
-        return "a torque compensation"
+    observer = controller.observer
+    if observer is not None and (type(observer) is not KalmanAcceleration or observer.gain.shape != (loop.n, 3)):
+        return f"the observer {type(observer).__name__}"
+    compensation = controller.torque_compensation
+    if compensation is not None and not _drive_compensation(compensation):
+        return f"a torque compensation of another kind than DriveCompensation ({type(compensation).__name__})"
     if type(environment) not in _ENVIRONMENTS or not _same_environment(environment, controller.environment):
         return "an environment other than the law's VirtualEnvironment, VirtualWall or VirtualSphere"
     for obj, cls in ((loop.drives, Drives), (loop.estimator, JointEstimator), (loop.sensor, ForceSensor),
@@ -119,21 +133,65 @@ def _unsupported_law(controller) -> str | None:
         return "the Python backend"
     if type(controller) not in (OpenLoopController, ClosedLoopController):
         return f"the law {type(controller).__name__}"
-    if controller.passivity is not None:
-        return "the passivity layer"
-    if getattr(controller.gains, "bias_cutoff", 0.0):
-        return "the sensor-bias observer"
+    layer = controller.passivity
+    if layer is not None and type(layer) is not PassivityLayer:
+        return f"the passivity layer {type(layer).__name__}"
+    if layer is not None and layer.task.n != controller.mech.task.n:
+        return "a passivity layer on other task rows than the law's"
     return None
 
 
-def _law_arrays(controller, m: int) -> tuple[dict, list]:
-    """The law's gains for the kernel ({name: list}) and its flags [closed, anti-windup, derivative]."""
+def _drive_compensation(compensation) -> bool:
+    """Whether ``compensation`` is an identified model's DriveCompensation (its module is loaded
+    when it is one: no import of the identification from here)."""
+    module = sys.modules.get("haptic_pin.identification.model")
+    return module is not None and type(compensation) is module.DriveCompensation
+
+
+def _element_constants(controller, n: int) -> tuple[dict, dict]:
+    """The law elements' constants for the kernel (src/law_elements.hpp: each is on when its
+    keys are given): the passivity layer's, the acceleration observer's, the torque compensation's."""
+    scalars, arrays = {}, {}
+    if controller.passivity is not None:
+        scalars, arrays = controller.passivity.kernel_parameters(n)
+    if controller.observer is not None:
+        arrays.update(observer_F=controller.observer.F, observer_gain=controller.observer.gain)
+    compensation = controller.torque_compensation
+    if compensation is not None:
+        scalars["compensation_velocity"] = float(compensation.velocity)
+        arrays.update({f"compensation_{k}": np.broadcast_to(np.asarray(getattr(compensation, k), dtype=float), (n,))
+                       for k in ("gain", "coulomb", "viscous")})
+    return scalars, arrays
+
+
+def _passivity_record(rows, layer, n: int, truth: bool) -> dict:
+    """The layer's record as ``runner._PassivityRecord.arrays`` gives it, from the kernel's rows
+    (src/law_elements.hpp ``Passivity::record``, then the true port energy with ``truth``), N = n
+    periods, NaN on the rows not done."""
+    m, n_task = len(layer.energy), len(layer.added)
+    sizes = [m, m, 1, 1, 1, n_task] + ([m] if truth else [])
+    full = np.full((n, sum(sizes)), np.nan)
+    rows = np.asarray(rows, dtype=float).reshape(-1, sum(sizes))
+    full[: len(rows)] = rows
+    parts = [np.ascontiguousarray(x) for x in np.split(full, np.cumsum(sizes)[:-1], axis=1)]
+    out = dict(zip(("energy", "expected", "bound", "shortfall", "margin", "added", "true_energy"), parts))
+    for key in ("bound", "shortfall", "margin"):
+        out[key] = out[key][:, 0].copy()
+    return {**out, "axes": tuple(layer.task.wrench_axes)}
+
+
+def _law_arrays(controller, m: int, period: float) -> tuple[dict, list]:
+    """The law's gains for the kernel ({name: list}) and its flags [closed, anti-windup, derivative];
+    with the sensor-bias observer its smoothing 1 - exp(-2 pi f_b T) at the period T [s]
+    (``ClosedLoopController.force_command``'s)."""
     closed = isinstance(controller, ClosedLoopController)
     if closed:
         kp, ki, kd, limit = controller._kp, controller._ki, controller._kd, controller.limit
     else:
         kp = ki = kd = limit = np.zeros(m)
     arrays = {"kp": kp, "ki": ki, "kd": kd, "integral_limit": np.broadcast_to(limit, (m,))}
+    if closed and controller.gains.bias_cutoff:
+        arrays["bias_smoothing"] = [1.0 - np.exp(-2.0 * np.pi * controller.gains.bias_cutoff * period)]
     flags = [closed, closed and controller.gains.anti_windup, closed and bool(controller.gains.kd)]
     return arrays, flags
 
@@ -145,9 +203,11 @@ def _lists(arrays: dict) -> dict:
 def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: float, hold: bool, plant, estimates):
     """``runner._run_replay``'s force loop in one compiled call, on the terms precomputed along
     the motion (``plant``: J^-T, the torque the device takes, F_des; ``estimates``: the law's
-    model torque, J^T, F_des): (F_T (N, n_task), the readings (N, n_task), the applied torque (N, n_ind),
-    saturated (N,)), or None when the law is not covered (a passivity layer, a law of another
-    class, the Python backend: the Python loop runs). The sensor's noise is drawn from ``sensor``
+    model torque, J^T, F_des, and for a passivity layer its Jacobian and angles): (F_T (N, n_task),
+    the readings (N, n_task), the applied torque (N, n_ind), saturated (N,), the passivity layer's
+    record as :attr:`LoopResult.passivity <haptic_pin.simulation.runner.LoopResult.passivity>`
+    (None without a layer)), or None when the law is not covered (a law of another class, the
+    Python backend: the Python loop runs). The sensor's noise is drawn from ``sensor``
     beforehand (the stream the Python loop reads)."""
     if _unsupported_law(controller) is not None or type(drives) is not Drives or type(sensor) is not ForceSensor:
         return None
@@ -158,19 +218,27 @@ def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: f
     noise = np.zeros((n + 1, m))
     if sensor._noisy:
         noise[:draws] = sensor.white(draws)
-    law, flags = _law_arrays(controller, m)
+    law, flags = _law_arrays(controller, m, period)
+    layer = controller.passivity
+    layer_scalars, layer_arrays = ({}, {}) if layer is None else layer.kernel_parameters(tau_model.shape[1])
     arrays = _lists({"peak_demand": drives._peak_demand, "demand_gain": drives._demand_gain,
-                     "sensor_bias": np.broadcast_to(sensor.bias, (m,)), **law})
-    scalars = {"period": period, "delay": drives.delay, "sensor_alpha": sensor.alpha}
+                     "sensor_bias": np.broadcast_to(sensor.bias, (m,)), **law, **layer_arrays})
+    scalars = {"period": period, "delay": drives.delay, "sensor_alpha": sensor.alpha, **layer_scalars}
     f_user, f_sensor = np.empty((n, m)), np.empty((n, m))
     tau, saturated = np.empty_like(tau_model), np.zeros(n, dtype=bool)
+    empty = np.zeros(0)
+    if layer is None:
+        jacobian = angles = record = empty
+    else:
+        jacobian, angles = c(estimates.jacobian, dtype=np.float64), c(estimates.q_ind, dtype=np.float64)
+        record = np.empty((n, 2 * len(layer.energy) + 3 + m))
     controller.reset()
     _compiled.replay(
         c(plant.jac_inv_t, dtype=np.float64), c(plant.tau_taken, dtype=np.float64), tau_model,
         c(estimates.jac_t, dtype=np.float64), f_des, noise, sensor._noisy, scalars, arrays,
-        [int(bool(x)) for x in (*flags, hold)], f_user, f_sensor, tau, saturated,
+        [int(bool(x)) for x in (*flags, hold)], f_user, f_sensor, tau, saturated, jacobian, angles, record,
     )
-    return f_user, f_sensor, tau, saturated
+    return f_user, f_sensor, tau, saturated, None if layer is None else _passivity_record(record, layer, n, False)
 
 
 def _encoder_arrays(est: JointEstimator) -> tuple[dict, dict]:
@@ -225,8 +293,9 @@ class CompiledLoop:
         controller, drives, est, sensor, hand = loop.controller, loop.drives, loop.estimator, loop.sensor, loop.hand
         task = controller.mech.task
         n, m = loop.n, task.n
-        law, law_flags = _law_arrays(controller, m)
+        law, law_flags = _law_arrays(controller, m, loop.period)
         closed = law_flags[0]
+        element_scalars, element_arrays = _element_constants(controller, n)
         env_scalars, env_arrays = _environment_constants(controller.environment, m)
         encoder_scalars, encoder_arrays = _encoder_arrays(est)
         scalars = {
@@ -237,6 +306,7 @@ class CompiledLoop:
             "sensor_alpha": sensor.alpha,
             **encoder_scalars,
             **env_scalars,
+            **element_scalars,
         }
         arrays = {
             "peak_demand": drives._peak_demand,
@@ -253,6 +323,7 @@ class CompiledLoop:
             "translation_axes": task.translation_axes,
             **env_arrays,
             **law,
+            **element_arrays,
         }
         arrays = _lists(arrays)
         flags = [
@@ -271,6 +342,10 @@ class CompiledLoop:
             [int(bool(f)) for f in flags],
         )
         self.n_ind, self.n_task, self.n_translation, self.closed = n, m, len(task.translation), closed
+        self._bias = "bias_smoothing" in law
+        self.port_work = None
+        """The energy the hand put into the device over the last :meth:`physics` period [J] per task
+        row (n_task,) when the Python loop's ``measure_port_work`` is set, else None."""
         self.pull()
 
     # ------------------------------------------------------------------ the loop's state
@@ -307,6 +382,35 @@ class CompiledLoop:
             previous is not None,
             vec(zeros_m if previous is None else previous, m),
         )
+        self._kernel.set_elements(_lists(self._element_state(controller)))
+
+    def _element_state(self, controller) -> dict:
+        """The law elements' state by the kernel's names (``CoupledLoop::get_elements``)."""
+        state = {}
+        if controller.passivity is not None:
+            state.update({"passivity_" + k: v for k, v in controller.passivity.kernel_state(self.n_ind).items()})
+        if controller.observer is not None:
+            x = controller.observer.x
+            state.update(observer_started=float(x is not None),
+                         observer_x=np.zeros((self.n_ind, 3)) if x is None else x)
+        if self._bias:
+            last = controller._last_f_in  # (None before the first tick: no bias update then)
+            state.update(bias_estimate=controller.bias, bias_has_last=float(last is not None),
+                         bias_last_f_in=np.zeros(self.n_task) if last is None else last)
+        return state
+
+    def _set_element_state(self, controller) -> None:
+        elements = self._kernel.get_elements()
+        if controller.passivity is not None:
+            prefix = "passivity_"
+            controller.passivity.set_kernel_state(
+                {k[len(prefix):]: v for k, v in elements.items() if k.startswith(prefix)})
+        if controller.observer is not None:
+            started = elements["observer_started"][0]
+            controller.observer.x = np.array(elements["observer_x"]).reshape(self.n_ind, 3) if started else None
+        if self._bias:
+            controller.bias = np.array(elements["bias_estimate"])
+            controller._last_f_in = np.array(elements["bias_last_f_in"]) if elements["bias_has_last"][0] else None
 
     def push(self) -> None:
         """Give the state back to the Python loop (which can then step on, or report its
@@ -327,6 +431,7 @@ class CompiledLoop:
         if self.closed:
             loop.controller.integral = np.array(integral)
             loop.controller.previous_error = np.array(previous) if has_previous else None
+        self._set_element_state(loop.controller)
 
     # ------------------------------------------------------------------ one tick
     @property
@@ -401,7 +506,10 @@ class CompiledLoop:
             as_vector(noise, m, "noise"),
         )
         f_user, f_des = np.empty(m), np.empty(m)
+        measure = bool(self.loop.measure_port_work)
+        self._kernel.measure_port_work = measure
         self._raise(self._kernel.physics(*(np.ascontiguousarray(x) for x in args), noisy, f_user, f_des))
+        self.port_work = np.array(self._kernel.port_work) if measure else None
         return f_user, f_des
 
     # ------------------------------------------------------------------ a session
@@ -420,7 +528,10 @@ class CompiledLoop:
             {"tau" (N, n_ind) applied [N m], "f_user" (N, n_task) F_T at t_k, "f_des" (N, n_task) at the
             true state at t_k, "f_sensor" (N, n_task) the reading after period k, "q" (N, n_ind) at t_k,
             "saturated" (N,) bool, "diverged" the first period that failed (None if none),
-            "error" the exception that ended it (None)}; rows from the failed period on are NaN.
+            "error" the exception that ended it (None), and with a passivity layer "passivity" its
+            record with the true port energy as
+            :attr:`LoopResult.passivity <haptic_pin.simulation.runner.LoopResult.passivity>`};
+            rows from the failed period on are NaN.
 
         Raises:
             InputError: a reference or noise array of the wrong shape or with NaN/inf entries.
@@ -443,6 +554,9 @@ class CompiledLoop:
                (("tau", self.n_ind), ("f_user", self.n_task), ("f_des", self.n_task), ("f_sensor", self.n_task),
                 ("q", self.n_ind))}
         saturated = np.zeros(n, dtype=bool)
+        layer = self.loop.controller.passivity
+        if layer is not None:  # (the true port energy is counted from this run's start, as runner._run_coupled)
+            self._kernel.begin_record(n)
         done, status, step = 0, 0, n if progress is None else max(int(chunk), 1)
         while done < n and not status:
             stop = min(done + step, n)
@@ -455,6 +569,8 @@ class CompiledLoop:
             done = reached
         out["saturated"] = saturated
         out["diverged"], out["error"] = (done, self._error(status)) if status else (None, None)
+        if layer is not None:
+            out["passivity"] = _passivity_record(self._kernel.end_record(), layer, n, True)
         return out
 
     # ------------------------------------------------------------------ failures

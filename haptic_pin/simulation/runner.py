@@ -21,8 +21,9 @@ device's constrained dynamics are integrated with the hand's mass moving with th
 
 On the compiled backend the per-tick loops run in C++ (:mod:`.kernel_loop`: the replay's force
 loop, the encoders along the motion, the whole coupled loop) for the laws and options covered
-there; the rest (a passivity layer, inertia "observer" in coupled mode, a custom law) and the
-Python backend run the Python loops, which are the reference.
+there (the passivity layer, the observers and an identified torque compensation among them); the
+rest (a custom law, instrument or environment) and the Python backend run the Python loops,
+which are the reference.
 
 Control tick (period T, both modes): encoders and the F/T sensor are sampled, the law computes
 tau, the drives apply it (saturated, true gains) and hold it for T (zero-order hold). With the
@@ -484,10 +485,11 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     layer = controller.passivity
     compiled = replay_force_loop(controller, drives, sensor, period, hold, plant, estimates)
     if compiled is not None:  # (None: a law or option only the Python loop covers)
-        f_user, f_sensor, tau_out, saturated = compiled
+        f_user, f_sensor, tau_out, saturated, passivity = compiled
         if progress is not None:
             progress(n)
-        return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
+        return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated,
+                          passivity=passivity)
     record = _PassivityRecord(n, layer)
     controller.reset()
     # the device starts with the open-loop command of the first sample (no error yet); without
@@ -596,7 +598,7 @@ def _run_coupled(name, controller, config, reference, traj, true_mech, rng, prog
         out = compiled.run(ref_p, ref_r, ref_v, progress=progress)
         diverged = None if out["diverged"] is None else float(traj.time[out["diverged"]])
         return LoopResult(name, out["f_des"], out["f_user"], out["f_sensor"], out["tau"], out["q"], out["saturated"],
-                          diverged_at=diverged)
+                          diverged_at=diverged, passivity=out.get("passivity"))
     record = _PassivityRecord(n, controller.passivity, truth=True)
     loop.measure_port_work = controller.passivity is not None
     true_energy = np.zeros(n_task)  # the energy the hand put into the device up to t_k, per row [J]
