@@ -1,6 +1,7 @@
 """The passivity layer's bounds on the paper's device, measured (tables; nothing asserted).
 
 python benchmarks/bench_passivity.py [--duration 10] [--jobs 2]
+python benchmarks/bench_passivity.py --timing [--duration 10]
 
 docs/bone_passive.toml (the bone law, the layer on the x, y port) in coupled mode, the default
 10 s session, every imperfection on, on four cases: the nominal grip; the light grip (the hand's
@@ -18,6 +19,12 @@ Table 2: the drift's sources, on the layer's run of each case: the recorded read
 angles replayed through observers with one correction each taken away (no matched filter, the
 sensor's filter not inverted, the true angles instead of the counts, the true bias subtracted):
 each observer's largest drift from the same true energy [mJ].
+
+--timing: the cost of a docs/bone_passive.toml coupled session with the layer, one after the other
+in the same process: the compiled loop (src/law_elements.cpp) against the Python loop (what ran
+before issue 26 item 9: the reference), docs/bone.toml's law without the layer compiled, and
+Pinocchio's own crba + rnea of the tree at as many calls as the loop makes (five per period: four
+RK4 stages and the period's end; no loop closure) beside; the load average with it.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ from joblib import Parallel, delayed
 from haptic_pin import Mechanism
 from haptic_pin.config import load_config
 from haptic_pin.passivity import PassivityLayer
-from haptic_pin.simulation import simulate
+from haptic_pin.simulation import runner, simulate
 from haptic_pin.simulation.device import Drives, JointEstimator
 
 LIGHT_GRIP = {"stiffness": [75.0, 75.0, 0.025, 0.1875, 0.1875], "damping": [1.0, 1.0, 2.5e-4, 2.5e-3, 2.5e-3]}
@@ -97,11 +104,59 @@ def drift_sources(config, mech, loop) -> dict:
     return out
 
 
+def timing(duration: float) -> None:
+    """The --timing table (the module docstring)."""
+    import os
+
+    import pinocchio as pin
+
+    config = load_config("docs/bone_passive.toml").replace({"session": {"duration": duration}})
+    compiled_loop = runner.compiled_loop
+    runs = {}
+    bare = config.replace({"passivity": {"mode": "off"}})
+    for label, cfg, fallback in (("bone_passive, compiled loop", config, False),
+                                 ("bone_passive, Python loop", config, True),
+                                 ("bone (no layer), compiled loop", bare, False)):
+        runner.compiled_loop = (lambda loop, env: None) if fallback else compiled_loop
+        try:
+            load = os.getloadavg()[0]
+            started = time.perf_counter()
+            result = simulate(cfg, Mechanism.default())
+            total = time.perf_counter() - started
+            runs[label] = (result.wall_time["closed_loop"], total, load, result.loops["closed_loop"])
+        finally:
+            runner.compiled_loop = compiled_loop
+    mech = Mechanism.default()
+    model, data = mech.model, mech.model.createData()
+    q, zero = pin.neutral(model), np.zeros(model.nv)
+    calls = 5 * (int(round(duration * config.rate)) + 1)
+    started = time.perf_counter()
+    for _ in range(calls):
+        pin.crba(model, data, q)
+        pin.rnea(model, data, q, zero, zero)
+    pinocchio = time.perf_counter() - started
+    print(f"{duration:g} s coupled sessions at {config.rate:g} Hz (wall [s]; load: the 1-min average at the start)")
+    print(f"{'run':34}{'closed loop':>13}{'simulate()':>12}{'load':>7}")
+    for label, (loop_wall, total, load, _) in runs.items():
+        print(f"{label:34}{loop_wall:>13.2f}{total:>12.2f}{load:>7.2f}")
+    print(f"{'Pinocchio crba + rnea x ' + str(calls):34}{pinocchio:>13.2f}{'':>12}{os.getloadavg()[0]:>7.2f}")
+    fast, slow = runs["bone_passive, compiled loop"][3], runs["bone_passive, Python loop"][3]
+    speedup = runs["bone_passive, Python loop"][0] / runs["bone_passive, compiled loop"][0]
+    differences = (np.abs(fast.f_user - slow.f_user).max(), np.abs(fast.tau - slow.tau).max(),
+                   np.abs(fast.passivity["energy"] - slow.passivity["energy"]).max())
+    print(f"compiled / Python: {speedup:.1f}x faster; largest difference: F_T {differences[0]:.2g} N, "
+          f"tau {differences[1]:.2g} N m, the layer's energy {differences[2]:.2g} J")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--timing", action="store_true", help="the compiled loop against the Python loop only")
     args = parser.parse_args()
+    if args.timing:
+        timing(args.duration)
+        return
     jobs = [(name, layered) for name in CASES for layered in (False, True)]
     results = Parallel(n_jobs=args.jobs)(delayed(run)(name, layered, args.duration) for name, layered in jobs)
     print(f"Table 1: {args.duration:g} s sessions, docs/bone_passive.toml")

@@ -168,8 +168,8 @@ def test_device_declarations_are_checked_before_anything_starts(recorded):
         run_realtime(config.replace({"rate": 2 * RATE}), mech, log, options=_options())
     with pytest.raises(DeviceError, match="recorded at"):
         run_realtime(config.replace({"rate": RATE / 2}), mech, log, options=_options())
-    with pytest.raises(ConfigError, match="passivity layer"):
-        run_realtime(config.replace({"passivity": {"mode": "port"}}), mech, log, options=_options())
+    with pytest.raises(ConfigError, match="the Python backend"):  # (a law the compiled loop does not cover)
+        run_realtime(config, mech.clone(backend="python"), log, options=_options())
     with pytest.raises(ConfigError, match="one law"):
         run_realtime(config.replace({"control": "both"}), mech, log, options=_options())
     with pytest.raises(ConfigError, match="priority"):
@@ -320,7 +320,7 @@ def test_a_log_run_through_the_cli_writes_its_folder(log_folder, tmp_path):
 
 # ---------------------------------------------------------------------------- nothing allocated
 _COUNTED_RUN = """
-import sys, numpy as np
+import json, sys, numpy as np
 from haptic_pin import Mechanism
 from haptic_pin.device import DeviceInfo, LogDevice
 from haptic_pin.realtime import RealtimeConfig, run_realtime
@@ -328,7 +328,7 @@ from haptic_pin.simulation import SimulationConfig
 data = np.load(sys.argv[1])
 mech = Mechanism.default()
 config = SimulationConfig().replace({"mode": "coupled", "control": "closed", "rate": %r,
-                                     "session": {"duration": 0.4}})
+                                     "session": {"duration": 0.4}}).replace(json.loads(sys.argv[2]))
 info = DeviceInfo("simulated", mech.model.name, mech.independent_joints, mech.task.axes, 1e4, 0.5,
                   (np.inf,) * 5, frozenset({"wrench"}))
 samples = {k: data[k] for k in ("q", "v", "a", "wrench", "flags")}
@@ -337,9 +337,12 @@ print(result.stop["name"], result.statistics["commanded"], result.statistics["al
 """
 
 
-def test_the_loop_allocates_nothing_from_its_first_period_to_its_last(recorded, tmp_path):
+@pytest.mark.parametrize("overrides", [{}, {"controller": {"inertia": "observer", "bias_cutoff": 0.5}, "passivity": {
+    "mode": "axis", "axes": ["x", "y"], "bias_margin": False}}], ids=["the law", "with its elements"])
+def test_the_loop_allocates_nothing_from_its_first_period_to_its_last(recorded, tmp_path, overrides):
     """The law's thread under a counting allocator (tests/data/count_malloc.c preloaded): no
-    allocation between period 0 and the end, the law's ticks included."""
+    allocation between period 0 and the end, the law's ticks included (with the passivity layer
+    and both observers too)."""
     compiler = shutil.which("cc") or shutil.which("gcc")
     if compiler is None:
         pytest.skip("no C compiler")
@@ -349,7 +352,8 @@ def test_the_loop_allocates_nothing_from_its_first_period_to_its_last(recorded, 
     _, _, samples, _, _ = recorded
     np.savez(tmp_path / "samples.npz", **samples)
     env = {**os.environ, "LD_PRELOAD": str(shim)}
-    out = subprocess.run([sys.executable, "-c", _COUNTED_RUN % (RATE, RATE), str(tmp_path / "samples.npz")],
+    out = subprocess.run([sys.executable, "-c", _COUNTED_RUN % (RATE, RATE), str(tmp_path / "samples.npz"),
+                          json.dumps(overrides)],
                          env=env, capture_output=True, text=True, cwd=tmp_path, check=True)
     name, commanded, allocations = out.stdout.split()
     assert name == "completed" and int(commanded) > 50, out.stdout

@@ -81,6 +81,20 @@ def test_a_short_run_is_simulate_coupled_up_to_its_first_missed_deadline():
     _equal_to_simulate(result, config, _first_miss(result))
 
 
+def test_a_run_of_a_law_with_every_element_is_simulate_coupled():
+    """The passivity layer (per axis on x, y, no bias margin: it damps 29 % of the samples), inertia
+    "observer" and the sensor-bias observer in the real-time law: equal to simulate up to the
+    first missed deadline."""
+    config = _config(0.5, rate=200.0).replace({"controller": {"inertia": "observer", "bias_cutoff": 0.5},
+                                               "passivity": {"mode": "axis", "axes": ["x", "y"], "bias_margin": False}})
+    result = run_realtime(config, Mechanism.default(), _device(config, Mechanism.default()),
+                          options=_options(**_PATIENT))
+    assert result.completed, result.stop
+    print(_report(result))
+    _equal_to_simulate(result, config, _first_miss(result))
+    assert simulate(config, Mechanism.default()).loops["closed_loop"].passivity_metrics()["active_fraction"] > 0.2
+
+
 def test_five_seconds_at_1khz_without_missed_deadline_are_simulate_coupled():
     """The issue's check: 5 s at 1 kHz equal to simulate (1e-9 N) when no deadline was missed;
     each run's misses reported, up to three runs for one without; a run with misses is compared

@@ -10,9 +10,10 @@ supervises it (progress) and records.
 
 The law is the compiled loop's law half (``haptic_pin._kernel.LawTick``: the encoders' filters,
 the PI(D) or open-loop law with the controller's model, the torque demand), built as
-``haptic simulate`` builds it (:func:`~haptic_pin.simulation.runner.coupled_setup`). Laws the
-compiled loop does not cover yet (a passivity layer, inertia "observer", the sensor-bias observer)
-are refused for now.
+``haptic simulate`` builds it (:func:`~haptic_pin.simulation.runner.coupled_setup`), with its
+passivity layer, inertia "observer" and sensor-bias observer when configured. Laws the compiled
+loop does not cover (:func:`~haptic_pin.simulation.kernel_loop.unsupported`: a law, observer or
+layer of another class) are refused.
 
 The watchdog (src/rt.cpp) ends a run early, writing zero torque at once and then disabling the
 device, on: SIGINT or SIGTERM; a device that gives no sample of period k within
@@ -72,7 +73,7 @@ def prepare_law(config, mech, law: str):
     device).
 
     Raises:
-        ConfigError: a law or option the compiled loop does not cover yet.
+        ConfigError: a law or option the compiled loop does not cover.
     """
     from .._kernel_chain import _kernel
 
@@ -80,7 +81,7 @@ def prepare_law(config, mech, law: str):
     reason = unsupported(setup.loop, setup.environment)
     if reason is not None:
         raise ConfigError(
-            f"haptic run cannot run this law yet: the compiled loop does not cover {reason} (it runs in "
+            f"haptic run cannot run this law: the compiled loop does not cover {reason} (it runs in "
             "haptic simulate's Python loop only)", "controller")
     compiled = CompiledLoop(setup.loop, setup.environment)
     needs = {"wrench"} if law == "closed" else set()
