@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import time
 
 import numpy as np
@@ -41,6 +42,7 @@ from haptic_pin.config import load_config
 from haptic_pin.passivity import PassivityLayer
 from haptic_pin.simulation import runner, simulate
 from haptic_pin.simulation.device import Drives, JointEstimator
+from haptic_pin.simulation.loop import build_loop
 
 LIGHT_GRIP = {"stiffness": [75.0, 75.0, 0.025, 0.1875, 0.1875], "damping": [1.0, 1.0, 2.5e-4, 2.5e-3, 2.5e-3]}
 CASES = {"nominal grip": {}, "light grip": {"hand": LIGHT_GRIP}, "delay 2": {"device": {"delay": 2}},
@@ -111,13 +113,13 @@ def timing(duration: float) -> None:
     import pinocchio as pin
 
     config = load_config("docs/bone_passive.toml").replace({"session": {"duration": duration}})
-    compiled_loop = runner.compiled_loop
+    python_loop = functools.partial(build_loop, backend="python")
     runs = {}
     bare = config.replace({"passivity": {"mode": "off"}})
     for label, cfg, fallback in (("bone_passive, compiled loop", config, False),
                                  ("bone_passive, Python loop", config, True),
                                  ("bone (no layer), compiled loop", bare, False)):
-        runner.compiled_loop = (lambda loop, env: None) if fallback else compiled_loop
+        runner.build_loop = python_loop if fallback else build_loop
         try:
             load = os.getloadavg()[0]
             started = time.perf_counter()
@@ -125,7 +127,7 @@ def timing(duration: float) -> None:
             total = time.perf_counter() - started
             runs[label] = (result.wall_time["closed_loop"], total, load, result.loops["closed_loop"])
         finally:
-            runner.compiled_loop = compiled_loop
+            runner.build_loop = build_loop
     mech = Mechanism.default()
     model, data = mech.model, mech.model.createData()
     q, zero = pin.neutral(model), np.zeros(model.nv)

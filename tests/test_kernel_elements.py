@@ -8,6 +8,8 @@ the two agree to rounding: the matrix-vector products are Eigen's in C++ and Ope
 which round differently (the sums follow NumPy's order). Whole sessions, where the closed loop
 carries rounding on, are compared at the twin tests' 1e-9 N (tests/test_kernel_loop.py)."""
 
+import functools
+
 import numpy as np
 import pytest
 from test_kernel_loop import DELTA, DELTA_SIM, FORCE_ATOL, ROOT
@@ -16,7 +18,8 @@ from haptic_pin import Mechanism
 from haptic_pin.identification.model import DriveCompensation
 from haptic_pin.simulation import SimulationConfig, load_config, runner, simulate
 from haptic_pin.simulation.coupled import CoupledLoop, HandReference
-from haptic_pin.simulation.kernel_loop import CompiledLoop, compiled_loop, unsupported
+from haptic_pin.simulation.kernel_loop import CompiledLoop, unsupported
+from haptic_pin.simulation.loop import build_loop
 
 BONE_PASSIVE = ROOT / "docs/bone_passive.toml"
 COMPENSATION = DriveCompensation(gain=np.array([1.05, 0.95, 1.0, 1.02, 0.98]), coulomb=np.full(5, 0.004),
@@ -108,11 +111,12 @@ def test_one_period_equals_the_python_loop_and_its_state_goes_through_pull_and_p
 def _session_pair(config, compensation=None, mech=None, monkeypatch=None):
     """simulate() compiled (checked to be) and on the Python loop, same config."""
     ran = []
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: ran.append(1) or compiled_loop(loop, env))
+    monkeypatch.setattr(runner, "build_loop", lambda *args, **kw: ran.append(type(built := build_loop(*args, **kw)))
+                        or built)
     kwargs = {"torque_compensation": compensation}
     compiled = simulate(config, mech=mech() if mech else Mechanism.default(), **kwargs)
-    assert ran, "the compiled loop did not run"
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: None)
+    assert ran and set(ran) == {CompiledLoop}, "the compiled loop did not run"
+    monkeypatch.setattr(runner, "build_loop", functools.partial(build_loop, backend="python"))
     reference = simulate(config, mech=mech() if mech else Mechanism.default(), **kwargs)
     return compiled, reference
 
@@ -262,9 +266,10 @@ def test_what_the_kernel_still_does_not_cover_runs_the_python_loop(monkeypatch):
     assert np.all(np.isfinite(result.loops["closed_loop"].f_user))
     monkeypatch.undo()
     ran = []
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: ran.append(compiled_loop(loop, env)))
+    monkeypatch.setattr(runner, "build_loop", lambda *args, **kw: ran.append(type(built := build_loop(*args, **kw)))
+                        or built)
     simulate(config, mech=Mechanism.default(), torque_compensation=lambda tau, v: tau)
-    assert ran == [None]
+    assert ran == [CoupledLoop]
 
 
 def test_the_python_loop_and_the_layer_start_alike():

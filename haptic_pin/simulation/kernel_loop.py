@@ -28,7 +28,7 @@ Anything else runs the Python loop (:func:`unsupported` says why): the Python ba
 environment, observer, passivity layer, torque compensation or instrument of another class,
 models or a hand on different task rows.
 
-Replay: :func:`replay_force_loop` runs ``runner._run_replay``'s force loop (the sensor, F_in,
+Replay: :func:`replay_force_loop` runs :class:`~.replay.ReplayLoop`'s force loop (the sensor, F_in,
 the drives, the delay line, with or without the hold, the passivity layer and its record) on the
 terms precomputed along the motion, for the same laws (any inertia option and torque
 compensation: those are in the precomputed terms); :func:`estimates_along` is the encoders'
@@ -141,6 +141,12 @@ def _unsupported_law(controller) -> str | None:
     return None
 
 
+_ELEMENT_MEMORY = {"observer": ("observer_x", "observer_started"), "sensor_bias": ("bias_estimate", None),
+                   "last_f_in": ("bias_last_f_in", "bias_has_last")}
+"""The law's memory (``controller.memory()``) the kernel's elements keep: its name there ->
+(the kernel's name, the kernel's flag of whether it started; None: always)."""
+
+
 def _drive_compensation(compensation) -> bool:
     """Whether ``compensation`` is an identified model's DriveCompensation (its module is loaded
     when it is one: no import of the identification from here)."""
@@ -200,15 +206,16 @@ def _lists(arrays: dict) -> dict:
     return {k: [float(x) for x in np.ravel(v)] for k, v in arrays.items()}
 
 
-def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: float, hold: bool, plant, estimates):
-    """``runner._run_replay``'s force loop in one compiled call, on the terms precomputed along
+def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: float, hold: bool, plant, estimates,
+                      out: dict | None = None):
+    """:class:`~.replay.ReplayLoop` along a whole motion in one compiled call, on the terms precomputed along
     the motion (``plant``: J^-T, the torque the device takes, F_des; ``estimates``: the law's
     model torque, J^T, F_des, and for a passivity layer its Jacobian and angles): (F_T (N, n_task),
-    the readings (N, n_task), the applied torque (N, n_ind), saturated (N,), the passivity layer's
-    record as :attr:`LoopResult.passivity <haptic_pin.simulation.runner.LoopResult.passivity>`
-    (None without a layer)), or None when the law is not covered (a law of another class, the
-    Python backend: the Python loop runs). The sensor's noise is drawn from ``sensor``
-    beforehand (the stream the Python loop reads)."""
+    the readings (N, n_task), the applied torque (N, n_ind), saturated (N,)), or None when the law
+    is not covered (a law of another class, the Python backend: the Python loop runs). With a
+    passivity layer, ``out`` (a dict) receives its record as :attr:`LoopResult.passivity
+    <haptic_pin.simulation.runner.LoopResult.passivity>`. The sensor's noise is drawn from
+    ``sensor`` beforehand (the stream the Python loop reads)."""
     if _unsupported_law(controller) is not None or type(drives) is not Drives or type(sensor) is not ForceSensor:
         return None
     c = np.ascontiguousarray
@@ -228,17 +235,19 @@ def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: f
     tau, saturated = np.empty_like(tau_model), np.zeros(n, dtype=bool)
     empty = np.zeros(0)
     if layer is None:
-        jacobian = angles = record = empty
+        jacobian = angles = rows = empty
     else:
         jacobian, angles = c(estimates.jacobian, dtype=np.float64), c(estimates.q_ind, dtype=np.float64)
-        record = np.empty((n, 2 * len(layer.energy) + 3 + m))
+        rows = np.empty((n, 2 * len(layer.energy) + 3 + m))
     controller.reset()
     _compiled.replay(
         c(plant.jac_inv_t, dtype=np.float64), c(plant.tau_taken, dtype=np.float64), tau_model,
         c(estimates.jac_t, dtype=np.float64), f_des, noise, sensor._noisy, scalars, arrays,
-        [int(bool(x)) for x in (*flags, hold)], f_user, f_sensor, tau, saturated, jacobian, angles, record,
+        [int(bool(x)) for x in (*flags, hold)], f_user, f_sensor, tau, saturated, jacobian, angles, rows,
     )
-    return f_user, f_sensor, tau, saturated, None if layer is None else _passivity_record(record, layer, n, False)
+    if layer is not None and out is not None:
+        out.update(_passivity_record(rows, layer, n, False))
+    return f_user, f_sensor, tau, saturated
 
 
 def _encoder_arrays(est: JointEstimator) -> tuple[dict, dict]:
@@ -346,6 +355,7 @@ class CompiledLoop:
         self.port_work = None
         """The energy the hand put into the device over the last :meth:`physics` period [J] per task
         row (n_task,) when the Python loop's ``measure_port_work`` is set, else None."""
+        self._memory = self._memory_names()
         self.pull()
 
     # ------------------------------------------------------------------ the loop's state
@@ -589,3 +599,153 @@ class CompiledLoop:
     def _raise(self, status: int) -> None:
         if status:
             raise self._error(status)
+
+    # ------------------------------------------------------------------ the Loop protocol
+    # (haptic_pin.simulation.loop.Loop: the declared state the simulator iterates and the
+    # analysis linearises, laid out as the Python loop's CoupledLoop.state_layout)
+    @property
+    def twin(self) -> CoupledLoop:
+        """The Python loop this one was built from (its parameters; its state is not kept in step:
+        :meth:`push` gives it this one's)."""
+        return self.loop
+
+    def state_layout(self) -> dict:
+        """:meth:`CoupledLoop.state_layout <haptic_pin.simulation.coupled.CoupledLoop.state_layout>`
+        (the same names, sizes and order)."""
+        return self.loop.state_layout()
+
+    def state_vector(self) -> np.ndarray:
+        """Every state of the loop at a tick boundary, laid out as :meth:`state_layout`, shape
+        (n_state,): the Python loop's :meth:`~haptic_pin.simulation.coupled.CoupledLoop.state_vector`
+        of the same state."""
+        (q, v, a, started, est_q, est_v, est_a, _, reading, _, _, _, primed, pending, integral, has_previous,
+         previous) = self._kernel.get_state()
+        parts = [q, v, a]
+        if not self.loop.estimator.exact:
+            parts += [est_q, est_v, est_a]
+        parts.append(reading)
+        if self.loop.delay:
+            parts.append(pending if primed else [0.0] * len(pending))
+        elements = self._kernel.get_elements() if set(self._memory) & set(_ELEMENT_MEMORY) else {}
+        zeros = [0.0] * self.n_task
+        for name in self._memory:
+            if name in _ELEMENT_MEMORY:  # (as the law's memory() gives them: zeros before they start)
+                key, flag = _ELEMENT_MEMORY[name]
+                started = flag is None or elements[flag][0]
+                parts.append(elements[key] if started else [0.0] * len(elements[key]))
+            else:
+                parts.append(integral if name == "integral" else previous if has_previous else zeros)
+        return np.concatenate(parts)
+
+    def set_state_vector(self, x: np.ndarray) -> None:
+        """Set every state from ``x`` laid out as :meth:`state_layout` (the sensor's filter state
+        is the reading, the saturation flag cleared: as the Python loop's
+        :meth:`~haptic_pin.simulation.coupled.CoupledLoop.set_state_vector`)."""
+        n, m, delay = self.n_ind, self.n_task, self.loop.delay
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        q, v, a = x[:n], x[n : 2 * n], x[2 * n : 3 * n]
+        i = 3 * n
+        exact = self.loop.estimator.exact
+        if exact:
+            est = (np.zeros(n),) * 3
+        else:
+            est, i = (x[i : i + n], x[i + n : i + 2 * n], x[i + 2 * n : i + 3 * n]), i + 3 * n
+        reading, i = x[i : i + m], i + m
+        pending, i = (x[i : i + delay * n], i + delay * n) if delay else (np.zeros(0), i)
+        memory = {}
+        for name in self._memory:
+            size = 3 * n if name == "observer" else m
+            memory[name], i = x[i : i + size], i + size
+        zeros = np.zeros(m)
+        integral, previous = memory.get("integral", zeros), memory.get("previous_error")
+        self._kernel.set_state(q, v, a, not exact, *est, True, reading, True, reading, False, bool(delay), pending,
+                               integral, previous is not None, zeros if previous is None else previous)
+        if set(self._memory) & set(_ELEMENT_MEMORY):  # (the law's set_memory: each started; the layer kept)
+            elements = self._kernel.get_elements()
+            for name, (key, flag) in _ELEMENT_MEMORY.items():
+                if name in memory:
+                    elements[key] = [float(x) for x in memory[name]]
+                    if flag is not None:
+                        elements[flag] = [1.0]
+            self._kernel.set_elements(elements)
+
+    def _memory_names(self) -> tuple:
+        """The law's memory in the state vector, in its order (``controller.memory()``'s keys)."""
+        names = tuple(self.loop.controller.memory())
+        unknown = set(names) - {"integral", "previous_error", *_ELEMENT_MEMORY}
+        if unknown:  # (unsupported() refuses the laws that keep other memory)
+            raise ValueError(f"the compiled loop does not keep the law's {sorted(unknown)}")
+        return names
+
+    def step(self, reference, environment=None):
+        """One control period: :meth:`tick`, then :meth:`physics` with the torque held
+        (:meth:`CoupledLoop.step <haptic_pin.simulation.coupled.CoupledLoop.step>`).
+
+        Returns:
+            (tau_applied [N m] (n_ind,), F_T at t_k (n_task,), F_des at the true state at t_k
+            (n_task,), q at t_k [rad] (n_ind,)).
+        """
+        q_start = self.q
+        tau = self.tick()
+        f_user, f_des = self.physics(tau, reference)
+        return tau, f_user, f_des, q_start
+
+    def set_environment(self, environment) -> None:
+        """The law's virtual environment (F_des) replaced by ``environment`` (same class and task;
+        e.g. ``environment.with_gains(k, b)``): the kernel's constants rebuilt, the state kept."""
+        x, elements = self.state_vector(), self._kernel.get_elements()  # (the layer's state is not in x)
+        self.loop.controller.environment = environment
+        self.__init__(self.loop, environment)
+        self._kernel.set_elements(elements)
+        self.set_state_vector(x)
+
+    # the device's state at the tick boundary, and what the analysis reads of the loop's parameters
+    @property
+    def q(self) -> np.ndarray:
+        """The device's independent joint angles [rad], shape (n_ind,)."""
+        return np.array(self._kernel.get_state()[0])
+
+    @property
+    def v(self) -> np.ndarray:
+        """Their velocities [rad/s], shape (n_ind,)."""
+        return np.array(self._kernel.get_state()[1])
+
+    @property
+    def a(self) -> np.ndarray:
+        """Their accelerations at the last physics step's end [rad/s^2], shape (n_ind,)."""
+        return np.array(self._kernel.get_state()[2])
+
+    @property
+    def reading(self) -> np.ndarray:
+        """The sensor's last reading the law takes [N, N m], shape (n_task,)."""
+        return np.array(self._kernel.get_state()[8])
+
+    @property
+    def last_wrench(self) -> np.ndarray | None:
+        """The wrench on the hand at the last period's end [N, N m], shape (n_task,) (None before
+        the first period, as the Python loop's)."""
+        wrench = self._kernel.last_wrench
+        return np.array(wrench) if len(wrench) else None
+
+    n = property(lambda self: self.n_ind, doc="Independent joints.")
+    period = property(lambda self: self.loop.period, doc="Control period T [s].")
+    substeps = property(lambda self: self.loop.substeps, doc="Physics steps per period.")
+    delay = property(lambda self: self.loop.delay, doc="Periods of command delay.")
+    controller = property(lambda self: self.loop.controller, doc="The law (its parameters).")
+    true_mech = property(lambda self: self.loop.true_mech, doc="The simulated device.")
+    drives = property(lambda self: self.loop.drives, doc="The drives (their parameters).")
+    estimator = property(lambda self: self.loop.estimator, doc="The encoders (their parameters).")
+    sensor = property(lambda self: self.loop.sensor, doc="The F/T sensor (its parameters and noise stream).")
+    hand = property(lambda self: self.loop.hand, doc="The hand beyond the sensor.")
+
+    def acceleration(self, *args, **kwargs):
+        """The Python loop's continuous-time dynamics
+        (:meth:`CoupledLoop.acceleration <haptic_pin.simulation.coupled.CoupledLoop.acceleration>`:
+        stateless; the exact-ZOH linearisation reads it)."""
+        return self.loop.acceleration(*args, **kwargs)
+
+    def start(self, q_ind, v_ind, a_ind) -> None:
+        """:meth:`CoupledLoop.start <haptic_pin.simulation.coupled.CoupledLoop.start>`: the
+        device at (q, v, a), instruments and law fresh."""
+        self.loop.start(q_ind, v_ind, a_ind)
+        self.pull()
