@@ -294,3 +294,29 @@ def test_the_default_config_still_runs_without_elements():
     setup = runner.coupled_setup(SimulationConfig().replace({"session": {"duration": 0.1}}), Mechanism.default(),
                                  "closed")
     assert CompiledLoop(setup.loop, setup.environment)._kernel.get_elements() == {}
+
+
+def test_the_loop_protocols_state_vector_carries_the_elements_memory():
+    """CompiledLoop.state_vector / set_state_vector (the Loop protocol, laid out as the Python
+    loop's state_layout) with every element on: the observer's [q, v, a], the bias estimate and
+    the last F_in in the law's memory; set from a vector (the layer's own state kept), the next
+    periods are the Python loop's set from the same vector."""
+    overrides, compensation = ELEMENTS["all together"]
+    python, twin = (_setup(_config(overrides, 0.2), compensation) for _ in range(2))
+    for setup in (python, twin):
+        for k in range(100):
+            setup.loop.step(_target(setup.reference, k), setup.environment)
+    compiled = CompiledLoop(twin.loop, twin.environment)
+    layout = python.loop.state_layout()
+    assert compiled.state_layout() == layout and {"law_observer", "law_sensor_bias", "law_last_f_in"} <= set(layout)
+    np.testing.assert_array_equal(compiled.state_vector(), python.loop.state_vector())
+    x = python.loop.state_vector() * (1.0 + 1e-6)  # (a state neither loop was in)
+    python.loop.set_state_vector(x)
+    compiled.set_state_vector(x)
+    np.testing.assert_array_equal(compiled.state_vector(), x)
+    for k in range(100, 150):
+        target = _target(python.reference, k)
+        tau_p, f_user_p, _, _ = python.loop.step(target, python.environment)
+        tau_c, f_user_c, _, _ = compiled.step(target)
+        assert _relative(tau_c, tau_p) < 1e-12 and _relative(f_user_c, f_user_p) < 1e-12, k
+    assert _relative(compiled.state_vector(), python.loop.state_vector()) < 1e-9
