@@ -115,6 +115,7 @@ def timing(duration: float) -> None:
     config = load_config("docs/bone_passive.toml").replace({"session": {"duration": duration}})
     python_loop = functools.partial(build_loop, backend="python")
     runs = {}
+    simulate(config.replace({"session": {"duration": 0.2}}), Mechanism.default())  # (imports, first calls: untimed)
     bare = config.replace({"passivity": {"mode": "off"}})
     for label, cfg, fallback in (("bone_passive, compiled loop", config, False),
                                  ("bone_passive, Python loop", config, True),
@@ -122,10 +123,10 @@ def timing(duration: float) -> None:
         runner.build_loop = python_loop if fallback else build_loop
         try:
             load = os.getloadavg()[0]
-            started = time.perf_counter()
+            started, cpu = time.perf_counter(), time.process_time()
             result = simulate(cfg, Mechanism.default())
-            total = time.perf_counter() - started
-            runs[label] = (result.wall_time["closed_loop"], total, load, result.loops["closed_loop"])
+            total, cpu = time.perf_counter() - started, time.process_time() - cpu
+            runs[label] = (result.wall_time["closed_loop"], total, cpu, load, result.loops["closed_loop"])
         finally:
             runner.build_loop = build_loop
     mech = Mechanism.default()
@@ -137,12 +138,13 @@ def timing(duration: float) -> None:
         pin.crba(model, data, q)
         pin.rnea(model, data, q, zero, zero)
     pinocchio = time.perf_counter() - started
-    print(f"{duration:g} s coupled sessions at {config.rate:g} Hz (wall [s]; load: the 1-min average at the start)")
-    print(f"{'run':34}{'closed loop':>13}{'simulate()':>12}{'load':>7}")
-    for label, (loop_wall, total, load, _) in runs.items():
-        print(f"{label:34}{loop_wall:>13.2f}{total:>12.2f}{load:>7.2f}")
-    print(f"{'Pinocchio crba + rnea x ' + str(calls):34}{pinocchio:>13.2f}{'':>12}{os.getloadavg()[0]:>7.2f}")
-    fast, slow = runs["bone_passive, compiled loop"][3], runs["bone_passive, Python loop"][3]
+    print(f"{duration:g} s coupled sessions at {config.rate:g} Hz [s] (closed loop: its wall time in simulate; "
+          "simulate(): wall and CPU time of the call; load: the 1-min average at the start)")
+    print(f"{'run':34}{'closed loop':>13}{'simulate()':>12}{'CPU':>8}{'load':>7}")
+    for label, (loop_wall, total, cpu, load, _) in runs.items():
+        print(f"{label:34}{loop_wall:>13.2f}{total:>12.2f}{cpu:>8.2f}{load:>7.2f}")
+    print(f"{'Pinocchio crba + rnea x ' + str(calls):34}{pinocchio:>13.2f}{'':>20}{os.getloadavg()[0]:>7.2f}")
+    fast, slow = runs["bone_passive, compiled loop"][4], runs["bone_passive, Python loop"][4]
     speedup = runs["bone_passive, Python loop"][0] / runs["bone_passive, compiled loop"][0]
     differences = (np.abs(fast.f_user - slow.f_user).max(), np.abs(fast.tau - slow.tau).max(),
                    np.abs(fast.passivity["energy"] - slow.passivity["energy"]).max())
