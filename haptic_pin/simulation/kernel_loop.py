@@ -52,6 +52,7 @@ from .._validation import as_vector
 from ..control import ClosedLoopController, OpenLoopController
 from ..environment import VirtualEnvironment, VirtualSphere, VirtualWall
 from ..exceptions import InputError, LoopClosureError
+from ..filters import low_pass_pole
 from ..observer import KalmanAcceleration
 from ..passivity import PassivityLayer
 from .coupled import CoupledLoop, Hand
@@ -197,7 +198,7 @@ def _law_arrays(controller, m: int, period: float) -> tuple[dict, list]:
         kp = ki = kd = limit = np.zeros(m)
     arrays = {"kp": kp, "ki": ki, "kd": kd, "integral_limit": np.broadcast_to(limit, (m,))}
     if closed and controller.gains.bias_cutoff:
-        arrays["bias_smoothing"] = [1.0 - np.exp(-2.0 * np.pi * controller.gains.bias_cutoff * period)]
+        arrays["bias_smoothing"] = [1.0 - low_pass_pole(controller.gains.bias_cutoff, period)]
     flags = [closed, closed and controller.gains.anti_windup, closed and bool(controller.gains.kd)]
     return arrays, flags
 
