@@ -186,11 +186,7 @@ class CoupledLoop:
         if not self.estimator.exact:
             layout.update(estimator_q=self.n, estimator_v=self.n, estimator_a=self.n)
         layout["reading"] = self.true_mech.task.n
-        for i in range(self.delay):
-            layout[f"pending_{i}"] = self.n
-        for name, value in self.controller.memory().items():
-            layout["law_" + name] = len(value)
-        return layout
+        return {**layout, **line_and_law_layout(self.delay, self.n, self.controller)}
 
     def state_vector(self) -> np.ndarray:
         """Every state of the loop at a tick boundary (before the tick), shape (n_state,)."""
@@ -392,6 +388,14 @@ class CoupledLoop:
         self.port_work = work
         self.reading = self.sensor.read(wrench)
         return f_user, f_des
+
+
+def line_and_law_layout(delay: int, n: int, controller) -> dict:
+    """The state layout's tail every loop shares: the ``delay`` commands of ``n`` joints in the
+    delay line (``pending_i``, oldest first) and the law's memory (``law_<name>``)."""
+    layout = {f"pending_{i}": n for i in range(delay)}
+    layout.update({"law_" + name: len(value) for name, value in controller.memory().items()})
+    return layout
 
 
 def coupled_hand(config, task) -> Hand:

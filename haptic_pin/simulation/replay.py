@@ -20,6 +20,7 @@ from ..config import SimulationConfig
 from ..control import OpenLoopController
 from ..mechanism import Mechanism
 from ..session import JointTrajectory
+from .coupled import line_and_law_layout
 from .device import Drives, ForceSensor, JointEstimator
 from .kernel_loop import estimates_along
 
@@ -116,12 +117,7 @@ class ReplayLoop:
     def state_layout(self) -> dict:
         """{name: size} of :meth:`state_vector`: the torque the drives hold [N m], the sensor's
         last reading [N, N m], the commands in the delay line, the law's memory."""
-        layout = {"tau": self.n, "reading": self.m}
-        for i in range(self.delay):
-            layout[f"pending_{i}"] = self.n
-        for name, value in self.controller.memory().items():
-            layout["law_" + name] = len(value)
-        return layout
+        return {"tau": self.n, "reading": self.m, **line_and_law_layout(self.delay, self.n, self.controller)}
 
     def state_vector(self) -> np.ndarray:
         """Every state between two samples, shape (n_state,)."""
