@@ -39,13 +39,16 @@ nav:
       - The commands, one by one: guide/commands.md
       - Python: guide/python.md
       - Describing a mechanism: guide/mechanism.md
+      - Bring your own mechanism: guide/own-mechanism.md
       - Joints beyond one dof: guide/joints.md
       - A desktop delta: guide/delta.md
       - What the user feels (buzz): guide/rendering.md
+      - The hand at the grip: guide/hand.md
       - The passivity layer: guide/passivity.md
       - The 3-D view: guide/view.md
       - "Identification (uncertainty, out-of-class validation)": guide/identification.md
       - Hardening: guide/hardening.md
+      - Running the law in real time: guide/realtime.md
       - Notebooks: guide/notebooks.md
       - How it is checked: guide/checks.md
       - Benchmarks: guide/benchmarks.md

@@ -14,7 +14,6 @@ import sys
 import warnings
 
 import click
-from numpy.linalg import LinAlgError
 
 from haptic_pin.exceptions import HapticError, HapticWarning
 
@@ -23,9 +22,12 @@ from ._commands import COMMANDS
 EXIT_CODES = {
     0: "success",
     1: "an error: bad input, an unreadable or malformed file, a pose out of reach, a result folder "
-    "that cannot be written",
+    "that cannot be written (an existing file as --out too), a target no law reaches, Ctrl-C (\"Aborted!\")",
     2: "a usage error: unknown option or command, an option value of the wrong kind",
     3: "a simulation that diverged (results written, metrics NaN)",
+    4: "a real-time run stopped by its watchdog (results so far written, with the reason)",
+    130: "a real-time run stopped by SIGINT (Ctrl-C; results so far written)",
+    143: "a real-time run stopped by SIGTERM (results so far written)",
 }
 """The exit codes of ``haptic`` (also in ``haptic --help``)."""
 
@@ -91,8 +93,13 @@ class HapticGroup(click.Group):
                 raise click.ClickException(f"{exc.strerror or exc}: {where}") from None
             except MemoryError:
                 raise click.ClickException("out of memory: shorten --duration or lower --rate") from None
-            except (ArithmeticError, LinAlgError) as exc:  # (a number the options let through that overflows)
-                raise click.ClickException(_numeric_failure(exc, ctx)) from None
+            except (ArithmeticError, ValueError) as exc:
+                # a number the options let through that overflows (NumPy's LinAlgError is a
+                # ValueError; a command runs only after NumPy is imported, so the check is cheap)
+                linalg = sys.modules.get("numpy.linalg")
+                if isinstance(exc, ArithmeticError) or (linalg is not None and isinstance(exc, linalg.LinAlgError)):
+                    raise click.ClickException(_numeric_failure(exc, ctx)) from None
+                raise
             finally:  # whatever the error path: no staging folder, lock or empty result folder left
                 from haptic_pin.resultdir import discard_open_folders
 

@@ -7,8 +7,8 @@ import sys
 
 import click
 
-from haptic_pin import ConfigError
 from haptic_pin.control import LAWS
+from haptic_pin.design import check_task
 from haptic_pin.environment import FULL_SCALE
 from haptic_pin.simulation import (
     PATTERNS,
@@ -76,7 +76,7 @@ class DivergedRun(click.ClickException):
     "--seed", type=SEED, help="Seed of the generated session and the sensor noise.  [default: 0]"
 )
 @click.option("--rate", type=Quantity(1.0, 1e6, "Hz"), help="Control rate [Hz].  [default: 1000]")
-@click.option("--out", type=click.Path(file_okay=False), help="Result folder (default: new, timestamped).")
+@click.option("--out", type=click.Path(), metavar="DIRECTORY", help="Result folder (default: new, timestamped).")
 @click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
 @click.option("--no-plots", is_flag=True, help="Write no figures.")
 @click.option(
@@ -139,11 +139,7 @@ def simulate_cmd(
     if gains:
         overrides["controller"] = gains
     config, mech = load_mechanism(urdf, loops, backend, config)
-    if mech.n_ind != mech.task.n:
-        raise ConfigError(
-            f"simulate needs as many independent joints as task rows ({mech.task.n}: {', '.join(mech.task.axes)}); "
-            f"this mechanism has {mech.n_ind}"
-        )
+    check_task(mech)
     full_scale = FULL_SCALE if mech.task.is_paper else mech.task.full_scale
     if sensor_noise is not None:
         fraction = sensor_noise / full_scale[0]  # the same fraction of every axis' full scale
@@ -253,8 +249,8 @@ def _rendering_table(result) -> None:
         return
     click.echo(
         "rendered quality (steady window): the error above 30 and 100 Hz; the buzz on the hand F_T: its peak above "
-        f"30 Hz, that peak's amplitude, and its loudest one-third-octave band over {first['threshold']} "
-        "(x threshold; > 1 is felt)"
+        f"30 Hz, that peak's amplitude; the handle's displacement: its loudest one-third-octave band over "
+        f"{first['threshold']} (x threshold; > 1 is felt; coupled mode, with the configured hand)"
     )
     click.echo(
         f"{'':12}{'axis':>5}{'>30Hz rms':>12}{'>30Hz p2p':>12}{'>100Hz rms':>12}{'>100Hz p2p':>12}{'buzz Hz':>9}"
@@ -274,5 +270,7 @@ def _rendering_table(result) -> None:
         felt = "" if r["buzz_axis"] is None else (
             f"buzz {r['buzz_ratio']:.3g} x the threshold on {r['buzz_axis']} "
             f"({'perceptible' if r['buzz_ratio'] > 1 else 'below it'}); ")
+        if r.get("hand") is None:  # (a replay: the handle follows the imposed motion)
+            felt = "buzz unknown (replay: the hand imposes the motion; --mode coupled reads it); "
         saturated = 100 * r["steady_saturated_fraction"]
         click.echo(f"{'':12}{felt}at the current limit {saturated:.1f} % of the steady window")

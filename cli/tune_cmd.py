@@ -37,7 +37,24 @@ from ._common import Quantity, backend_option, load_mechanism, mechanism_options
 @click.option(
     "--robust",
     is_flag=True,
-    help="The margin must hold for device mass +-20 %, friction x0-2, the hand's stiffness and damping /4-x2.",
+    help="The margin must hold for device mass +-20 % and friction x0-2, and for every hand of the published hand "
+    "set (the grips, the spread's corners, the released handle; haptic_pin/data/hands.toml), and the chosen law "
+    "is run coupled at every hand of the set. (The released handle is always checked.)",
+)
+@click.option(
+    "--device-options",
+    is_flag=True,
+    help="When no law renders the target on the device as configured, tune again on the device changed one way "
+    "at a time (F/T sensor bandwidth, finer encoders, a faster control rate, a physical joint damper), then two at "
+    "a time, and write the first that renders it (implies --robust and --allow-damping).",
+)
+@click.option(
+    "--buzz-limit",
+    type=Quantity(0.0, 1e6, low_open=True),
+    default=None,
+    help="Refuse a law whose coupled run's buzz on the hand exceeds this many times the published detection "
+    "threshold (with --robust: at any hand of the set that holds the handle). Without it the buzz ranks the laws "
+    "but refuses none.  [default: none; 1 with --device-options]",
 )
 @click.option("--allow-damping", is_flag=True, help="Search the virtual tissue damping b too (it changes the tissue).")
 @click.option(
@@ -57,8 +74,8 @@ from ._common import Quantity, backend_option, load_mechanism, mechanism_options
 @click.option("--json", "as_json", is_flag=True, help="Print the result as JSON (the TOML is written only with --out).")
 @mechanism_options
 @backend_option
-def tune(target, config_file, delay, margin, robust, allow_damping, duration, out_file, force, as_json, urdf, loops,
-         backend):
+def tune(target, config_file, delay, margin, robust, device_options, buzz_limit, allow_damping, duration, out_file,
+         force, as_json, urdf, loops, backend):
     """Search the force law's gains and filters for a target stiffness.
 
     The loop that runs (coupled mode: the device -- the paper's, or --urdf/--loops' -- with its
@@ -73,7 +90,7 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
     that 'haptic simulate --config' takes, with the margin, the errors and the buzz in its header.
     """
     from haptic_pin.simulation import SimulationConfig, load_config
-    from haptic_pin.tuning import buzz_summary, describe, error_summary
+    from haptic_pin.tuning import TuningError, buzz_summary, describe, error_summary
     from haptic_pin.tuning import tune as run_tune
 
     config = load_config(config_file) if config_file else SimulationConfig()
@@ -83,7 +100,7 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
             f"the default config is the paper device's (five task rows, the urethra path): give a --config for the "
             f"task {', '.join(mech.task.axes)} (e.g. examples/delta/delta_sim.toml)"
         )
-    config.for_joints(mech.independent_joints).for_task(mech.task)  # (checked before the search)
+    config.for_joints(mech.independent_joints, mech.actuators).for_task(mech.task)  # (checked before the search)
     if delay is not None:
         config = config.replace({"device": {"delay": delay}})
     if not config.device.zero_order_hold:
@@ -94,7 +111,22 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
     if path is not None and not path.parent.exists():
         raise ConfigError(f"the folder of {path} does not exist")
     say = (lambda message: click.echo(f"  {message}", err=True)) if not as_json else None
-    result = run_tune(config, target, margin, robust, allow_damping, mech=mech, duration=duration, progress=say)
+    design_lines = []
+    if device_options:
+        from haptic_pin.interface_design import design
+
+        buzz_limit = 1.0 if buzz_limit is None else buzz_limit
+        found = design(config, target, mech, margin=margin, duration=duration, progress=say, buzz_limit=buzz_limit)
+        design_lines = [f"{o.name}: " + ("renders it" if o.renders else f"no ({o.error.split('; ')[0]})")
+                        for o in [found.baseline, *found.outcomes]]
+        if found.found is None:
+            raise TuningError(f"no law renders {target:g} N/m on the device as configured or changed: "
+                              + "; ".join(design_lines))
+        result, change = found.found.result, found.found.option
+        robust = allow_damping = True
+    else:
+        result, change = run_tune(config, target, margin, robust, allow_damping, mech=mech, duration=duration,
+                                  progress=say, buzz_limit=buzz_limit), None
     best = result.candidate
     header = [
         "haptic tune"
@@ -102,8 +134,10 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
         + (f" --loops {loops}" if loops else "")
         + (f" --config {config_file}" if config_file else "")
         + f" --target {target:g} --margin {margin:g}"
-        + (" --robust" if robust else "")
-        + (" --allow-damping" if allow_damping else "")
+        + (" --robust" if robust and not device_options else "")
+        + (" --allow-damping" if allow_damping and not device_options else "")
+        + (" --device-options" if device_options else "")
+        + (f" --buzz-limit {buzz_limit:g}" if buzz_limit is not None else "")
         + (f" --delay {config.device.delay}" if delay else ""),
         f"law: {describe(best)}",
         "k_max (loop that runs): "
@@ -114,6 +148,9 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
         f"ranked: stable and below {result.threshold['name']} first, then by the force error; threshold: "
         f"{result.threshold['source']}",
     ]
+    rk = best.get("released_k_max")
+    header.append("with the handle released: " + ("stable to the top of the range" if rk is None else
+                                                   f"k_max {rk:.5g} N/m"))
     ratios = [row["buzz_ratio"] for row in result.ranked if np.isfinite(row["score"])]
     if not any(np.isfinite(r) and r <= 1.0 for r in ratios):
         quietest = min((r for r in ratios if np.isfinite(r)), default=float("nan"))
@@ -123,6 +160,16 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
         )
     if robust:
         header.append(f"robust worst case: {best['worst_k_max']:.5g} N/m ({best['worst_case']})")
+        runs = best.get("hand_set_runs") or []
+        held = [r for r in runs if np.isfinite(r["buzz_ratio"]) and not r["hand"].startswith("released")]
+        if held:
+            loudest = max(held, key=lambda r: r["buzz_ratio"])
+            header.append(f"coupled at every hand of the set ({len(runs)}): all stable, unsaturated; buzz on the hand "
+                          f"at most {loudest['buzz_ratio']:.3g} x the detection threshold ({loudest['hand']}, "
+                          f"{loudest['buzz_band']:.0f} Hz)")
+    if device_options:
+        header.append("device: " + ("as configured, no change needed" if change is None else f"changed: {change.name}"))
+        header += [f"  tried: {line}" for line in design_lines]
     if path is not None:
         import tomli_w
 
@@ -142,6 +189,7 @@ def tune(target, config_file, delay, margin, robust, allow_damping, duration, ou
                     "threshold": result.threshold,
                     "config": result.config.to_dict(),
                     "file": None if path is None else str(path),
+                    "device_options": design_lines or None,
                 }
             )
         )

@@ -44,6 +44,9 @@ device.cogging_torque      0: cogging amplitude at the motor shaft, device.coggi
                            periods (14) per motor revolution
 device.joint_stiffness     0: a drive's stiffness between motor and joint (rigid),       0
                            with device.joint_damping in parallel (coupled mode)
+device.handle_mass         the paper device's grip beyond its F/T sensor, 0.02 kg      (none)
+                           (:data:`haptic_pin.hands.PAPER_HANDLE`): the sensor reads
+                           its inertia, with the hand's
 encoder.counts_per_rev     2000 (500-line quadrature) five-bar, 4096 (1024-line) wrist,  0 (exact)
                            per motor revolution; the joint sees counts x ratio
 encoder.velocity_cutoff    50 Hz first-order filter on the backward difference          (exact v, a
@@ -68,6 +71,7 @@ from pydantic import BeforeValidator, Field
 
 from .environment import VirtualEnvironment, VirtualSphere, VirtualWall
 from .exceptions import ConfigError
+from .hands import GRASPS, GRIPS
 from .passivity import PassivityConfig
 from .schema import (
     Boolean,
@@ -92,6 +96,7 @@ __all__ = [
     "HandConfig",
     "INERTIA",
     "MechanismConfig",
+    "RealtimeConfig",
     "SensorConfig",
     "SessionConfig",
     "SimulationConfig",
@@ -137,6 +142,30 @@ def _per_row(value):
 
 def _number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+# The built-in device's drive classes (urdf/fivebar_haptic.toml): rotor inertia [kg m^2] and the
+# per-joint defaults of a drive of that class -- Coulomb [N m] and viscous [N m s/rad] friction at
+# the motor shaft, encoder counts per motor revolution (see the module table for their sources).
+_DRIVE_CLASSES = (
+    (1.03e-6, {"coulomb_friction": 1.5e-3, "viscous_friction": 2e-6, "counts_per_rev": 2000.0}),  # 25 mm motor
+    (8.6e-8, {"coulomb_friction": 1e-4, "viscous_friction": 2e-7, "counts_per_rev": 4096.0}),  # 10 mm motor
+)
+
+
+def _default_by_drive(field: str, joints: tuple[str, ...], actuators) -> tuple[float, ...]:
+    """The default of a per-joint ``field`` sized from a mechanism: each independent joint gets the
+    value of the built-in device's drive class nearest its own drive (by rotor inertia, on a log
+    scale); without ``actuators`` (or a drive without a rotor inertia), the 25 mm motor's."""
+    values = []
+    for i in range(len(joints)):
+        inertia = getattr(actuators[i], "rotor_inertia", None) if actuators is not None else None
+        if inertia is None or not inertia > 0:
+            values.append(_DRIVE_CLASSES[0][1][field])
+            continue
+        _, chosen = min(_DRIVE_CLASSES, key=lambda c: abs(np.log(inertia / c[0])))
+        values.append(chosen[field])
+    return tuple(float(v) for v in values)
 
 
 PerJoint = Annotated[tuple[float, ...] | dict[str, float], BeforeValidator(_per_joint)]
@@ -221,6 +250,12 @@ class DeviceConfig:
     joint_damping: PerJoint = (0.0, 0.0, 0.0, 0.0, 0.0)
     """d: damping in parallel with ``joint_stiffness`` [N m s/rad, joint side] (the cable's or
     the gearbox's material damping; 0: none). Only where the joint's stiffness is > 0."""
+    handle_mass: PerRow | None = None
+    """The device's own mass beyond its F/T sensor per task row [kg on translations, kg m^2 on
+    rotations] (>= 0): the grip and the sensor's tool-side flange, whose inertia the sensor reads
+    with the hand's (:mod:`haptic_pin.hands`). None: the paper device's
+    :data:`~haptic_pin.hands.PAPER_HANDLE` (0.02 kg) on the paper's task, none on another (give
+    it: with the handle released the sensor then sees nothing, and the force loop is open)."""
 
 
 @record
@@ -255,18 +290,57 @@ class SensorConfig:
 
 @record
 class HandConfig:
-    """The user's hand in coupled mode: a mass-spring-damper pulling the tool along the recorded
-    motion (the intended motion). Translation: ~0.2 kg, 300 N/m, 4 N s/m, the order of grasp
-    impedances identified in the haptics literature (e.g. Hajian & Howe 1997; Kuchenbecker et
-    al. 2003). Tilts about Y' and Z': the same hand gripping the endoscope r = 5 cm from the
-    wrist centre (m r^2, k r^2, b r^2). Roll about X': the fingers rolling the endoscope."""
+    """The user's hand in coupled mode: a mass-spring-damper per task row pulling the tool along
+    the recorded motion (the intended motion), its mass moving with the grip (beyond the F/T
+    sensor, with the device's handle: ``device.handle_mass``). Either a named ``grip`` of a
+    ``grasp`` from the published data in ``haptic_pin/data/hands.toml`` (:mod:`haptic_pin.hands`,
+    every number with its source), or its own numbers. The default numbers are the former model's
+    (inside the published stylus spread) with the device's grip taken out of its mass: 0.2 kg
+    beyond the sensor was the whole of it, now the grip's 0.02 kg (``device.handle_mass``) and the
+    hand's 0.18 kg, so that every former result holds; 300 N/m, 4 N s/m; tilts about Y' and Z': the
+    same hand gripping the endoscope r = 5 cm from the wrist centre (m r^2, k r^2, b r^2); roll about
+    X': the fingers rolling the endoscope (the grip's 1e-6 kg m^2 of the former 1e-5 taken out)."""
 
-    mass: PerRow = (0.2, 0.2, 1e-5, 5e-4, 5e-4)
-    """[kg, kg, kg m^2 x 3] (>= 0)."""
-    stiffness: PerRow = (300.0, 300.0, 0.1, 0.75, 0.75)
-    """[N/m, N/m, N m/rad x 3] (>= 0)."""
-    damping: PerRow = (4.0, 4.0, 1e-3, 1e-2, 1e-2)
-    """[N s/m, N s/m, N m s/rad x 3] (>= 0)."""
+    grip: Literal[(*GRIPS, "released")] | None = None
+    """A named grip of ``grasp`` ("light", "nominal", "firm"), or "released" (no hand: only the
+    device's handle beyond the sensor); none: the numbers below. A grip and numbers together are
+    an error (giving one in an override clears the other)."""
+    grasp: Literal[GRASPS] = "stylus"
+    """Which published data the grips (and the robust hand set) come from: "stylus" (pen-hold
+    grasp: a stylus, the paper's endoscope) or "handle" (power grasp of a handle or ball grip)."""
+    mass: PerRow | None = (0.18, 0.18, 9e-6, 4.5e-4, 4.5e-4)
+    """[kg, kg, kg m^2 x 3] (>= 0); none with a grip."""
+    stiffness: PerRow | None = (300.0, 300.0, 0.1, 0.75, 0.75)
+    """[N/m, N/m, N m/rad x 3] (>= 0); none with a grip."""
+    damping: PerRow | None = (4.0, 4.0, 1e-3, 1e-2, 1e-2)
+    """[N s/m, N s/m, N m s/rad x 3] (>= 0); none with a grip."""
+
+    def __post_init__(self):
+        numbers = [name for name in _HAND_NUMBERS if getattr(self, name) is not None]
+        if self.grip is not None and numbers:
+            raise ConfigError(f"is {self.grip!r} and {', '.join(numbers)} given too: give a grip or its mass, "
+                              "stiffness and damping, not both", "grip")
+        if self.grip is None:
+            for name in _HAND_NUMBERS:
+                if getattr(self, name) is None:
+                    raise ConfigError("is needed (or a hand.grip)", name)
+
+
+_HAND_NUMBERS = ("mass", "stiffness", "damping")
+
+
+def _hand_overrides(current: dict, overrides: dict) -> dict:
+    """The current ``[hand]`` table ready for ``overrides``' one: a grip given clears the current
+    numbers, numbers given clear the current grip (both given: :class:`HandConfig` refuses them)."""
+    if not isinstance(overrides, dict):
+        return current
+    out = dict(current)
+    numbers = [name for name in _HAND_NUMBERS if overrides.get(name) is not None]
+    if overrides.get("grip") is not None and not numbers:
+        out.update(dict.fromkeys(_HAND_NUMBERS))
+    if numbers and "grip" not in overrides:
+        out["grip"] = None
+    return out
 
 
 @record
@@ -334,6 +408,30 @@ class MechanismConfig:
         return self.urdf is None and self.loops is None
 
 
+@record
+class RealtimeConfig:
+    """How ``haptic run`` runs the law in real time (:mod:`haptic_pin.realtime`) and when its
+    watchdog stops it; the other commands do not read it."""
+
+    device_timeout: number(gt=0, le=10.0) = 0.01
+    """[s] after a period's instant t_k without the device's sample of period k: the device is not
+    answering and the run stops (at most 10 s)."""
+    max_misses: integer(ge=0, le=10**9) = 10
+    """Deadlines missed in a row beyond which the run stops (0: the first miss stops it)."""
+    max_saturated: number(ge=0, le=3600.0) = 0.25
+    """[s] in a row of a command beyond the drives' torque limit beyond which the run stops."""
+    cpu: integer(ge=0, le=4095) | None = None
+    """The loop thread's CPU (None: the last one this process may run on; the simulated device's
+    process takes the one before)."""
+    priority: integer(ge=0, le=99) = 80
+    """The loop thread's SCHED_FIFO priority (1 to 99; 0: the normal scheduler); the simulated
+    device's process runs 10 below."""
+    lock_memory: Boolean = True
+    """Lock the process's memory (mlockall) while the loop runs: no page fault delays a period."""
+    start_delay: number(ge=0, le=10.0) = 0.1
+    """[s] from the start of the loop thread to period 0."""
+
+
 register_tags("urethra", "wall", "sphere")
 EnvironmentConfig = Annotated[VirtualEnvironment | VirtualWall | VirtualSphere, Field(discriminator="type")]
 """``[environment]``: the paper's tissue along the urethra path (``type = "urethra"``, the
@@ -375,6 +473,8 @@ class SimulationConfig:
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     passivity: PassivityConfig = dataclasses.field(default_factory=PassivityConfig)
     hand: HandConfig = dataclasses.field(default_factory=HandConfig)
+    realtime: RealtimeConfig = dataclasses.field(default_factory=RealtimeConfig)
+    """``haptic run``'s loop and watchdog (left out of :meth:`to_dict` at its defaults)."""
 
     def __post_init__(self):
         if self.steady_start is not None and self.duration is not None and self.steady_start > self.duration:
@@ -387,7 +487,10 @@ class SimulationConfig:
             ("hand.mass", self.hand.mass, True),
             ("hand.stiffness", self.hand.stiffness, True),
             ("hand.damping", self.hand.damping, True),
+            ("device.handle_mass", self.device.handle_mass, True),
         ):
+            if values is None:  # (a hand given by its grip; the device's default handle)
+                continue
             array = np.asarray(values, dtype=float)
             if array.shape != (self.axes,) or not np.all(np.isfinite(array)) or (nonnegative and np.any(array < 0)):
                 bound = " >= 0" if nonnegative else ""
@@ -411,7 +514,23 @@ class SimulationConfig:
                 f"sets axes = {task.n} and gives every per-row parameter (sensor, hand) {task.n} values",
                 "axes",
             )
-        return self
+        return self._with_hand_resolved(task)
+
+    def _with_hand_resolved(self, task) -> SimulationConfig:
+        """This config with a named grip replaced by its numbers on the task's rows and the
+        device's default handle by its value (:mod:`haptic_pin.hands`): what runs, and what a
+        result's ``parameters`` repeat exactly."""
+        from .hands import handle_mass, resolved_hand
+
+        hand, device = self.hand, self.device
+        if hand.grip is not None:
+            mass, stiffness, damping = (tuple(float(x) for x in a) for a in resolved_hand(hand, task))
+            hand = dataclasses.replace(hand, grip=None, mass=mass, stiffness=stiffness, damping=damping)
+        if device.handle_mass is None:
+            device = dataclasses.replace(device, handle_mass=tuple(float(x) for x in handle_mass(device, task)))
+        if hand is self.hand and device is self.device:
+            return self
+        return dataclasses.replace(self, hand=hand, device=device)
 
     @property
     def duration(self) -> float | None:
@@ -421,9 +540,16 @@ class SimulationConfig:
             return float(self.session.duration)
         return None if self.session.file is not None else 10.0
 
-    def for_joints(self, joints) -> SimulationConfig:
+    def for_joints(self, joints, actuators=None) -> SimulationConfig:
         """This config with the per-joint parameters (friction, encoder counts) as tuples in the
         order of ``joints`` (the mechanism's independent joints).
+
+        A parameter left at its default (the built-in device's five values) on a mechanism with
+        another number of independent joints is sized from that mechanism: each joint gets the
+        value of the built-in drive class nearest its own (``actuators``, one
+        :class:`~haptic_pin.sidecar.Actuator` per joint in the same order, by rotor inertia;
+        without them, the 25 mm five-bar motor's). Five values written out equal to the defaults
+        read the same way.
 
         Raises:
             ConfigError: a table by joint name that misses a joint or names another, or a list
@@ -431,8 +557,17 @@ class SimulationConfig:
         """
         joints = tuple(joints)
         dev, enc = self.device, self.encoder
-        values = {name: _by_joint(getattr(dev, name), joints, f"device.{name}") for name in _PER_JOINT_DEVICE}
-        counts = _by_joint(enc.counts_per_rev, joints, "encoder.counts_per_rev")
+        def resolved(section, field, key):
+            value = getattr(section, field)
+            default = {f.name: f.default for f in dataclasses.fields(section)}[field]
+            if len(joints) != len(default) and value == default:
+                if field not in _DRIVE_CLASSES[0][1]:  # (an effect off by default: off on every joint)
+                    return tuple(0.0 for _ in joints)
+                return _default_by_drive(field, joints, actuators)
+            return _by_joint(value, joints, key)
+
+        values = {name: resolved(dev, name, f"device.{name}") for name in _PER_JOINT_DEVICE}
+        counts = resolved(enc, "counts_per_rev", "encoder.counts_per_rev")
         return dataclasses.replace(
             self,
             device=dataclasses.replace(dev, **values),
@@ -463,13 +598,17 @@ class SimulationConfig:
     def to_dict(self) -> dict:
         """Nested plain dict (tuples as lists), the form :meth:`from_mapping` reads; the
         environment's ``type`` first in its table, the built-in device's empty ``[mechanism]``
-        left out (so configs of the built-in device read as before)."""
+        left out (so configs of the built-in device read as before), and so is ``[realtime]`` at
+        its defaults."""
         out = as_plain(self)
         environment = out["environment"]
         out["environment"] = {"type": environment.pop("type"), **environment}
         mechanism = out.pop("mechanism")
         if not self.mechanism.is_default or self.mechanism.backend != MechanismConfig.backend:
             out = {"mechanism": {k: v for k, v in mechanism.items() if v is not None}, **out}
+        realtime = out.pop("realtime")
+        if self.realtime != RealtimeConfig():
+            out["realtime"] = {k: v for k, v in realtime.items() if v is not None}
         return out
 
     @classmethod
@@ -489,10 +628,13 @@ class SimulationConfig:
             raise ConfigError(f"{source + ': ' if source else ''}config must be a table of parameters", None)
         current = self.to_dict()
         current["mechanism"] = as_plain(self.mechanism)
+        current["realtime"] = as_plain(self.realtime)
         environment = overrides.get("environment")
         if isinstance(environment, dict) and environment.get("type", current["environment"]["type"]) != \
                 current["environment"]["type"]:
             current["environment"] = {}
+        if "hand" in overrides:
+            current["hand"] = _hand_overrides(current["hand"], overrides["hand"])
         return validate(SimulationConfig, _merged(current, overrides), source)
 
 

@@ -151,6 +151,20 @@ class Mechanism:
         return cls.from_urdf(section.urdf, loops=section.loops, backend=section.backend)
 
     @classmethod
+    def from_example_robot_data(
+        cls, name: str, loops: str | Path | MechanismSpec | None = None, backend: str = "kernel"
+    ) -> Mechanism:
+        """Load one of example-robot-data's robots by name (``"double_pendulum"``; see
+        :func:`haptic_pin.robot_data.example_robot_urdf`), a plain tree unless ``loops`` is given.
+
+        Raises:
+            ModelError: no such robot (the closest names listed), or a file is unusable.
+        """
+        from .robot_data import example_robot_urdf
+
+        return cls.from_urdf(example_robot_urdf(name), loops=loops, backend=backend)
+
+    @classmethod
     def from_urdf(
         cls, urdf_path: str | Path | None, loops: str | Path | MechanismSpec | None = None, backend: str = "kernel"
     ) -> Mechanism:
@@ -448,14 +462,6 @@ class Mechanism:
         """True when q_ind is inside the URDF joint limits of the independent joints."""
         q_ind = self._q_ind(q_ind)
         return bool((q_ind >= self.lower_limits).all() and (q_ind <= self.upper_limits).all())
-
-    def view(self, q_ind=None, *, pose=None, environment="auto"):
-        """The mechanism in 3-D at a pose, its loops closed: shown inline in Jupyter, or
-        ``.write("file.html")`` (see :func:`haptic_pin.view.mechanism_view`: q_ind [rad] (n_ind,),
-        default home, or a task ``pose``)."""
-        from .view import mechanism_view
-
-        return mechanism_view(self, q_ind, pose=pose, environment=environment)
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q_ind) -> np.ndarray:

@@ -227,7 +227,8 @@ def test_stability_cli_on_the_delta_agrees_with_its_1dof_reduction_and_zwidth():
     """`haptic stability --loops delta --config delta_sim --zwidth --json`: k_max of the 3-row loop
     that runs against the 1-dof reduction along the wall's normal (a second derivation: the task
     inertia, the law and its filters in one dof), and the Z-width's b = 0 end against it."""
-    result, data = _cli("stability", "--loops", str(DELTA), "--config", str(SIM), "--zwidth", "--json")
+    result, data = _cli("stability", "--loops", str(DELTA), "--config", str(SIM), "--zwidth", "--json",
+                        "--configured-hand")
     assert result.exit_code == 0, result.output
     assert data["task"] == ["x", "y", "z"] and data["environment"] == "wall"
     k_max = data["loop_that_runs"]["k_max_sampled"]
@@ -263,8 +264,8 @@ def test_stiffness_map_over_the_delta_wall_against_the_1dof_reduction():
     from haptic_pin.stability.predictive import stiffness_map
     from haptic_pin.stability.reduced import reduced_loop
 
-    result, data = _cli("stability", "--loops", str(DELTA), "--config", str(SIM), "--workspace", "--grid", "2",
-                        "--json")
+    result, data = _cli("stability", "--loops", str(DELTA), "--config", str(SIM), "--configured-hand", "--workspace",
+                        "--grid", "2", "--json")
     assert result.exit_code == 0, result.output
     ws = data["workspace"]
     assert ws["coordinates"] == ["x", "y"] and ws["minimum"] == min(min(row) for row in ws["k_max"])
@@ -275,6 +276,18 @@ def test_stiffness_map_over_the_delta_wall_against_the_1dof_reduction():
             assert ws["k_max"][i][j] == pytest.approx(reduced, rel=0.05)
     with pytest.raises(ConfigError, match="not a sphere"):
         stiffness_map(config.replace({"environment": {"type": "sphere"}}), mech, 2, 2)
+
+
+def test_pressing_session_ramps_the_hand_into_the_wall_from_its_surface():
+    from haptic_pin.config import load_config
+    from haptic_pin.stability.predictive import pressing_session
+
+    mech = Mechanism.from_urdf(None, loops=DELTA)
+    session = pressing_session(load_config(SIM), [0.01, -0.02, 0.119], 0.003, 1.0, 0.5, task=mech.task)
+    np.testing.assert_allclose(session.pose[0], [0.01, -0.02, 0.12], atol=1e-15)  # at the floor z = 0.12 m
+    np.testing.assert_allclose(session.pose[500:], np.tile([0.01, -0.02, 0.117], (501, 1)), atol=1e-15)
+    step = np.abs(np.diff(session.pose[:, 2])).max()  # [m per period]: the minimum-jerk peak speed 1.875 d / t_ramp
+    assert np.all(np.diff(session.pose[:, 2]) <= 0) and step == pytest.approx(1.875 * 0.003 / 0.5 * 1e-3, rel=1e-3)
 
 
 def test_still_session_moves_the_hand_along_the_walls_normal():
@@ -318,25 +331,29 @@ def test_passivity_layer_on_the_delta_task_sizes_its_rows_by_the_task():
 
 @pytest.mark.slow
 def test_passivity_layer_damps_the_delta_on_a_wall_beyond_its_k_max():
-    """3000 N/m on the delta with the default law is beyond k_max (predicted |z| > 1): the still
-    hand pressed 2 mm into the wall sustains an oscillation; the port layer on x, y, z stops it."""
+    """3000 N/m on the delta with the default law is beyond k_max (predicted |z| > 1): the hand
+    pressing slowly 3 mm into the wall (a ramp over 0.5 s, then still) makes an oscillation that
+    grows into a limit cycle; the port layer on x, y, z holds it at a few % of that. (Coulomb
+    friction off: it holds the slowly pressed hand's small oscillation -- the small-signal
+    prediction is a lower bound with it --, and the hand put into the wall at once, as this test
+    did before, made the tool bounce off: a transient, not the loop's growth.)"""
     from haptic_pin.config import load_config
     from haptic_pin.simulation import simulate
-    from haptic_pin.stability.predictive import predict, still_session
+    from haptic_pin.stability.predictive import predict, pressing_session
 
     mech = Mechanism.from_urdf(None, loops=DELTA)
-    config = load_config(SIM).replace({"control": "closed"})
+    config = load_config(SIM).replace({"control": "closed", "device": {"coulomb_friction": [0.0] * 3}})
     p = predict(config, mech, refine=False)
     assert not p.stable
-    session = still_session(config, p.operating_point.pose, -0.002, 2.0, task=mech.task)
+    session = pressing_session(config, p.operating_point.pose, 0.003, 2.5, 0.5, task=mech.task)
     speeds = {}
     for mode in ("off", "port"):
         loop = simulate(config.replace({"passivity": {"mode": mode}}), mech, session).loops["closed_loop"]
         assert loop.diverged_at is None
         speed = np.abs(np.diff(loop.q, axis=0)).max(axis=1)  # [rad per period]
-        speeds[mode] = (speed[:500].max(), speed[-500:].max())
-    assert speeds["off"][1] > 0.2 * speeds["off"][0]  # sustained
-    assert speeds["port"][1] < 0.05 * speeds["port"][0]  # decays
+        speeds[mode] = (speed[500:1000].max(), speed[-500:].max())  # (after the ramp, and the last 0.5 s)
+    assert speeds["off"][1] > 0.5 * speeds["off"][0] > 1e-4  # sustained: a limit cycle [rad per period]
+    assert speeds["port"][1] < 0.05 * speeds["off"][1]  # held
 
 
 @pytest.mark.slow
@@ -404,15 +421,17 @@ def test_tune_cli_on_the_delta_without_a_config_is_a_one_line_error():
 
 @pytest.mark.slow
 def test_tune_cli_on_the_delta_writes_a_law_that_renders_the_falcon_preset(tmp_path):
-    """`haptic tune --loops delta --config delta_sim --target 3000 --json --out`: the written
-    config's margin re-derived by a fresh analysis (the equilibrium refined), its header naming
-    the mechanism, and the ranking's force errors on the delta's rows fx, fy, fz."""
+    """`haptic tune --loops delta --config delta_sim --target 3000 --allow-damping --json --out`:
+    the written config's margin re-derived by a fresh analysis (the equilibrium refined), its header
+    naming the mechanism, and the ranking's force errors on the delta's rows fx, fy, fz. (Virtual
+    damping allowed: with the handle released only it holds the contact; without it the tune
+    refuses every law, test_tuning's bone case.)"""
     from haptic_pin.config import load_config
     from haptic_pin.stability.predictive import predict
 
     out = tmp_path / "wall.toml"
     result, data = _cli("tune", "--loops", str(DELTA), "--config", str(SIM), "--target", "3000",
-                        "--duration", "0.5", "--out", str(out), "--json")
+                        "--allow-damping", "--duration", "0.5", "--out", str(out), "--json")
     assert result.exit_code == 0, result.output
     assert f"--loops {DELTA}" in out.read_text().splitlines()[0]
     assert set(data["candidate"]["errors"]["coupled"]) >= {"fx_rms", "fy_rms", "fz_rms"}
@@ -423,7 +442,7 @@ def test_tune_cli_on_the_delta_writes_a_law_that_renders_the_falcon_preset(tmp_p
 
 
 def test_a_stiffness_above_the_analysed_range_warns_with_the_mode_that_grows():
-    """The tuned wall law at 1.9e5 N/m: stable over the analysed 0-20000 N/m, unstable at the
+    """The former tuned wall law at 1.9e5 N/m: stable over the analysed 0-20000 N/m, unstable at the
     configured k. The warning (it was a TypeError) names the range and the mode at the configured
     k; a second analysis whose range reaches that k finds the boundary between the two and the
     same spectral radius there."""
@@ -431,8 +450,9 @@ def test_a_stiffness_above_the_analysed_range_warns_with_the_mode_that_grows():
     from haptic_pin.stability.predictive import predict, stability_warning
 
     mech = Mechanism.from_urdf(None, loops=DELTA)
-    config = load_config(ROOT / "examples" / "delta" / "delta_wall_3000.toml").replace(
-        {"environment": {"stiffness": 1.9e5}})
+    config = load_config(SIM).replace(  # (the former tuned wall law: no inertia feed-forward, K_p 1.5, K_i 15)
+        {"control": "closed", "controller": {"kp": 1.5, "ki": 15.0, "inertia": "none"},
+         "environment": {"stiffness": 1.9e5}})
     p = predict(config, mech, refine=False)
     assert not p.stable and p.k_max_sampled is None  # stable over the range, unstable above it
     warning = stability_warning(config, mech)

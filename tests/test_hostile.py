@@ -158,6 +158,7 @@ def test_sweep_force_over_a_users_results_folder(tmp_path, sweep_folder):
     assert (out / "results" / "lab-data.csv").read_text() == "a,b\n1,2\n" and (out / "sweep.json").exists()
 
 
+@pytest.mark.slow
 def test_resume_refuses_a_tampered_manifest_and_keeps_the_plan(tmp_path, sweep_folder):
     out = copy_of(sweep_folder, tmp_path)
     data = json.loads((out / MANIFEST).read_text())
@@ -260,6 +261,11 @@ SAMPLE = [
     "stability --sample-time 1e-300",
     "billion laughs",
     "an external entity",
+    "run --rate 20 kHz",
+    "run: [realtime] priority = 1000",
+    "run: a log whose summary is /etc/passwd",
+    "run: a log's torque limits a string",
+    "run: a log's velocities of the wrong length",
 ]
 
 

@@ -1,7 +1,8 @@
-"""`haptic tune` and haptic_pin.tuning: the tuned law's margin re-derived by an independent
-analysis run and confirmed by the nonlinear coupled simulation at bone stiffness; bad targets."""
+"""`haptic tune` and haptic_pin.tuning: the released handle's check (a law it makes unstable is
+never proposed), the buzz limit's refusal rule, bad targets;
+a law a released handle holds, over the hand set (slow)."""
 
-import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,23 +12,38 @@ from haptic_pin.cli.main import main
 from haptic_pin.simulation import load_config, simulate
 from haptic_pin.stability.predictive import predict
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 @pytest.mark.slow
-def test_tune_for_bone_writes_a_config_that_renders_it(tmp_path):
+def test_tune_for_bone_refuses_what_the_released_handle_makes_unstable(tmp_path):
+    """`haptic tune --target 2483` on the default device at 1 kHz: laws stable at 1.25 x 2483 N/m
+    with the configured hand exist (docs/bone.toml's), but none with the handle released (its
+    contact, with only the handle's inertia beyond the sensor, needs damping): one line naming it,
+    no TOML. The released handle's k_max of docs/bone.toml's law, re-derived: unstable."""
     out = tmp_path / "bone.toml"
-    result = CliRunner().invoke(main, ["tune", "--target", "2483", "--duration", "1.5", "--out", str(out), "--json"])
-    assert result.exit_code == 0, result.output
-    data = json.loads(result.output)
-    assert data["file"] == str(out) and out.read_text().startswith("# haptic tune --target 2483")
-    config = load_config(out)
-    assert config.mode == "coupled" and config.environment.stiffness[:2] == (2483.0, 2483.0)
-    # the margin, re-derived (with the equilibrium refined) and 1.25 x 2483 = 3104 N/m
-    prediction = predict(config)
-    assert prediction.stable and (prediction.k_max_sampled is None or prediction.k_max_sampled >= 3104.0)
-    # the nonlinear check: the default session, every imperfection on, bone-stiff, no limit cycle
-    run = simulate(config.replace({"session": {"duration": 2.0}})).loops["closed_loop"]
-    assert run.diverged_at is None and not run.saturated.any()
-    assert np.sqrt(np.mean(run.error[:, :2] ** 2)) < 0.2
+    result = CliRunner().invoke(main, ["tune", "--target", "2483", "--duration", "1.0", "--out", str(out)])
+    assert result.exit_code == 1, result.output
+    message = result.output.strip().splitlines()[-1]
+    assert message.startswith("Error: no law reaches 1.25 x 2483 N/m with the handle released")
+    assert "--allow-damping" in message and "--device-options" in message and not out.exists()
+    bone = load_config(ROOT / "docs" / "bone.toml")
+    assert predict(bone).stable  # with the configured hand
+    released = predict(bone.replace({"hand": {"grip": "released"}}))
+    assert released.k_max_sampled == 0.0 and not released.stable
+
+
+def test_a_buzz_limit_refuses_a_law_whose_coupled_run_buzzes_above_it():
+    """With ``buzz_limit`` the buzz is a condition: a ratio above it, or unknown, refuses the law
+    and says why; at the limit, or with no limit, nothing is refused."""
+    from haptic_pin.tuning import _buzz_refusal
+
+    loud = {"buzz_ratio": 165.0, "buzz_axis": "fy", "buzz_band": 329.0}
+    assert _buzz_refusal(loud, None) is None
+    why = _buzz_refusal(loud, 1.0)
+    assert why.startswith("buzz on the hand 165 x the detection threshold on fy (329 Hz)") and "above 1" in why
+    assert _buzz_refusal({**loud, "buzz_ratio": 1.0}, 1.0) is None
+    assert _buzz_refusal({**loud, "buzz_ratio": float("nan")}, 1.0) == "buzz on the hand unknown"
 
 
 @pytest.mark.slow
@@ -41,6 +57,26 @@ def test_bad_and_unreachable_targets_are_one_line_errors(tmp_path):
     message = result.output.strip().splitlines()[-1]
     assert message.startswith("Error: no law reaches") and "best k_max found" in message and "made ideal" in message
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_slow_integral_and_virtual_damping_hold_bone_at_every_hand_of_the_set_at_1_khz():
+    """docs/bone.toml's law with K_i = 2 1/s and b = 5 N s/m (what a released handle needs,
+    docs/guide/hand.md): the linearised loop stable at 1.25 x 2483 N/m at every hand of the set,
+    the released handle included, and its coupled bone run at the configured hand, every
+    imperfection on, stable and unsaturated. (Whether it is felt is the design search's question:
+    docs/bone_every_hand.toml and the test below.)"""
+    from haptic_pin import Mechanism
+    from haptic_pin.stability.handset import hand_set_stability
+
+    mech = Mechanism.default()
+    config = load_config(ROOT / "docs" / "bone.toml").replace(
+        {"controller": {"ki": 2.0}, "environment": {"damping": [5.0, 5.0, 2e-3, 1.2e-2, 5e-4]},
+         "session": {"duration": 2.0}})
+    margins = hand_set_stability(config, mech)
+    assert margins.k_max_worst is None or margins.k_max_worst >= 1.25 * 2483.0, margins.worst
+    loop = simulate(config, mech).loops["closed_loop"]
+    assert loop.diverged_at is None and loop.saturated.mean() <= 0.01
 
 
 def test_a_candidate_that_buzzes_above_the_threshold_ranks_below_a_quiet_one_with_a_larger_error():
@@ -82,3 +118,61 @@ def test_tune_cli_states_the_threshold_and_its_source(monkeypatch, tmp_path):
     assert "below the pen-hold detection threshold of Israr, Choi & Tan 2006 first" in result.output
     assert "IEEE/RSJ IROS" in result.output and "no simulated candidate stays below the threshold" in result.output
     assert "165 x the detection threshold" in out.read_text()  # in the TOML's header too
+
+
+def test_design_tries_the_device_changes_in_order_and_stops_at_the_first_that_renders(monkeypatch):
+    """interface_design.design with the tune replaced: the device as configured first, then each
+    single change cheapest first, then the pairs; it stops at the first that renders (here: 2 kHz
+    with 16 x the counts, the first pair), passes the buzz limit on, and keeps why each other failed."""
+    import haptic_pin.tuning as tuning
+    from haptic_pin import Mechanism
+    from haptic_pin.config import SimulationConfig
+    from haptic_pin.interface_design import design
+
+    mech = Mechanism.default()
+    config = SimulationConfig(mode="coupled", control="closed")
+    counts = np.asarray(config.for_joints(mech.independent_joints).encoder.counts_per_rev)
+    seen = []
+
+    def fake_tune(cfg, target, *args, buzz_limit=None, **kwargs):
+        fine = np.allclose(cfg.for_joints(mech.independent_joints).encoder.counts_per_rev, 16 * counts)
+        seen.append((cfg.rate, fine, buzz_limit))
+        if cfg.rate == 2000.0 and fine:
+            return "the law"
+        raise tuning.TuningError(f"buzz at {cfg.rate:g} Hz")
+
+    monkeypatch.setattr(tuning, "tune", fake_tune)
+    found = design(config, 2483.0, mech)
+    assert found.found.option.name == "control rate 2 kHz and encoders with 16 x the counts"
+    assert found.found.result == "the law" and all(limit == 1.0 for *_, limit in seen)
+    names = [o.name for o in found.outcomes]
+    assert names[:7] == ["F/T sensor bandwidth 450 Hz (from 300)", "encoders with 4 x the counts", "control rate 2 kHz",
+                         "encoders with 16 x the counts", "control rate 4 kHz",
+                         "a physical damper of 2 N s/m at the tool (joint viscous damping)",
+                         "a physical damper of 5 N s/m at the tool (joint viscous damping)"]
+    assert len(names) == 8 and found.baseline.error == "buzz at 1000 Hz" and not found.baseline.renders
+
+
+@pytest.mark.slow
+def test_the_bone_design_for_every_hand_holds_at_every_hand_and_is_not_felt():
+    """docs/bone_every_hand.toml, what `haptic tune --target 2483 --device-options` wrote (the
+    paper's device with encoders of 4 x the counts; docs/guide/hand.md), checked apart from the
+    search that chose it: the linearised loop at 1.25 x 2483 N/m for every hand of the set, the
+    released handle included; and the nonlinear coupled bone run (every imperfection on) at the
+    configured hand and at the two hands whose buzz came closest to the threshold in the search's
+    runs (the light grip, the light and lightly damped corner): stable, unsaturated, not felt."""
+    from haptic_pin import Mechanism
+    from haptic_pin.hands import hand_set
+    from haptic_pin.stability.handset import hand_set_stability
+
+    mech = Mechanism.default()
+    # the search's own coupled runs: 3 s sessions (tune's duration); the buzz is read over t >= 1 s
+    config = load_config(ROOT / "docs" / "bone_every_hand.toml").replace({"session": {"duration": 3.0}})
+    margins = hand_set_stability(config, mech)
+    assert margins.k_max_worst is None or margins.k_max_worst >= 1.25 * 2483.0, margins.worst
+    assert all(c.error is None for c in margins.cases)
+    cases = {c.name: c for c in hand_set(config, mech.task)}
+    for name in ("configured hand", "light stylus grip", "stylus spread: mass low, damping low, stiffness high"):
+        loop = simulate(cases[name].apply(config), mech).loops["closed_loop"]
+        assert loop.diverged_at is None and loop.saturated.mean() <= 0.01, name
+        assert loop.rendering["buzz_ratio"] < 1.0, (name, loop.rendering["buzz_ratio"])

@@ -45,17 +45,19 @@ from ..config import SimulationConfig, laws_of
 from ..control import LAWS, OpenLoopController, make_law
 from ..exceptions import ConfigError, HapticError, HapticWarning, LoopClosureError
 from ..mechanism import Mechanism
+from ..observer import law_observer
 from ..passivity import PassivityLayer
-from ..session import JointTrajectory, Session, generate_session, load_session_csv
+from ..session import JointTrajectory, Session
 from ..taskspace import PAPER_TASK
-from .checks import check_memory, warn_run
-from .coupled import CoupledLoop, Hand, HandReference
+from .checks import warn_run
+from .coupled import CoupledLoop, HandReference, coupled_hand
 from .device import Drives, ForceSensor, JointEstimator, instruments
 from .kernel_loop import compiled_loop, estimates_along, replay_force_loop
 from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
 from .rendering import rendering_metrics
+from .sessions import make_session
 
-__all__ = ["LoopResult", "SimulationResult", "simulate"]
+__all__ = ["CoupledSetup", "LoopResult", "SimulationResult", "coupled_setup", "simulate"]
 
 
 @dataclass(frozen=True)
@@ -350,7 +352,7 @@ def simulate(
     started = _time.perf_counter()
     mech = Mechanism.from_config(config) if mech is None else mech
     session = make_session(config, mech.task) if session is None else session
-    config = config.for_joints(mech.independent_joints)  # per-joint tables by name, checked
+    config = config.for_joints(mech.independent_joints, mech.actuators)  # per-joint tables by name, checked
     config = config.for_task(mech.task)  # per-task-row parameters and the environment, checked
     if session.pose.shape[1] != mech.task.n:
         raise ConfigError(
@@ -370,7 +372,7 @@ def simulate(
     ctrl_model = controller_mech or mech
     if config.mode == "replay":
         plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
-        law = OpenLoopController(ctrl_model.clone(), env, config.controller, observer=_observer(config, mech))
+        law = OpenLoopController(ctrl_model.clone(), env, config.controller, observer=law_observer(config, mech))
         estimates = _Estimates(law, config, plant, traj, progress)
         if torque_compensation is not None:  # (tau + f(v_e)) / gain, on the precomputed terms
             estimates.tau_model = torque_compensation(estimates.tau_model, estimates.v)
@@ -393,7 +395,7 @@ def simulate(
             mech.task.full_scale,
             passivity,
             torque_compensation,
-            _observer(config, mech),
+            law_observer(config, mech),
         )
         rng = np.random.default_rng(seeds[law])
         if config.mode == "replay":
@@ -405,8 +407,10 @@ def simulate(
         loops[name] = dataclasses.replace(loop, metrics=metrics, joints=tuple(mech.independent_joints))
         wall[name] = _time.perf_counter() - t0
         # (after the law's wall time: the spectra are the metrics' cost, not the law's)
+        coupled = config.mode == "coupled"  # (a replay's handle follows the imposed motion: no buzz to read)
         rendering = rendering_metrics(traj.time, loop.error, loop.f_user, loop.saturated, config.steady_start,
-                                      mech.task)
+                                      mech.task, position=_handle_position(true_mech, traj, loop) if coupled else None,
+                                      hand=coupled_hand(config, mech.task) if coupled else None)
         loops[name] = dataclasses.replace(loops[name], rendering=rendering)
     return SimulationResult(config, session, traj, loops, wall, mech.task, tuple(mech.independent_joints))
 
@@ -446,52 +450,9 @@ def _damper_cutoff(config: SimulationConfig, mech) -> float:
     return config.passivity.velocity_cutoff if cutoff is None else cutoff
 
 
-def _observer(config: SimulationConfig, mech):
-    """The law's acceleration observer when its inertia compensation asks for one, else None."""
-    if config.controller.inertia != "observer":
-        return None
-    from ..observer import KalmanAcceleration
-
-    return KalmanAcceleration.from_config(config, mech)
-
-
 def result_name(law: str) -> str:
     """The name a law's results go by: "open_loop", "closed_loop" for the paper's two laws."""
     return {"open": "open_loop", "closed": "closed_loop"}.get(law, law)
-
-
-def make_session(config: SimulationConfig, task=None) -> Session:
-    """The session a config asks for: its CSV file (whole, or cut to a given ``duration`` with a
-    :class:`~haptic_pin.exceptions.HapticWarning`) or a generated one (the environment's: the
-    insertion along the urethra path, a probe of a wall or sphere).
-
-    Args:
-        task: the device's task space (default: the paper's).
-
-    Raises:
-        SessionError: the file is unreadable or malformed.
-        ConfigError: the run would not fit in memory (:func:`~.checks.check_memory`).
-    """
-    sc = config.session
-    if sc.file is not None:
-        session = load_session_csv(sc.file, None if task is None or task.is_paper else task)
-        check_memory(min(session.duration, config.duration or np.inf), config.rate)
-        if sc.duration is not None and session.duration > sc.duration:
-            warnings.warn(
-                f"the session file {sc.file} lasts {session.duration:g} s; only its first {sc.duration:g} s are run "
-                "(session.duration)",
-                HapticWarning,
-                stacklevel=2,
-            )
-            keep = session.time <= sc.duration + 1e-12
-            session = Session(session.time[keep], session.pose[keep], session.source)
-        return session
-    check_memory(config.duration, config.rate)
-    if config.environment.type != "urethra":
-        return config.environment.generate_session(config.duration, config.rate, config.seed, sc, task or PAPER_TASK)
-    return generate_session(
-        config.duration, config.rate, config.seed, config.environment.path, wander=sc.wander, roll=sc.roll, tilt=sc.tilt
-    )
 
 
 def _any_value(values) -> bool:
@@ -565,16 +526,77 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
                       passivity=record.arrays())
 
 
-def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
+def _coupled_loop(controller, config, true_mech, rng, start) -> CoupledLoop:
+    """The coupled loop of one law, its device at ``start`` = (q, v, a) [rad, rad/s, rad/s^2]."""
     period, drives, estimator, sensor = _instruments(controller, config, rng)
-    hand = Hand.from_config(config.hand, controller.mech.task)
+    hand = coupled_hand(config, controller.mech.task)  # the device's handle and the hand, beyond the sensor
     loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, config.substeps)
+    loop.start(*start)
+    return loop
+
+
+@dataclass(frozen=True)
+class CoupledSetup:
+    """A coupled run of one law as :func:`simulate` prepares it (:func:`coupled_setup`)."""
+
+    config: SimulationConfig
+    """The config checked against the mechanism (per-joint tables as tuples)."""
+    session: Session | None
+    trajectory: JointTrajectory | None
+    reference: tuple | None
+    """The hand's reference: translation coordinates [m] (N, n_t), orientation (N, 3, 3), task
+    velocity (N, n_task)."""
+    loop: CoupledLoop
+    """The loop, its device at the session's start, its sensor's noise stream the law's."""
+    environment: object
+    """The law's virtual environment (on the device's task)."""
+
+
+def coupled_setup(config: SimulationConfig, mech: Mechanism, law: str, session: Session | None = None,
+                  device: bool = True) -> CoupledSetup:
+    """The coupled loop of ``law`` ("open", "closed") built and started exactly as
+    :func:`simulate` builds it for a coupled run of that law alone (``config.control`` = law): the
+    same session, models, warm starts and sensor-noise stream, so that a loop stepped by other
+    means (``haptic run``'s simulated device) repeats ``simulate``'s numbers. The law's options
+    (passivity layer, observer) are :func:`simulate`'s too.
+
+    Args:
+        device: False builds the loop for its law alone (``haptic run``'s law side): no session
+            (``session``, ``trajectory`` and ``reference`` None), the device at its home pose.
+
+    Raises:
+        ConfigError: as :func:`simulate`.
+    """
+    config = config.replace({"mode": "coupled", "control": law})
+    if device:
+        session = session or make_session(config, mech.task)
+    config = config.for_joints(mech.independent_joints).for_task(mech.task)
+    traj = reference = None
+    if device and abs(session.rate - config.rate) > 1e-9 * config.rate:
+        session = session.resampled(config.rate)
+    true_mech = mech.with_mass_scale(config.device.mass_scale)
+    if device:
+        traj = session.joint_trajectory(mech.clone())
+    env = config.environment.for_task(mech.task)
+    if device:
+        reference = _reference(true_mech.clone(), traj)
+    seeds = dict(zip(LAWS, np.random.SeedSequence(config.seed).spawn(len(LAWS))))
+    passivity = _passivity_layer(config, mech) if config.passivity.mode != "off" else None
+    controller = make_law(law, mech.clone(), env, config.controller, mech.task.full_scale, passivity, None,
+                          law_observer(config, mech))
+    zero = np.zeros(mech.n_ind)
+    start = (traj.q[0], traj.v[0], traj.a[0]) if device else (mech.home, zero, zero)
+    loop = _coupled_loop(controller, config, true_mech, np.random.default_rng(seeds[law]), start)
+    return CoupledSetup(config, session if device else None, traj, reference, loop, env)
+
+
+def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
+    loop = _coupled_loop(controller, config, true_mech, rng, (traj.q[0], traj.v[0], traj.a[0]))
     n, n_ind, n_task = len(traj.time), controller.mech.n_ind, controller.mech.task.n
     f_user, f_sensor, f_des = (np.full((n, n_task), np.nan) for _ in range(3))
     tau_out, q_out = np.full((n, n_ind), np.nan), np.full((n, n_ind), np.nan)
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
-    loop.start(traj.q[0], traj.v[0], traj.a[0])
     compiled = compiled_loop(loop, config.environment)  # (None: a law or option only the Python loop covers)
     if compiled is not None:
         out = compiled.run(ref_p, ref_r, ref_v, progress=progress)
@@ -632,6 +654,23 @@ class _PassivityRecord:
         if self.arrays_ is None:
             return None
         return {**self.arrays_, "axes": self.axes}
+
+
+def _handle_position(mech: Mechanism, traj: JointTrajectory, loop: LoopResult) -> np.ndarray:
+    """The handle's motion in a coupled run: the tool point's translation coordinates [m]
+    (N, n_t), forward kinematics of the run's joint log (NaN from a divergence on, or all of it
+    when the loops cannot close along the log)."""
+    finite = np.all(np.isfinite(loop.q), axis=1)
+    out = np.full((len(loop.q), len(mech.task.translation)), np.nan)
+    if finite.any():
+        guess = None if traj.configuration is None else traj.configuration[finite]
+        log = JointTrajectory(traj.time[finite], loop.q[finite], np.zeros_like(loop.q[finite]),
+                              np.zeros_like(loop.q[finite]), guess)
+        try:
+            out[finite] = _reference(mech, log)[0]
+        except LoopClosureError:
+            pass  # (a run that left the workspace: no motion to read)
+    return out
 
 
 def _reference(mech: Mechanism, traj: JointTrajectory):
