@@ -276,7 +276,7 @@ class CompiledLoop:
         if plant_only:  # (the kernel's law and environment unused: an open loop of a wall of zero stiffness)
             zeros = np.zeros(m)
             law, law_flags = {"kp": zeros, "ki": zeros, "kd": zeros, "integral_limit": zeros}, [False, False, False]
-            env_scalars = {"environment": 1, "env_k": 0.0, "env_b": 0.0}
+            env_scalars = {"environment": 1, "env_k": 0.0, "env_b": 0.0, "env_bilateral": 0.0}
             env_arrays = {"env_to_world": np.zeros((3, m)), "env_to_task": np.zeros((m, 3)), "env_point": np.zeros(3),
                           "env_normal": np.array([0.0, 0.0, 1.0])}
         else:
