@@ -399,3 +399,58 @@ def test_port_work_is_the_devices_energy_balance():
         errors.append(abs(port + drive - change))
         assert errors[-1] < 1e-6 * abs(port)
     assert np.log2(errors[0] / errors[1]) > 3.8
+
+
+def test_port_work_with_friction_is_the_hands_energy_balance():
+    """The true port work is what the hand gives up. The hand a mass and a spring (no damper; its
+    rotational stiffness isotropic, so K log3 is a potential's gradient: E_h = T_h + V_h) pulling
+    the tool towards a still point 1 cm off, a held drive torque, the drives' friction on every
+    joint (the default device's) as they slide: the port work W plus the change of E_h is 0 in
+    continuous time. The friction step's position share moves the tool by J (dt / 2) dv against
+    the hand's pull, and the port work integrates that displacement, so the balance holds at the
+    split's first order (measured: 3.1e-5 of W at 0.5 ms, halving with the step; without the
+    share's term it was off by 1 % of W, 7.5e-5 J at 1 ms). With the plain Lie split
+    (friction_position_share 0: the friction moves no position) it holds to RK4's order (the
+    error / 39 from 1 to 0.5 ms, measured)."""
+    from haptic_pin.config import DeviceConfig
+
+    mech = Mechanism.default()
+    hand = Hand(np.array([0.2, 0.2, 1e-5, 5e-4, 5e-4]), np.array([300.0, 300.0, 0.5, 0.5, 0.5]), np.zeros(5))
+    q0 = mech.inverse_kinematics([0.01, 0.17, 0.3, 0.1, -0.1])
+    position, rotation = mech.tool_pose(mech.inverse_kinematics([0.0, 0.16, 0.0, 0.0, 0.0]))
+    reference = HandReference.still(position[:2] + np.array([0.01, -0.005]), rotation)  # the hand pulls
+    tau = np.array([0.02, -0.015, 1e-3, -2e-3, 1e-3])
+    device = DeviceConfig()
+    config = SimulationConfig.ideal(mode="coupled").replace({"device": {
+        "coulomb_friction": list(device.coulomb_friction), "viscous_friction": list(device.viscous_friction)}})
+
+    def hand_energy(q, v):
+        st = mech.chain.state(q, v)
+        v_task = st.jacobian @ v
+        x_err = np.concatenate((reference.position - st.position_tool_in_world[:2],
+                                pin.log3(st.rotation_tool_to_world.T @ reference.rotation)))
+        return 0.5 * v_task @ (hand.mass * v_task) + 0.5 * x_err @ (hand.stiffness * x_err)
+
+    def imbalance(period, share):
+        """(W + Delta E_h, W) [J] over 0.2 s at the physics step ``period`` [s]."""
+        drives = Drives(mech.actuators, config.device)
+        loop = CoupledLoop(OpenLoopController(mech.clone(), config.environment), mech, drives,
+                           JointEstimator(config.encoder, drives.ratio, period),
+                           ForceSensor(config.sensor, period, np.random.default_rng(0)), hand, period, 1)
+        loop.friction_position_share = share
+        loop.measure_port_work = True
+        loop.start(q0, np.array([0.3, -0.2, 0.5, 0.2, 1.0]), np.zeros(5))
+        e0, work, slid = hand_energy(loop.q, loop.v), 0.0, 0.0
+        for _ in range(int(round(0.2 / period))):
+            loop.physics(tau, reference)
+            work += loop.port_work.sum()
+            slid = max(slid, float(np.min(np.abs(loop.v) / drives.friction_velocity)))
+        assert slid > 10.0  # (every joint slid, its friction at the Coulomb level, at some time)
+        return work + hand_energy(loop.q, loop.v) - e0, work
+
+    shared = [imbalance(period, 0.5) for period in (5e-4, 2.5e-4)]
+    for error, work in shared:
+        assert abs(error) < 1e-4 * abs(work)
+    assert 1.7 < shared[0][0] / shared[1][0] < 2.3  # first order, as the split
+    lie = [imbalance(period, 0.0)[0] for period in (1e-3, 5e-4)]
+    assert abs(lie[0]) / abs(lie[1]) > 12.0

@@ -301,6 +301,9 @@ def test_options_the_kernel_does_not_cover_run_the_python_loop(monkeypatch):
     loop = setup.loop()
     loop.controller.torque_compensation = lambda tau, v: tau
     assert "torque compensation" in unsupported(loop, env)
+    loop = setup.loop()
+    loop.friction_position_share = 0.0  # (the plain Lie split: the kernel has the share 1/2 only)
+    assert "friction position share" in unsupported(loop, env)
     assert "environment" in unsupported(setup.loop(), dataclasses.replace(env, damping=(0.0,) * 5))
     delta = _Setup(load_config(DELTA_SIM).replace({"session": {"duration": 0.1}, "control": "closed"}),
                    mech=Mechanism.from_urdf(None, loops=DELTA))

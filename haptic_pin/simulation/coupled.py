@@ -155,6 +155,15 @@ class CoupledLoop:
         period: control period T [s]. substeps: physics steps per period.
     """
 
+    friction_position_share = 0.5
+    """theta: the share of the friction's velocity change dv that the position takes in the
+    friction step of :meth:`physics`, q += theta dt dv [-]. 1/2 (the friction's impulse spread
+    over the step, as a torque held over it would be): a joint that friction holds stays where it
+    is, and the port work integrates the same displacement. 0: the plain Lie split (the position
+    moved by RK4 alone, which lets a joint held by its friction creep at its friction-free
+    acceleration x dt / 2). The compiled loop has 1/2 only (another value runs in Python);
+    ``benchmarks/bench_friction_split.py`` compares the two against converged runs."""
+
     def __init__(self, controller, true_mech, drives: Drives, estimator: JointEstimator, sensor: ForceSensor,
                  hand: Hand, period: float, substeps: int):
         self.controller, self.true_mech = controller, true_mech
@@ -515,15 +524,25 @@ class CoupledLoop:
             if drives.has_friction:
                 _, _, st_f, mass = self.acceleration(q, v, tau_applied, reference, (j + 1) * dt, friction=False)
                 dv = self.friction_step(mass, v, dt)
-                if measure:  # the hand, moving with the tool, gives up its kinetic energy to the step
-                    v_t, dv_t = st_f.jacobian @ v, st_f.jacobian @ dv
-                    work -= self.hand.mass * dv_t * (v_t + 0.5 * dv_t)
                 # the position takes the friction's velocity change as a torque held over the
-                # step would (half of it): exact for a joint held at rest by its friction (the
-                # split alone moved it by its friction-free acceleration x dt^2 / 2 each step),
-                # and the angle's error of a sliding joint 17 x smaller; the split stays first
-                # order in the step (tests/test_coupled.py: the closed-form slide, the energy)
-                q, v = q + (0.5 * dt) * dv, v + dv
+                # step would (half of it, friction_position_share): exact for a joint held at
+                # rest by its friction (the split alone moved it by its friction-free
+                # acceleration x dt^2 / 2 each step), and the angle's error of a sliding joint
+                # 17 x smaller; the split stays first order in the step (tests/test_coupled.py:
+                # the closed-form slide, the energy)
+                shift = (self.friction_position_share * dt) * dv
+                if measure:
+                    # the friction's impulse spread over the step: the hand, moving with the tool,
+                    # gives up its kinetic energy to it, and the tool's displacement J shift is
+                    # made against the hand's pull there (its wrench at a = 0), so the port work
+                    # integrates the displacement the position takes (tests/test_coupled.py: the
+                    # hand's energy balance with friction)
+                    jac_f = st_f.jacobian
+                    v_t, dv_t = jac_f @ v, jac_f @ dv
+                    _, jdv_f, f_spring, gyro = self._hand_pull(st_f, v, reference, (j + 1) * dt)
+                    work -= self.hand.mass * dv_t * (v_t + 0.5 * dv_t)
+                    work -= (self.hand.mass * jdv_f + gyro - f_spring) * (jac_f @ shift)
+                q, v = q + shift, v + dv
         if not np.all(np.isfinite(q)) or not self.true_mech.within_limits(q):
             raise LoopClosureError("the device left its joint limits", float("nan"), 0)
         # the instruments sample at the period's end: the wrench and the acceleration there
@@ -556,7 +575,7 @@ class CoupledLoop:
             if drives.has_friction:
                 mass = self.rotor_dynamics(x, w, tau_applied, reference, (j + 1) * dt, friction=False)[3]
                 dw = self.friction_step(mass, w, dt, self._friction_index)
-                x, w = x + (0.5 * dt) * dw, w + dw  # (as physics: the friction held over the step)
+                x, w = x + (self.friction_position_share * dt) * dw, w + dw  # (as physics)
         if not np.all(np.isfinite(x)) or not np.all(np.isfinite(w)) or not self.true_mech.within_limits(x[:n]):
             raise LoopClosureError("the device left its joint limits", float("nan"), 0)
         acc, wrench, _, _ = self.rotor_dynamics(x, w, tau_applied, reference, self.period)

@@ -99,6 +99,8 @@ def unsupported_plant(loop: CoupledLoop) -> str | None:
     for other in (loop.true_mech.task, loop.hand.task):
         if other.axes != task.axes or not np.array_equal(other.selection, task.selection):
             return "the law's model, the device and the hand on different task rows"
+    if loop.friction_position_share != 0.5:  # (src/loop.cpp: q += dt / 2 dv)
+        return "a friction position share other than 1/2"
     return _python_only_effect(loop.drives, loop.sensor)
 
 
