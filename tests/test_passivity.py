@@ -243,23 +243,48 @@ def _assert_bounds_hold(loop):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", ["delay", "light"])
-def test_bounds_hold_on_bone_with_two_periods_of_delay_and_with_a_light_grip(case):
-    """docs/bone_passive.toml's law and layer, 2 s of the default session, every imperfection on:
-    with two periods of command delay (predicted unstable: a 17 Hz mode) and with the light grip
-    (the hand's stiffness and damping / 4). The observer's drift stays inside its bound and the
-    true port energy inside the energy bound at every sample; over these 2 s the device is
-    passive at the port (the simulator's truth) and the layer lets it be: it damps under 10 %
-    of the samples and no drive saturates (the former observer damped 30-43 % for phantom
-    deficits over 10 s: docs/guide/passivity.md)."""
+def test_bounds_hold_on_bone_with_two_periods_of_delay():
+    """docs/bone_passive.toml's law and layer, 2 s of the default session, every imperfection on,
+    the command two periods late (predicted unstable: a 17 Hz mode). The observer's drift stays
+    inside its bound and the true port energy inside the energy bound at every sample; over these
+    2 s the device is passive at the port (the simulator's truth) and the layer lets it be: it
+    damps under 10 % of the samples and no drive saturates (the former observer damped 30-43 %
+    for phantom deficits over 10 s: docs/guide/passivity.md)."""
     from haptic_pin import Mechanism
     from haptic_pin.simulation import simulate
 
-    config = _bone(device={"delay": 2}) if case == "delay" else _bone(hand=LIGHT_GRIP)
-    loop = simulate(config, Mechanism.default()).loops["closed_loop"]
+    loop = simulate(_bone(device={"delay": 2}), Mechanism.default()).loops["closed_loop"]
     summary = _assert_bounds_hold(loop)
     assert summary["true_min_energy"] > -1e-4
     assert summary["active_fraction"] < 0.1 and not loop.saturated.any()
+
+
+@pytest.mark.slow
+def test_bounds_hold_on_bone_with_a_light_grip_as_at_a_quarter_of_the_step():
+    """docs/bone_passive.toml's law and layer, 2 s of the default session, every imperfection on,
+    the light grip (the hand's stiffness and damping / 4, where the law alone limit-cycles), at
+    the default step and at 4x its substeps (the reference). In both the observer's drift stays
+    inside its bound and the true port energy inside the energy bound at every sample; the limit
+    cycle starts in the last 0.3 s, the device gives the hand ~1.3 mJ (more than the layer's
+    margin) and the layer, damping under 10 % of the samples, stops it, no drive saturating.
+    The default step gives what the reference gives to 0.3 mJ (1.43 against 1.32 mJ; the
+    converged runs, 16-64 substeps with either friction split, 1.21-1.43 mJ:
+    benchmarks/bench_friction_split.py). This test asserted the device passive here (-0.2 uJ):
+    the Lie split's at the default step, where a joint held by its friction crept and dissipated;
+    that split gives 1.2-1.3 mJ at 2, 4, 16, 32 and 64 substeps (-0.2 uJ again at 8)."""
+    from haptic_pin import Mechanism
+    from haptic_pin.simulation import simulate
+
+    config = _bone(hand=LIGHT_GRIP)
+    summaries = []
+    for substeps in (config.substeps, 4 * config.substeps):
+        loop = simulate(config.replace({"substeps": substeps}), Mechanism.default()).loops["closed_loop"]
+        summary = _assert_bounds_hold(loop)
+        assert 0.0 < summary["active_fraction"] < 0.1 and not loop.saturated.any()
+        assert summary["true_min_energy"] < -config.passivity.energy_margin  # (the layer acted on a deficit)
+        summaries.append(summary)
+    default, resolved = summaries
+    assert default["true_min_energy"] == pytest.approx(resolved["true_min_energy"], abs=3e-4)
 
 
 @pytest.mark.slow

@@ -241,12 +241,21 @@ def test_the_handle_displacement_of_a_coupled_run_is_its_joint_log_and_the_hand_
 
 
 @pytest.mark.slow
-def test_the_stiff_stable_laws_buzz_as_issue_21_measured():
-    """Issue 21: the delta's tuned law at 20 kN/m (the hand 2 mm beyond the analysed contact)
-    swings ~0.96 N at ~456 Hz; the paper's bone law at 20 kN/m ~2.6 N at 488 Hz, 'at the current
-    limit 4.8 % of the time'. The metrics see the buzz the raw series shows, near that frequency,
-    far above the threshold; the paper's saturation is its start (the hand placed 2 mm into the
-    tissue), none of it in the steady window."""
+def test_the_stiff_stable_laws_buzz_as_the_converged_physics_says():
+    """Issue 21's cases at 20 kN/m. The delta's tuned law (the hand 3 mm beyond the analysed
+    contact) at the default step and at 4x its substeps (the reference: its buzz has converged,
+    the ratio 0.30-0.37 from 4 to 64 substeps with either friction split, benchmarks/
+    bench_friction_split.py): the force on the hand swings over 260-500 Hz (0.86 of its power
+    above 30 Hz), its 95 % range 0.53 N (bursts to 0.9 N peak-to-peak), and the handle's
+    displacement stays below the threshold (0.33 x): stable, buzzing in force, not felt. The
+    default step renders the same to 20 % (0.39 x, the range 0.49 N; its force spectrum's peak
+    is not resolved there: 209 Hz). Issue 21's 0.96 N at 456 Hz, felt 1.6 x, was the Lie split's
+    at the default step (a joint held by friction crept at a dt / 2 and shook the handle; 1.0,
+    0.72, 0.51, 0.46, 0.37 x at 2-32 substeps). The metrics read the raw series (hf30_p2p is its
+    steady swing) and the displacement their ratio names. The paper's bone law at 20 kN/m
+    buzzes ~2 N at ~460 Hz, felt (5.0 x; 3.4-4.6 x at 4-32 substeps), at the current limit 4.8 %
+    of the time: its start (the hand placed 2 mm into the tissue; the last saturated sample at
+    0.17-0.26 s over 1-32 substeps), none of it in the steady window."""
     from haptic_pin import Mechanism
     from haptic_pin.simulation import load_config, simulate
     from haptic_pin.stability.predictive import operating_point, still_session
@@ -255,13 +264,23 @@ def test_the_stiff_stable_laws_buzz_as_issue_21_measured():
     tuned = load_config(ROOT / "examples" / "delta" / "delta_wall_3000.toml").replace(
         {"environment": {"stiffness": 20e3}})
     pose = operating_point(tuned, delta).pose
-    loop = simulate(tuned, delta, still_session(tuned, pose, -0.003, 2.0, task=delta.task)).loops["closed_loop"]
-    fz = loop.rendering["axes"]["fz"]
-    raw = np.ptp(loop.f_user[-500:, 2])  # the issue's measure [N]
-    assert 0.7 < raw < 1.2 and fz["hf30_p2p"] == pytest.approx(raw, rel=0.2)
-    assert 380.0 < fz["buzz_frequency"] < 500.0 and fz["buzz_ratio"] > 1.0  # felt (1.6 x, measured)
-    assert fz["buzz_displacement"] == pytest.approx(
-        fz["buzz_ratio"] * pen_hold_threshold().displacement_at(fz["buzz_band"]), rel=0.15)
+    session = still_session(tuned, pose, -0.003, 2.0, task=delta.task)
+    runs = {}
+    for substeps in (tuned.substeps, 4 * tuned.substeps):
+        result = simulate(tuned.replace({"substeps": substeps}), delta, session)
+        loop = result.loops["closed_loop"]
+        fz = loop.rendering["axes"]["fz"]
+        force = loop.f_user[result.time >= 1.0, 2]  # [N] the steady window's F_T along the wall's normal
+        assert fz["hf30_p2p"] == pytest.approx(np.ptp(force), rel=0.05)
+        assert fz["buzz_displacement"] == pytest.approx(
+            fz["buzz_ratio"] * pen_hold_threshold().displacement_at(fz["buzz_band"]), rel=0.15)
+        runs[substeps] = fz, np.percentile(force, 97.5) - np.percentile(force, 2.5), force
+    (default, spread, _), (resolved, resolved_spread, force) = runs.values()
+    f, psd = buzz_spectrum(force[:, None], tuned.rate)
+    assert psd[(f >= 260.0) & (f <= 500.0), 0].sum() > 0.7 * psd[f >= 30.0, 0].sum()
+    assert 0.4 < resolved_spread < 0.7 and resolved["buzz_ratio"] < 1.0  # (not felt)
+    assert default["buzz_ratio"] == pytest.approx(resolved["buzz_ratio"], rel=0.3)
+    assert spread == pytest.approx(resolved_spread, rel=0.15)
     paper = Mechanism.default()
     bone = load_config(ROOT / "docs" / "bone.toml").replace(
         {"environment": {"stiffness": [20e3, 20e3, 0.2, 1.2, 0.05]}})
@@ -269,6 +288,6 @@ def test_the_stiff_stable_laws_buzz_as_issue_21_measured():
     loop = simulate(bone, paper, still_session(bone, pose, -0.002, 2.0)).loops["closed_loop"]
     r = loop.rendering
     assert loop.saturated.mean() == pytest.approx(0.048, abs=0.005)
-    assert not loop.saturated[200:].any() and r["steady_saturated_fraction"] == 0.0
+    assert not loop.saturated[300:].any() and r["steady_saturated_fraction"] == 0.0
     assert 440.0 < r["axes"]["fy"]["buzz_frequency"] < 500.0 and 1.5 < r["axes"]["fy"]["hf30_p2p"] < 3.0
-    assert r["buzz_ratio"] > 1.0  # (5.1 x, measured)
+    assert r["buzz_ratio"] > 1.0  # (5.0 x, measured)
