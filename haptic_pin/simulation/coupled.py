@@ -335,7 +335,7 @@ class CoupledLoop:
         st, mass, h_ind = self._terms(q, v)
         jac, jdv, f_spring, gyro = self._hand_pull(st, v, reference, t)
         rhs = tau_applied - h_ind + jac.T @ (f_spring - hand.mass * jdv - gyro)
-        if drives.has_cogging:
+        if getattr(drives, "has_cogging", False):  # (drives that model none need not say so)
             rhs = rhs - drives.cogging(q)
         if friction:
             rhs = rhs - drives.friction(v)
