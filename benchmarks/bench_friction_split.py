@@ -4,6 +4,7 @@ before) at the default step and at finer ones, on the cases whose tests moved wi
 asserted).
 
 python benchmarks/bench_friction_split.py [--substeps 1 4 16] [--cases light delta bone] [--seeds 0]
+                                         [--stiffness 20e3]
 
 Each case at each share and each number of physics substeps per control period (the step dt = T /
 substeps, T = 1 ms): the limit as the step falls is the truth both shares converge to. (A joint
@@ -13,7 +14,8 @@ held by its friction, against its closed form: tests/test_coupled.py's creep tes
          energy's minimum [mJ] (what the device gave the hand) and the layer's active fraction;
          with --seeds N, also the sensor-noise seeds 0..N-1 (the session's motion of seed 0) whose
          run gives the hand more than 0.5 mJ (the limit cycle starting);
-  delta  the delta's tuned law at 20 kN/m, the hand 3 mm in (tests/test_rendering.py), 2 s: the
+  delta  the delta's tuned law at 20 kN/m (--stiffness: others [N/m]), the hand 3 mm in
+         (tests/test_rendering.py), 2 s: the
          buzz ratio along the wall's normal (the handle's displacement over its threshold), the 95 %
          range of F_T there over the steady window [N], the share of its power above 30 Hz in
          260-500 Hz and its spectral peak [Hz];
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -60,10 +63,10 @@ def light(substeps: int, seed: int | None = None) -> dict:
     return {"true min [mJ]": 1e3 * summary["true_min_energy"], "active": summary["active_fraction"]}
 
 
-def delta(substeps: int) -> dict:
+def delta(substeps: int, stiffness: float = 20e3) -> dict:
     mech = Mechanism.from_urdf(None, loops=ROOT / "examples" / "delta" / "delta.toml")
     tuned = load_config(ROOT / "examples" / "delta" / "delta_wall_3000.toml").replace(
-        {"environment": {"stiffness": 20e3}, "substeps": substeps})
+        {"environment": {"stiffness": stiffness}, "substeps": substeps})
     pose = operating_point(tuned, mech).pose
     result = simulate(tuned, mech, still_session(tuned, pose, -0.003, 2.0, task=mech.task))
     loop = result.loops["closed_loop"]
@@ -92,15 +95,19 @@ def main():
     parser.add_argument("--substeps", type=int, nargs="+", default=[1, 4, 16])
     parser.add_argument("--cases", nargs="+", default=["light", "delta", "bone"], choices=["light", "delta", "bone"])
     parser.add_argument("--seeds", type=int, default=0, help="light: also count the events over seeds 0..N-1")
+    parser.add_argument("--stiffness", type=float, nargs="+", default=[20e3], help="delta: the wall's [N/m]")
     args = parser.parse_args()
-    cases = {"light": light, "delta": delta, "bone": bone}
-    for name in args.cases:
+    cases = [("light", light), *((f"delta {k:g} N/m", partial(delta, stiffness=k)) for k in args.stiffness),
+             ("bone", bone)]
+    for name, case in cases:
+        if name.split()[0] not in args.cases:
+            continue
         print(f"\n{name}")
         for share in (0.5, 0.0):
             CoupledLoop.friction_position_share = share
             for substeps in args.substeps:
                 started = time.process_time()
-                row = cases[name](substeps)
+                row = case(substeps)
                 if name == "light" and args.seeds:
                     events = [s for s in range(args.seeds) if light(substeps, s)["true min [mJ]"] < -0.5]
                     row["seeds giving > 0.5 mJ"] = " ".join(map(str, events)) or "none"

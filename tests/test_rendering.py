@@ -244,18 +244,18 @@ def test_the_handle_displacement_of_a_coupled_run_is_its_joint_log_and_the_hand_
 def test_the_stiff_stable_laws_buzz_as_the_converged_physics_says():
     """Issue 21's cases at 20 kN/m. The delta's tuned law (the hand 3 mm beyond the analysed
     contact) at the default step and at 4x its substeps (the reference: its buzz has converged,
-    the ratio 0.30-0.37 from 4 to 64 substeps with either friction split, benchmarks/
+    the ratio 0.30-0.33 from 4 to 64 substeps, 0.34 at 64 with the plain Lie split, benchmarks/
     bench_friction_split.py): the force on the hand swings over 260-500 Hz (0.86 of its power
     above 30 Hz), its 95 % range 0.53 N (bursts to 0.9 N peak-to-peak), and the handle's
     displacement stays below the threshold (0.33 x): stable, buzzing in force, not felt. The
     default step renders the same to 20 % (0.39 x, the range 0.49 N; its force spectrum's peak
     is not resolved there: 209 Hz). Issue 21's 0.96 N at 456 Hz, felt 1.6 x, was the Lie split's
-    at the default step (a joint held by friction crept at a dt / 2 and shook the handle; 1.0,
-    0.72, 0.51, 0.46, 0.37 x at 2-32 substeps). The metrics read the raw series (hf30_p2p is its
-    steady swing) and the displacement their ratio names. The paper's bone law at 20 kN/m
-    buzzes ~2 N at ~460 Hz, felt (5.0 x; 3.4-4.6 x at 4-32 substeps), at the current limit 4.8 %
-    of the time: its start (the hand placed 2 mm into the tissue; the last saturated sample at
-    0.17-0.26 s over 1-32 substeps), none of it in the steady window."""
+    at the default step (a joint held by friction crept at a dt / 2 and shook the handle; 0.72,
+    0.46, 0.34 x at 4, 16, 64 substeps). The metrics read the raw series (hf30_p2p is its steady
+    swing) and the displacement their ratio names. The paper's bone law at 20 kN/m buzzes ~2 N
+    at ~460 Hz, felt (5.0 x; 4.1-5.2 x at 4-64 substeps), at the current limit 4.8 % of the
+    time: its start (the hand placed 2 mm into the tissue; the last saturated sample at
+    0.17-0.28 s over 1-64 substeps and both splits), none of it in the steady window."""
     from haptic_pin import Mechanism
     from haptic_pin.simulation import load_config, simulate
     from haptic_pin.stability.predictive import operating_point, still_session
