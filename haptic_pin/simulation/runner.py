@@ -21,8 +21,9 @@ device's constrained dynamics are integrated with the hand's mass moving with th
 
 On the compiled backend the per-tick loops run in C++ (:mod:`.kernel_loop`: the replay's force
 loop, the encoders along the motion, the whole coupled loop) for the laws and options covered
-there; the rest (a passivity layer, inertia "observer" in coupled mode, a custom law) and the
-Python backend run the Python loops, which are the reference.
+there (the passivity layer, the observers and an identified torque compensation among them); the
+rest (a custom law, instrument or environment) and the Python backend run the Python loops,
+which are the reference.
 
 Control tick (period T, both modes): encoders and the F/T sensor are sampled, the law computes
 tau, the drives apply it (saturated, true gains) and hold it for T (zero-order hold). With the
@@ -36,259 +37,28 @@ import dataclasses
 import os
 import time as _time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from ..config import SimulationConfig, laws_of
-from ..control import LAWS, OpenLoopController, make_law
+from ..control import OpenLoopController
 from ..exceptions import ConfigError, HapticError, HapticWarning, LoopClosureError
 from ..mechanism import Mechanism
 from ..observer import law_observer
-from ..passivity import PassivityLayer
 from ..session import JointTrajectory, Session
-from ..taskspace import PAPER_TASK
 from .checks import warn_run
 from .coupled import CoupledLoop, HandReference, coupled_hand
-from .device import Drives, ForceSensor, JointEstimator, instruments
-from .kernel_loop import compiled_loop, estimates_along, replay_force_loop
-from .metrics import AXES, MetricsTable, force_error_metrics, steady_window_start
+from .device import Drives, ForceSensor
+from .kernel_loop import CompiledLoop, replay_force_loop
+from .loop import build_law, build_loop, law_seed
+from .metrics import force_error_metrics, steady_window_start
 from .rendering import rendering_metrics
+from .replay import ReplayEstimates, ReplayLoop, ReplayPlant
+from .results import LoopResult, SimulationResult
 from .sessions import make_session
 
 __all__ = ["CoupledSetup", "LoopResult", "SimulationResult", "coupled_setup", "simulate"]
-
-
-@dataclass(frozen=True)
-class LoopResult:
-    """Time series and metrics of one control law. Wrenches: shape (N, 5) [N, N m]."""
-
-    name: str
-    """"open_loop" or "closed_loop"."""
-    f_des: np.ndarray
-    """F_des = F_r at the true tool state: what the user should feel."""
-    f_user: np.ndarray
-    """F_T: what the device applies to the user's hand."""
-    f_sensor: np.ndarray
-    """The F/T sensor's reading."""
-    tau: np.ndarray
-    """Joint torques the drives apply [N m], shape (N, n_ind)."""
-    q: np.ndarray
-    """Device joint angles [rad], shape (N, n_ind) (the recorded ones in replay)."""
-    saturated: np.ndarray
-    """Whether any drive saturated, shape (N,)."""
-    metrics: dict = field(default_factory=dict)
-    diverged_at: float | None = None
-    """Time [s] at which a coupled run left the workspace or blew up (then NaN after)."""
-    joints: tuple[str, ...] = ()
-    """Names of the independent joints: the columns of :attr:`q` and :attr:`tau`."""
-    rendering: dict = field(default_factory=dict)
-    """What the hand feels besides the RMS error (:func:`.rendering.rendering_metrics`): the force
-    error above 30 and 100 Hz, the buzz on the hand and its ratio to the detection threshold, the
-    steady window's fraction at the current limit."""
-    passivity: dict | None = None
-    """The passivity layer's record when it ran (:mod:`haptic_pin.passivity`), per sample:
-    ``energy`` [J] (N, m) what the observer reads, m = 5 per axis or 1 for the port;
-    ``expected`` [J] (N, m) the energy the controller expects once its damping is measured;
-    ``bound`` [J] (N,) the observer's drift bound; ``shortfall`` [J] (N,) the deficit its damping
-    could not remove (> 0: a sample not passive); ``margin`` [J] (N,) the deficit the controller
-    allowed (``energy_margin`` plus the bias term); ``added`` [N, N m] (N, n_task) the damping
-    wrench it added to the reference (its transparency cost); in coupled mode ``true_energy``
-    [J] (N, m), the energy the hand really put in (the simulator's wrench on the hand times the
-    tool's true velocity, integrated with the physics); and ``axes`` (the wrench axes of
-    ``added``). None without the layer."""
-
-    def passivity_metrics(self) -> dict | None:
-        """The layer's summary (NaN samples left out): the observed energy's final and lowest
-        value [J] and the samples it spent below the margin (``below_margin_fraction``: the
-        controller's damping is then in flight or at its limit), the fraction of samples it
-        damped, the RMS of its added wrench per axis [N, N m]; the samples **not passive** (its
-        damping at the limit or the port still: ``not_passive_samples``, ``not_passive_fraction``)
-        and the largest deficit left there (``max_shortfall`` [J]); the drift bound's largest
-        value (``drift_bound`` [J]); in coupled mode the true port energy's lowest and final
-        values, the observer's largest drift from it (``drift`` [J]) and whether the drift stayed
-        within the bound at every sample (``drift_within_bound``)."""
-        if self.passivity is None:
-            return None
-        record = self.passivity
-        energy, added = record["energy"].sum(axis=1), record["added"]
-        ok = np.isfinite(energy) & np.all(np.isfinite(added), axis=1)
-        if not ok.any():
-            return {"final_energy": float("nan"), "min_energy": float("nan"), "active_fraction": float("nan"),
-                    "added_rms": None}
-        energy, added, bound, shortfall = energy[ok], added[ok], record["bound"][ok], record["shortfall"][ok]
-        margin = record["margin"][ok]
-        out = {
-            "final_energy": float(energy[-1]),
-            "min_energy": float(energy.min()),
-            "below_margin_fraction": float(np.mean(energy < -margin)),
-            "active_fraction": float(np.mean(np.any(added != 0.0, axis=1))),
-            "added_rms": dict(zip(record.get("axes", AXES), np.sqrt(np.mean(added**2, axis=0)).tolist())),
-            "not_passive_samples": int(np.count_nonzero(shortfall > 0)),
-            "not_passive_fraction": float(np.mean(shortfall > 0)),
-            "max_shortfall": float(shortfall.max()),
-            "drift_bound": float(bound.max()),
-        }
-        if "true_energy" in record:
-            true = record["true_energy"].sum(axis=1)[ok]
-            drift = np.abs(energy - true)
-            out.update(true_min_energy=float(true.min()), true_final_energy=float(true[-1]),
-                       drift=float(drift.max()), drift_within_bound=bool(np.all(drift <= bound)))
-        return out
-
-    def joint(self, name: str) -> dict:
-        """One joint's histories by its name: ``{"q": [rad] (N,), "tau": [N m] (N,)}``.
-
-        Raises:
-            KeyError: no independent joint of that name (the message lists them).
-        """
-        if name not in self.joints:
-            raise KeyError(f"no independent joint {name!r} (joints: {', '.join(self.joints)})")
-        i = self.joints.index(name)
-        return {"q": self.q[:, i], "tau": self.tau[:, i]}
-
-    def joint_metrics(self) -> dict:
-        """Per joint, by name: peak and RMS torque [N m] (NaN samples of a diverged run left out)."""
-        out = {}
-        for i, name in enumerate(self.joints):
-            tau = self.tau[:, i][np.isfinite(self.tau[:, i])]
-            out[name] = {"peak_torque": float(np.abs(tau).max()) if tau.size else float("nan"),
-                         "rms_torque": float(np.sqrt(np.mean(tau**2))) if tau.size else float("nan")}
-        return out
-
-    @property
-    def error(self) -> np.ndarray:
-        """F_T - F_des, shape (N, 5)."""
-        return self.f_user - self.f_des
-
-    @property
-    def table(self) -> MetricsTable:
-        """:attr:`metrics` as a table: one :class:`~.metrics.AxisMetrics` row per axis."""
-        return MetricsTable.from_dict(self.metrics)
-
-    def view(self, mech=None, time=None, environment=None, **options):
-        """This law's run animated in 3-D (inline in Jupyter; see :func:`haptic_pin.view.loop_view`:
-        ``mech`` default the paper's device, ``time`` [s] (N,) default 1 kHz)."""
-        from ..view import loop_view
-
-        return loop_view(self, mech, time, environment, **options)
-
-    def __repr__(self) -> str:
-        diverged = "" if self.diverged_at is None else f", diverged at {self.diverged_at:g} s"
-        return f"LoopResult({self.name!r}, {len(self.f_user)} samples{diverged})"
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """What :func:`simulate` returns."""
-
-    config: SimulationConfig
-    session: Session
-    trajectory: JointTrajectory
-    loops: dict
-    """{"open_loop": LoopResult, "closed_loop": LoopResult} (those that were run)."""
-    wall_time: dict
-    """Seconds spent: {"prepare": ..., "open_loop": ..., "closed_loop": ...}."""
-    task: object = PAPER_TASK
-    """The device's :class:`~haptic_pin.taskspace.TaskSpace` (the wrench axes of every array)."""
-    joints: tuple[str, ...] = ()
-    """Names of the independent joints (the columns of every per-joint array)."""
-
-    @property
-    def time(self) -> np.ndarray:
-        return self.trajectory.time
-
-    def __repr__(self) -> str:
-        c = self.config
-        return (
-            f"SimulationResult({c.mode}, {self.session.duration:g} s at {c.rate:g} Hz, "
-            f"loops={list(self.loops)}, session={self.session.source!r})"
-        )
-
-    def view(self, law: str | None = None, mech=None, **options):
-        """One law's run animated in 3-D (:meth:`LoopResult.view` with this run's time and
-        environment; ``law`` default the closed loop when it ran; ``mech``: the mechanism it ran
-        on, default the paper's device)."""
-        law = law or ("closed_loop" if "closed_loop" in self.loops else next(iter(self.loops)))
-        return self.loops[law].view(mech, self.time, self.config.environment, **options)
-
-    def summary(self) -> dict:
-        """Metrics per loop, the parameters (enough to repeat the run) and run facts."""
-        out = {}
-        for name, loop in self.loops.items():
-            out[name] = dict(loop.metrics)
-            out[name]["saturated_fraction"] = float(np.mean(loop.saturated))
-            out[name]["diverged_at"] = loop.diverged_at
-            out[name]["joints"] = loop.joint_metrics()
-            out[name]["rendering"] = loop.rendering
-            if loop.passivity is not None:
-                out[name]["passivity"] = loop.passivity_metrics()
-        out["parameters"] = self.config.to_dict()
-        out["session"] = {
-            "source": self.session.source,
-            "duration": self.session.duration,
-            "samples": len(self.session.time),
-            "desired_peak": dict(
-                zip(self.task.wrench_axes, np.abs(next(iter(self.loops.values())).f_des).max(axis=0).tolist())
-            ),
-        }
-        out["joints"] = list(self.joints)
-        out["full_scale"] = dict(zip(self.task.wrench_axes, self.task.full_scale.tolist()))
-        out["wall_time"] = self.wall_time
-        return out
-
-
-class _Plant:
-    """The real device along a recorded motion (replay), per sample: J^-T, the joint torques
-    its own dynamics and friction take, tau_needed + tau_friction [N m], and F_des (F_r at the
-    true pose). They depend on the motion only, so both control laws share them, and the
-    drives (stateless) that turn the laws' commands into torques."""
-
-    def __init__(self, true_mech: Mechanism, drives: Drives, environment, traj: JointTrajectory, progress):
-        self.drives = drives
-        self.states = states = true_mech.chain.states(traj.q, traj.v, traj.configuration, progress)
-        needed = true_mech.chain.inverse_dynamics_along(states, traj.a)
-        self.tau_taken = drives.friction(traj.v) + needed  # (N, n_ind)
-        if drives.has_cogging:
-            self.tau_taken = self.tau_taken + drives.cogging(traj.q)
-        self.jac_inv_t = np.linalg.inv(states.jacobian.transpose(0, 2, 1))  # (N, n_task, n_task)
-        velocity = np.einsum("kij,kj->ki", states.jacobian, traj.v)
-        self.f_des = environment.wrenches(states.position_tool_in_world, states.rotation_tool_to_world, velocity)
-
-
-class _Estimates:
-    """What the controller computes from its encoders along a replayed motion, per sample. The
-    estimates (quantised angles, filtered differences) are of the imposed motion alone, so the
-    terms of the law that need the mechanism are the same for both laws and computed once:
-    J^T, the computed torque without the wrench, J^T (M_m vdot + V_m + G_m) = M_ind a + h_ind
-    [N m], and F_des at the estimated pose and velocity. Only the force loop, cheap, runs tick
-    by tick."""
-
-    def __init__(self, controller: OpenLoopController, config: SimulationConfig, plant: _Plant, traj, progress):
-        mech = controller.mech
-        estimator = JointEstimator(config.encoder, plant.drives.ratio, 1.0 / config.rate)
-        estimates = estimates_along(estimator, traj.q, traj.v, traj.a) if mech.backend == "kernel" else None
-        q_e, v_e, a_e = estimates if estimates is not None else estimator.along(traj.q, traj.v, traj.a)
-        # what the law compensates the inertia for (its Kalman filter runs on the angles alone)
-        a_ff = (
-            controller.observer.along(q_e)
-            if controller.observer is not None
-            else controller.feed_forward_acceleration(a_e)
-        )
-        # the loops close near the true configurations, moved to first order: q + S (q_e - q)
-        true = plant.states
-        step = np.einsum("kij,kj->ki", true.S, q_e - traj.q)
-        if mech.chain.is_vector_space:
-            guess = true.q + step
-        else:  # (q on the manifold: continuous, spherical joints)
-            guess = np.array([pin.integrate(mech.model, q, dq) for q, dq in zip(true.q, step)])
-        states = mech.chain.states(q_e, v_e, guess, progress)
-        self.tau_model = mech.chain.inverse_dynamics_along(states, a_ff)  # (N, n_ind)
-        self.jac_t = np.ascontiguousarray(states.jacobian.transpose(0, 2, 1))  # (N, n_ind, 5)
-        self.f_des = controller.desired_wrenches(states, v_e)  # (N, 5)
-        self.jacobian, self.q_ind = states.jacobian, q_e  # (for a passivity layer) (N, 5, n_ind), (N, n_ind)
-        self.v = v_e  # (N, n_ind), for a torque compensation
 
 
 def _check_arguments(config, mech, session, progress, controller_mech, torque_compensation) -> None:
@@ -371,37 +141,28 @@ def simulate(
     # the controller's estimates of it (replay), or the hand's reference (coupled)
     ctrl_model = controller_mech or mech
     if config.mode == "replay":
-        plant = _Plant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
+        plant = ReplayPlant(true_mech, Drives(mech.actuators, config.device), env, traj, progress)
         law = OpenLoopController(ctrl_model.clone(), env, config.controller, observer=law_observer(config, mech))
-        estimates = _Estimates(law, config, plant, traj, progress)
+        estimates = ReplayEstimates(law, config, plant, traj, progress)
         if torque_compensation is not None:  # (tau + f(v_e)) / gain, on the precomputed terms
             estimates.tau_model = torque_compensation(estimates.tau_model, estimates.v)
             estimates.jac_t = estimates.jac_t / np.asarray(torque_compensation.gain)[:, None]
     else:
         reference = _reference(true_mech.clone(), traj)
     wall = {"prepare": _time.perf_counter() - started}
-    seeds = dict(zip(LAWS, np.random.SeedSequence(config.seed).spawn(len(LAWS))))  # one stream per law
     loops = {}
+    law_config = resolved_damper(config, mech)  # (the passivity damper's filter chosen once for the laws)
     for law in laws_of(config):
         name = result_name(law)
         t0 = _time.perf_counter()
-        passivity = _passivity_layer(config, mech) if config.passivity.mode != "off" else None
         # the model given, with its own warm starts
-        controller = make_law(
-            law,
-            ctrl_model.clone(),
-            env,
-            config.controller,
-            mech.task.full_scale,
-            passivity,
-            torque_compensation,
-            law_observer(config, mech),
-        )
-        rng = np.random.default_rng(seeds[law])
+        controller = build_law(law_config, mech, law, model=ctrl_model.clone(), environment=env,
+                               torque_compensation=torque_compensation)
+        rng = np.random.default_rng(law_seed(config, law))  # one stream per law
         if config.mode == "replay":
             loop = _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
         else:
-            loop = _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress)
+            loop = _run_coupled(name, controller, config, mech, reference, traj, true_mech, rng, progress)
         metrics = force_error_metrics(traj.time, loop.error, config.steady_start,
                                       task=None if mech.task.is_paper else mech.task)
         loops[name] = dataclasses.replace(loop, metrics=metrics, joints=tuple(mech.independent_joints))
@@ -415,24 +176,21 @@ def simulate(
     return SimulationResult(config, session, traj, loops, wall, mech.task, tuple(mech.independent_joints))
 
 
-def _passivity_layer(config: SimulationConfig, mech) -> PassivityLayer:
-    """The configured passivity layer, told what the instruments are: the sensor's filter (which
-    its observer inverts) and bias (its drift bound), the encoders' resolution; with
-    ``velocity_cutoff_from_modes`` its damper's filter chosen from the loop's unstable modes."""
-    layer_config = config.passivity
-    if layer_config.velocity_cutoff_from_modes:
-        layer_config = dataclasses.replace(layer_config, velocity_cutoff=_damper_cutoff(config, mech))
-    resolution = JointEstimator(config.encoder, Drives(mech.actuators, config.device).ratio, 1.0).resolution
-    return PassivityLayer(layer_config, 1.0 / config.rate, config.device.delay, mech.task,
-                          sensor_bandwidth=config.sensor.bandwidth, bias_bound=np.abs(config.sensor.bias),
-                          resolution=resolution)
+def resolved_damper(config: SimulationConfig, mech) -> SimulationConfig:
+    """``config`` with ``passivity.velocity_cutoff_from_modes`` resolved: the damper's velocity
+    cut-off [Hz] chosen from the coupled loop's unstable modes (the configured one when there is
+    none it can hold), the option then cleared; unchanged without it. A warning names the
+    unstable modes the damper cannot hold."""
+    layer = config.passivity
+    if layer.mode == "off" or not layer.velocity_cutoff_from_modes:
+        return config
+    return config.replace({"passivity": {"velocity_cutoff": _damper_cutoff(config, mech),
+                                         "velocity_cutoff_from_modes": False}})
 
 
 def _damper_cutoff(config: SimulationConfig, mech) -> float:
-    """The passivity damper's velocity cut-off [Hz] chosen from the coupled loop's unstable
-    modes (the configured one when there is none it can hold); a warning names the unstable
-    modes it cannot hold."""
-    from ..stability.damper import choose_velocity_cutoff
+    """The passivity damper's velocity cut-off [Hz] chosen from the coupled loop's unstable modes."""
+    from ..stability.damper import choose_velocity_cutoff  # (the analysis: only for this option)
 
     mask, limit = config.passivity.for_task(mech.task)
     limit = float(limit[mask].min())
@@ -440,13 +198,13 @@ def _damper_cutoff(config: SimulationConfig, mech) -> float:
         cutoff, _, not_held = choose_velocity_cutoff(config.replace({"mode": "coupled"}), mech, limit)
     except HapticError as exc:  # (e.g. a loop the analysis cannot linearise)
         warnings.warn(f"the passivity damper's filter could not be chosen from the loop's modes ({exc}): it stays at "
-                      f"{config.passivity.velocity_cutoff:g} Hz", HapticWarning, stacklevel=3)
+                      f"{config.passivity.velocity_cutoff:g} Hz", HapticWarning, stacklevel=4)
         return config.passivity.velocity_cutoff
     if not_held:
         modes = ", ".join(f"{m.frequency:.0f} Hz (|z| = {m.abs_z:.5f})" for m in not_held)
         warnings.warn(f"the passivity layer's damper cannot hold the loop's unstable mode(s) {modes}: no velocity "
                       f"filter lets a damping within its limit ({limit:.3g} N s/m) bring them inside the unit circle",
-                      HapticWarning, stacklevel=3)
+                      HapticWarning, stacklevel=4)
     return config.passivity.velocity_cutoff if cutoff is None else cutoff
 
 
@@ -469,10 +227,6 @@ def progress_total(config: SimulationConfig, session: Session | None = None) -> 
     return n * (1 + 2 * (config.mode == "replay") + loops)
 
 
-def _instruments(controller, config: SimulationConfig, rng):
-    return (1.0 / config.rate, *instruments(controller.mech.actuators, config, rng))
-
-
 def _run_replay(name, controller, config, traj, plant, estimates, rng, progress) -> LoopResult:
     """The force loop of one law along the replayed motion, tick by tick, on the terms
     precomputed along it: tau = [M_ind a + h_ind] + J^T F with F from ``force_command``."""
@@ -483,56 +237,26 @@ def _run_replay(name, controller, config, traj, plant, estimates, rng, progress)
     n_task = controller.mech.task.n
     f_user, f_sensor, tau_out = np.empty((n, n_task)), np.empty((n, n_task)), np.empty((n, controller.mech.n_ind))
     saturated = np.zeros(n, dtype=bool)
-    hold = config.device.zero_order_hold
-    jac_inv_t, taken = plant.jac_inv_t, plant.tau_taken
-    tau_model, jac_t, f_des = estimates.tau_model, estimates.jac_t, estimates.f_des
-    force_command = controller.force_command
+    hold = config.device.zero_order_hold  # (the plant sees the command held since the last sample)
     layer = controller.passivity
-    compiled = replay_force_loop(controller, drives, sensor, period, hold, plant, estimates)
+    passivity = {}  # (the layer's record, with one)
+    compiled = replay_force_loop(controller, drives, sensor, period, hold, plant, estimates, passivity)
     if compiled is not None:  # (None: a law or option only the Python loop covers)
         f_user, f_sensor, tau_out, saturated = compiled
         if progress is not None:
             progress(n)
-        return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated)
+        return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated,
+                          passivity=passivity or None)
     record = _PassivityRecord(n, layer)
-    controller.reset()
-    # the device starts with the open-loop command of the first sample (no error yet); without
-    # the hold, the first tick's reading (the previous sample's) is of that command too
-    tau_applied, sat = drives.apply(tau_model[0] + jac_t[0] @ f_des[0])
-    reading = None if hold else sensor.read(jac_inv_t[0] @ (tau_applied - taken[0]))
-    pending = [tau_applied] * drives.delay  # the delay line: commands not applied yet, oldest first
+    loop = ReplayLoop(controller, drives, sensor, period, hold, plant, estimates)
+    loop.start()
     for k in range(n):
-        if hold:  # the wrench at t_k comes from the command held since t_(k-1)
-            wrench = jac_inv_t[k] @ (tau_applied - taken[k])
-            reading = sensor.read(wrench)
-        reference, of_reading = f_des[k], None if hold else (f_des[k - 1] if k else f_des[0])
-        if layer is not None:  # its damping joins the reference, as in the law's command
-            reference = layer.apply(reference, reading, estimates.jacobian[k], estimates.q_ind[k])
-            of_reading = None if of_reading is None else of_reading + layer.added
-            record.add(k, layer)
-        # without the hold the reading is the previous sample's: compared with that sample's F_des
-        f_in = force_command(reference, reading, sat, period, of_reading)
-        tau_applied, sat = drives.apply(tau_model[k] + jac_t[k] @ f_in)
-        if pending:
-            pending.append(tau_applied)
-            tau_applied = pending.pop(0)
-        if not hold:
-            wrench = jac_inv_t[k] @ (tau_applied - taken[k])
-            reading = sensor.read(wrench)
-        f_user[k], f_sensor[k], tau_out[k], saturated[k] = wrench, reading, tau_applied, sat
+        tau_out[k], f_user[k], f_sensor[k], saturated[k] = loop.step(k)
+        record.add(k, layer)
         if progress is not None and k % 500 == 499:
             progress(500)
     return LoopResult(name, plant.f_des.copy(), f_user, f_sensor, tau_out, traj.q.copy(), saturated,
                       passivity=record.arrays())
-
-
-def _coupled_loop(controller, config, true_mech, rng, start) -> CoupledLoop:
-    """The coupled loop of one law, its device at ``start`` = (q, v, a) [rad, rad/s, rad/s^2]."""
-    period, drives, estimator, sensor = _instruments(controller, config, rng)
-    hand = coupled_hand(config, controller.mech.task)  # the device's handle and the hand, beyond the sensor
-    loop = CoupledLoop(controller, true_mech, drives, estimator, sensor, hand, period, config.substeps)
-    loop.start(*start)
-    return loop
 
 
 @dataclass(frozen=True)
@@ -580,29 +304,26 @@ def coupled_setup(config: SimulationConfig, mech: Mechanism, law: str, session: 
     env = config.environment.for_task(mech.task)
     if device:
         reference = _reference(true_mech.clone(), traj)
-    seeds = dict(zip(LAWS, np.random.SeedSequence(config.seed).spawn(len(LAWS))))
-    passivity = _passivity_layer(config, mech) if config.passivity.mode != "off" else None
-    controller = make_law(law, mech.clone(), env, config.controller, mech.task.full_scale, passivity, None,
-                          law_observer(config, mech))
     zero = np.zeros(mech.n_ind)
     start = (traj.q[0], traj.v[0], traj.a[0]) if device else (mech.home, zero, zero)
-    loop = _coupled_loop(controller, config, true_mech, np.random.default_rng(seeds[law]), start)
+    config = resolved_damper(config, mech)
+    loop = build_loop(config, mech, law=law, backend="python", start=start, true_mech=true_mech)
     return CoupledSetup(config, session if device else None, traj, reference, loop, env)
 
 
-def _run_coupled(name, controller, config, reference, traj, true_mech, rng, progress) -> LoopResult:
-    loop = _coupled_loop(controller, config, true_mech, rng, (traj.q[0], traj.v[0], traj.a[0]))
+def _run_coupled(name, controller, config, mech, reference, traj, true_mech, rng, progress) -> LoopResult:
+    loop = build_loop(config, mech, controller=controller, rng=rng, start=(traj.q[0], traj.v[0], traj.a[0]),
+                      true_mech=true_mech)
     n, n_ind, n_task = len(traj.time), controller.mech.n_ind, controller.mech.task.n
     f_user, f_sensor, f_des = (np.full((n, n_task), np.nan) for _ in range(3))
     tau_out, q_out = np.full((n, n_ind), np.nan), np.full((n, n_ind), np.nan)
     saturated = np.zeros(n, dtype=bool)
     ref_p, ref_r, ref_v = reference
-    compiled = compiled_loop(loop, config.environment)  # (None: a law or option only the Python loop covers)
-    if compiled is not None:
-        out = compiled.run(ref_p, ref_r, ref_v, progress=progress)
+    if isinstance(loop, CompiledLoop):  # (else a law or option only the Python loop covers)
+        out = loop.run(ref_p, ref_r, ref_v, progress=progress)
         diverged = None if out["diverged"] is None else float(traj.time[out["diverged"]])
         return LoopResult(name, out["f_des"], out["f_user"], out["f_sensor"], out["tau"], out["q"], out["saturated"],
-                          diverged_at=diverged)
+                          diverged_at=diverged, passivity=out.get("passivity"))
     record = _PassivityRecord(n, controller.passivity, truth=True)
     loop.measure_port_work = controller.passivity is not None
     true_energy = np.zeros(n_task)  # the energy the hand put into the device up to t_k, per row [J]
