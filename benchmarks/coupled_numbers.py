@@ -1,7 +1,9 @@
 """Coupled-mode numbers that tests of test_delta.py, test_tuning.py and test_coupled.py assert on, printed as
 JSON, to compare two checkouts (e.g. main against a branch that changes the coupled physics).
 
-python benchmarks/coupled_numbers.py [ROOT]    (ROOT: the checkout whose examples/ to read; default this one)
+python benchmarks/coupled_numbers.py [ROOT] [--lie]    (ROOT: the checkout whose examples/ to read; default
+this one; --lie: the friction step without the position's share, CoupledLoop.friction_position_share = 0,
+the coupled physics main had before: it runs in Python)
 
 Run it with each checkout's own environment (its haptic_pin and kernel). Printed: the delta on its wall,
 1 s coupled, the closed loop's fz rms [N]; the delta's k_max of the loop that runs [N/m]; the tuned delta law
@@ -23,7 +25,12 @@ from haptic_pin.stability.predictive import predict, still_session
 
 
 def main():
-    root = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(__file__).resolve().parents[1]
+    args = [a for a in sys.argv[1:] if a != "--lie"]
+    if "--lie" in sys.argv[1:]:
+        from haptic_pin.simulation.coupled import CoupledLoop
+
+        CoupledLoop.friction_position_share = 0.0
+    root = Path(args[0]) if args else Path(__file__).resolve().parents[1]
     delta, sim = root / "examples" / "delta" / "delta.toml", root / "examples" / "delta" / "delta_sim.toml"
     out = {}
     mech = Mechanism.from_urdf(None, loops=delta)
