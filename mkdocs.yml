@@ -46,6 +46,7 @@ nav:
       - The hand at the grip: guide/hand.md
       - The passivity layer: guide/passivity.md
       - The 3-D view: guide/view.md
+      - "Identification (uncertainty, out-of-class validation)": guide/identification.md
       - Hardening: guide/hardening.md
       - Running the law in real time: guide/realtime.md
       - Notebooks: guide/notebooks.md

@@ -38,6 +38,12 @@ device.saturation          true: amplifier current limit (peak current of each d
 device.zero_order_hold     true: commands held for one control period (replay; coupled  false
                            mode always holds, false is refused there)
 device.delay               0 periods of command delay (computation, bus)                0
+device.stribeck_friction   0: static friction above Coulomb (f_s - c) at the motor       0
+                           shaft, decaying over device.stribeck_velocity (10 mrad/s)
+device.cogging_torque      0: cogging amplitude at the motor shaft, device.cogging_      0
+                           periods (14) per motor revolution
+device.joint_stiffness     0: a drive's stiffness between motor and joint (rigid),       0
+                           with device.joint_damping in parallel (coupled mode)
 device.handle_mass         the paper device's grip beyond its F/T sensor, 0.02 kg      (none)
                            (:data:`haptic_pin.hands.PAPER_HANDLE`): the sensor reads
                            its inertia, with the hand's
@@ -50,6 +56,7 @@ sensor.noise               white noise, std 0.4 % of full scale per axis (Nano17
                            F/T sensor with cable noise): 0.018 N, 0.6 / 0.6 / 0.04 mN m
 sensor.bias                0.2 % of full scale per axis, left after taring              0
 sensor.bandwidth           300 Hz first-order (sensor and anti-alias filter)            inf
+sensor.delay               0 periods of reading delay (sensor sampling, bus)            0
 =========================  ==========================================================  ==========
 """
 
@@ -211,6 +218,38 @@ class DeviceConfig:
     delay: integer(ge=0, le=100) = 0
     """Command delay [control periods, 0 to 100]: the drives apply the torque computed ``delay``
     ticks before (computation and bus latency); 0 for none."""
+    # Effects the identified model does not have (each off by default; the compiled loop refuses
+    # a config that sets one by its field name, and the Python loop runs it)
+    stribeck_friction: PerJoint = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """Static friction in excess of the Coulomb level at each motor shaft, f_s - c [N m] (joint
+    side: times the ratio); a list or a table by joint name, as ``coulomb_friction``. The friction
+    becomes (c + (f_s - c) exp(-(v / v_st)^2)) tanh(v / v_s) + b v (Stribeck 1902; the
+    exponential form of Armstrong-Helouvry, Dupont & Canudas de Wit 1994, Automatica 30,
+    Eq. 2): f_s just above v_s, falling to c beyond v_st. 0: none. Where the friction falls
+    with speed, its slope reaches N s sqrt(2/e) / v_st; the coupled loop's implicit friction step
+    follows it when each joint's inertia over the physics step, J / dt, exceeds that (raise
+    ``substeps`` otherwise: the paper's roll with s = 5e-5 N m, v_st = 20 mrad/s needs 10)."""
+    stribeck_velocity: number(gt=0, le=1e3) = 0.01
+    """v_st: the joint speed over which the excess static friction decays [rad/s] (> v_s)."""
+    cogging_torque: PerJoint = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """Amplitude of each motor's cogging torque at its shaft [N m] (joint side: times the ratio):
+    tau_cog = N A sin(p N q) at the joint, p periods per motor revolution (the detent torque of
+    an iron-core motor: its magnets against the armature's slots). 0: none."""
+    cogging_periods: integer(ge=1, le=10000) = 14
+    """p: cogging periods per motor revolution (1 to 10000; the least common multiple of slots
+    and poles, e.g. 7 slots and 2 poles: 14)."""
+    joint_stiffness: PerJoint = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """Stiffness of each drive between its motor and its joint [N m/rad, joint side] (a capstan's
+    cable, a belt, a gearbox's flexspline); a list or a table by joint name, as
+    ``coulomb_friction``. A joint with k > 0 has its rotor (the joint's armature, J_m = N^2
+    J_rotor) move on its own, tied to the link by tau_s = k (theta_m - q) + d (omega_m - v); the
+    drive's torque, friction and cogging act on the rotor, and the encoder (on the motor) reads
+    theta_m. A rotor and a link of inertia J_l alone ring at sqrt(k (1 / J_m + 1 / J_l)). 0:
+    rigid (none). Coupled mode only (replay imposes the link's motion); the compiled loop and
+    the stability analysis refuse it."""
+    joint_damping: PerJoint = (0.0, 0.0, 0.0, 0.0, 0.0)
+    """d: damping in parallel with ``joint_stiffness`` [N m s/rad, joint side] (the cable's or
+    the gearbox's material damping; 0: none). Only where the joint's stiffness is > 0."""
     handle_mass: PerRow | None = None
     """The device's own mass beyond its F/T sensor per task row [kg on translations, kg m^2 on
     rotations] (>= 0): the grip and the sensor's tool-side flange, whose inertia the sensor reads
@@ -242,6 +281,11 @@ class SensorConfig:
     """Constant offset per axis [N, N m]."""
     bandwidth: PositiveOrInf = 300.0
     """First-order cut-off [Hz]; inf for none."""
+    delay: integer(ge=0, le=100) = 0
+    """Reading delay [control periods, 0 to 100]: the controller gets the filtered reading of
+    ``delay`` periods before (the sensor's own sampling and bus transfer, e.g. an F/T sensor read
+    over EtherCAT one cycle late); the first reading until then. 0: none (an effect the identified
+    model does not have: the compiled loop refuses it)."""
 
 
 @record
@@ -513,18 +557,16 @@ class SimulationConfig:
         """
         joints = tuple(joints)
         dev, enc = self.device, self.encoder
-
         def resolved(section, field, key):
             value = getattr(section, field)
             default = {f.name: f.default for f in dataclasses.fields(section)}[field]
             if len(joints) != len(default) and value == default:
+                if field not in _DRIVE_CLASSES[0][1]:  # (an effect off by default: off on every joint)
+                    return tuple(0.0 for _ in joints)
                 return _default_by_drive(field, joints, actuators)
             return _by_joint(value, joints, key)
 
-        values = {
-            "coulomb_friction": resolved(dev, "coulomb_friction", "device.coulomb_friction"),
-            "viscous_friction": resolved(dev, "viscous_friction", "device.viscous_friction"),
-        }
+        values = {name: resolved(dev, name, f"device.{name}") for name in _PER_JOINT_DEVICE}
         counts = resolved(enc, "counts_per_rev", "encoder.counts_per_rev")
         return dataclasses.replace(
             self,
@@ -605,6 +647,11 @@ def _merged(base: dict, overrides: dict) -> dict:
         else:
             out[key] = value
     return out
+
+
+_PER_JOINT_DEVICE = ("coulomb_friction", "viscous_friction", "stribeck_friction", "cogging_torque", "joint_stiffness",
+                     "joint_damping")
+"""The per-joint fields of :class:`DeviceConfig` (ordered by :meth:`SimulationConfig.for_joints`)."""
 
 
 def _by_joint(value, joints: tuple[str, ...], key: str) -> tuple[float, ...]:

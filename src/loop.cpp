@@ -955,7 +955,14 @@ class CoupledLoop {
           jv_.noalias() = pst_.jac * v;
           jdv_t_.noalias() = pst_.jac * dv_;
           port_work_ -= hand_mass_.cwiseProduct(jdv_t_).cwiseProduct(jv_ + 0.5 * jdv_t_);
+          // and the tool's displacement J (dt / 2) dv against the hand's pull there (its wrench at
+          // a = 0: acceleration() leaves spring_ and gyro_ at (q, v, t + dt)), as coupled.physics
+          if (!terms(q, v) || (status = acceleration(v, t + dt, false, a1, nullptr)))
+            return status ? status : PLANT_CLOSURE;
+          jdv_t_.noalias() = pst_.jac * (half * dv_);
+          port_work_ -= (hand_mass_.cwiseProduct(pst_.jdv) + gyro_ - spring_).cwiseProduct(jdv_t_);
         }
+        q = q + half * dv_;  // (coupled.physics: the friction's impulse spread over the step)
         v = v + dv_;
       }
     }

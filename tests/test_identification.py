@@ -167,8 +167,8 @@ def test_drive_gains_from_the_fixture_push(mech, ideal_config):
 
 @pytest.mark.slow
 def test_noise_free_data_give_the_true_base_parameters(mech, reg, base, ideal_config):
-    """The whole chain on the simulated true device with ideal sensors: run (own integrator,
-    tracking law), gains from the fixture, WLS: base parameters within 1e-6 of K theta_true."""
+    """The whole chain on the simulated true device with ideal sensors: run (the coupled loop's
+    plant, tracking law), gains from the fixture, WLS: base parameters within 1e-6 of K theta_true."""
     traj = random_excitation(base, seed=2)
     data = run_excitation(ideal_config, mech, traj, 5.0)
     gain, _ = drive_gains(run_fixture_push(ideal_config, mech), mech)
@@ -181,6 +181,21 @@ def test_noise_free_data_give_the_true_base_parameters(mech, reg, base, ideal_co
     # the consistent standard parameters reproduce the same torques
     assert not consistency_violations(reg, result.theta)
     assert np.abs(result.theta_base_consistent - expected).max() < 1e-6 * np.abs(expected).max()
+
+
+def test_the_excitation_runs_on_the_coupled_plant(mech, base, ideal_config, monkeypatch):
+    """The excitation's physics is the coupled loop's: compiled (the kernel's RK4 + friction step)
+    and in Python (CoupledLoop.physics) the same record to rounding (ideal encoders: no count to
+    flip). (That the recorded acceleration is the plant's: the noise-free fit below, 1e-6.)"""
+    from haptic_pin.identification import experiment
+
+    traj = random_excitation(base, seed=2)
+    compiled = run_excitation(ideal_config, mech, traj, 0.5)
+    monkeypatch.setattr(experiment, "compiled_plant", lambda loop: None)
+    python = run_excitation(ideal_config, mech, traj, 0.5)
+    for name in ("q", "tau", "v", "a"):
+        x, y = getattr(compiled, name), getattr(python, name)
+        assert np.abs(x - y).max() <= 1e-9 * np.abs(y).max(), name
 
 
 def _exact_data(mech, traj, t, theta, reg):
@@ -469,3 +484,66 @@ def test_a_logs_choice_reads_only_its_fitted_part(mech, base, identified):
     assert (bad.cutoff, bad.sign_velocity) == (clean.cutoff, clean.sign_velocity)
     assert np.array_equal(bad.model.theta, clean.model.theta)
     assert np.all(bad.validation_error > 0.5) and np.all(clean.validation_error < 0.5)
+
+
+def _hidden_truth_coverage(mech, base, truths=10, duration=5.0):
+    """Coverage of the 2-sigma intervals (HAC, iid) per truth, one 5 s period of a random
+    excitation each (identification.truth)."""
+    from haptic_pin.identification.truth import coverage, fit_hidden_truth, hidden_truth
+
+    hac, iid = [], []
+    for seed in range(truths):
+        truth = hidden_truth(mech, seed=seed)
+        result, true, _ = fit_hidden_truth(mech, base, truth, random_excitation(base, seed=100 + seed), duration,
+                                           cutoff=3.0, stiction_speed=0.01)
+        scale = np.abs(result.theta_base) / 100.0
+        hac.append(coverage(result.theta_base, result.sigma_percent * scale, true))
+        iid.append(coverage(result.theta_base, result.sigma_percent_iid * scale, true))
+    return np.array(hac), np.array(iid)
+
+
+@pytest.fixture(scope="module")
+def truth_coverage(mech, base):
+    return _hidden_truth_coverage(mech, base)
+
+
+@pytest.mark.slow
+def test_hac_sigma_covers_more_of_the_hidden_truths(truth_coverage):
+    """The sandwich (HAC) sigma of the correlated residuals covers the true base parameters of
+    10 hidden truths (per-body inertias, friction, gains the estimator is not told) at least
+    twice as often as the independent-residual sigma of before."""
+    hac, iid = truth_coverage
+    assert np.mean(hac) >= 2.0 * np.mean(iid), (hac, iid)
+
+
+@pytest.mark.slow
+def test_the_bootstrap_sigma_covers_the_hidden_truths(mech, base):
+    """The parametric bootstrap (identification.bootstrap: the whole experiment repeated 4 times on
+    the identified model, new sensor noise and encoder count grids) on 2 hidden truths, one 5 s
+    period of a random excitation each: at least 85 % of the 80 true base parameters lie within
+    2 sigma of the bias-corrected estimate (issue 21's target: 90-98 %; measured 94 %), and the
+    intervals are not merely wide: the median |error| / sigma is that of calibrated Gaussian
+    errors (0.67) within a factor 2 (the least squares' HAC sigma: 3.0 over 12 truths)."""
+    from haptic_pin.identification.truth import coverage, fit_hidden_truth, hidden_truth
+
+    covered, z = [], []
+    for seed in (0, 1):
+        truth = hidden_truth(mech, seed=seed)
+        _, true, boot = fit_hidden_truth(mech, base, truth, random_excitation(base, seed=100 + seed), 5.0,
+                                         cutoff=3.0, stiction_speed=0.01, replicates=4)
+        covered.append(coverage(boot.theta_base, boot.sigma, true))
+        z.append(np.abs(boot.theta_base - true) / boot.sigma)
+        assert boot.replicates.shape == (4, len(true)) and np.all(boot.sigma > 0)
+    assert np.mean(covered) >= 0.85, covered
+    assert 0.67 / 2 < np.median(np.concatenate(z)) < 0.67 * 2, np.median(np.concatenate(z))
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the least squares' HAC sigma does not meet issue 21 item 6's target: the "
+                   "errors are mostly bias (58 % over 12 truths; the bootstrap's 95 %: docs/guide/identification.md); "
+                   "strict: passing means the least squares alone reaches it")
+def test_sigma_is_calibrated_on_hidden_truths(truth_coverage):
+    """The target: at least 85 % of the 400 true base parameters within 2 sigma (about 95 % for
+    Gaussian errors)."""
+    hac, _ = truth_coverage
+    assert np.mean(hac) >= 0.85, hac

@@ -5,6 +5,14 @@ The device differs from the controller's model by the parameters of
 limit). Joint-side quantities: tau = N K_T i for a current i = K_amp u (u the command [V]), the
 friction of each drive tau_f = N c tanh(v / v_s) + N^2 b v (c, b at the motor shaft).
 
+Effects the identified model does not have (each off by default): Stribeck friction, the static
+level f_s = c + s above the Coulomb level c decaying over v_st,
+tau_f = N (c + s exp(-(v / v_st)^2)) tanh(v / v_s) + N^2 b v; cogging, a detent torque the
+motor takes, tau_cog = N A sin(p N q) (p periods per motor revolution, N q the motor angle), the
+gradient of the potential (A / p) (1 - cos(p N q)); and a drive's compliance, a spring k (and a
+damper d) between the rotor and the joint (the coupled loop then carries the rotor's own angle,
+:class:`~haptic_pin.simulation.coupled.CoupledLoop`).
+
 Wrenches are in task coordinates ([N] world x, y; [N m] tool frame), shape (5,).
 """
 
@@ -14,7 +22,25 @@ import numpy as np
 
 from ..config import DeviceConfig, EncoderConfig, SensorConfig
 
-__all__ = ["Drives", "ForceSensor", "JointEstimator"]
+__all__ = ["Drives", "ForceSensor", "JointEstimator", "instruments"]
+
+
+def instruments(actuators, config, rng: np.random.Generator, quantise: bool = True, gain=None, phase=0.0):
+    """The device's drives, encoders and F/T sensor of a :class:`SimulationConfig` (its
+    per-joint values in the order of ``actuators``: ``config.for_joints``), at its control rate:
+    (:class:`Drives`, :class:`JointEstimator`, :class:`ForceSensor`); ``rng`` draws the sensor's
+    noise; ``quantise`` and ``phase`` as :class:`JointEstimator`'s, ``gain`` as :class:`Drives`'."""
+    period = 1.0 / config.rate
+    drives = Drives(actuators, config.device, gain)
+    estimator = JointEstimator(config.encoder, drives.ratio, period, quantise, phase)
+    return drives, estimator, ForceSensor(config.sensor, period, rng)
+
+
+def _effect(values, n: int) -> np.ndarray:
+    """A per-joint effect's values, shape (n,): all zeros (the default, "none") of any length
+    stand for none on each of the n joints."""
+    out = np.asarray(values, dtype=float)
+    return np.zeros(n) if out.shape != (n,) and not np.any(out) else out
 
 
 class Drives:
@@ -23,9 +49,12 @@ class Drives:
     Args:
         actuators: the controller's :class:`~haptic_pin.sidecar.Actuator` per independent joint.
         config: the device's imperfections.
+        gain: the real drives' joint torque per commanded torque [-], shape (n_ind,), in place of
+            the config's torque-constant and amplifier scales (its error taken as the torque
+            constant's: the current limit stays the config's); None: the config's.
     """
 
-    def __init__(self, actuators, config: DeviceConfig):
+    def __init__(self, actuators, config: DeviceConfig, gain=None):
         self.ratio = np.array([a.ratio for a in actuators])
         self.nominal_gain = np.array([a.joint_torque_per_volt for a in actuators])
         """K_T K_amp N of the controller's model [N m/V], shape (n_ind,)."""
@@ -44,8 +73,25 @@ class Drives:
         peak_voltage = self.peak_current / self.amplifier_gain
         self._peak_demand = peak_voltage * self.nominal_gain  # torque demand at the current limit
         self._demand_gain = self.torque_per_amp * self.amplifier_gain / self.nominal_gain
+        if gain is not None:
+            self._demand_gain = np.broadcast_to(np.asarray(gain, dtype=float), self.ratio.shape).copy()
+            self.torque_per_amp = self._demand_gain * self.nominal_gain / self.amplifier_gain
         self._inverse_velocity = 1.0 / self.friction_velocity
-        self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous))
+        self.stribeck = _effect(config.stribeck_friction, len(actuators)) * self.ratio
+        """s = f_s - c at the joint [N m], shape (n_ind,)."""
+        self.stribeck_velocity = float(config.stribeck_velocity)
+        self.has_stribeck = bool(np.any(self.stribeck))
+        self.cogging_amplitude = _effect(config.cogging_torque, len(actuators)) * self.ratio
+        """N A at the joint [N m], shape (n_ind,)."""
+        self.cogging_frequency = float(config.cogging_periods) * self.ratio
+        """p N: cogging periods per joint radian x 2 pi [1/rad], shape (n_ind,)."""
+        self.has_cogging = bool(np.any(self.cogging_amplitude))
+        self.stiffness = _effect(config.joint_stiffness, len(actuators))
+        """k of each drive between its rotor and its joint [N m/rad], shape (n_ind,) (0: rigid)."""
+        self.damping = np.where(self.stiffness > 0, _effect(config.joint_damping, len(actuators)), 0.0)
+        """d in parallel with k [N m s/rad], shape (n_ind,) (0 where rigid)."""
+        self.has_compliance = bool(np.any(self.stiffness > 0))
+        self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous) or self.has_stribeck)
         self.has_friction = self._has_friction
 
     @property
@@ -61,10 +107,20 @@ class Drives:
         return self._demand_gain * clipped, bool((clipped != tau_ind).any())
 
     def friction(self, v_ind: np.ndarray) -> np.ndarray:
-        """Joint-side friction torque opposing v_ind [N m], shape (n_ind,)."""
+        """Joint-side friction torque opposing v_ind [N m], shape (n_ind,) (or (N, n_ind))."""
         if not self._has_friction:
             return np.zeros_like(v_ind)
+        if self.has_stribeck:
+            level = self.coulomb + self.stribeck * np.exp(-((v_ind / self.stribeck_velocity) ** 2))
+            return level * np.tanh(v_ind * self._inverse_velocity) + self.viscous * v_ind
         return self.coulomb * np.tanh(v_ind * self._inverse_velocity) + self.viscous * v_ind
+
+    def cogging(self, q_ind: np.ndarray) -> np.ndarray:
+        """The cogging torque the motors take at joint angles q_ind [N m], N A sin(p N q), shape
+        of q_ind ((n_ind,) or (N, n_ind)); zeros without cogging."""
+        if not self.has_cogging:
+            return np.zeros_like(q_ind)
+        return self.cogging_amplitude * np.sin(self.cogging_frequency * q_ind)
 
     def viscous_friction(self, v_ind: np.ndarray) -> np.ndarray:
         """The viscous part of :meth:`friction` [N m], shape (n_ind,)."""
@@ -85,12 +141,35 @@ class Drives:
         implicit friction step of the coupled simulation a minimisation with one solution."""
         y = v_ind * self._inverse_velocity
         log_cosh = np.logaddexp(y, -y) - np.log(2.0)
-        return self.coulomb * self.friction_velocity * log_cosh + 0.5 * self.viscous * v_ind**2
+        out = self.coulomb * self.friction_velocity * log_cosh + 0.5 * self.viscous * v_ind**2
+        if self.has_stribeck:  # (not convex: the friction falls from f_s to c; see the friction step)
+            out = out + self.stribeck * self._stribeck_potential(np.abs(v_ind))
+        return out
+
+    def _stribeck_potential(self, w: np.ndarray) -> np.ndarray:
+        """int_0^w exp(-(u / v_st)^2) tanh(u / v_s) du for w >= 0 [rad/s], the Gaussian's closed
+        form (erf) less int_0^w exp(-(u / v_st)^2) (1 - tanh(u / v_s)) du, whose integrand is
+        below 1e-17 beyond 20 v_s: 40-point Gauss-Legendre over [0, min(w, 20 v_s)]."""
+        from scipy.special import erf
+
+        v_st, v_s = self.stribeck_velocity, self.friction_velocity
+        gauss = 0.5 * np.sqrt(np.pi) * v_st * erf(w / v_st)
+        x, weights = np.polynomial.legendre.leggauss(40)
+        top = np.minimum(w, 20.0 * v_s)
+        u = 0.5 * top[..., None] * (x + 1.0)
+        deficit = np.exp(-((u / v_st) ** 2)) * (1.0 - np.tanh(u / v_s))
+        return gauss - 0.5 * top * (deficit @ weights)
 
     def friction_slope(self, v_ind: np.ndarray) -> np.ndarray:
         """d(friction)/dv [N m s/rad], shape (n_ind,): steep near v = 0 (c / v_s), which makes an
         explicit integrator unstable; the coupled simulation treats this part implicitly."""
         x = np.minimum(np.abs(v_ind) / self.friction_velocity, 350.0)  # cosh overflows past ~710
+        if self.has_stribeck:  # d/dv of (c + s E) tanh(v / v_s), E = exp(-(v / v_st)^2)
+            E = np.exp(-((v_ind / self.stribeck_velocity) ** 2))
+            level = self.coulomb + self.stribeck * E
+            falling = (-2.0 * self.stribeck * E * v_ind / self.stribeck_velocity**2
+                       * np.tanh(v_ind / self.friction_velocity))
+            return level / self.friction_velocity / np.cosh(x) ** 2 + falling + self.viscous
         return self.coulomb / self.friction_velocity / np.cosh(x) ** 2 + self.viscous
 
 
@@ -104,9 +183,14 @@ class JointEstimator:
         period: sampling period T [s].
         quantise: False keeps the filters but reads the angles unrounded (the small-signal
             model of the encoders that a linear analysis uses).
+        phase: where the count boundaries lie [counts], shape (n_ind,) or a scalar, in [0, 1):
+            the reading is (round(q / r + phase) - phase) r, r the resolution (0: a count centred
+            on q = 0). A real encoder's zero (an index pulse, a homing pose) puts its grid
+            anywhere against the joint's angle.
     """
 
-    def __init__(self, config: EncoderConfig, ratio: np.ndarray, period: float, quantise: bool = True):
+    def __init__(self, config: EncoderConfig, ratio: np.ndarray, period: float, quantise: bool = True,
+                 phase=0.0):
         counts = np.asarray(config.counts_per_rev) * ratio
         self.quantised = quantise
         self.exact = bool(np.all(counts == 0))
@@ -115,6 +199,8 @@ class JointEstimator:
         self._partly_exact = bool(np.any(counts == 0)) and not self.exact
         self._counts_per_rad = np.where(counts > 0, counts / (2.0 * np.pi), 1.0)
         self._rad_per_count = np.where(counts > 0, self.resolution, 1.0)
+        self.phase = np.broadcast_to(np.asarray(phase, dtype=float), counts.shape).copy()
+        """The count grid's offset [counts], shape (n_ind,) (see the class docstring)."""
         self.period = period
         self.alpha_v = float(np.exp(-2.0 * np.pi * config.velocity_cutoff * period))
         self.alpha_a = float(np.exp(-2.0 * np.pi * config.acceleration_cutoff * period))
@@ -126,7 +212,10 @@ class JointEstimator:
         """Encoder reading of joint angles q [rad] (exact where the resolution is 0)."""
         if not self.quantised:
             return q
-        measured = np.round(q * self._counts_per_rad) * self._rad_per_count
+        if self.phase.any():
+            measured = (np.round(q * self._counts_per_rad + self.phase) - self.phase) * self._rad_per_count
+        else:
+            measured = np.round(q * self._counts_per_rad) * self._rad_per_count
         if self._partly_exact:
             measured = np.where(self.resolution > 0, measured, q)
         return measured
@@ -165,7 +254,7 @@ class JointEstimator:
 
 class ForceSensor:
     """Six-axis F/T sensor at the tool (its five task components): bias, white noise, then a
-    first-order low-pass filter, sampled every ``period``.
+    first-order low-pass filter, sampled every ``period``, delivered ``config.delay`` periods late.
 
     Args:
         config: noise std, bias, bandwidth.
@@ -180,6 +269,10 @@ class ForceSensor:
         self.alpha = 0.0 if not np.isfinite(bandwidth) else float(np.exp(-2.0 * np.pi * bandwidth * period))
         self.rng = rng
         self.state = None
+        self.delay = int(config.delay)
+        """Reading delay [periods]: :meth:`read` returns the filter's output of ``delay`` reads before."""
+        self.pending = []
+        """The filter's outputs not delivered yet, oldest first (``delay`` of them once started)."""
         self._noisy = bool(np.any(self.noise))
         self._block = block
         self._draws = np.empty((0, len(self.noise)))
@@ -219,4 +312,9 @@ class ForceSensor:
             self.state = raw
         else:
             self.state = self.alpha * (self.state - raw) + raw
+        if self.delay:  # the reading of ``delay`` reads before (the first one until then)
+            if not self.pending:
+                self.pending = [self.state] * self.delay
+            self.pending.append(self.state)
+            return self.pending.pop(0)
         return self.state

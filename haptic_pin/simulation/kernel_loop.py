@@ -58,7 +58,15 @@ from ..passivity import PassivityLayer
 from .coupled import CoupledLoop, Hand
 from .device import Drives, ForceSensor, JointEstimator
 
-__all__ = ["CompiledLoop", "compiled_loop", "estimates_along", "replay_force_loop", "unsupported"]
+__all__ = [
+    "CompiledLoop",
+    "compiled_loop",
+    "compiled_plant",
+    "estimates_along",
+    "replay_force_loop",
+    "unsupported",
+    "unsupported_plant",
+]
 
 # the kernel's statuses (src/loop.cpp)
 _CONTROLLER_CLOSURE, _PLANT_CLOSURE, _LIMITS, _SINGULAR, _BAD_INPUT = 1, 2, 3, 4, 5
@@ -83,16 +91,47 @@ def unsupported(loop: CoupledLoop, environment) -> str | None:
         return f"a torque compensation of another kind than DriveCompensation ({type(compensation).__name__})"
     if type(environment) not in _ENVIRONMENTS or not _same_environment(environment, controller.environment):
         return "an environment other than the law's VirtualEnvironment, VirtualWall or VirtualSphere"
+    reason = unsupported_plant(loop)
+    if reason is not None:
+        return reason
+    if loop.estimator.phase.any():  # (the plant alone runs compiled with it: its encoders tick in Python)
+        return "an encoder phase"
+    if type(environment) is VirtualEnvironment and not controller.mech.task.is_paper:
+        return "the urethra environment on task rows other than the paper's"
+    return None
+
+
+def unsupported_plant(loop: CoupledLoop) -> str | None:
+    """Why the physics of ``loop`` (device, drives, encoders, sensor, hand: all but the law)
+    cannot run compiled, or None when it can."""
+    if _compiled is None:
+        return "the compiled kernel is not available"
+    if not isinstance(loop.true_mech.chain, KernelChain) or not isinstance(loop.controller.mech.chain, KernelChain):
+        return "the Python backend"
     for obj, cls in ((loop.drives, Drives), (loop.estimator, JointEstimator), (loop.sensor, ForceSensor),
                      (loop.hand, Hand)):
         if type(obj) is not cls:
             return f"the instrument {type(obj).__name__}"
-    task = controller.mech.task
+    task = loop.controller.mech.task
     for other in (loop.true_mech.task, loop.hand.task):
         if other.axes != task.axes or not np.array_equal(other.selection, task.selection):
             return "the law's model, the device and the hand on different task rows"
-    if type(environment) is VirtualEnvironment and not task.is_paper:
-        return "the urethra environment on task rows other than the paper's"
+    if loop.friction_position_share != 0.5:  # (src/loop.cpp: q += dt / 2 dv)
+        return "a friction position share other than 1/2"
+    return _python_only_effect(loop.drives, loop.sensor)
+
+
+def _python_only_effect(drives, sensor) -> str | None:
+    """The device effect the kernel does not model (run by the Python loop), named by its
+    config field, or None."""
+    if getattr(drives, "has_stribeck", False):
+        return "device.stribeck_friction (Stribeck friction)"
+    if getattr(drives, "has_cogging", False):
+        return "device.cogging_torque (cogging)"
+    if getattr(drives, "has_compliance", False):
+        return "device.joint_stiffness (a compliant drive)"
+    if getattr(sensor, "delay", 0):
+        return "sensor.delay (a delayed F/T reading)"
     return None
 
 
@@ -219,6 +258,8 @@ def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: f
     ``sensor`` beforehand (the stream the Python loop reads)."""
     if _unsupported_law(controller) is not None or type(drives) is not Drives or type(sensor) is not ForceSensor:
         return None
+    if getattr(sensor, "delay", 0):  # (friction and cogging are in the precomputed terms; the delay is not)
+        return None
     c = np.ascontiguousarray
     tau_model, f_des = c(estimates.tau_model, dtype=np.float64), c(estimates.f_des, dtype=np.float64)
     n, m = tau_model.shape[0], f_des.shape[1]
@@ -264,7 +305,7 @@ def estimates_along(estimator: JointEstimator, q: np.ndarray, v: np.ndarray, a: 
     (the same recursion as its ``update``, without importing scipy.signal): the estimates (q, v,
     a) along the motion (shapes (N, n_ind)), the estimator left as after the last sample; None
     without the compiled kernel."""
-    if _compiled is None or type(estimator) is not JointEstimator:
+    if _compiled is None or type(estimator) is not JointEstimator or estimator.phase.any():
         return None
     if estimator.exact:
         return q, v, a
@@ -275,6 +316,17 @@ def estimates_along(estimator: JointEstimator, q: np.ndarray, v: np.ndarray, a: 
     if len(q):
         estimator.q, estimator.v, estimator.a = (x[-1].copy() for x in out)
     return out
+
+
+def compiled_plant(loop: CoupledLoop) -> CompiledLoop | None:
+    """The compiled physics of ``loop`` whose law runs in Python (e.g. the excitation's
+    :class:`~haptic_pin.identification.tracking.JointTrackingLaw`): a :class:`CompiledLoop`
+    of which only :meth:`~CompiledLoop.physics`, :meth:`~CompiledLoop.pull` and
+    :meth:`~CompiledLoop.push` are used (its own tick is no law: it must not be called), or
+    None when :func:`unsupported_plant` gives a reason (then run ``loop.physics``)."""
+    if unsupported_plant(loop) is not None:
+        return None
+    return CompiledLoop(loop, None, plant_only=True)
 
 
 def compiled_loop(loop: CoupledLoop, environment) -> CompiledLoop | None:
@@ -295,18 +347,25 @@ class CompiledLoop:
         environment: the virtual environment of F_des (the law's).
     """
 
-    def __init__(self, loop: CoupledLoop, environment):
-        reason = unsupported(loop, environment)
+    def __init__(self, loop: CoupledLoop, environment, plant_only: bool = False):
+        reason = unsupported_plant(loop) if plant_only else unsupported(loop, environment)
         if reason is not None:
             raise ValueError(f"this loop runs in Python only: {reason}")
         self.loop = loop
         controller, drives, est, sensor, hand = loop.controller, loop.drives, loop.estimator, loop.sensor, loop.hand
         task = controller.mech.task
         n, m = loop.n, task.n
-        law, law_flags = _law_arrays(controller, m, loop.period)
+        if plant_only:  # (the kernel's law and environment unused: an open loop of a wall of zero stiffness)
+            zeros = np.zeros(m)
+            law, law_flags = {"kp": zeros, "ki": zeros, "kd": zeros, "integral_limit": zeros}, [False, False, False]
+            env_scalars = {"environment": 1, "env_k": 0.0, "env_b": 0.0, "env_bilateral": 0.0}
+            env_arrays = {"env_to_world": np.zeros((3, m)), "env_to_task": np.zeros((m, 3)), "env_point": np.zeros(3),
+                          "env_normal": np.array([0.0, 0.0, 1.0])}
+        else:
+            law, law_flags = _law_arrays(controller, m, loop.period)
+            env_scalars, env_arrays = _environment_constants(controller.environment, m)
         closed = law_flags[0]
         element_scalars, element_arrays = _element_constants(controller, n)
-        env_scalars, env_arrays = _environment_constants(controller.environment, m)
         encoder_scalars, encoder_arrays = _encoder_arrays(est)
         scalars = {
             "period": loop.period,
@@ -341,7 +400,7 @@ class CompiledLoop:
             est.quantised,
             est._partly_exact,
             *law_flags,
-            controller.gains.inertia == "full",
+            not plant_only and controller.gains.inertia == "full",
             drives.has_friction,
         ]
         row_axes = [-1] * m  # per task row: -1 a translation, else the tool axis of the rotation
@@ -356,7 +415,7 @@ class CompiledLoop:
         self.port_work = None
         """The energy the hand put into the device over the last :meth:`physics` period [J] per task
         row (n_task,) when the Python loop's ``measure_port_work`` is set, else None."""
-        self._memory = self._memory_names()
+        self._memory = () if plant_only else self._memory_names()  # (a Python law keeps its own)
         self.pull()
 
     # ------------------------------------------------------------------ the loop's state
@@ -443,6 +502,17 @@ class CompiledLoop:
             loop.controller.integral = np.array(integral)
             loop.controller.previous_error = np.array(previous) if has_previous else None
         self._set_element_state(loop.controller)
+
+    def push_plant(self) -> None:
+        """Give the plant's state back to the Python loop: the device (q, v, a), the sensor's
+        reading and filter, what :meth:`physics` moves on (the encoders, the delay line and the
+        law stay the Python loop's: a Python law's ticks change them)."""
+        loop = self.loop
+        q, v, a, *_, has_reading, reading, has_sensor, sensor_state = self._kernel.get_state()[:11]
+        loop.q, loop.v, loop.a = np.array(q), np.array(v), np.array(a)
+        loop._cached = None
+        loop.reading = np.array(reading) if has_reading else None
+        loop.sensor.state = np.array(sensor_state) if has_sensor else None
 
     # ------------------------------------------------------------------ one tick
     @property

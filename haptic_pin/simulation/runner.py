@@ -116,6 +116,9 @@ def simulate(
             "each command for the control period (set it true)",
             "device.zero_order_hold",
         )
+    if config.mode == "replay" and _any_value(config.device.joint_stiffness):
+        raise ConfigError("device.joint_stiffness: a compliant drive runs in coupled mode only (replay imposes the "
+                          "links' motion, not the rotors')", "device.joint_stiffness")
     started = _time.perf_counter()
     mech = Mechanism.from_config(config) if mech is None else mech
     session = make_session(config, mech.task) if session is None else session
@@ -208,6 +211,11 @@ def _damper_cutoff(config: SimulationConfig, mech) -> float:
 def result_name(law: str) -> str:
     """The name a law's results go by: "open_loop", "closed_loop" for the paper's two laws."""
     return {"open": "open_loop", "closed": "closed_loop"}.get(law, law)
+
+
+def _any_value(values) -> bool:
+    """Whether a per-joint parameter (a list or a table by joint name) is nonzero anywhere."""
+    return any(values.values() if isinstance(values, dict) else values)
 
 
 def progress_total(config: SimulationConfig, session: Session | None = None) -> int:

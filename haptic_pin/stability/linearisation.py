@@ -51,7 +51,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..control import ClosedLoopController, OpenLoopController
-from ..exceptions import LoopClosureError
+from ..exceptions import ConfigError, LoopClosureError
 from ..identification._threads import single_blas_thread
 from ..mechanism import Mechanism
 from ..simulation.loop import build_loop, small_signal_config
@@ -400,8 +400,19 @@ def _fresh_copy(mech, mass_scale: float | None = None):
     return entry[1]
 
 
+def _rigid_drives(config) -> None:
+    """Raise a ConfigError naming ``device.joint_stiffness`` when a drive is compliant: the
+    analysis linearises the rigid device's (q, v) (run the compliant one with ``haptic simulate``
+    in coupled mode)."""
+    stiffness = config.device.joint_stiffness
+    if any(stiffness.values() if isinstance(stiffness, dict) else stiffness):
+        raise ConfigError("the stability analysis models rigid drives: device.joint_stiffness must be 0 (run the "
+                          "compliant device with haptic simulate in coupled mode)", "device.joint_stiffness")
+
+
 def _linearise(config, mech, pose, substeps, exact_zoh, fast, backend):
     config = config.for_joints(mech.independent_joints).for_task(mech.task)  # (a named grip as its numbers)
+    _rigid_drives(config)
     released = released_handle(config, mech.task)
     if released:
         config, pose = released_operating_config(config, mech, pose)
