@@ -33,6 +33,8 @@ exclude_docs: |
   hooks/
   make_figures.py
   make_screenshots.py
+  regenerate.py
+  quoted.py
 nav:
   - Home: index.md
   - Guides:

@@ -1,9 +1,8 @@
 """The README and the guides are true: every command they show exists and its options are real
 (``--help`` lists them), the Quick start has exactly two commands, the figures and pages they link
-exist, the README's Python runs, its exit codes are the CLI's, and every number it quotes from a
-run is what the code prints now."""
+exist, the README's Python runs and its exit codes are the CLI's. The numbers it quotes from a run
+are checked with the guides' in tests/test_docs_numbers.py."""
 
-import json
 import re
 import shlex
 from pathlib import Path
@@ -100,31 +99,4 @@ def test_python_snippets_run(monkeypatch):
         exec(compile(block, "README.md", "exec"), {})
 
 
-@pytest.mark.slow
-def test_the_numbers_the_readme_quotes_are_what_the_code_prints(tmp_path, monkeypatch):
-    """Each phrase below is in the README, and the number in it is the fresh run's, at the
-    precision the README prints (the default 10 s session of `haptic simulate`, the paper's
-    1-dof reading of `haptic stability`, the loop that runs of `haptic stability --config`)."""
-    from haptic_pin import SimulationConfig, predict
-    from haptic_pin.stability import TABLE_1, k_margin_sampled
-
-    monkeypatch.chdir(tmp_path)
-    result = CliRunner().invoke(main, ["simulate", "--no-plots", "--json"])
-    assert result.exit_code == 0, result.output
-    run = json.loads(result.stdout)
-    open_, closed = run["open_loop"], run["closed_loop"]
-    axes = ("fx", "fy", "tx", "ty", "tz")
-    worst_closed = max(abs(closed[a]["steady_mean_percent_fs"]) for a in axes)
-    ratios = [open_[a]["rms"] / closed[a]["rms"] for a in ("fx", "fy")]
-    paper = k_margin_sampled(TABLE_1, "paper", 1e-3)
-    loop = predict(SimulationConfig().replace({"mode": "coupled", "control": "closed"})).k_max_sampled
-    quoted = {
-        f"steady mean {open_['fx']['steady_mean']:.2f} N (x), {open_['fy']['steady_mean']:.2f} N (y)".replace("-", "−"):
-            None,
-        f"steady mean ≤ {worst_closed:.2f} % of full scale": None,
-        f"RMS {int(min(ratios))}–{int(max(ratios)) + 1}× below open loop": None,
-        f"k_max = {paper:.0f} N/m": None,
-        f"stable to ~{loop:.0f} N/m": None,
-    }
-    for phrase in quoted:
-        assert phrase in README, f"the README does not say {phrase!r} (what the code prints now)"
+# Every number the README and the guides quote from a run: tests/test_docs_numbers.py (docs/regenerate.py).
