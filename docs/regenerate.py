@@ -22,9 +22,11 @@ command (click's CliRunner against the real commands, from a scratch folder in w
   to run (the wall times in ``summary.json``; time series and manifests are not committed).
 
 What depends on timing (wall times, a sweep's duration, real-time lateness, the benchmarks'
-tables) is a *measurement*, not an output: in an output block, the lines that carry one
-(``Run.measured``) are written as measured and left out of the comparison; the guides' benchmark
-and real-time tables are marked ``<!-- measured: COMMAND -->`` and not regenerated here.
+tables) is a *measurement*, not an output: in an output block it is written as the regenerating
+run measured it (on the shared 2-core development machine) and masked in the comparison
+(``Run.measured``); the guides' benchmark and real-time tables are marked ``<!-- measured:
+COMMAND -->`` and the tables only a benchmark computes ``<!-- not run: COMMAND -->``: neither is
+regenerated here.
 
 The searches that wrote the tuned configs take minutes (``haptic tune --device-options``: 3 min
 for bone on two cores); ``--cheap`` (what ``tests/test_docs_numbers.py`` runs) leaves them out
@@ -34,8 +36,10 @@ released, the worst case), and the pages quote those headers as they are committ
 
 Reproducibility: on one machine every run is bit-reproducible (two runs of this script leave the
 tree clean). Across builds (BLAS, compiler, another CPU) the last digits of a coupled run can
-differ, so figures are compared within a stated tolerance (:func:`same_figure`): the script
-rewrites a figure only when it differs beyond it, and says which files are bit-identical.
+differ: the comparison takes figures within a stated tolerance (:func:`same_figure`) and lists
+the files it tolerated; a rewrite writes this machine's bytes. Outputs and facts are compared as
+the pages print them (3 to 5 significant digits), exactly: a build whose rounding moves a printed
+digit shows as stale, and the rewrite takes its digits.
 """
 
 from __future__ import annotations
@@ -56,7 +60,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 LINKED = ("docs", "examples", "urdf")  # the repository's folders a run sees from its scratch folder
-MEASURED = (r"^wall time:", r" files? in ", r"^ran \d+ points? on ", r"simulate-\d{8}-\d{6}")
+# what a run's output measures rather than computes: a wall-time line, a sweep's duration, a result
+# folder's time stamp (each match is masked in the comparison)
+MEASURED = (r"(?m)^wall time: .*$", r"(?m)(?<= in )[\d.]+ s(?=: \d+ ok)", r"\d{8}-\d{6}")
 
 
 # -------------------- the registry
@@ -72,7 +78,7 @@ class Run:
             ``prepare(results, scratch)``.
         exit_code: what the command must exit with.
         folder: the result folder it writes (a glob in the scratch folder; default: ``--out``).
-        measured: regexes of the output lines that carry a measurement (not compared).
+        measured: regexes of what the output measures (each match masked in the comparison).
         record: for a run that takes minutes, the committed file whose header is its output
             (the tuned config it wrote): ``--cheap`` reads the output from there.
         cost: CPU seconds on the 2-core development machine (for --list; measured by --list --time).
@@ -316,13 +322,10 @@ def render(output: Output, done: Done) -> str:
 
 
 def masked(block: str, measured: tuple[str, ...]) -> str:
-    """The block without its measurements: the numbers of every line that carries one masked."""
-    lines = []
-    for line in block.splitlines():
-        if any(re.search(p, line) for p in measured):
-            line = re.sub(r"\d+(\.\d+)?", "#", line)
-        lines.append(line)
-    return "\n".join(lines)
+    """The block without its measurements (each match of ``measured`` replaced by ``#``)."""
+    for pattern in measured:
+        block = re.sub(pattern, "#", block)
+    return block
 
 
 # -------------------- facts
@@ -442,7 +445,7 @@ class Report:
     problems: list[str] = field(default_factory=list)
     identical: int = 0
     tolerated: list[str] = field(default_factory=list)
-    cpu: float = 0.0  # the runs' CPU time [s]
+    cpu: dict[str, float] = field(default_factory=dict)  # each group's runs' CPU time [s]
 
 
 def regenerate(names: set[str] | None = None, write: bool = True, cheap: bool = False, say=print) -> Report:
@@ -466,7 +469,7 @@ def regenerate(names: set[str] | None = None, write: bool = True, cheap: bool = 
             for figure in FIGURES:
                 if figure.run in members:
                     _figure(results, figure, write, report)
-            report.cpu += sum(done.cpu for done in results.done.values())
+            report.cpu[min(members, key=list(runs).index)] = sum(done.cpu for done in results.done.values())
         finally:
             results.close()
     return report
@@ -693,14 +696,16 @@ def main(argv=None) -> int:
     started, cpu = time.time(), _cpu()
     report = regenerate(set(options.only) if options.only else None, write=not options.check, cheap=options.cheap,
                         say=lambda text: print(text, file=sys.stderr, flush=True))
+    for group, seconds in sorted(report.cpu.items(), key=lambda kv: -kv[1]):
+        print(f"cpu: {group} {seconds:.1f} s")
     for line in report.stale:
         print(("stale: " if options.check else "rewritten: ") + line)
     for line in report.problems:
         print(f"problem: {line}")
     print(f"figures: {report.identical} files bit-identical, {len(report.tolerated)} within the tolerance across "
           f"builds{': ' + ', '.join(report.tolerated) if report.tolerated else ''}; "
-          f"{time.time() - started:.0f} s wall, {_cpu() - cpu:.0f} s CPU ({report.cpu:.0f} s in the runs), "
-          f"load {os.getloadavg()[0]:.1f}")
+          f"{time.time() - started:.0f} s wall, {_cpu() - cpu:.0f} s CPU ({sum(report.cpu.values()):.0f} s in the "
+          f"runs), load {os.getloadavg()[0]:.1f}")
     return 1 if report.problems or (options.check and report.stale) else 0
 
 
