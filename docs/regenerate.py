@@ -264,8 +264,11 @@ class Results:
         return self.done[name]
 
     def _recorded(self, run: Run) -> Done:
+        """The output of a run with a ``record``: the header of the config it wrote (its stdout's
+        header as ``haptic tune`` writes both), then a line that stands for what tune prints after
+        it and the config does not keep (the count of analyses, the command that runs it)."""
         lines = [line[2:] for line in (ROOT / run.record).read_text().splitlines() if line.startswith("# ")]
-        text = "\n".join(lines) + "\n"
+        text = "\n".join(lines + ["(not in the record)"]) + "\n"
         return Done(run, text, text, "", run.exit_code, self.scratch, 0.0)
 
     def _run(self, run: Run) -> Done:
