@@ -9,6 +9,7 @@ period from the same state along 2 s sessions (the map the simulation iterates, 
 and whole 2 s sessions are compared where rounding is not amplified (Coulomb friction off)."""
 
 import dataclasses
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ from haptic_pin.passivity import PassivityLayer
 from haptic_pin.simulation import SimulationConfig, load_config, runner, simulate
 from haptic_pin.simulation.coupled import CoupledLoop, Hand, HandReference
 from haptic_pin.simulation.kernel_loop import CompiledLoop, compiled_loop, unsupported
+from haptic_pin.simulation.loop import build_loop
 
 ROOT = Path(__file__).resolve().parent.parent
 FORCE_ATOL = 1e-9  # [N, N m]
@@ -61,11 +63,9 @@ class _Setup:
         task = self.mech.task
         controller = make_law(law or config.control, self.mech.clone(), config.environment, config.controller,
                               task.full_scale, passivity)
-        period, drives, estimator, sensor = runner._instruments(controller, config, np.random.default_rng(seed))
-        loop = CoupledLoop(controller, self.true_mech.clone(), drives, estimator, sensor,
-                           Hand.from_config(config.hand, task), period, config.substeps)
-        loop.start(self.traj.q[0], self.traj.v[0], self.traj.a[0])
-        return loop
+        return build_loop(config, self.mech, controller=controller, backend="python",
+                          rng=np.random.default_rng(seed), start=(self.traj.q[0], self.traj.v[0], self.traj.a[0]),
+                          true_mech=self.true_mech.clone())
 
     def target(self, k):
         p, r, v = self.reference
@@ -141,7 +141,7 @@ def test_whole_session_equals_the_python_loop(backend, coulomb, monkeypatch):
     a single linearised step made two implementations drift apart by 5e-2 N within 2 s.)"""
     config = _config({} if coulomb else {"device": {"coulomb_friction": [0.0] * 5}})
     compiled = simulate(config, mech=Mechanism.default())
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, environment: None)
+    monkeypatch.setattr(runner, "build_loop", functools.partial(build_loop, backend="python"))
     reference = simulate(config, mech=Mechanism.default(backend=backend))
     for name, loop in compiled.loops.items():
         ref = reference.loops[name]
@@ -162,11 +162,11 @@ def test_whole_delta_session_equals_the_python_loop(environment, monkeypatch):
     config = load_config(DELTA_SIM).replace({"session": {"duration": 2.0}, "control": "closed",
                                              "environment": environment})
     ran = []
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: ran.append(1) or compiled_loop(loop, env))
+    monkeypatch.setattr(runner, "build_loop", lambda *args, **kw: ran.append(type(built := build_loop(*args, **kw)))
+                        or built)
     compiled = simulate(config, mech=Mechanism.from_urdf(None, loops=DELTA))
-    assert ran and unsupported(_Setup(config, mech=Mechanism.from_urdf(None, loops=DELTA)).loop(),
-                               config.environment) is None
-    monkeypatch.setattr(runner, "compiled_loop", lambda loop, env: None)
+    assert ran == [CompiledLoop]
+    monkeypatch.setattr(runner, "build_loop", functools.partial(build_loop, backend="python"))
     reference = simulate(config, mech=Mechanism.from_urdf(None, loops=DELTA))
     loop, ref = compiled.loops["closed_loop"], reference.loops["closed_loop"]
     for field in ("f_des", "f_user", "f_sensor"):
