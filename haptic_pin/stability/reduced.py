@@ -29,6 +29,12 @@ import numpy as np
 from scipy.linalg import expm
 
 from ..exceptions import ConfigError
+from ..filters import low_pass_pole
+from ..mechanism import Mechanism
+from ..simulation.coupled import coupled_hand
+from ..simulation.device import Drives
+from .ksearch import AffineFamily, first_unstable
+from .operating import operating_point
 
 __all__ = ["ReducedLoop", "reduced_loop"]
 
@@ -119,26 +125,13 @@ class ReducedLoop:
 
     def radius(self, ks, b: float = 0.0) -> np.ndarray:
         """Spectral radius of A(k, b) for every k (A is affine in k), shape like ``ks``."""
-        ks = np.asarray(ks, dtype=float)
-        a0, a1 = self.sampled_matrix(0.0, b), self.sampled_matrix(1.0, b)
-        stack = a0[None] + ks.ravel()[:, None, None] * (a1 - a0)[None]
-        return np.abs(np.linalg.eigvals(stack)).max(axis=1).reshape(ks.shape)
+        a0 = self.sampled_matrix(0.0, b)
+        return AffineFamily(a0, self.sampled_matrix(1.0, b) - a0).radius(ks)
 
     def k_max_sampled(self, b: float = 0.0, k_hi: float = 1e5) -> float | None:
-        """The first k [N/m] at which the sampled loop is unstable (0: at k = 0; None: stable to k_hi)."""
-        ks = np.concatenate(([0.0], np.geomspace(1.0, k_hi, 500)))
-        r = self.radius(ks, b)
-        bad = np.nonzero(r >= 1.0)[0]
-        if len(bad) == 0:
-            return None
-        i = int(bad[0])
-        if i == 0:
-            return 0.0
-        lo, hi = ks[i - 1], ks[i]
-        while hi - lo > 1e-10 * hi:
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if self.radius([mid], b)[0] >= 1.0 else (mid, hi)
-        return 0.5 * (lo + hi)
+        """The first k [N/m] at which the sampled loop is unstable (0: at k = 0; None: stable to
+        k_hi): over 0 and 500 k geometric from 1 N/m to k_hi, then the root to 1e-10 relative."""
+        return first_unstable(lambda k: self.radius(k, b), np.concatenate(([0.0], np.geomspace(1.0, k_hi, 500))))
 
     # ------------------------------------------------------------------ continuous
     def continuous_matrices(self, b: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
@@ -227,10 +220,6 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
         axis: unit direction in the world x-y plane, shape (2,); default the path's normal at
             the pose (where the tissue's stiffness acts).
     """
-    from ..mechanism import Mechanism
-    from ..simulation.device import Drives
-    from .predictive import operating_point
-
     mech = mech or Mechanism.from_config(config)
     point = operating_point(config, mech, pose)
     task = mech.task
@@ -261,22 +250,19 @@ def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:
     jac_inv = np.linalg.inv(jac)
     B_a = float(e @ jac_inv.T @ np.diag(drives.viscous) @ jac_inv @ e)
     gain = float(np.mean(drives._demand_gain))
-    from ..simulation.coupled import coupled_hand
-
     hand = coupled_hand(config, task)  # everything beyond the sensor: the device's handle and the hand
     row = int(task.translation[int(np.argmax(np.abs(e[task.translation])))])  # (the hand is isotropic there)
     T = 1.0 / config.rate
     exact = all(c == 0 for c in config.encoder.counts_per_rev)
-    alpha = (lambda f: float(np.exp(-2 * np.pi * f * T)))  # noqa: E731
     closed = config.control != "open"
     g = config.controller
     return ReducedLoop(
         M_a=float(M_a), M_hat=float(M_hat), B_a=B_a,
         m_h=float(hand.mass[row]), k_h=float(hand.stiffness[row]), b_h=float(hand.damping[row]), gain=gain,
         kp=g.kp if closed else 0.0, ki=g.ki if closed else 0.0, kd=g.kd if closed else 0.0,
-        alpha_v=None if exact else alpha(config.encoder.velocity_cutoff),
-        alpha_a=None if exact else alpha(config.encoder.acceleration_cutoff),
-        alpha_s=0.0 if not np.isfinite(config.sensor.bandwidth) else alpha(config.sensor.bandwidth),
+        alpha_v=None if exact else low_pass_pole(config.encoder.velocity_cutoff, T),
+        alpha_a=None if exact else low_pass_pole(config.encoder.acceleration_cutoff, T),
+        alpha_s=low_pass_pole(config.sensor.bandwidth, T),
         period=T, delay=int(getattr(config.device, "delay", 0)), axis=tuple(e[:2] if task.is_paper else e),
         feed_forward=g.inertia == "full",
     )
