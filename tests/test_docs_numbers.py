@@ -2,17 +2,20 @@
 
 ``docs/regenerate.py`` runs every command the pages quote (its registry: ``docs/quoted.py``) and
 compares the pages, the committed tuned configs and the figures with what the runs print; here
-one test per group of runs that share nothing (``python docs/regenerate.py --list``), so that
-pytest-xdist spreads them, with ``--cheap``: the tuned configs' searches (minutes each) are not
-re-run, their headers are re-derived from the configs' own runs instead. A failure names each
-disagreement; ``python docs/regenerate.py --only GROUP`` rewrites them from the fresh runs.
+in four processes, each a share of the groups of runs that share nothing (``python
+docs/regenerate.py --list``), so that pytest-xdist spreads them, with ``--cheap``: the tuned
+configs' searches (minutes each) are not re-run, their headers are re-derived from the configs'
+own runs instead. A failure names each disagreement; ``python docs/regenerate.py --only GROUP``
+rewrites them from the fresh runs.
 
 What this does not compare: measurements (wall times, the benchmarks' and real-time tables: the
 pages mark them), and a figure within the stated cross-build tolerance
 (:func:`regenerate.same_figure`). The fast tests check the machinery on closed examples.
 """
 
+import os
 import re
+import subprocess
 import sys
 from pathlib import Path
 
@@ -101,11 +104,29 @@ def test_figures_are_compared_within_the_stated_tolerance(tmp_path):
     assert regenerate.same_figure(png[0], png[1]) is not None
 
 
+def _chunks(count: int) -> list[list[str]]:
+    """The groups in ``count`` chunks of about equal cost (``Run.cost``, --cheap), largest first."""
+    runs = {r.name: r for r in RUNS}
+    cost = {g: sum(runs[m].cost for m in members if not runs[m].record) for g, members in GROUPS.items()}
+    chunks = [[] for _ in range(count)]
+    for group in sorted(cost, key=lambda g: -cost[g]):
+        min(chunks, key=lambda c: sum(cost[g] for g in c)).append(group)
+    return chunks
+
+
+CHUNKS = _chunks(4)
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("group", sorted(GROUPS))
-def test_the_pages_say_what_the_code_prints(group):
+@pytest.mark.parametrize("groups", CHUNKS, ids=[f"{len(c)} groups from {c[0]}" for c in CHUNKS])
+def test_the_pages_say_what_the_code_prints(groups):
     """Each group's runs, fresh: its output blocks, facts, configs' headers and figures equal
-    what the commands print now (measurements and the cross-build tolerance aside)."""
-    report = regenerate.regenerate({group}, write=False, cheap=True, say=lambda text: None)
-    disagreements = report.problems + report.stale
-    assert not disagreements, "\n".join(disagreements) + f"\n(python docs/regenerate.py --only {group} rewrites them)"
+    what the commands print now (measurements and the cross-build tolerance aside). In a process
+    of its own, as a user runs the script: what other tests leave in this one (threads writing to
+    stderr, warning filters, caches) must not reach a command's output."""
+    command = [sys.executable, str(ROOT / "docs" / "regenerate.py"), "--check", "--cheap"]
+    command += [arg for group in groups for arg in ("--only", group)]
+    result = subprocess.run(command, capture_output=True, text=True, env={**os.environ, "MPLBACKEND": "Agg"})
+    report = [line for line in result.stdout.splitlines() if not line.startswith("cpu: ")]
+    assert result.returncode == 0, "\n".join(report) + "\n" + result.stderr[-3000:] + (
+        f"\n(python docs/regenerate.py {' '.join(command[4:])} rewrites them)")
