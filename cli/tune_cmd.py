@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import click
@@ -173,7 +174,7 @@ def tune(target, config_file, delay, margin, robust, device_options, buzz_limit,
     if path is not None:
         import tomli_w
 
-        body = tomli_w.dumps(_toml_ready(result.config.to_dict()))
+        body = tomli_w.dumps(_toml_ready(_relative_mechanism(result.config.to_dict(), path.parent)))
         tmp = path.with_name(f".{path.name}.partial")
         tmp.write_text("".join(f"# {line}\n" for line in header) + body)
         tmp.replace(path)
@@ -198,6 +199,17 @@ def tune(target, config_file, delay, margin, robust, device_options, buzz_limit,
     click.echo(f"{result.evaluated} analyses, {len(result.ranked)} simulated; written to {path}")
     where = "".join(f" --{name} {value}" for name, value in (("urdf", urdf), ("loops", loops)) if value)
     click.echo(f"run it (coupled mode, closed loop): haptic simulate{where} --config {path}")
+
+
+def _relative_mechanism(data: dict, folder: Path) -> dict:
+    """The written config's ``[mechanism]`` files relative to the folder it is written to (a config
+    resolves them against its own folder): the tuned config and its device move together."""
+    mechanism = dict(data.get("mechanism") or {})
+    for key in ("urdf", "loops"):
+        value = mechanism.get(key)
+        if isinstance(value, str) and Path(value).is_absolute():
+            mechanism[key] = os.path.relpath(value, folder.resolve())
+    return {**data, "mechanism": mechanism} if mechanism else data
 
 
 def _toml_ready(obj):

@@ -395,7 +395,21 @@ def tidy(folder: Path) -> None:
     for summary in folder.rglob("summary.json"):
         data = json.loads(summary.read_text())
         data.pop("wall_time", None)
-        summary.write_text(json.dumps(data, indent=2) + "\n")
+        summary.write_text(json.dumps(_repository_relative(data), indent=2) + "\n")
+
+
+def _repository_relative(obj):
+    """A summary with the repository's files (the toolkit records them resolved, so that a result
+    repeats from any folder) relative to the repository's root: the same on every checkout."""
+    if isinstance(obj, dict):
+        return {key: _repository_relative(value) for key, value in obj.items()}
+    if isinstance(obj, list):
+        return [_repository_relative(value) for value in obj]
+    if isinstance(obj, str) and obj.startswith("/"):
+        for root in {ROOT.resolve(), ROOT}:
+            with contextlib.suppress(ValueError):
+                return str(Path(obj).relative_to(root))
+    return obj
 
 
 def same_figure(fresh: Path, committed: Path) -> str | None:

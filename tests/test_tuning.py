@@ -176,3 +176,38 @@ def test_the_bone_design_for_every_hand_holds_at_every_hand_and_is_not_felt():
         loop = simulate(cases[name].apply(config), mech).loops["closed_loop"]
         assert loop.diverged_at is None and loop.saturated.mean() <= 0.01, name
         assert loop.rendering["buzz_ratio"] < 1.0, (name, loop.rendering["buzz_ratio"])
+
+
+def test_a_tuned_config_names_its_device_relative_to_its_own_folder(monkeypatch, tmp_path):
+    """`haptic tune --loops DEVICE --out DIR/t.toml` writes the device's files relative to DIR
+    (a config resolves them against its own folder), so the config and the device move together;
+    loaded back from another working folder it names the same files (the search replaced by a
+    canned result on the delta)."""
+    import haptic_pin.tuning as tuning
+    from haptic_pin.perception import pen_hold_threshold
+    from haptic_pin.simulation import SimulationConfig
+
+    delta = ROOT / "examples" / "delta" / "delta.toml"
+    config = SimulationConfig().replace({"mechanism": {"loops": str(delta), "urdf": str(delta.with_suffix(".urdf"))}})
+    law = {"kp": 1.0, "ki": 10.0, "rotation_scale": 1.0, "inertia": "none", "velocity_cutoff": 50.0,
+           "acceleration_cutoff": 10.0, "damping": None, "k_max_sampled": None, "score": 0.1, "buzz_ratio": 0.5}
+    coupled = {"fx_rms": 0.03, "fy_rms": 0.05, "diverged": False, "saturated_fraction": 0.0, "buzz_ratio": 0.5,
+               "buzz_axis": "fy", "buzz_band": 329.0}
+    law["errors"] = {"replay": {**coupled, "why": "K_p > 1"}, "coupled": coupled}
+    threshold = pen_hold_threshold()
+    canned = tuning.TuneResult(config, law, [law], 1, 3000.0, 1.25,
+                               {"name": threshold.name, "source": threshold.describe()})
+    monkeypatch.setattr(tuning, "tune", lambda *args, **kwargs: canned)
+    out = tmp_path / "designs" / "t.toml"
+    out.parent.mkdir()
+    result = CliRunner().invoke(main, ["tune", "--loops", str(delta), "--config", str(delta.with_name("delta_sim.toml")),
+                                       "--target", "3000", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    import tomllib
+
+    written = tomllib.loads(out.read_text())["mechanism"]  # (the header repeats the command as typed)
+    assert not Path(written["loops"]).is_absolute() and not Path(written["urdf"]).is_absolute()
+    monkeypatch.chdir(ROOT / "docs")
+    loaded = load_config(out)
+    assert Path(loaded.mechanism.loops) == delta.resolve()
+    assert Path(loaded.mechanism.urdf) == delta.with_suffix(".urdf").resolve()
