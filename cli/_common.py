@@ -9,7 +9,8 @@ import click
 
 from haptic_pin._json import to_json
 
-__all__ = ["SEED", "Quantity", "backend_option", "load_mechanism", "mechanism_options", "to_json"]
+__all__ = ["SEED", "Quantity", "backend_option", "identified_law", "load_mechanism", "mechanism_options",
+           "model_option", "to_json"]
 
 SEED = click.IntRange(0, 2**63 - 1)
 """A seed: an integer in [0, 2^63) (what NumPy's generators and the configs take)."""
@@ -109,6 +110,43 @@ def load_mechanism(urdf: str | None, loops: str | None, backend: str | None = No
         return mech
     config = config.replace({"mechanism": section}) if section else config
     return config, Mechanism.from_config(config)
+
+
+model_option = click.option(
+    "--model",
+    "model_dir",
+    type=click.Path(),
+    help="An identified model (folder of 'haptic identify'): the controller's model and its friction and "
+    "drive-gain compensation (no Coulomb term in coupled mode); the simulated device stays the configured one.",
+)
+
+
+def identified_law(model_dir: str | None, mech, config, coupled: bool) -> dict:
+    """The law's model of ``--model DIR`` as :func:`haptic_pin.simulate` and
+    :func:`haptic_pin.realtime.run_realtime` take it: {"controller_mech": the identified
+    Mechanism, "torque_compensation": its DriveCompensation}, without the Coulomb term when the
+    device moves under the law (``coupled``: a note on stderr says so); {} without a model (then a
+    warning when ``controller.bias_cutoff`` trusts the CAD model of a closed loop).
+
+    Raises:
+        ModelError: a missing or invalid model folder, or a model of another mechanism.
+    """
+    if model_dir is None:
+        if config.controller.bias_cutoff and config.control in ("closed", "both"):
+            click.echo(
+                "Warning: controller.bias_cutoff trusts the law's model below its cut-off, and without --model that "
+                "is the CAD model: the closed loop's mean error becomes the open-loop law's",
+                err=True,
+            )
+        return {}
+    # (imported here, as load_mechanism's: the commands that take no model do not load identification)
+    from haptic_pin.identification.model import load_identified_model
+
+    identified = load_identified_model(model_dir)
+    controller_mech = identified.mechanism(mech)  # (a model of another mechanism's joints or bodies: ModelError)
+    if coupled:  # (a lagged Coulomb term feeds a limit cycle when the device moves under the law)
+        click.echo("note: coupled mode: the identified Coulomb friction is not compensated", err=True)
+    return {"controller_mech": controller_mech, "torque_compensation": identified.compensation(coulomb=not coupled)}
 
 
 def _absolute(path: str | None) -> str | None:

@@ -9,7 +9,7 @@ import click
 
 from haptic_pin.realtime.run import MAX_RATE
 
-from ._common import SEED, Quantity, load_mechanism, mechanism_options
+from ._common import SEED, Quantity, identified_law, load_mechanism, mechanism_options, model_option
 from ._output import result_folder
 
 
@@ -62,17 +62,19 @@ from ._output import result_folder
     "[default: realtime.max_saturated, 0.25]",
 )
 @mechanism_options
+@model_option
 def run_cmd(config_file, device, duration, rate, control, seed, out, force, no_plots, as_json, cpu, priority,
-            device_timeout, max_misses, max_saturated, urdf, loops):
+            device_timeout, max_misses, max_saturated, urdf, loops, model_dir):
     """Run the config's law in real time against a device, with its deadlines measured.
 
-    The law (encoders' filters, the open-loop or PI(D) law with its model, as 'haptic simulate'
-    runs it) runs in compiled code on a thread of its own at the configured rate: absolute
-    deadlines on the monotonic clock, SCHED_FIFO and one CPU where the system allows it (else a
-    warning), memory locked. With --device sim, the same config's device, hand and environment
-    run in a process of their own; without a missed deadline the run repeats 'haptic simulate
-    --mode coupled' period for period. Writes summary.json (deadline statistics: misses,
-    lateness, jitter, compute time), the time series and the figures.
+    The law (encoders' filters, the open-loop or PI(D) law with its model, passivity layer and
+    observers, as 'haptic simulate' runs it; with --model on the identified model and its drive
+    compensation, as 'haptic simulate --mode coupled --model' runs it) runs in compiled code on a
+    thread of its own at the configured rate: absolute deadlines on the monotonic clock, SCHED_FIFO
+    and one CPU where the system allows it (else a warning), memory locked. With --device sim, the
+    same config's device, hand and environment run in a process of their own; without a missed
+    deadline the run repeats 'haptic simulate --mode coupled' period for period. Writes summary.json
+    (deadline statistics: misses, lateness, jitter, compute time), the time series and the figures.
 
     A watchdog ends the run on Ctrl-C, SIGTERM, a device that stops answering, a non-finite
     reading or command, a saturated command or missed deadlines beyond their bounds: zero torque
@@ -83,6 +85,7 @@ def run_cmd(config_file, device, duration, rate, control, seed, out, force, no_p
     from haptic_pin.device import open_device
     from haptic_pin.realtime import PATTERNS, default_cpus, run_realtime, write_realtime_results
     from haptic_pin.realtime.run import check_run, law_of
+    from haptic_pin.stability.predictive import stability_warning
 
     config = load_config(config_file) if config_file else SimulationConfig()
     given = {"rate": rate, "seed": seed, "session": {"duration": duration},
@@ -91,10 +94,14 @@ def run_cmd(config_file, device, duration, rate, control, seed, out, force, no_p
     config = config.replace(_given(given))
     law = law_of(config, control)
     config, mech = load_mechanism(urdf, loops, None, config)  # (--urdf/--loops, else the config's [mechanism])
+    model = identified_law(model_dir, mech, config.replace({"control": law}), coupled=True)  # (the device moves)
     options = config.realtime
     device_cpu = default_cpus()[1] if options.cpu is None else options.cpu
     dev = open_device(device, config, mech, law, cpu=device_cpu, priority=max(options.priority - 10, 0))
-    prepared = check_run(config, mech, dev, law)  # (every check before the folder and the device start)
+    prepared = check_run(config, mech, dev, law, **model)  # (every check before the folder and the device start)
+    warning = stability_warning(config.replace({"mode": "coupled", "control": law}), mech)  # (as simulate warns)
+    if warning:
+        click.echo(f"Warning: {warning}; running it anyway", err=True)
     folder = None if (as_json and out is None) else result_folder(out, force, "run", PATTERNS)
     with folder if folder is not None else contextlib.nullcontext():
         show = sys.stderr.isatty() and not as_json

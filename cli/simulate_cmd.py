@@ -22,7 +22,16 @@ from haptic_pin.simulation import (
 )
 from haptic_pin.simulation.metrics import steady_window_start
 
-from ._common import SEED, Quantity, backend_option, gain, load_mechanism, mechanism_options
+from ._common import (
+    SEED,
+    Quantity,
+    backend_option,
+    gain,
+    identified_law,
+    load_mechanism,
+    mechanism_options,
+    model_option,
+)
 from ._output import result_folder
 
 
@@ -86,13 +95,7 @@ class DivergedRun(click.ClickException):
     help="Print summary.json on stdout (nothing else there); files are then written only with --out.",
 )
 @mechanism_options
-@click.option(
-    "--model",
-    "model_dir",
-    type=click.Path(),
-    help="An identified model (folder of 'haptic identify'): the controller's model and its friction and "
-    "drive-gain compensation (no Coulomb term in coupled mode); the simulated device stays the configured one.",
-)
+@model_option
 @backend_option
 def simulate_cmd(
     control,
@@ -145,22 +148,7 @@ def simulate_cmd(
         fraction = sensor_noise / full_scale[0]  # the same fraction of every axis' full scale
         overrides["sensor"] = {"noise": [fraction * fs for fs in full_scale.tolist()]}
     config = config.replace(overrides)
-    extra = {}
-    if model_dir is not None:
-        from haptic_pin.identification.model import load_identified_model
-
-        identified = load_identified_model(model_dir)
-        coulomb = config.mode == "replay"  # (in coupled mode a lagged Coulomb term feeds a limit cycle)
-        if not coulomb:
-            click.echo("note: coupled mode: the identified Coulomb friction is not compensated", err=True)
-        compensation = identified.compensation(coulomb=coulomb)
-        extra = {"controller_mech": identified.mechanism(mech), "torque_compensation": compensation}
-    elif config.controller.bias_cutoff and config.control in ("closed", "both"):
-        click.echo(
-            "Warning: controller.bias_cutoff trusts the law's model below its cut-off, and without --model that is "
-            "the CAD model: the closed loop's mean error becomes the open-loop law's",
-            err=True,
-        )
+    extra = identified_law(model_dir, mech, config, coupled=config.mode == "coupled")
     # the destination is checked (and its staging folder made) before the run is computed
     folder = None if (as_json and out is None) else result_folder(out, force, "simulate", PATTERNS)
     with folder if folder is not None else contextlib.nullcontext():

@@ -63,3 +63,25 @@ def make_random_states(mech):
         q_ind = mech.inverse_kinematics(pose)
         states.append((q_ind, rng.normal(0.0, 1.0, 5), rng.normal(0.0, 5.0, 5)))
     return states
+
+
+def write_identified_model(folder, mech, mass_scale=1.0, gain=1.0, armature=1e-5, coulomb=0.01, viscous=1e-4):
+    """An identified model of ``mech`` (``haptic identify``'s model.json) written to ``folder``:
+    the links' inertias of ``mech.with_mass_scale(mass_scale)``, per independent joint the
+    armature [kg m^2], Coulomb [N m] and viscous [N m s/rad] friction given, drive gains ``gain``
+    [-], friction velocity 1 mrad/s. Returns the folder."""
+    from haptic_pin.identification.model import IdentifiedModel
+    from haptic_pin.identification.regressor import INERTIAL_NAMES
+
+    model = mech.with_mass_scale(mass_scale).model
+    names, theta = [], []
+    for i in range(1, model.njoints):
+        names += [f"{model.names[i]}.{p}" for p in INERTIAL_NAMES]
+        theta += list(model.inertias[i].toDynamicParameters())
+    for kind, value in (("armature", armature), ("coulomb", coulomb), ("viscous", viscous)):
+        names += [f"{j}.{kind}" for j in mech.independent_joints]
+        theta += [value] * mech.n_ind
+    n = mech.n_ind
+    IdentifiedModel(tuple(names), np.array(theta), tuple(mech.independent_joints), np.full(n, gain), np.zeros(n),
+                    1e-3).write(folder)
+    return folder

@@ -13,12 +13,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import write_identified_model
 
 from haptic_pin import DeviceError, Mechanism
 from haptic_pin.cli.main import main
 from haptic_pin.device import DeviceInfo, LogDevice, PluginDevice, include_dir
 from haptic_pin.exceptions import ConfigError, HapticWarning
 from haptic_pin.realtime import RealtimeConfig, run_realtime, write_realtime_results
+from haptic_pin.realtime.run import check_run
 from haptic_pin.simulation import SimulationConfig, load_config, simulate
 from haptic_pin.simulation.kernel_loop import CompiledLoop
 from haptic_pin.simulation.runner import coupled_setup
@@ -32,13 +34,14 @@ def _config(overrides=None, base=None, duration=0.5, rate=1000.0):
     return base.replace({"rate": rate, "session": {"duration": duration}, **(overrides or {})})
 
 
-def lockstep(config, mech, law):
+def lockstep(config, mech, law, **model):
     """The law tick and the device step, built in two separate loops as the two processes of
     ``haptic run`` build them, stepped one after the other: (truth rows (N, 2n + 3m + 1), the
-    samples the law read {q, v, a, wrench, flags}, the commands (N, n))."""
+    samples the law read {q, v, a, wrench, flags}, the commands (N, n)). ``model``: the law's
+    ``controller_mech`` and ``torque_compensation`` (the device stays ``mech``)."""
     from haptic_pin._kernel_chain import _kernel
 
-    law_side = coupled_setup(config, mech.clone(), law, device=False)
+    law_side = coupled_setup(config, mech.clone(), law, device=False, **model)
     tick = _kernel.LawTick(CompiledLoop(law_side.loop, law_side.environment)._kernel)
     device_side = coupled_setup(config, mech.clone(), law)
     compiled = CompiledLoop(device_side.loop, device_side.environment)
@@ -88,6 +91,29 @@ def test_law_tick_and_device_step_in_lockstep_are_simulate_coupled(name):
                          (f_sensor, ref.f_sensor)):
         np.testing.assert_array_equal(mine, theirs)
     np.testing.assert_array_equal(saturated[:, 0] > 0.5, ref.saturated)
+
+
+def test_the_law_on_an_identified_model_in_lockstep_is_simulate_coupled_with_it(tmp_path):
+    """haptic run --model's split: the law tick on the identified model and its drive compensation
+    (no Coulomb term: coupled), the device the configured one, is simulate's coupled run with that
+    controller_mech and torque_compensation, to the bit; and the model changes the commands (the
+    comparison would see a law that ignored it)."""
+    from haptic_pin.identification.model import load_identified_model
+
+    mech, config = Mechanism.default(), _config(duration=0.3)
+    # (the true device's inertias, drive gains 0.97: a model other than the CAD one)
+    identified = load_identified_model(write_identified_model(tmp_path / "model", mech, mass_scale=1.1, gain=0.97))
+    model = {"controller_mech": identified.mechanism(mech),
+             "torque_compensation": identified.compensation(coulomb=False)}
+    rows, _, commands = lockstep(config, mech, "closed", **model)
+    ref = simulate(config, mech.clone(), **model).loops["closed_loop"]
+    n, m = mech.n_ind, mech.task.n
+    q, tau, f_user, f_des, f_sensor, _ = np.split(rows, np.cumsum([n, n, m, m, m]), axis=1)
+    for mine, theirs in ((q, ref.q), (tau, ref.tau), (f_user, ref.f_user), (f_des, ref.f_des),
+                         (f_sensor, ref.f_sensor)):
+        np.testing.assert_array_equal(mine, theirs)
+    cad = simulate(config, mech.clone()).loops["closed_loop"]
+    assert np.max(np.abs(ref.tau - cad.tau)) > 1e-3  # [N m]: the model is in the law
 
 
 # ---------------------------------------------------------------------------- the loop against a log
@@ -174,6 +200,21 @@ def test_device_declarations_are_checked_before_anything_starts(recorded):
         run_realtime(config.replace({"control": "both"}), mech, log, options=_options())
     with pytest.raises(ConfigError, match="priority"):
         RealtimeConfig(priority=100)
+
+
+def test_the_run_refuses_and_warns_as_simulate_coupled_does(recorded):
+    """What simulate --mode coupled refuses (the drives' hold switched off) and warns about (a
+    negative gain, a rate below twice a filter's cut-off), check_run refuses and warns about too."""
+    config, mech, samples, _, info = recorded
+    log = LogDevice(samples, info, RATE)
+    no_hold = config.replace({"device": {"zero_order_hold": False}})
+    for run in (lambda: check_run(no_hold, mech, log), lambda: simulate(no_hold, mech)):
+        with pytest.raises(ConfigError, match="zero_order_hold = false is a replay idealisation"):
+            run()
+    with pytest.warns(HapticWarning, match="negative gain K_p = -0.5"):
+        check_run(config.replace({"controller": {"kp": -0.5}}), mech, log)
+    with pytest.warns(HapticWarning, match="sensor.bandwidth is 200 Hz"):
+        check_run(config.replace({"sensor": {"bandwidth": 200.0}}), mech, log)
 
 
 # ---------------------------------------------------------------------------- a plugin device
@@ -296,6 +337,40 @@ def test_bad_input_is_one_line_before_anything_starts(log_folder, tmp_path, args
     assert result.exit_code == code, result.output
     assert message in result.output and result.output.count("\n") == 1, result.output
     assert result.output.startswith("Error:") and not out.exists()
+
+
+def _bad_model(kind, folder):
+    """A --model folder that is wrong in one way: missing, invalid, or of another mechanism."""
+    if kind == "missing":
+        return folder / "none"
+    write_identified_model(folder, Mechanism.default())
+    if kind == "a negative mass":
+        data = json.loads((folder / "model.json").read_text())
+        data["parameters"]["motor_left.m"] = -1.0
+        (folder / "model.json").write_text(json.dumps(data))
+    return folder
+
+
+@pytest.mark.parametrize(
+    "kind, args, message",
+    [
+        ("missing", [], "none"),
+        ("a negative mass", [], "motor_left.m must be > 0 kg"),
+        ("another mechanism", ["--urdf", str(ROOT / "examples/delta/delta.urdf"), "--loops", str(DELTA)],
+         "the identified model is of joints"),
+    ],
+)
+def test_a_bad_model_is_one_line_before_anything_starts(tmp_path, kind, args, message):
+    """haptic run --model: a missing folder, an invalid model.json, a model of the default device
+    given for the delta: one line, exit 1, no folder written and no device started (its shared
+    memory port would be named after this process)."""
+    model, out = _bad_model(kind, tmp_path / "model"), tmp_path / "never"
+    result = CliRunner().invoke(main, ["run", "--device", "sim", "--control", "closed", "--duration", "0.5", "--out",
+                                       str(out), "--model", str(model), *args])
+    assert result.exit_code == 1, result.output
+    assert result.output.startswith("Error:") and result.output.count("\n") == 1, result.output
+    assert message in result.output and not out.exists()
+    assert not any(p.startswith(f"haptic-pin-{os.getpid()}-") for p in os.listdir("/dev/shm"))
 
 
 def test_a_log_run_through_the_cli_writes_its_folder(log_folder, tmp_path):

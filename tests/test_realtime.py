@@ -16,8 +16,11 @@ import time
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
+from conftest import write_identified_model
 
 from haptic_pin import Mechanism
+from haptic_pin.cli.main import main
 from haptic_pin.device import SimulatedDevice
 from haptic_pin.realtime import RealtimeConfig, default_cpus, run_realtime, write_realtime_results
 from haptic_pin.simulation import SimulationConfig, simulate
@@ -109,6 +112,42 @@ def test_five_seconds_at_1khz_without_missed_deadline_are_simulate_coupled():
         _equal_to_simulate(result, config, upto)
         if upto == len(result.status):
             assert result.device_facts["late_commands"] == 0
+            return
+    pytest.skip("every run missed a deadline: compared up to the first miss only")
+
+
+def test_haptic_run_with_a_model_is_haptic_simulate_coupled_with_it(tmp_path):
+    """``haptic run --model M`` (the law on an identified model and its drive compensation, the
+    simulated device the configured one) against ``haptic simulate --mode coupled --model M`` of
+    the same config and seed, through the CLI: equal (1e-9 N) up to the first missed deadline,
+    whole runs when none was missed (up to two runs for one without, else a skip saying so)."""
+    model = write_identified_model(tmp_path / "model", Mechanism.default(), mass_scale=1.1, gain=0.97)
+    config = tmp_path / "config.toml"
+    config.write_text('mode = "coupled"\ncontrol = "closed"\nrate = 200.0\nseed = 7\n[session]\nduration = 1.0\n'
+                      f'[realtime]\ncpu = {LAW_CPU}\nlock_memory = false\ndevice_timeout = 1.0\n'
+                      'max_misses = 1000000000\n')
+    common = ["--config", str(config), "--model", str(model), "--no-plots"]
+    result = CliRunner().invoke(main, ["simulate", *common, "--out", str(tmp_path / "sim")])
+    assert result.exit_code == 0, result.output
+    ref = np.load(tmp_path / "sim/timeseries.npz")
+    for attempt in range(2):
+        out = tmp_path / f"run{attempt}"
+        result = CliRunner().invoke(main, ["run", *common, "--out", str(out)])
+        assert result.exit_code == 0, result.output
+        assert "the identified Coulomb friction is not compensated" in result.output  # (the note, as simulate's)
+        run = np.load(out / "timeseries.npz")
+        missed = np.flatnonzero((run["status"] == 2) | (run["status"] == 3))
+        upto = int(missed[0]) if len(missed) else len(run["status"])
+        summary = json.loads((out / "summary.json").read_text())
+        print(f"run {attempt + 1}: first missed deadline at period {upto} of {len(run['status'])}, "
+              f"{summary['device_facts']['late_commands']} late at the device; load {os.getloadavg()[0]:.1f}")
+        assert upto > 0
+        for key in ("f_user", "f_des", "f_sensor", "tau", "q"):
+            np.testing.assert_allclose(run[f"closed_loop_{key}"][:upto], ref[f"closed_loop_{key}"][:upto], rtol=0,
+                                       atol=FORCE_ATOL, err_msg=key)
+        np.testing.assert_array_equal(run["closed_loop_saturated"][:upto], ref["closed_loop_saturated"][:upto])
+        if upto == len(run["status"]):
+            assert summary["device_facts"]["late_commands"] == 0
             return
     pytest.skip("every run missed a deadline: compared up to the first miss only")
 

@@ -11,7 +11,9 @@ supervises it (progress) and records.
 The law is the compiled loop's law half (``haptic_pin._kernel.LawTick``: the encoders' filters,
 the PI(D) or open-loop law with the controller's model, the torque demand), built as
 ``haptic simulate`` builds it (:func:`~haptic_pin.simulation.runner.coupled_setup`), with its
-passivity layer, inertia "observer" and sensor-bias observer when configured. Laws the compiled
+passivity layer, inertia "observer" and sensor-bias observer when configured, and on an identified
+model with its drive compensation when given (``controller_mech``, ``torque_compensation``, as
+``simulate`` takes them: ``haptic run --model``). Laws the compiled
 loop does not cover (:func:`~haptic_pin.simulation.kernel_loop.unsupported`: a law, observer or
 layer of another class) are refused.
 
@@ -38,6 +40,7 @@ import numpy as np
 from ..config import RealtimeConfig
 from ..control import LAWS
 from ..exceptions import ConfigError, HapticWarning
+from ..simulation.checks import warn_run
 from ..simulation.kernel_loop import CompiledLoop, unsupported
 from ..simulation.runner import coupled_setup
 from .result import RealtimeResult, stop_of
@@ -67,17 +70,19 @@ def law_of(config, law: str | None) -> str:
     return law
 
 
-def prepare_law(config, mech, law: str):
+def prepare_law(config, mech, law: str, controller_mech=None, torque_compensation=None):
     """The compiled law of a run, built as ``haptic simulate`` builds it: (the LawTick, the
     compiled loop it was copied from, the checked config, the measurements it reads of the
-    device).
+    device). ``controller_mech``, ``torque_compensation``: the law's own model and drive
+    compensation, as :func:`~haptic_pin.simulation.runner.simulate` takes them.
 
     Raises:
         ConfigError: a law or option the compiled loop does not cover.
     """
     from .._kernel_chain import _kernel
 
-    setup = coupled_setup(config, mech, law, device=False)
+    setup = coupled_setup(config, mech, law, device=False, controller_mech=controller_mech,
+                          torque_compensation=torque_compensation)
     reason = unsupported(setup.loop, setup.environment)
     if reason is not None:
         raise ConfigError(
@@ -119,12 +124,19 @@ class PreparedRun:
     periods: int
 
 
-def check_run(config, mech, device, law: str | None = None) -> PreparedRun:
-    """Every check of a run, before anything starts, and its law built.
+def check_run(config, mech, device, law: str | None = None, controller_mech=None,
+              torque_compensation=None) -> PreparedRun:
+    """Every check of a run, before anything starts, and its law built (on ``controller_mech``
+    with ``torque_compensation`` when given: :func:`prepare_law`).
 
     Raises:
         ConfigError: "both" laws, a rate above :data:`MAX_RATE`, a duration <= 0, a law the
-            compiled loop does not cover.
+            compiled loop does not cover, what :func:`~haptic_pin.simulation.runner.simulate`
+            refuses in coupled mode (``device.zero_order_hold = false``).
+
+    Warns:
+        HapticWarning: what makes ``simulate`` warn (a negative gain, a rate below twice a
+            filter's cut-off: :func:`~haptic_pin.simulation.checks.run_warnings`).
         DeviceError: a device of another mechanism, a rate above what it declares, a
             measurement the law needs that it does not report.
     """
@@ -133,13 +145,15 @@ def check_run(config, mech, device, law: str | None = None) -> PreparedRun:
         raise ConfigError(f"haptic run runs at rates up to {MAX_RATE:g} Hz, got {config.rate:g} Hz", "rate")
     periods = periods_of(config, device)
     device.check(mech, config.rate, set())  # (its mechanism and rate first: a config for another fails on them)
-    tick, compiled, checked, needs = prepare_law(config, mech, law)
+    tick, compiled, checked, needs = prepare_law(config, mech, law, controller_mech, torque_compensation)
     device.check(mech, config.rate, needs)
+    warn_run(checked)  # (once the run is valid: simulate's warnings of a negative gain, a filter above the rate)
     return PreparedRun(law, tick, compiled, checked, periods)
 
 
 def run_realtime(config, mech, device, law: str | None = None, options: RealtimeConfig | None = None,
-                 progress=None, prepared: PreparedRun | None = None) -> RealtimeResult:
+                 progress=None, prepared: PreparedRun | None = None, controller_mech=None,
+                 torque_compensation=None) -> RealtimeResult:
     """Run the config's law against ``device`` for the config's duration, in real time.
 
     Args:
@@ -151,6 +165,10 @@ def run_realtime(config, mech, device, law: str | None = None, options: Realtime
             (:class:`~haptic_pin.config.RealtimeConfig`); the result's config holds those used.
         progress: optional callable(periods done since the last call), every ~50 ms.
         prepared: :func:`check_run`'s of these arguments, when the caller checked them first.
+        controller_mech: the law's model when it is not ``mech`` (an identified one, as
+            :func:`~haptic_pin.simulation.runner.simulate` takes it); the device is not changed.
+        torque_compensation: the identified drives the law's torques go through
+            (:class:`~haptic_pin.identification.model.DriveCompensation`), as for ``simulate``.
 
     Returns:
         :class:`~haptic_pin.realtime.RealtimeResult` (complete or stopped: see its ``stop``).
@@ -165,7 +183,7 @@ def run_realtime(config, mech, device, law: str | None = None, options: Realtime
     if options is not None:
         config = dataclasses.replace(config, realtime=options)
     options = config.realtime
-    prepared = prepared or check_run(config, mech, device, law)
+    prepared = prepared or check_run(config, mech, device, law, controller_mech, torque_compensation)
     prepared = dataclasses.replace(prepared, config=dataclasses.replace(prepared.config, realtime=options))
     law, tick, checked, periods = prepared.law, prepared.tick, prepared.config, prepared.periods
     n, m = len(mech.independent_joints), mech.task.n

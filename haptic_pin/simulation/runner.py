@@ -58,7 +58,7 @@ from .replay import ReplayEstimates, ReplayLoop, ReplayPlant
 from .results import LoopResult, SimulationResult
 from .sessions import make_session
 
-__all__ = ["CoupledSetup", "LoopResult", "SimulationResult", "coupled_setup", "simulate"]
+__all__ = ["CoupledSetup", "LoopResult", "SimulationResult", "check_mode", "coupled_setup", "simulate"]
 
 
 def _check_arguments(config, mech, session, progress, controller_mech, torque_compensation) -> None:
@@ -110,15 +110,7 @@ def simulate(
     """
     _check_arguments(config, mech, session, progress, controller_mech, torque_compensation)
     config = SimulationConfig() if config is None else config
-    if config.mode == "coupled" and not config.device.zero_order_hold:
-        raise ConfigError(
-            "device.zero_order_hold = false is a replay idealisation; in coupled mode the drives hold "
-            "each command for the control period (set it true)",
-            "device.zero_order_hold",
-        )
-    if config.mode == "replay" and _any_value(config.device.joint_stiffness):
-        raise ConfigError("device.joint_stiffness: a compliant drive runs in coupled mode only (replay imposes the "
-                          "links' motion, not the rotors')", "device.joint_stiffness")
+    check_mode(config)
     started = _time.perf_counter()
     mech = Mechanism.from_config(config) if mech is None else mech
     session = make_session(config, mech.task) if session is None else session
@@ -174,6 +166,24 @@ def simulate(
                                       hand=coupled_hand(config, mech.task) if coupled else None)
         loops[name] = dataclasses.replace(loops[name], rendering=rendering)
     return SimulationResult(config, session, traj, loops, wall, mech.task, tuple(mech.independent_joints))
+
+
+def check_mode(config: SimulationConfig) -> None:
+    """The device options that hold in one mode only, checked against ``config.mode``.
+
+    Raises:
+        ConfigError: ``device.zero_order_hold = false`` in coupled mode (the drives hold each
+            command for the period there), ``device.joint_stiffness`` in replay.
+    """
+    if config.mode == "coupled" and not config.device.zero_order_hold:
+        raise ConfigError(
+            "device.zero_order_hold = false is a replay idealisation; in coupled mode the drives hold "
+            "each command for the control period (set it true)",
+            "device.zero_order_hold",
+        )
+    if config.mode == "replay" and _any_value(config.device.joint_stiffness):
+        raise ConfigError("device.joint_stiffness: a compliant drive runs in coupled mode only (replay imposes the "
+                          "links' motion, not the rotors')", "device.joint_stiffness")
 
 
 def resolved_damper(config: SimulationConfig, mech) -> SimulationConfig:
@@ -277,7 +287,8 @@ class CoupledSetup:
 
 
 def coupled_setup(config: SimulationConfig, mech: Mechanism, law: str, session: Session | None = None,
-                  device: bool = True) -> CoupledSetup:
+                  device: bool = True, controller_mech: Mechanism | None = None,
+                  torque_compensation=None) -> CoupledSetup:
     """The coupled loop of ``law`` ("open", "closed") built and started exactly as
     :func:`simulate` builds it for a coupled run of that law alone (``config.control`` = law): the
     same session, models, warm starts and sensor-noise stream, so that a loop stepped by other
@@ -287,11 +298,14 @@ def coupled_setup(config: SimulationConfig, mech: Mechanism, law: str, session: 
     Args:
         device: False builds the loop for its law alone (``haptic run``'s law side): no session
             (``session``, ``trajectory`` and ``reference`` None), the device at its home pose.
+        controller_mech, torque_compensation: the law's own model and drive compensation, as
+            :func:`simulate` takes them (an identified model); the device stays ``mech``.
 
     Raises:
-        ConfigError: as :func:`simulate`.
+        ConfigError: as :func:`simulate` (:func:`check_mode` among them).
     """
     config = config.replace({"mode": "coupled", "control": law})
+    check_mode(config)
     if device:
         session = session or make_session(config, mech.task)
     config = config.for_joints(mech.independent_joints).for_task(mech.task)
@@ -307,7 +321,13 @@ def coupled_setup(config: SimulationConfig, mech: Mechanism, law: str, session: 
     zero = np.zeros(mech.n_ind)
     start = (traj.q[0], traj.v[0], traj.a[0]) if device else (mech.home, zero, zero)
     config = resolved_damper(config, mech)
-    loop = build_loop(config, mech, law=law, backend="python", start=start, true_mech=true_mech)
+    controller = None
+    if controller_mech is not None or torque_compensation is not None:  # (as simulate builds the law then)
+        controller = build_law(config.for_joints(mech.independent_joints, mech.actuators), mech, law,
+                               model=(controller_mech or mech).clone(), environment=env,
+                               torque_compensation=torque_compensation)
+    loop = build_loop(config, mech, law=law, controller=controller, backend="python", start=start,
+                      true_mech=true_mech)
     return CoupledSetup(config, session if device else None, traj, reference, loop, env)
 
 
