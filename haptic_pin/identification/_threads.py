@@ -1,20 +1,8 @@
-"""One BLAS thread for the identification's small matrices.
-
-The regressors here are a few hundred rows by tens of columns; OpenBLAS's threads cost more than
-they save on such sizes, and on a loaded two-core machine they spin: a 125 x 85 SVD took 130 ms
-with the default threads and 3 ms with one (measured). The heavy numerical entry points run inside
-:func:`single_blas_thread`.
-"""
+"""Re-export of :mod:`haptic_pin._threads` (its former home), for the modules that still import it
+from here (haptic_pin.stability.buzz, haptic_pin.stability.linearisation)."""
 
 from __future__ import annotations
 
-import contextlib
+from .._threads import single_blas_thread
 
-
-def single_blas_thread():
-    """A context manager limiting BLAS/LAPACK to one thread (a no-op without threadpoolctl)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+__all__ = ["single_blas_thread"]

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from .._threads import single_blas_thread
 from ..exceptions import LoopClosureError, ModelError
-from ._threads import single_blas_thread
 from .regressor import ClosedChainRegressor
 
 __all__ = ["BaseParameters", "base_parameters", "random_states"]

@@ -25,8 +25,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 import scipy.optimize
 
+from .._threads import single_blas_thread
 from ..exceptions import ConfigError, LoopClosureError
-from ._threads import single_blas_thread
 from .base import BaseParameters
 
 __all__ = ["ExcitationDesign", "FourierTrajectory", "design_excitation", "excitation_cond", "random_excitation"]

@@ -36,8 +36,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._threads import single_blas_thread
 from ..exceptions import IdentificationError
-from ._threads import single_blas_thread
 from .base import BaseParameters
 from .estimation import _identifiability, _least_squares, _stack, preprocess
 from .experiment import ExperimentData
