@@ -171,6 +171,14 @@ def main() -> None:
           f"the compiled law tick called back to back from Python: {hot:.1f} us median; the Python reference "
           f"law tick CoupledLoop.tick: {reference:.1f} us median; Pinocchio's crba + nonLinearEffects on the open "
           f"tree: {pinocchio:.1f} us median)")
+    for r in rows:  # the targets, read off the row (1 kHz: all three; other rates: reported against them)
+        checks = [("misses", r["miss_percent"], 0.1, "%"), ("p99 lateness", r["lateness_us"]["p99"], 100.0, "us"),
+                  ("compute p99", r["compute_us"]["p99"], 10.0, "us")]
+        said = "; ".join(f"{name} {value:.3g} {unit} {'<=' if value <= bound else '>'} {bound:g} {unit}"
+                         for name, value, bound, unit in checks)
+        met = all(value <= bound for _, value, bound, _ in checks)
+        print(f"targets at {r['rate']:.0f} Hz: {said}: {'met' if met else 'NOT met'} (load before "
+              f"{_loads(r['load_before'])}, after {_loads(r['load_after'])})")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"runs": rows, "python_tick_us": reference, "hot_tick_us": hot, "pinocchio_us": pinocchio}, f,
