@@ -412,6 +412,25 @@ def design_row(path: str) -> dict:
             "bz": loud}
 
 
+# the hands hand.md names as the first to fail the bone design's first two device options (a page's
+# hole holds no spaces: a run that names another hand is a Problem to rewrite by hand)
+FIRST_FAILS = ("light stylus grip", "stylus spread: mass low, damping low, stiffness high")
+
+
+def _tried(done, option: str, suffix: str) -> dict:
+    """The buzz ratio and band of the first hand that fails a device option `haptic tune
+    --device-options` tried, as its ``tried:`` line prints them (the hand: FIRST_FAILS)."""
+    line = done.line(rf"  tried: {re.escape(option)}")
+    found = re.search(r"a hand of the set: (.+?): buzz on the hand ([\d.]+) x the detection threshold on \w+ "
+                      r"\(([\d.]+) Hz\)", line)
+    if found is None:
+        raise Problem(f"tune-bone-every-hand: the line for {option!r} names no failing hand: {line}")
+    if found.group(1) != FIRST_FAILS[int(suffix) - 1]:
+        raise Problem(f"docs/guide/hand.md names {FIRST_FAILS[int(suffix) - 1]!r} as the first hand that fails "
+                      f"{option!r}; the run names {found.group(1)!r}: rewrite the sentence")
+    return {f"r{suffix}": found.group(2), f"f{suffix}": found.group(3)}
+
+
 def _f(doc, phrase, runs, values):
     return Fact(doc, phrase, tuple(runs), values)
 
@@ -522,6 +541,10 @@ FACTS = [
            "a": f"{_hand_json_k(r, 'stylus spread: mass low, damping low, stiffness high'):.0f}",
            "b": f"{_hand_json_k(r, 'stylus spread: mass low, damping low, stiffness low'):.0f}",
            "k": f"{_hand_json_k(r, 'released handle (no hand)'):.0f}"}),
+    _f(HAND, f"stable at every hand but buzz at or just above the threshold (the first hand that fails: {FIRST_FAILS[0]}, "
+       f"{{r1}} x at {{f1}} Hz); a faster F/T sensor does not change that ({FIRST_FAILS[1]}, {{r2}} x at {{f2}} Hz)",
+       ["tune-bone-every-hand"], lambda r: {**_tried(r["tune-bone-every-hand"], "the device as configured", "1"),
+                                            **_tried(r["tune-bone-every-hand"], "F/T sensor bandwidth", "2")}),
     _f(HAND, "unsaturated and below the detection threshold at every hand of the set (at most {m} x)",
        ["stability-bone-every-hand"], lambda r: {"m": design_row("docs/bone_every_hand.toml")["bz"]}),
     _f(HAND, "its integral winds up on the sensor's bias at {v} N/s (at its clamp in {t} s)",

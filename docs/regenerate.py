@@ -368,12 +368,16 @@ def apply_fact(fact: Fact, text: str, values: dict[str, str], outside: list[tupl
 
 
 # -------------------- configs
-def relative_mechanism(text: str, path: Path) -> str:
-    """A written config's ``[mechanism]`` paths (resolved by the toolkit) relative to its folder."""
+def relative_mechanism(text: str, path: Path, written: Path | None = None) -> str:
+    """A config written at ``written`` (in the scratch folder) with its ``[mechanism]`` paths
+    relative to ``path``'s folder, where it is committed (`haptic tune` writes them relative to
+    where it wrote the file, which in the scratch folder goes through the repository's links)."""
     def relative(match):
         target = Path(match.group(2))
         if not target.is_absolute():
-            return match.group(0)
+            if written is None:
+                return match.group(0)
+            target = (written.parent / target).resolve()
         for root in {ROOT.resolve(), ROOT}:
             with contextlib.suppress(ValueError):
                 return f'{match.group(1)}"{os.path.relpath(root / target.relative_to(root), path.parent)}"'
@@ -562,7 +566,7 @@ def _config(results, config: Config, write: bool, cheap: bool, report: Report) -
 
     def regenerate_it():
         done = results[config.run]
-        fresh = relative_mechanism((done.scratch / config.out).read_text(), path)
+        fresh = relative_mechanism((done.scratch / config.out).read_text(), path, done.scratch / config.out)
         if fresh != path.read_text():
             report.stale.append(f"{config.path}\n" + _diff(path.read_text(), fresh))
             if write:

@@ -130,3 +130,12 @@ def test_the_pages_say_what_the_code_prints(groups):
     report = [line for line in result.stdout.splitlines() if not line.startswith("cpu: ")]
     assert result.returncode == 0, "\n".join(report) + "\n" + result.stderr[-3000:] + (
         f"\n(python docs/regenerate.py {' '.join(command[4:])} rewrites them)")
+    # as `haptic tune` writes it in the scratch folder: relative to where it wrote the file, through
+    # the scratch folder's link to the repository's examples/
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    (scratch / "examples").symlink_to(ROOT / "examples")
+    written = scratch / "tuned.toml"
+    loops = os.path.relpath(ROOT.resolve() / "examples" / "delta" / "delta.toml", scratch.resolve())
+    text = f'[mechanism]\nloops = "{loops}"\n'
+    assert regenerate.relative_mechanism(text, path, written) == '[mechanism]\nloops = "delta.toml"\n'
