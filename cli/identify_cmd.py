@@ -50,6 +50,16 @@ _DURATION = Quantity(0.0, 3600.0, "s", low_open=True)
     show_default=True,
     help="Budget of the excitation optimiser.",
 )
+@click.option(
+    "--bootstrap",
+    type=click.IntRange(0, 1000),
+    default=0,
+    show_default=True,
+    metavar="B",
+    help="Repeat the simulated experiment B times on the identified model (new sensor noise and encoder "
+    "count grids) for bias-corrected parameters and their sigma (docs/guide/identification.md; ~5 s of CPU "
+    "a replicate). 0: the least squares' HAC sigma. Not with --data.",
+)
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seeds the excitation and the sensor noise.")
 @click.option("--out", type=click.Path(), metavar="DIRECTORY", help="Result folder (default: new, timestamped).")
 @click.option("--force", is_flag=True, help="Write into a non-empty --out folder.")
@@ -67,6 +77,7 @@ def identify_cmd(
     harmonics,
     period,
     evaluations,
+    bootstrap,
     seed,
     out,
     force,
@@ -93,6 +104,9 @@ def identify_cmd(
         raise click.BadParameter(
             "must be in [2, 50] (the first harmonic is fixed by the start at rest)", param_hint="--harmonics"
         )
+    if bootstrap and data_file:
+        raise click.UsageError("--bootstrap repeats the simulated experiment; a log given by --data cannot be "
+                               "repeated (its trajectory and law are not known)")
     if fixture_file and not data_file:
         raise click.UsageError("--fixture goes with --data (the simulated device is pushed by itself)")
     config = load_config(config_file) if config_file else SimulationConfig()
@@ -121,6 +135,7 @@ def identify_cmd(
             seed=seed,
             max_evaluations=evaluations,
             progress=progress,
+            bootstrap=bootstrap,
         )
         written = [] if folder is None else write_identification(result, folder, plots=not no_plots)
     if as_json:

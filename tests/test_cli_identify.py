@@ -132,3 +132,27 @@ def test_too_short_an_excitation_is_named(tmp_path):
     message = result.output.strip().splitlines()[-1]
     assert message.startswith("Error: the data cannot identify") and "motion too short" in message
     assert not target.exists()
+
+
+def test_bootstrap_goes_with_the_simulated_device_only(tmp_path):
+    log = tmp_path / "log.csv"
+    log.write_text("t\n0\n")
+    result = CliRunner().invoke(main, ["identify", "--data", str(log), "--bootstrap", "3"])
+    assert result.exit_code == 2 and "cannot be repeated" in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_identify_with_the_bootstrap_says_which_sigma_it_reports(tmp_path):
+    """`--bootstrap 2`: report.json's sigma is the bootstrap's, with its replicates, the least
+    squares' values and the bias it subtracted (value = least squares - bias)."""
+    result = run("identify", "--duration", "5", "--validation-duration", "5", "--evaluations", "30",
+                 "--bootstrap", "2", "--json")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["sigma"] == "parametric bootstrap, 2 replicates"
+    boot = report["bootstrap"]
+    assert boot["replicates"] == 2 and len(boot["bias"]) == len(report["base_parameters"]) == 40
+    values = [p["value"] for p in report["base_parameters"]]
+    assert values == pytest.approx([ls - b for ls, b in zip(boot["least_squares_value"], boot["bias"])], rel=1e-9,
+                                   abs=1e-15)
