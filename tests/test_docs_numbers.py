@@ -89,6 +89,15 @@ def test_a_written_config_names_its_mechanism_relative_to_itself(tmp_path):
     path = ROOT / "examples" / "delta" / "x.toml"
     text = f'[mechanism]\nloops = "{ROOT / "examples" / "delta" / "delta.toml"}"\nurdf = "elsewhere.urdf"\n'
     assert regenerate.relative_mechanism(text, path) == '[mechanism]\nloops = "delta.toml"\nurdf = "elsewhere.urdf"\n'
+    # as `haptic tune` writes it in the scratch folder: relative to where it wrote the file, through
+    # the scratch folder's link to the repository's examples/
+    scratch = tmp_path / "scratch"
+    scratch.mkdir()
+    (scratch / "examples").symlink_to(ROOT / "examples")
+    written = scratch / "tuned.toml"
+    loops = os.path.relpath(ROOT.resolve() / "examples" / "delta" / "delta.toml", scratch.resolve())
+    text = f'[mechanism]\nloops = "{loops}"\n'
+    assert regenerate.relative_mechanism(text, path, written) == '[mechanism]\nloops = "delta.toml"\n'
 
 
 def test_figures_are_compared_within_the_stated_tolerance(tmp_path):
@@ -130,12 +139,3 @@ def test_the_pages_say_what_the_code_prints(groups):
     report = [line for line in result.stdout.splitlines() if not line.startswith("cpu: ")]
     assert result.returncode == 0, "\n".join(report) + "\n" + result.stderr[-3000:] + (
         f"\n(python docs/regenerate.py {' '.join(command[4:])} rewrites them)")
-    # as `haptic tune` writes it in the scratch folder: relative to where it wrote the file, through
-    # the scratch folder's link to the repository's examples/
-    scratch = tmp_path / "scratch"
-    scratch.mkdir()
-    (scratch / "examples").symlink_to(ROOT / "examples")
-    written = scratch / "tuned.toml"
-    loops = os.path.relpath(ROOT.resolve() / "examples" / "delta" / "delta.toml", scratch.resolve())
-    text = f'[mechanism]\nloops = "{loops}"\n'
-    assert regenerate.relative_mechanism(text, path, written) == '[mechanism]\nloops = "delta.toml"\n'
