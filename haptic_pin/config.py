@@ -71,8 +71,9 @@ from pydantic import BeforeValidator, Field
 
 from .environment import VirtualEnvironment, VirtualSphere, VirtualWall
 from .exceptions import ConfigError
-from .hands import GRASPS, GRIPS
+from .hands import GRASPS, GRIPS, handle_mass, resolved_hand
 from .passivity import PassivityConfig
+from .reader import load_tree
 from .schema import (
     Boolean,
     Name,
@@ -86,7 +87,7 @@ from .schema import (
     register_tags,
     validate,
 )
-from .taskspace import FULL_SCALE
+from .taskspace import FULL_SCALE, PAPER_TASK
 
 __all__ = [
     "ControllerConfig",
@@ -381,8 +382,6 @@ class ControllerConfig:
     def axis_gains(self, task=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(K_p, K_i, K_d) per task row, shape (n_task,) each (``rotation_scale`` on the rotation
         rows; default task: the paper's five)."""
-        from .taskspace import PAPER_TASK
-
         task = task or PAPER_TASK
         scale = np.ones(task.n)
         scale[task.rotation] = self.rotation_scale
@@ -520,8 +519,6 @@ class SimulationConfig:
         """This config with a named grip replaced by its numbers on the task's rows and the
         device's default handle by its value (:mod:`haptic_pin.hands`): what runs, and what a
         result's ``parameters`` repeat exactly."""
-        from .hands import handle_mass, resolved_hand
-
         hand, device = self.hand, self.device
         if hand.grip is not None:
             mass, stiffness, damping = (tuple(float(x) for x in a) for a in resolved_hand(hand, task))
@@ -682,8 +679,6 @@ def load_config(path: str | Path) -> SimulationConfig:
         ConfigError: the file cannot be read or parsed, or holds unknown keys or bad values
             (the file and the dotted key named).
     """
-    from .reader import load_tree  # (a regular file under the size cap, nesting capped, no contents echoed)
-
     path = Path(path)
     data = load_tree(path, "config", fmt="json" if path.suffix.lower() == ".json" else "toml", error=ConfigError)
     if isinstance(data, dict) and "parameters" in data:

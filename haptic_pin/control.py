@@ -37,6 +37,7 @@ import numpy as np
 
 from .config import ControllerConfig
 from .environment import VirtualEnvironment
+from .exceptions import ConfigError
 from .filters import low_pass_pole
 from .kinematics import ChainState, ChainStates
 
@@ -128,8 +129,6 @@ class OpenLoopController:
         self.observer = observer
         """The :class:`~haptic_pin.observer.KalmanAcceleration` of inertia "observer", or None."""
         if self.gains.inertia == "observer" and observer is None:
-            from .exceptions import ConfigError
-
             raise ConfigError('controller.inertia = "observer" needs the encoders\' observer', "controller.inertia")
 
     def desired_wrench(self, state: ChainState, v_ind: np.ndarray) -> np.ndarray:
@@ -319,8 +318,6 @@ def make_law(name: str, mech, environment: VirtualEnvironment, gains: Controller
     Raises:
         ConfigError: no law of that name (the message lists the known ones).
     """
-    from .exceptions import ConfigError
-
     task = getattr(mech, "task", None)
     if task is not None and hasattr(environment, "for_task"):
         environment = environment.for_task(task)  # checks the environment renders on these rows

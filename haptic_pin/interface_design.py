@@ -16,6 +16,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .exceptions import ConfigError
+from .mechanism import Mechanism
+from .stability.predictive import operating_point
+from .tuning import TuningError, tune
+
 __all__ = ["DesignOutcome", "DesignResult", "DeviceOption", "design", "device_options", "joint_damper"]
 
 
@@ -66,8 +71,6 @@ def joint_damper(config, mech, pose, damping: float) -> list[float]:
     adds a physical damper of ``damping`` [N s/m] along the translation rows at the tool (and
     ``damping`` r^2 about the rotation rows, r = 5 cm) at a pose: the diagonal of J^T B J (joint
     side), divided by the drive ratio squared, on top of the configured friction."""
-    from .stability.predictive import operating_point
-
     point = operating_point(config, mech, pose)
     jac = mech.state(point.q_ind, np.zeros(mech.n_ind)).jacobian
     b = np.full(mech.task.n, damping * 0.05**2)
@@ -128,10 +131,6 @@ def design(config, target: float, mech=None, pose=None, margin: float = 1.25, ro
     Returns:
         :class:`DesignResult` (its ``found`` None: no change tried renders it).
     """
-    from .exceptions import ConfigError
-    from .mechanism import Mechanism
-    from .tuning import TuningError, tune
-
     mech = mech or Mechanism.from_config(config)
     say = progress or (lambda message: None)
 

@@ -26,6 +26,7 @@ from ._validation import as_vector
 from .exceptions import LoopClosureError, LoopError, ModelError, WorkspaceError
 from .kinematics import ChainState, ClosedChain
 from .model import body_frame_id, build_loops, build_model, joint_kinds, parse_urdf, read_urdf
+from .robot_data import example_robot_urdf
 from .rotations import euler_zyx, rotation_zyx
 from .sidecar import Actuator, MechanismSpec, default_spec_path, load_spec
 from .taskspace import N_TASK, PAPER_TASK, TASK_AXES, TaskSpace
@@ -173,8 +174,6 @@ class Mechanism:
         Raises:
             ModelError: no such robot (the closest names listed), or a file is unusable.
         """
-        from .robot_data import example_robot_urdf
-
         return cls.from_urdf(example_robot_urdf(name), loops=loops, backend=backend)
 
     @classmethod

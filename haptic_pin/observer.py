@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from .encoder import joint_counts, joint_resolution
+
 __all__ = ["KalmanAcceleration", "law_observer"]
 
 
@@ -80,11 +82,9 @@ class KalmanAcceleration:
     @classmethod
     def from_config(cls, config, mech) -> KalmanAcceleration:
         """The filter for a simulation config's encoders (resolution of each joint) and rate."""
-        from .simulation.device import Drives, JointEstimator
-
-        drives = Drives(mech.actuators, config.device)
-        estimator = JointEstimator(config.encoder, drives.ratio, 1.0 / config.rate)
-        return cls(estimator.resolution, 1.0 / config.rate, config.controller.observer_jerk)
+        ratio = np.array([a.ratio for a in mech.actuators])
+        resolution = joint_resolution(joint_counts(config.encoder.counts_per_rev, ratio))
+        return cls(resolution, 1.0 / config.rate, config.controller.observer_jerk)
 
 
 def law_observer(config, mech):

@@ -44,6 +44,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from .exceptions import ConfigError, HapticError, OutputError
+from .reader import load_tree
 
 __all__ = ["LOCK", "MANIFEST", "MANIFEST_FORMAT", "ResultFolder", "atomic_write", "discard_open_folders"]
 
@@ -120,8 +121,6 @@ def _plain_name(name) -> bool:
 def _read_manifest(folder: Path) -> dict | None:
     """The manifest's {"files": {name: fingerprint}, "folders": {name: [patterns]}}, or None when
     it is missing, unreadable or not one the toolkit writes."""
-    from .reader import load_tree
-
     try:
         data = load_tree(folder / MANIFEST, "manifest", fmt="json", error=ConfigError)
     except HapticError:

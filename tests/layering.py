@@ -59,6 +59,10 @@ def read_graph(package: Path = PACKAGE) -> ImportGraph:
         package_name = name if path.name == "__init__.py" else name.rpartition(".")[0]
         skip = {id(n) for node in ast.walk(tree) if isinstance(node, ast.If) and _type_checking(node)
                 for n in ast.walk(node)}
+        # an import runs at the module's import unless it sits in a function (a module-level
+        # ``try:`` around an optional extension, a class body: top level)
+        in_function = {id(n) for node in ast.walk(tree) if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+                       for n in ast.walk(node)}
         for node in ast.walk(tree):
             if not isinstance(node, (ast.Import, ast.ImportFrom)) or id(node) in skip:
                 continue
@@ -77,7 +81,7 @@ def read_graph(package: Path = PACKAGE) -> ImportGraph:
             else:
                 targets = [a.name for a in node.names]
             for target in {t for t in targets if t in modules and t != name}:
-                if node in tree.body:
+                if id(node) not in in_function:
                     out.top[name].add(target)
                 else:
                     out.local.append((name, target, node.lineno))

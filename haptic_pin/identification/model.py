@@ -22,8 +22,10 @@ import pinocchio as pin
 from pydantic import Field, Strict
 
 from ..exceptions import ConfigError, ModelError
+from ..mechanism import Mechanism
 from ..reader import load_tree
 from ..schema import Name, NonNegative, Positive, Real, record, validate
+from .regressor import INERTIAL_NAMES
 
 __all__ = ["FORMAT", "DriveCompensation", "IdentifiedModel", "ModelFile", "load_identified_model"]
 
@@ -110,8 +112,6 @@ class IdentifiedModel:
         Raises:
             ModelError: the parameters do not match the mechanism's bodies and joints.
         """
-        from ..mechanism import Mechanism
-
         if mech is None:
             mech = Mechanism.from_urdf(self.urdf, loops=self.loops)
         out = mech.clone()
@@ -119,7 +119,6 @@ class IdentifiedModel:
         if tuple(out.independent_joints) != self.joints:
             raise ModelError(f"the identified model is of joints {self.joints}, not {out.independent_joints}")
         index = {n: i for i, n in enumerate(self.names)}
-        from .regressor import INERTIAL_NAMES
 
         for i in range(1, model.njoints):
             body = model.names[i]
@@ -218,8 +217,6 @@ _JOINT_PARAMETERS = ("armature", "coulomb", "viscous")
 
 def _check_physics(raw: ModelFile, path: str) -> None:
     """A model file's physics (see :class:`ModelFile`); ModelError naming the dotted key."""
-    from .regressor import INERTIAL_NAMES
-
     n = len(raw.independent_joints)
     if len(set(raw.independent_joints)) != n:
         raise ModelError(f"{path}: independent_joints names a joint twice", path)

@@ -42,6 +42,7 @@ import numpy as np
 
 from ..config import SimulationConfig
 from ..exceptions import IdentificationError
+from ..mechanism import Mechanism
 from .base import BaseParameters, base_parameters
 from .bootstrap import BootstrapResult, Experiment
 from .bootstrap import bootstrap as run_bootstrap
@@ -225,8 +226,6 @@ def identify(
         IdentificationError: the data leave parameters unidentified. WorkspaceError: a run left
         the limits. ConfigError: no feasible excitation.
     """
-    from ..mechanism import Mechanism
-
     config = config or SimulationConfig()
     if bootstrap and data is not None:
         raise IdentificationError("the bootstrap repeats the simulated experiment; a log's trajectory and tracking "

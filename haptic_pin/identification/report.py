@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..resultdir import ResultFolder
 from ..simulation.output import summary_json
 from .experiment import write_fixture_csv, write_log_csv
 
@@ -86,8 +87,6 @@ def write_identification(result, folder: str | Path, plots: bool = True) -> list
     Returns:
         the paths written.
     """
-    from ..resultdir import ResultFolder
-
     if not isinstance(folder, ResultFolder):  # a path: the toolkit's earlier files there replaced, never the user's
         folder = ResultFolder(folder, force=True, patterns=IDENTIFY_FILES)
     with folder.writing() as staging:

@@ -24,6 +24,8 @@ import pinocchio as pin
 from ..config import SimulationConfig
 from ..simulation.device import Drives
 from .base import BaseParameters
+from .bootstrap import Experiment, bootstrap
+from .model import DriveCompensation
 
 __all__ = ["HiddenTruth", "coverage", "hidden_truth"]
 
@@ -103,9 +105,6 @@ def fit_hidden_truth(mech, base: BaseParameters, truth: HiddenTruth, trajectory,
         (the :class:`~haptic_pin.identification.estimation.FitResult`, the true base parameters,
         the :class:`~haptic_pin.identification.bootstrap.BootstrapResult` or None).
     """
-    from .bootstrap import Experiment, bootstrap
-    from .model import DriveCompensation
-
     config = truth.config.for_joints(mech.independent_joints)
     drives = Drives(mech.actuators, config.device)
     law = DriveCompensation(truth.drive_gain, drives.coulomb, drives.viscous, drives.friction_velocity)

@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import DeviceConfig, EncoderConfig, SensorConfig
+from ..encoder import joint_counts, joint_resolution
 
 __all__ = ["Drives", "ForceSensor", "JointEstimator", "instruments"]
 
@@ -191,10 +192,10 @@ class JointEstimator:
 
     def __init__(self, config: EncoderConfig, ratio: np.ndarray, period: float, quantise: bool = True,
                  phase=0.0):
-        counts = np.asarray(config.counts_per_rev) * ratio
+        counts = joint_counts(config.counts_per_rev, ratio)
         self.quantised = quantise
         self.exact = bool(np.all(counts == 0))
-        self.resolution = np.where(counts > 0, 2.0 * np.pi / np.where(counts > 0, counts, 1.0), 0.0)
+        self.resolution = joint_resolution(counts)
         """Joint angle per count [rad], shape (n_ind,) (0: exact)."""
         self._partly_exact = bool(np.any(counts == 0)) and not self.exact
         self._counts_per_rad = np.where(counts > 0, counts / (2.0 * np.pi), 1.0)

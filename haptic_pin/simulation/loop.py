@@ -23,6 +23,7 @@ from ..config import SimulationConfig, laws_of
 from ..control import LAWS, make_law
 from ..exceptions import ConfigError
 from ..observer import law_observer
+from ..passivity import PassivityLayer
 from .coupled import CoupledLoop, coupled_hand
 from .device import Drives, ForceSensor, JointEstimator
 from .kernel_loop import CompiledLoop, unsupported
@@ -112,8 +113,6 @@ def passivity_layer(config: SimulationConfig, mech):
         ConfigError: ``velocity_cutoff_from_modes`` still set (the analysis chooses that filter,
             above this layer: :func:`~haptic_pin.simulation.runner.simulate` resolves it first).
     """
-    from ..passivity import PassivityLayer
-
     if config.passivity.velocity_cutoff_from_modes:
         raise ConfigError("passivity.velocity_cutoff_from_modes must be resolved to a cut-off before the loop is "
                           "built (simulate does it)", "passivity.velocity_cutoff_from_modes")

@@ -50,6 +50,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..perception import pen_hold_threshold
+from ..taskspace import PAPER_TASK
+from .metrics import steady_window_start
+
 __all__ = [
     "BUZZ_MEASURE",
     "CUTOFFS",
@@ -272,10 +276,6 @@ def rendering_metrics(time, error, force, saturated, steady_start: float | None 
         {"axes": {axis: {metric: value}}, "buzz_ratio", "buzz_axis", "steady_saturated_fraction",
         "threshold", "buzz_measure", "hand", "voluntary_band"}.
     """
-    from ..perception import pen_hold_threshold
-    from ..taskspace import PAPER_TASK
-    from .metrics import steady_window_start
-
     task = task or PAPER_TASK
     threshold = threshold or pen_hold_threshold()
     time = np.asarray(time, dtype=float)

@@ -11,6 +11,7 @@ import numpy as np
 from ..config import SimulationConfig
 from ..session import JointTrajectory, Session
 from ..taskspace import PAPER_TASK
+from ..view import loop_view
 from .metrics import AXES, MetricsTable
 
 __all__ = ["LoopResult", "SimulationResult"]
@@ -126,8 +127,6 @@ class LoopResult:
     def view(self, mech=None, time=None, environment=None, **options):
         """This law's run animated in 3-D (inline in Jupyter; see :func:`haptic_pin.view.loop_view`:
         ``mech`` default the paper's device, ``time`` [s] (N,) default 1 kHz)."""
-        from ..view import loop_view
-
         return loop_view(self, mech, time, environment, **options)
 
     def __repr__(self) -> str:

@@ -8,10 +8,10 @@ from pathlib import Path
 import pyarrow as pa
 
 from ..exceptions import ConfigError
+from ..resultdir import ResultFolder
 from .engine import LOST_TIMEOUT, RunStats, check_engine, open_backend, run_points
 from .spec import SweepPlan, load_sweep
 from .store import PLAN_FILE, RESULTS, ResultStore
-from .tasks import check_task
 
 __all__ = ["SweepRun", "run_sweep"]
 
@@ -68,8 +68,6 @@ def run_sweep(
             folder that is not the toolkit's, a plan or part the sweep did not write.
         SweepError: the engine failed (the rows written stay; resume runs the rest).
     """
-    from ..resultdir import ResultFolder
-
     plan = load_sweep(sweep) if isinstance(sweep, (str, Path)) else sweep
     check_engine(workers, scheduler, dask_local)
     if not resume and plan is None:
@@ -97,12 +95,9 @@ def _run(plan, folder, resume, workers, scheduler, dask_local, progress, on_star
         if plan is not None and plan.to_dict()["points"] != store.plan.to_dict()["points"]:
             raise ConfigError(f"--resume {path}: the sweep file does not match the sweep in that folder")
         plan = store.plan
-        check_task(plan.task)
         todo = store.missing()
         if not todo:  # nothing to run: no engine to start
             return SweepRun(plan, path, store.read(), RunStats(0, 0, 0, 0.0), "none", len(plan.points))
-    else:
-        check_task(plan.task)
     with open_backend(workers, scheduler, dask_local) as backend:
         if store is None:
             store = ResultStore.create(folder, plan)

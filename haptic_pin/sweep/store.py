@@ -27,9 +27,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..exceptions import ConfigError
-from ..reader import read_bytes
+from ..reader import parse_tree, read_bytes
 from ..resultdir import atomic_write
-from .spec import SweepPlan, _lookup
+from .spec import MAX_POINTS, SweepPlan, _lookup
 from .tasks import metric_columns
 
 __all__ = ["PART_PATTERNS", "PLAN_FILE", "RESULTS", "ResultStore", "result_schema"]
@@ -114,9 +114,6 @@ class ResultStore:
         Raises:
             ConfigError: no sweep there, or a plan that cannot be read.
         """
-        from ..reader import parse_tree
-        from .spec import MAX_POINTS
-
         path = Path(path)
         plan_file = path / PLAN_FILE
         if not plan_file.exists():

@@ -23,8 +23,10 @@ import time
 from pathlib import Path
 
 from ..config import MechanismConfig, SimulationConfig, laws_of
-from ..exceptions import ConfigError
+from ..mechanism import Mechanism
 from ..simulation.rendering import RENDERING_METRICS
+from ..simulation.runner import result_name, simulate
+from ..stability import config_stability
 
 __all__ = [
     "LOOP_METRICS",
@@ -55,8 +57,6 @@ STABILITY_COLUMNS = {"k_max_sampled": "float", "stable": "bool", "spectral_radiu
 def loops_of(config: SimulationConfig) -> tuple[str, ...]:
     """The result names of the laws a config runs ("open_loop", "closed_loop", or a registered
     law's own name), as :func:`haptic_pin.simulation.simulate` names them."""
-    from ..simulation.runner import result_name
-
     return tuple(result_name(law) for law in laws_of(config))
 
 
@@ -87,8 +87,6 @@ def _mechanism(section: MechanismConfig):
     """The controller's model of the device a point's ``[mechanism]`` names, loaded once per
     worker process (simulate clones it and scales the true device's masses itself, so points do
     not share state through it)."""
-    from ..mechanism import Mechanism
-
     return Mechanism.from_config(section)
 
 
@@ -100,19 +98,15 @@ def wrench_axes(config: SimulationConfig) -> tuple[str, ...]:
 def warm_up() -> None:
     """Run in each new local worker before its first point (loky's initializer): the imports a
     first point would pay for (scipy.signal alone, imported lazily by the encoder filters, costs
-    ~1 s) and the mechanism, so that a point's ``wall_time`` is its own cost."""
+    ~1 s; the simulator and the analysis come with this module's own imports) and the mechanism,
+    so that a point's ``wall_time`` is its own cost."""
     import scipy.signal  # noqa: F401
-
-    from ..simulation import runner  # noqa: F401
-    from ..stability import predictive  # noqa: F401
 
     _mechanism(MechanismConfig())
 
 
 def simulation_metrics(config: SimulationConfig) -> dict:
     """One :func:`haptic_pin.simulation.simulate` run, flattened to the row's metric columns."""
-    from ..simulation.runner import simulate
-
     result = simulate(config, _mechanism(config.mechanism))
     row = {}
     for name, loop in result.loops.items():
@@ -134,16 +128,6 @@ def _float(value):
     return None if value is None else float(value)
 
 
-def _config_stability():
-    try:
-        from ..stability import config_stability
-    except ImportError:
-        raise ConfigError(
-            "the stability task needs haptic_pin.stability.config_stability, missing from this version", "sweep.task"
-        ) from None
-    return config_stability
-
-
 def stability_metrics(config: SimulationConfig) -> dict:
     """The predictive stability of the simulated loop (the one call to issue 11's analysis,
     :func:`haptic_pin.stability.config_stability`): ``k_max_sampled`` [N/m] (None:
@@ -152,19 +136,13 @@ def stability_metrics(config: SimulationConfig) -> dict:
     # (the analysis works on a fresh copy of the mechanism: its Newton solves warm-start from the
     # mechanism's last state, which would make a point's result depend, at ~1e-10, on the points
     # its worker ran before)
-    report = _config_stability()(config, _mechanism(config.mechanism))
+    report = config_stability(config, _mechanism(config.mechanism))
     k = report["k_max_sampled"]
     return {
         "k_max_sampled": None if k is None else float(k),
         "stable": bool(report["stable"]),
         "spectral_radius": float(report["spectral_radius"]),
     }
-
-
-def check_task(task: str) -> None:
-    """Raise ConfigError now (before anything runs) if the task cannot run in this version."""
-    if task in ("stability", "both"):
-        _config_stability()
 
 
 def one_line(exc: BaseException, limit: int = 300) -> str:

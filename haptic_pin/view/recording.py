@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..config import SimulationConfig
 from ..exceptions import HapticError, ResultError
 
 __all__ = ["Recording", "read_result"]
@@ -113,7 +114,6 @@ def read_result(folder, law: str | None = None) -> Recording:
         raise ResultError("timeseries.npz: 'time' is not an increasing series", where)
     if series["session_pose"].shape != (n, n_task):
         raise ResultError(f"timeseries.npz: session_pose has shape {series['session_pose'].shape}", where)
-    from ..config import SimulationConfig
 
     try:
         config = SimulationConfig.from_mapping(summary["parameters"])

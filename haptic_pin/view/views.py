@@ -15,7 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..environment import VirtualEnvironment
 from ..exceptions import ConfigError, HapticWarning, OutputError, ResultError, WorkspaceError
+from ..mechanism import Mechanism
+from .draw import page_html, serve
 from .recording import Recording, read_result
 from .scene import ViewScene, build_scene, frame_samples, saturated_frames
 
@@ -50,8 +53,6 @@ class ViewPage:
     def html(self) -> str:
         """The page: meshcat's viewer and the scene, one HTML text that loads nothing."""
         if self._html is None:
-            from .draw import page_html
-
             self._html = page_html(self.scene, play=self.play)
         return self._html
 
@@ -82,8 +83,6 @@ class ViewPage:
 
     def serve(self, port: int = 0):
         """A server of the page on 127.0.0.1 (:func:`haptic_pin.view.draw.serve`); not started."""
-        from .draw import serve
-
         return serve(self.html, port)
 
     def _repr_html_(self) -> str:
@@ -124,8 +123,6 @@ def check_html_destination(path, force: bool = False) -> Path:
 def _default_environment(mech):
     """The paper's device gets its urethra path; other mechanisms no environment."""
     if mech.task.is_paper:
-        from ..environment import VirtualEnvironment
-
         return VirtualEnvironment()
     return None
 
@@ -240,8 +237,6 @@ def result_view(folder, mech=None, *, law: str | None = None, fps: float = 30.0,
     paper's device."""
     recording = read_result(folder, law)
     if mech is None:
-        from ..mechanism import Mechanism
-
         mech = Mechanism.default()
     return recording_view(recording, mech, fps=fps, max_frames=max_frames, play=play)
 
@@ -257,8 +252,6 @@ def loop_view(loop, mech=None, time=None, environment=None, *, fps: float = 30.0
         environment: the run's environment (``SimulationResult.config.environment``), or None.
     """
     if mech is None:
-        from ..mechanism import Mechanism
-
         mech = Mechanism.default()
     n = len(loop.q)
     time = np.arange(n) / 1000.0 if time is None else np.asarray(time, dtype=float)
