@@ -27,7 +27,7 @@ from haptic_pin.identification import (
     run_fixture_push,
     write_log_csv,
 )
-from haptic_pin.identification.estimation import _from_log_cholesky, _log_cholesky, _pseudo_inertia
+from haptic_pin.identification.consistency import from_log_cholesky, log_cholesky, pseudo_inertia
 from haptic_pin.identification.model import IdentifiedModel, load_identified_model
 from haptic_pin.simulation import SimulationConfig, simulate
 from haptic_pin.simulation.device import Drives
@@ -221,7 +221,7 @@ def test_log_cholesky_round_trip_and_consistency(mech, reg):
     assert not consistency_violations(reg, theta)
     for b in range(len(reg.bodies)):
         p = theta[10 * b : 10 * b + 10]
-        assert np.allclose(_from_log_cholesky(_log_cholesky(_pseudo_inertia(p))), p, rtol=1e-9, atol=1e-15)
+        assert np.allclose(from_log_cholesky(log_cholesky(pseudo_inertia(p))), p, rtol=1e-9, atol=1e-15)
     bad = theta.copy()
     bad[0] = -0.01  # a negative mass
     bad[reg.n_inertial] = -1e-6  # a negative armature

@@ -39,7 +39,7 @@ import numpy as np
 from ..exceptions import IdentificationError
 from ._threads import single_blas_thread
 from .base import BaseParameters
-from .estimation import _identifiability, _least_squares, _stack, preprocess
+from .estimation import check_identifiability, preprocess, stacked_base_regressor, weighted_least_squares
 from .experiment import ExperimentData
 
 __all__ = ["CUTOFFS", "SIGN_VELOCITIES", "STICTION_SPEEDS", "CrossValidation", "blocked_folds", "select_preprocessing"]
@@ -199,18 +199,18 @@ def _scores(base, data, mech, gain, v_s, held_out, grid, folds, guard, options):
                 d = preprocess(data, mech, v_s, sign_velocity=sign, cutoff=cutoff, stiction_speed=stiction, **options)
                 if W is None:  # q, v, a depend on the cut-off only: one regressor per cut-off
                     W = base.regressor.along(d.q, d.v, d.a)
-                Wb, y = _stack(base, d, W.copy()), d.tau * gain
+                Wb, y = stacked_base_regressor(base, d, W.copy()), d.tau * gain
                 rows = np.ones(y.shape, dtype=bool) if d.rows is None else d.rows
                 if not samples:  # a record that cannot identify the model says so, naming parameters
-                    _identifiability(base, Wb[rows])
+                    check_identifiability(base, Wb[rows])
                 samples[cutoff] = len(d.time)
                 if held_out is not None:
                     if h is None:
                         h = preprocess(held_out, mech, v_s, sign_velocity=sign, cutoff=cutoff, **options)
                         if W_out is None:
                             W_out = base.regressor.along(h.q, h.v, h.a)
-                        Wh = _stack(base, h, W_out.copy())
-                    theta = _least_squares(Wb, y, rows=rows)[0]
+                        Wh = stacked_base_regressor(base, h, W_out.copy())
+                    theta = weighted_least_squares(Wb, y, rows=rows)[0]
                     err2 = np.sum((Wh @ theta - h.tau * gain) ** 2, axis=0)
                     ref2 = np.sum((h.tau * gain) ** 2, axis=0)
                 else:
@@ -230,7 +230,7 @@ def _k_fold(base, Wb, y, rows, time, folds, guard):
                 f"the estimation record is too short for {folds}-fold cross-validation "
                 f"({len(time)} samples, guard {guard:g} s)"
             )
-        theta = _least_squares(Wb[train], y[train], rows=rows[train])[0]
+        theta = weighted_least_squares(Wb[train], y[train], rows=rows[train])[0]
         err2 += np.sum((Wb[test] @ theta - y[test]) ** 2, axis=0)
         ref2 += np.sum(y[test] ** 2, axis=0)
     return err2, ref2
