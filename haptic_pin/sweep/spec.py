@@ -39,21 +39,19 @@ Every point's configuration is built (and so checked) here, before anything runs
 from __future__ import annotations
 
 import copy
-import dataclasses
 import itertools
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BeforeValidator, Field, Strict
 
 from ..config import SimulationConfig, load_config
 from ..exceptions import ConfigError
 from ..reader import load_tree
-from ..schema import Boolean, Name, Real, integer, record, validate
+from ..schema import validate
+from .file import GRID_FORMS, MAX_POINTS, MAX_SEED, RANDOM_FORMS, AxisTable, SweepFile, SweepTable, short_repr
+from .keys import KEY, key_text, lookup, parse_key
 
 __all__ = [
     "MAX_POINTS",
@@ -70,11 +68,7 @@ __all__ = [
 ]
 
 TASKS = ("simulate", "stability", "both")
-_GRID_FORMS = ("values", "linspace", "geomspace")
-_RANDOM_FORMS = ("uniform", "normal", "loguniform")
 _RESERVED = ("point", "seed", "status", "wall_time", "attempts", "k_max_sampled", "stable", "spectral_radius")
-_KEY = re.compile(r"[A-Za-z_]\w*(\[\d+\])*(\.[A-Za-z_]\w*(\[\d+\])*)*")
-_PART = re.compile(r"([A-Za-z_]\w*)((?:\[\d+\])*)")
 
 
 @dataclass(frozen=True)
@@ -96,7 +90,7 @@ class Axis:
 
     @property
     def random(self) -> bool:
-        return self.form in _RANDOM_FORMS
+        return self.form in RANDOM_FORMS
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         """n draws [the parameter's unit, or factors when relative], shape (n,)."""
@@ -110,7 +104,7 @@ class Axis:
     def to_dict(self) -> dict:
         return {
             "name": self.name,
-            "targets": [_key_text(t) for t in self.targets],
+            "targets": [key_text(t) for t in self.targets],
             "form": self.form,
             "values": list(self.values),
             "params": list(self.params),
@@ -185,7 +179,7 @@ class SweepPlan:
             axes = tuple(
                 Axis(
                     a["name"],
-                    tuple(_parse_key(t) for t in a["targets"]),
+                    tuple(parse_key(t) for t in a["targets"]),
                     a["form"],
                     tuple(a["values"]),
                     tuple(a["params"]),
@@ -212,7 +206,7 @@ class SweepPlan:
                 data["source"],
             )
         except (KeyError, TypeError, IndexError, ValueError, AttributeError) as exc:
-            raise ConfigError(f"unreadable sweep plan: {type(exc).__name__} {_short(str(exc))}") from None
+            raise ConfigError(f"unreadable sweep plan: {type(exc).__name__} {short_repr(str(exc))}") from None
 
 
 def load_sweep(path: str | Path) -> SweepPlan:
@@ -226,130 +220,6 @@ def load_sweep(path: str | Path) -> SweepPlan:
     path = Path(path)
     data = load_tree(path, "sweep file", fmt="toml", error=ConfigError)
     return parse_sweep(data, path.parent, source=str(path))
-
-
-MAX_POINTS = 100_000
-"""Most points a sweep may have (grid cells x samples): refused before any is built. (Building
-and checking a point's configuration takes ~1 ms: 10^5 points are ~2 min before the first runs,
-and a plan of ~10 MB.)"""
-MAX_SEED = 2**63 - 1
-"""Largest seed (a sweep's, as every seed of the toolkit: an integer in [0, 2^63))."""
-
-
-# ------------------------------------------------------------------------------ the file's schema
-_Count = integer(ge=0, le=MAX_POINTS)
-_Text = Annotated[str, Strict(), Field(max_length=10_000)]
-
-
-@record
-class SweepTable:
-    """``[sweep]``: what each point runs, how many draws, the seeds, the ranking."""
-
-    task: Literal["simulate", "stability", "both"] = "simulate"
-    """"simulate" (replay or coupled, per the config), "stability" or "both"."""
-    base: Name | None = None
-    """A simulate config file, relative to the sweep file (None: the defaults)."""
-    samples: _Count = 1
-    """Draws of the random axes (with none: repetitions of each grid point, each its own seed)."""
-    seed: integer(ge=0, le=MAX_SEED) = 0
-    """The sweep's seed: the random axes' draws and every point's seed derive from it."""
-    seeds: Literal["spawn", "fixed"] = "spawn"
-    """"spawn": each point its own seed; "fixed": every point the base config's seed."""
-    objective: Name | None = None
-    """The result column the summary ranks by."""
-    goal: Literal["min", "max"] = "min"
-    """Whether the objective is minimised or maximised."""
-    criterion: _Text | None = None
-    """A condition on the result columns (``haptic_pin.sweep.criterion``; the CLI's
-    ``--criterion`` overrides it)."""
-
-
-def _axis_table(value: Any) -> Any:
-    """A bare list of values is the grid axis ``{values = [...]}``."""
-    return {"values": value} if isinstance(value, list) else value
-
-
-@record
-class AxisTable:
-    """One entry of ``[axes]``: exactly one form of values, and how they apply."""
-
-    values: tuple[Any, ...] | None = None
-    """Grid values, set as they are (a bare list is this form)."""
-    linspace: tuple[Real, Real, _Count] | None = None
-    """[start, stop, n]: n evenly spaced grid values."""
-    geomspace: tuple[Real, Real, _Count] | None = None
-    """[start, stop, n]: n values evenly spaced on a log scale (start and stop of one sign)."""
-    uniform: tuple[Real, Real] | None = None
-    """[low, high]: random draws, uniform."""
-    normal: tuple[Real, Real] | None = None
-    """[mean, standard deviation]: random draws, normal."""
-    loguniform: tuple[Real, Real] | None = None
-    """[low, high], 0 < low: random draws, uniform in log."""
-    relative: Boolean = False
-    """The values are factors of the base value (a list parameter scaled element by element)."""
-    keys: tuple[Name, ...] | None = None
-    """Parameters the axis sets (the axis' name then a free label; default: its name)."""
-
-    def __post_init__(self):
-        forms = [f for f in (*_GRID_FORMS, *_RANDOM_FORMS) if getattr(self, f) is not None]
-        if len(forms) != 1:
-            raise ConfigError(
-                "give exactly one of a list of values, values, linspace, geomspace, uniform, normal, loguniform"
-            )
-        (form,) = forms
-        arg = getattr(self, form)
-        if form == "geomspace" and not arg[0] * arg[1] > 0:
-            raise ConfigError("needs start and stop of the same sign, non-zero", form)
-        if form == "uniform" and not arg[0] < arg[1]:
-            raise ConfigError(f"needs low < high, got [{arg[0]:g}, {arg[1]:g}]", form)
-        if form == "loguniform" and not 0 < arg[0] < arg[1]:
-            raise ConfigError(f"needs 0 < low < high, got [{arg[0]:g}, {arg[1]:g}]", form)
-        if form == "normal" and not arg[1] > 0:
-            raise ConfigError(f"needs a standard deviation > 0, got {arg[1]:g}", form)
-        if self.keys is not None and not self.keys:
-            raise ConfigError("must be a non-empty list of parameter names", "keys")
-        if self.relative and self.values is not None:
-            for i, v in enumerate(self.values):
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                    raise ConfigError(f"must be a finite number (a relative factor), got {_short(v)}", f"values[{i}]")
-
-    @property
-    def form(self) -> str:
-        return next(f for f in (*_GRID_FORMS, *_RANDOM_FORMS) if getattr(self, f) is not None)
-
-    @property
-    def length(self) -> int | None:
-        """Grid values it contributes (None for a random axis)."""
-        if self.values is not None:
-            return len(self.values)
-        if self.linspace is not None or self.geomspace is not None:
-            return (self.linspace or self.geomspace)[2]
-        return None
-
-
-@record
-class SweepFile:
-    """A sweep file: ``[sweep]``, ``[overrides]`` (a config tree, checked as a simulate config)
-    and ``[axes]`` (see the module docstring)."""
-
-    sweep: SweepTable = dataclasses.field(default_factory=SweepTable)
-    """What each point runs and how the points are drawn."""
-    overrides: dict[str, Any] = dataclasses.field(default_factory=dict)
-    """Config tables applied to the base, as in a simulate config."""
-    axes: dict[str, Annotated[AxisTable, BeforeValidator(_axis_table)]] = dataclasses.field(default_factory=dict)
-    """``"dotted.key" = [values]`` or ``= {form = ...}``, in the order the file gives them."""
-
-    def __post_init__(self):
-        cells = 1
-        for name, axis in self.axes.items():
-            if axis.length is not None:
-                cells *= axis.length
-            if cells * max(self.sweep.samples, 1) > MAX_POINTS:
-                raise ConfigError(
-                    f"the sweep has more than {MAX_POINTS} points (the limit) at axis {name!r}: "
-                    f"{cells} grid cells x {self.sweep.samples} samples",
-                    "axes",
-                )
 
 
 def parse_sweep(data: dict, folder: str | Path = ".", source: str = "") -> SweepPlan:
@@ -411,59 +281,13 @@ def parse_sweep(data: dict, folder: str | Path = ".", source: str = "") -> Sweep
     )
 
 
-def _short(value) -> str:
-    text = " ".join(repr(value).split())
-    return text if len(text) <= 40 else text[:37] + "..."
-
-
-def _parse_key(text: str) -> tuple:
-    """'environment.stiffness[0]' -> ('environment', 'stiffness', 0)."""
-    if not isinstance(text, str) or not _KEY.fullmatch(text):
-        raise ConfigError(f"axes: {text!r} is not a parameter name (dotted keys, list elements as [i])", str(text))
-    path = []
-    for name, indices in _PART.findall(text):
-        path.append(name)
-        path += [int(i) for i in re.findall(r"\d+", indices)]
-    return tuple(path)
-
-
-def _key_text(path: tuple) -> str:
-    out = ""
-    for part in path:
-        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
-    return out
-
-
-def _lookup(tree: dict, path: tuple, key: str):
-    """The base value at ``path``; ConfigError if the path is not a parameter."""
-    node, walked = tree, ""
-    for part in path:
-        if isinstance(part, int):
-            if not isinstance(node, list):
-                raise ConfigError(f"axes: {walked} is not a list, so {key!r} has no element [{part}]", key)
-            if part >= len(node):
-                raise ConfigError(f"axes: {walked} has {len(node)} elements, so {key!r} is out of range", key)
-            node = node[part]
-            walked += f"[{part}]"
-            continue
-        if not isinstance(node, dict) or part not in node:
-            known = ", ".join(sorted(node)) if isinstance(node, dict) else ""
-            where = f" in {walked}" if walked else ""
-            raise ConfigError(f"axes: unknown parameter {key!r} (known{where}: {known})", key)
-        node = node[part]
-        walked = f"{walked}.{part}" if walked else part
-    if isinstance(node, dict):
-        raise ConfigError(f"axes: {key!r} is a table, not a parameter", key)
-    return node
-
-
 def _parse_axis(name: str, table: AxisTable, base_tree: dict) -> Axis:
     """One checked axis: its targets looked up in the base config, its grid values or its
     random parameters (the table's own ranges are :class:`AxisTable`'s)."""
-    where = f"axes.{name!r}" if not _KEY.fullmatch(str(name)) else f"axes.{name}"
+    where = f"axes.{name!r}" if not KEY.fullmatch(str(name)) else f"axes.{name}"
     keys = list(table.keys) if table.keys is not None else [name]
-    targets = tuple(_parse_key(k) for k in keys)
-    leaves = [_lookup(base_tree, t, k) for t, k in zip(targets, keys)]
+    targets = tuple(parse_key(k) for k in keys)
+    leaves = [lookup(base_tree, t, k) for t, k in zip(targets, keys)]
     form = table.form
     arg = getattr(table, form)
     values: tuple = ()
@@ -478,7 +302,7 @@ def _parse_axis(name: str, table: AxisTable, base_tree: dict) -> Axis:
             numeric = isinstance(leaf, (int, float)) and not isinstance(leaf, bool)
             if not (numeric or (table.relative and isinstance(leaf, list))):
                 raise ConfigError(f"{where}: {key} is not a number, so it cannot be drawn at random", name)
-    if form in _GRID_FORMS and not values:
+    if form in GRID_FORMS and not values:
         raise ConfigError(f"{where}: no values (the sweep would have zero points)", name)
     if table.relative:
         for leaf, key in zip(leaves, keys):

@@ -29,7 +29,9 @@ import pyarrow.parquet as pq
 from ..exceptions import ConfigError
 from ..reader import parse_tree, read_bytes
 from ..resultdir import atomic_write
-from .spec import MAX_POINTS, SweepPlan, _lookup
+from .file import MAX_POINTS
+from .keys import lookup
+from .spec import SweepPlan
 from .tasks import metric_columns
 
 __all__ = ["PART_PATTERNS", "PLAN_FILE", "RESULTS", "ResultStore", "result_schema"]
@@ -48,7 +50,7 @@ _TYPES = {
 def _axis_kind(axis, base_tree: dict) -> str:
     if axis.random or axis.relative:
         return "float"
-    leaf = _lookup(base_tree, axis.targets[0], axis.name)
+    leaf = lookup(base_tree, axis.targets[0], axis.name)
     if isinstance(leaf, bool):
         return "bool"
     if isinstance(leaf, int):
