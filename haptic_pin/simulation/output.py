@@ -14,7 +14,7 @@ from .._json import to_json
 from ..resultdir import ResultFolder
 from ..session import CSV_COLUMNS
 
-__all__ = ["PATTERNS", "summary_json", "write_results"]
+__all__ = ["PATTERNS", "summary_json", "write_csv", "write_results"]
 
 PATTERNS = (
     "summary.json",
@@ -96,7 +96,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints=None, plots:
         }
         for name, loop in result.loops.items():
             columns, data = _loop_table(result, loop, joints)
-            _write_csv(staging / f"timeseries_{name}.csv", columns, data)
+            write_csv(staging / f"timeseries_{name}.csv", columns, data)
             for key in ("f_des", "f_user", "f_sensor", "tau", "q", "saturated"):
                 arrays[f"{name}_{key}"] = getattr(loop, key)
             if loop.passivity is not None:
@@ -109,7 +109,7 @@ def write_results(result, folder: str | Path | ResultFolder, joints=None, plots:
     return folder.written
 
 
-def _write_csv(path: Path, columns, data: np.ndarray) -> None:
+def write_csv(path: Path, columns, data: np.ndarray) -> None:
     """A header line, then the rows of ``data`` (N, len(columns)), each number in its shortest
     exact decimal form (pyarrow's CSV writer: ~4x faster than numpy.savetxt)."""
     import pyarrow as pa
@@ -119,6 +119,9 @@ def _write_csv(path: Path, columns, data: np.ndarray) -> None:
     with open(path, "wb") as stream:
         stream.write((",".join(columns) + "\n").encode())
         pa_csv.write_csv(table, stream, pa_csv.WriteOptions(include_header=False))
+
+
+_write_csv = write_csv  # the old private name, still imported by haptic_pin.realtime.output (to go)
 
 
 def _figures(result, folder: Path, joints) -> None:
