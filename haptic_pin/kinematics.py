@@ -29,11 +29,13 @@ import math
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg.lapack import dgesv as _dgesv
 
-from . import dynamics
-from .exceptions import AssemblyModeError, LoopClosureError, MobilityError, ModelError
-from .model import FrameLoop, PointLoop, constraint_rows, joint_kinds, stacked_residual_jacobian
+from .assembly import check_independent, neg_inv_det
+from .chain_along import StatesAlong
+from .chain_dynamics import ReferenceDynamics
+from .chain_pose import PoseSolver
+from .exceptions import AssemblyModeError, LoopClosureError, ModelError
+from .model import FrameLoop, PointLoop, constraint_rows, joint_kinds
 from .rotations import euler_zyx, rotation_zyx
 from .states import ChainState, ChainStates, JointState
 from .taskspace import PAPER_TASK, TaskSpace
@@ -44,36 +46,7 @@ LOCAL = pin.ReferenceFrame.LOCAL
 LOCAL_WORLD_ALIGNED = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
-def _neg_inv_det(jacobian: np.ndarray, columns: np.ndarray) -> tuple[np.ndarray | None, float]:
-    """Minus the inverse (what every caller needs) and the signed pivot ratio of the square block
-    jacobian[:, columns] (:func:`_pivot_ratio`); the inverse is None when the block is singular."""
-    block = jacobian[:, columns]
-    n = len(columns)
-    lu, piv, inverse, info = _dgesv(block, -np.eye(n))
-    return (None if info != 0 else inverse), _pivot_ratio(lu, piv)
-
-
-def _pivot_ratio(lu: np.ndarray, piv: np.ndarray) -> float:
-    """sign(det B) min_i |U_ii| / max_i |U_ii| of the LU factors of a square block B (LAPACK's
-    getrf, 0-based pivots as scipy returns them): its sign is the assembly mode, its size (in [0, 1]) how far B is from
-    singular whatever the units and the number of passive joints (a determinant of n columns of
-    size ~0.1 m is ~0.1^n: a closure of 36 passive coordinates read as singular by it)."""
-    diagonal = np.abs(np.diagonal(lu))
-    if not len(diagonal):
-        return 1.0
-    sign = np.prod(np.sign(np.diagonal(lu))) * (-1.0) ** int(np.sum(piv != np.arange(len(piv))))
-    largest = diagonal.max()
-    return float(sign * (diagonal.min() / largest if largest > 0.0 else 0.0))
-
-
-def _pivot_ratios(blocks: np.ndarray) -> np.ndarray:
-    """:func:`_pivot_ratio` of a stack of square blocks (N, n, n), shape (N,)."""
-    from scipy.linalg import lu_factor
-
-    return np.array([_pivot_ratio(*lu_factor(block, check_finite=False)) for block in blocks])
-
-
-class ClosedChain:
+class ClosedChain(StatesAlong, PoseSolver, ReferenceDynamics):
     """Loop closure and velocity/acceleration maps of a tree with point and frame loops.
 
     The passive coordinates are solved by Newton's method on the loops' residual, warm-started
@@ -140,7 +113,7 @@ class ClosedChain:
         self.n_rows, self.n_constraints = self.rows.shape
         self.mobility = model.nv - self.n_constraints
         """Degrees of freedom of the closed mechanism: nv minus the independent constraint rows."""
-        self._check_independent(independent_joints, samples)
+        check_independent(self, independent_joints, samples)
         self.n_ind = len(self.idx_ind)
         self._q_warm = pin.neutral(model)
         lower, upper = model.lowerPositionLimit, model.upperPositionLimit
@@ -194,121 +167,6 @@ class ClosedChain:
         self._q_seed = self._q_warm.copy()
         self._q_home = None  # set by the owner once the home pose is known
 
-    def _closed_near_neutral(self) -> np.ndarray | None:
-        """J_c at a closed configuration found from the neutral one by least-squares Newton on all
-        passive coordinates (the declared set may not be solvable), or None."""
-        model, q = self.model, pin.neutral(self.model)
-        for _ in range(self.max_iterations):
-            pin.computeJointJacobians(model, self.data, q)
-            residual, jacobian = (self.rows.T @ x for x in stacked_residual_jacobian(model, self.data, self.loops))
-            if np.linalg.norm(residual) < 1e-10:
-                return jacobian
-            step = np.linalg.lstsq(jacobian[:, self.idx_pas], residual, rcond=None)[0]
-            largest = np.linalg.norm(step)
-            q = self._move_passive(q, -(step if largest < 0.5 else step * (0.5 / largest)))
-        return None
-
-    def _free_motions(self, samples: np.ndarray) -> list[tuple[str, ...]]:
-        """The motions that the loops leave free with the declared independent joints held: the
-        null space of [J_c; E_ind] (E_ind picks the independent velocities) at a closed
-        configuration (else at the sampled one of largest rank: a motion that only closed loops
-        leave free, such as two half-joints' common spin, shows at a closed configuration only),
-        one group of joint names per basis motion (the joints it moves, largest first), after a
-        reduction that makes the motions as local as it can (row echelon form of the basis)."""
-        closed = self._closed_near_neutral() if self.n_constraints else None
-        jac_c = self.rows.T @ samples if closed is None else closed[None]  # (K, n_c, nv)
-        nv = self.model.nv
-        select = np.zeros((len(self.idx_ind), nv))
-        select[np.arange(len(self.idx_ind)), self.idx_ind] = 1.0
-        best = None
-        for jac in jac_c:
-            _, sing, vt = np.linalg.svd(np.vstack((jac, select)))
-            rank = int(np.sum(sing > 1e-9 * max(sing[0] if len(sing) else 0.0, 1e-300)))
-            null = vt[rank:]
-            if best is None or len(null) < len(best):
-                best = null
-        if best is None or not len(best):
-            return []
-        # reduce the basis (Gauss-Jordan on its columns) so each motion involves few joints
-        basis = best.copy()
-        pivots = []
-        for k in range(len(basis)):
-            column = int(np.argmax(np.abs(basis[k:]).max(axis=0) * (~np.isin(np.arange(nv), pivots))))
-            row = k + int(np.argmax(np.abs(basis[k:, column])))
-            basis[[k, row]] = basis[[row, k]]
-            basis[k] /= basis[k, column]
-            for other in range(len(basis)):
-                if other != k:
-                    basis[other] -= basis[other, column] * basis[k]
-            pivots.append(column)
-        groups = []
-        for motion in basis:
-            size = np.abs(motion)
-            moved = [int(i) for i in np.argsort(-size) if size[i] > 1e-6 * size.max()]
-            names = []
-            for i in moved:
-                if self.joint_of_dof[i] not in names:
-                    names.append(self.joint_of_dof[i])
-            groups.append(tuple(names))
-        return groups
-
-    def _check_independent(self, names: tuple[str, ...], samples: np.ndarray) -> None:
-        """The declared independent joints against the mobility, and as a valid set: the block of
-        J_c over the passive joints must be invertible at the sampled configurations (generic
-        rank n_pas), else the loops cannot solve them.
-
-        Raises:
-            MobilityError: too few (naming the joints whose motion no loop constrains with the
-                declared ones held, and the choices), too many, or an invalid set.
-        """
-        model, n_pas, mobility = self.model, len(self.idx_pas), self.mobility
-        by_v = dict(enumerate(self.joint_of_dof))
-        if len(names) < mobility:
-            groups = self._free_motions(samples)
-            free = "; ".join(" + ".join(group) for group in groups) or "?"
-            raise MobilityError(
-                f"too few independent joints: {len(names)} declared ({', '.join(names)}) but the mechanism's "
-                f"mobility is {mobility} (nv {model.nv} minus the loops' {self.n_constraints} independent "
-                f"constraints): with them held, no loop constrains the motion of {free}; declare one joint of each "
-                "such motion independent, fix one of them (robot.yaml joint_type FIXED), or cut the loop at a hinge "
-                '(kind = "hinge": a frame loop between the frames of two revolute half-joints leaves them a common '
-                "spin)",
-                mobility,
-                names,
-                unconstrained=tuple(groups),
-            )
-        if len(names) > mobility:
-            raise MobilityError(
-                f"too many independent joints: {len(names)} declared ({', '.join(names)}) but the mechanism's "
-                f"mobility is {mobility} (nv {model.nv} minus the loops' {self.n_constraints} independent constraints)",
-                mobility,
-                names,
-            )
-        if not n_pas:
-            return
-        blocks = (self.rows.T @ samples)[:, :, self.idx_pas]  # (K, n_c, n_pas)
-        sing = np.linalg.svd(blocks, compute_uv=False)
-        ranks = (sing > 1e-9 * np.maximum(sing[:, :1], 1e-300)).sum(axis=1)
-        if ranks.max() == n_pas:
-            return
-        # the passive joints whose columns add nothing at the best sample (greedy, in order)
-        block, kept, unsolvable = blocks[int(ranks.argmax())], [], []
-        for j in range(n_pas):
-            trial = block[:, kept + [j]]
-            s_trial = np.linalg.svd(trial, compute_uv=False)
-            if int(np.sum(s_trial > 1e-9 * max(s_trial[0], 1e-300))) == len(kept) + 1:
-                kept.append(j)
-            elif by_v[int(self.idx_pas[j])] not in unsolvable:
-                unsolvable.append(by_v[int(self.idx_pas[j])])
-        raise MobilityError(
-            f"the independent joints {', '.join(names)} are not a valid set: the loops cannot solve the passive "
-            f"joint(s) {', '.join(unsolvable)} from them (the passive block of the constraint Jacobian is singular); "
-            "declare another set",
-            mobility,
-            names,
-            unsolvable,
-        )
-
     backend = "python"
     """Which implementation computes the closure and the states ("python": this module)."""
 
@@ -337,7 +195,7 @@ class ClosedChain:
             iq = self.idx_ind_q[i]
             q[iq], q[iq + 1] = math.cos(q_ind[i]), math.sin(q_ind[i])
 
-    def _move_passive(self, q: np.ndarray, dq_pas: np.ndarray) -> np.ndarray:
+    def move_passive(self, q: np.ndarray, dq_pas: np.ndarray) -> np.ndarray:
         """q moved by dq_pas (n_pas,) along the passive coordinates: q[pas] += dq_pas in place on
         a vector space, else ``integrate(q, dv)`` with dv zero on the independent coordinates (a
         new array). Returns q."""
@@ -440,7 +298,7 @@ class ClosedChain:
         if q_guess is None:
             first = self._q_warm.copy()
             if self._n_pas:
-                first = self._move_passive(first, self._s_pas @ (q_ind - self._q_warm_ind))
+                first = self.move_passive(first, self._s_pas @ (q_ind - self._q_warm_ind))
         else:
             first = q_guess
         error = None
@@ -467,7 +325,7 @@ class ClosedChain:
         """
         if self.n_constraints:
             residual = self._residual
-            neg_inv, det = _neg_inv_det(self._jacobian_c, self.idx_pas)
+            neg_inv, det = neg_inv_det(self._jacobian_c, self.idx_pas)
             self._accept(neg_inv, det, math.sqrt(residual @ residual), 0)
         self._accept_warm(q.copy())
 
@@ -498,7 +356,7 @@ class ClosedChain:
             self._update_constraints(q)
             residual = self._residual
             norm = math.sqrt(residual @ residual)
-            neg_inv, det = _neg_inv_det(self._jacobian_c, pas)
+            neg_inv, det = neg_inv_det(self._jacobian_c, pas)
             if norm < self.tolerance:
                 break
             if iteration == self.max_iterations or not math.isfinite(norm):
@@ -507,7 +365,7 @@ class ClosedChain:
                 raise LoopClosureError("singular loop-closure Jacobian", norm, iteration)
             step = neg_inv @ residual
             largest = math.sqrt(step @ step)
-            q = self._move_passive(q, step if largest < 0.5 else step * (0.5 / largest))
+            q = self.move_passive(q, step if largest < 0.5 else step * (0.5 / largest))
         if check:
             self._accept(neg_inv, det, norm, iteration)
         return q
@@ -611,204 +469,4 @@ class ClosedChain:
             q, v, S, drift, jac_tree @ S, jac_dot_v, placement.translation.copy(), placement.rotation.copy()
         )
 
-    def states(
-        self, q_ind: np.ndarray, v_ind: np.ndarray, q_guess: np.ndarray | None = None, progress=None
-    ) -> ChainStates:
-        """:meth:`state` (without Jdot v_ind) along a sequence of N states. The per-sample work
-        is Pinocchio's passes and the closure; the products are done once for the whole stack.
 
-        Args:
-            q_ind: independent coordinates, shape (N, n_ind).
-            v_ind: independent velocities, shape (N, n_ind).
-            q_guess: full configurations near the solutions, shape (N, nq) (e.g. the closed
-                configurations of a nearby motion): the loops of all samples are then closed
-                together, Newton's iteration run on the stack. Without it, sample after sample,
-                each warm-started from the last (:meth:`close`).
-            progress: optional callable(n_done), called after the closure and at the end
-                with the samples done since the last call (a progress bar).
-
-        Raises:
-            LoopClosureError: a loop cannot close, or closes in the other assembly mode or at
-                a singular configuration (the message names the first such sample).
-        """
-        n, nv, n_c, n_pas = len(q_ind), self.model.nv, self.n_constraints, self._n_pas
-        nq = self.model.nq
-        placements, frame = self.data.oMf, self.tool_frame
-        jac_c = np.zeros((n, n_c, nv))
-        task = self.task
-        jac_tree, position, rotation = np.empty((n, task.n, nv)), np.empty((n, 3)), np.empty((n, 3, 3))
-
-        def keep_tool_terms(k):  # at a configuration just closed, its joint Jacobians in self.data
-            jac_world, jac_local = self._tool_jacobians()
-            jac_tree[k] = task.rows_of(np.concatenate((jac_world[:3], jac_local[3:])))
-            placement = placements[frame]
-            position[k], rotation[k] = placement.translation, placement.rotation
-
-        if q_guess is None:
-            q_all = np.empty((n, nq))
-            for k in range(n):
-                try:
-                    q_all[k] = self.close(q_ind[k])
-                except LoopClosureError as exc:
-                    raise type(exc)(f"{exc.reason} at sample {k}", exc.residual, exc.iterations) from None
-                jac_c[k] = self._jacobian_c
-                keep_tool_terms(k)
-        else:
-            q_all = self._close_stack(q_ind, q_guess, jac_c, keep_tool_terms)
-        if progress is not None:
-            progress(n // 2)
-        # S = [I; S_pas] with J_c,pas S_pas = -J_c,ind; the drift Sdot v_ind = -(J_c,pas)^-1 Jdot_c v
-        S = np.broadcast_to(self._S_template, (n, nv, self.n_ind)).copy()
-        if n_pas:
-            jac_pas = jac_c[:, :, self.idx_pas]
-            neg_inv = -np.linalg.inv(jac_pas)
-            S[:, self.idx_pas] = neg_inv @ jac_c[:, :, self.idx_ind]
-        v_all = np.einsum("kij,kj->ki", S, v_ind)
-        drift = np.zeros((n, nv))
-        if n_pas:
-            jdot_v = np.empty((n, n_c))
-            for k in range(n):
-                jdot_v[k] = self._velocity_pass(q_all[k], v_all[k])
-            drift[:, self.idx_pas] = np.einsum("kij,kj->ki", neg_inv, jdot_v)
-        if progress is not None:
-            progress(n - n // 2)
-        return ChainStates(q_all, v_all, S, drift, jac_tree @ S, position, rotation)
-
-    # ------------------------------------------------------------------ the backend's dynamics
-    # A chain is the mechanism's backend: these calls are the reference (Pinocchio's RNEA and
-    # CRBA through its Python bindings, haptic_pin.dynamics); KernelChain runs them compiled.
-    backend = "python"
-
-    def sync(self) -> None:
-        """Take the model's current inertias, armature and gravity (the reference reads the model
-        itself: nothing to do)."""
-
-    def mass_and_bias(self, state) -> tuple[np.ndarray, np.ndarray]:
-        """M_ind (n_ind, n_ind) [kg m^2 ...] and h_ind (n_ind,) [N m] at a state of this chain
-        (:func:`haptic_pin.dynamics.mass_and_bias`)."""
-        return dynamics.mass_and_bias(self.model, self.data, state)
-
-    def gravity_terms(self, state) -> np.ndarray:
-        """g_ind = S^T g(q) [N m], shape (n_ind,)."""
-        return dynamics.gravity_terms(self.model, self.data, state)
-
-    def inverse_dynamics(self, state, a_ind: np.ndarray) -> np.ndarray:
-        """S^T rnea(q, v, S a_ind + drift) at one state [N m], shape (n_ind,)."""
-        return dynamics.inverse_dynamics(self.model, self.data, state, a_ind)
-
-    def inverse_dynamics_along(self, states, a_ind: np.ndarray) -> np.ndarray:
-        """:meth:`inverse_dynamics` along N states [N m], shape (N, n_ind)."""
-        return dynamics.inverse_dynamics_along(self.model, self.data, states, a_ind)
-
-    def task_space_terms(self, state) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """M_m, V_m, G_m at a state with Jdot v (:func:`haptic_pin.dynamics.task_space_terms`)."""
-        return dynamics.task_space_terms(self.model, self.data, state)
-
-    # One call from the independent state (what Mechanism.inverse_dynamics and the like make):
-    # each takes the caller's arrays as given and returns None unless they are finite, aligned,
-    # C-contiguous float64 vectors of n_ind (then the caller checks them -- which raises the
-    # InputError -- converts them and calls again), exactly as the kernel's entries do.
-    def inverse_dynamics_ind(self, q_ind, v_ind, a_ind) -> np.ndarray | None:
-        """Closure, S, drift and S^T rnea: tau_ind [N m], shape (n_ind,) (None: unchecked input)."""
-        if not _plain(self.n_ind, q_ind, v_ind, a_ind):
-            return None
-        return self.inverse_dynamics(self.joint_state(q_ind, v_ind), a_ind)
-
-    def forward_dynamics_ind(self, q_ind, v_ind, tau_ind) -> np.ndarray | None:
-        """M_ind^-1 (tau_ind - h_ind): a_ind [rad/s^2], shape (n_ind,) (None: unchecked input)."""
-        if not _plain(self.n_ind, q_ind, v_ind, tau_ind):
-            return None
-        M_ind, h_ind = self.mass_and_bias(self.joint_state(q_ind, v_ind))
-        return np.linalg.solve(M_ind, tau_ind - h_ind)
-
-    def task_dynamics_ind(self, q_ind, v_ind):
-        """(M_m, V_m, G_m, J) (None: unchecked input, or fewer independent joints than task rows,
-        which the caller refuses)."""
-        if self.n_ind != self.task.n or not _plain(self.n_ind, q_ind, v_ind):
-            return None
-        st = self.state(q_ind, v_ind)
-        return (*self.task_space_terms(st), st.jacobian)
-
-    def ik_along(self, poses, lower, upper, tolerance, max_iterations):
-        """The kernel's batch inverse kinematics; the reference has none: (empty, empty, 0 solved),
-        and the caller solves pose by pose."""
-        n = len(poses)
-        return np.empty((n, self.n_ind)), np.empty((n, self.model.nq)), 0
-
-    def solve_pose(self, x_task, target_rotation, q, tolerance, max_iterations) -> np.ndarray:
-        """Newton iterations on [loop residual; tool pose error] over the full q, from ``q``: the
-        closed configuration (a new array) that puts the tool at the task pose ``x_task``.
-
-        Raises:
-            LoopClosureError: the pose is out of reach (no convergence in ``max_iterations``).
-        """
-        model, data, task = self.model, self.data, self.task
-        targets = task.pose_targets(x_task)
-        n_c = self.n_constraints
-        residual = np.empty(n_c + task.n)
-        jacobian = np.empty((n_c + task.n, model.nv))
-        norm = math.inf
-        for iteration in range(max_iterations + 1):
-            self._update_constraints(q)
-            placement = pin.updateFramePlacement(model, data, self.tool_frame)
-            rot_rel = target_rotation.T @ placement.rotation
-            residual[:n_c] = self._residual
-            residual[n_c:] = task.rows_of(np.concatenate((placement.translation, pin.log3(rot_rel)))) - targets
-            norm = math.sqrt(residual @ residual)
-            if norm < tolerance:
-                return self.wrap(q)
-            if iteration == max_iterations or not math.isfinite(norm):
-                break
-            jac_local = pin.getFrameJacobian(model, data, self.tool_frame, pin.ReferenceFrame.LOCAL)
-            jacobian[:n_c] = self._jacobian_c
-            jacobian[n_c:] = task.rows_of(
-                np.concatenate((placement.rotation @ jac_local[:3], pin.Jlog3(rot_rel) @ jac_local[3:]))
-            )
-            info = 1
-            if jacobian.shape[0] == jacobian.shape[1]:  # the usual case: as many equations as joints
-                _, _, step, info = _dgesv(jacobian, residual)
-            if info != 0:
-                step, *_ = np.linalg.lstsq(jacobian, residual, rcond=None)
-            q = pin.integrate(model, q, -step)
-        raise LoopClosureError(f"pose {np.round(x_task, 4).tolist()} is out of reach", norm, iteration)
-
-    def _close_stack(self, q_ind, q_guess, jac_c, keep_tool_terms) -> np.ndarray:
-        """:meth:`_newton` on each sample of a stack from its guess, the assembly mode checked
-        over the stack. Fills ``jac_c`` (N, n_c, nv) at the solutions, calls
-        ``keep_tool_terms(k)`` there, keeps the last sample as the warm start; returns the
-        closed configurations (N, nq)."""
-        n, pas = len(q_ind), self.idx_pas
-        q_all = np.array(q_guess, dtype=np.float64)
-        for k in range(n):
-            self._set_independent(q_all[k], q_ind[k])
-        if n == 0:
-            return q_all
-        residual = np.zeros((n, self.n_constraints))
-        for k in range(n):
-            try:
-                q_all[k] = self._newton(q_ind[k], q_all[k], check=False)
-            except LoopClosureError as exc:
-                raise type(exc)(f"{exc.reason} at sample {k}", exc.residual, exc.iterations) from None
-            residual[k], jac_c[k] = self._residual, self._jacobian_c
-            keep_tool_terms(k)
-        if self._n_pas:
-            det = _pivot_ratios(jac_c[:, :, pas])
-            bad = np.flatnonzero((np.abs(det) < 1e-12) | (np.sign(det) != (self._mode_sign or np.sign(det[0]))))
-            if len(bad):
-                k = int(bad[0])
-                singular = abs(det[k]) < 1e-12
-                kind = "at a singular configuration" if singular else "in the other assembly mode"
-                error = LoopClosureError if singular else AssemblyModeError
-                raise error(f"the loop closes {kind} at sample {k}", float(np.linalg.norm(residual[k])), 0)
-        self.close(q_ind[-1], q_all[-1])  # the last sample becomes the warm start (and fixes the mode if unset)
-        return q_all
-
-
-def _plain(n: int, *vectors) -> bool:
-    """Whether every argument is a finite, aligned, C-contiguous float64 vector of n entries (what
-    the one-call entries take as given)."""
-    for x in vectors:
-        if (type(x) is not np.ndarray or x.dtype != np.float64 or x.shape != (n,) or not x.flags.c_contiguous
-                or not x.flags.aligned or not np.isfinite(x).all()):
-            return False
-    return True

@@ -422,7 +422,7 @@ class Mechanism:
         reference = chain.independent_coordinates(start)
         if q_ind_guess is not None:
             guess = self._q_ind(q_ind_guess)
-            start = chain._move_passive(start, s_pas @ (guess - reference))  # first order along the loop
+            start = chain.move_passive(start, s_pas @ (guess - reference))  # first order along the loop
             chain._set_independent(start, guess)
             reference = guess
         starts = [start]
