@@ -17,7 +17,7 @@ from scipy.linalg import lu_factor
 from scipy.linalg.lapack import dgesv
 
 from .exceptions import MobilityError
-from .model import stacked_residual_jacobian
+from .loop_constraints import stacked_residual_jacobian
 
 if TYPE_CHECKING:
     from .kinematics import ClosedChain

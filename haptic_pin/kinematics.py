@@ -35,7 +35,8 @@ from .chain_along import StatesAlong
 from .chain_dynamics import ReferenceDynamics
 from .chain_pose import PoseSolver
 from .exceptions import AssemblyModeError, LoopClosureError, ModelError
-from .model import FrameLoop, PointLoop, constraint_rows, joint_kinds
+from .loop_constraints import FrameLoop, PointLoop, constraint_rows
+from .model import joint_kinds
 from .rotations import euler_zyx, rotation_zyx
 from .states import ChainState, ChainStates, JointState
 from .taskspace import PAPER_TASK, TaskSpace

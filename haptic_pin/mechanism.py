@@ -25,11 +25,13 @@ from ._kernel_chain import KernelChain
 from ._validation import as_vector
 from .exceptions import LoopClosureError, LoopError, ModelError, WorkspaceError
 from .kinematics import ChainState, ClosedChain
-from .model import body_frame_id, build_loops, build_model, joint_kinds, parse_urdf, read_urdf
+from .loop_constraints import body_frame_id, build_loops
+from .model import build_model, joint_kinds
 from .robot_data import example_robot_urdf
 from .rotations import euler_zyx, rotation_zyx
 from .sidecar import Actuator, MechanismSpec, default_spec_path, load_spec
 from .taskspace import N_TASK, PAPER_TASK, TASK_AXES, TaskSpace
+from .urdf_reader import parse_urdf, read_urdf
 
 __all__ = ["BACKENDS", "Mechanism", "N_TASK", "TASK_AXES"]
 

@@ -22,7 +22,7 @@ from click.testing import CliRunner
 from haptic_pin import Mechanism
 from haptic_pin.cli.main import main as cli
 from haptic_pin.exceptions import LoopError, MobilityError, ModelError
-from haptic_pin.model import ROW_TOLERANCE
+from haptic_pin.loop_constraints import ROW_TOLERANCE
 from haptic_pin.sidecar import load_spec
 
 DATA = Path(__file__).resolve().parent / "data"
