@@ -32,29 +32,21 @@ while they hold no results (a sweep's points done are kept, for ``--resume``).
 from __future__ import annotations
 
 import datetime
-import errno
 import fnmatch
 import json
 import os
 import shutil
-import socket
 import tempfile
 import weakref
 from contextlib import contextmanager
 from pathlib import Path
 
-from .exceptions import ConfigError, HapticError, OutputError
-from .reader import load_tree
+from .exceptions import ConfigError, OutputError
+from .folder_lock import LOCK, STAGE, FolderLock, os_reason, remove_abandoned, remove_stale_stages
+from .manifest import MANIFEST, MANIFEST_FORMAT, bookkeeping, fingerprint, plain_name, read_manifest
 
 __all__ = ["LOCK", "MANIFEST", "MANIFEST_FORMAT", "ResultFolder", "atomic_write", "discard_open_folders"]
 
-MANIFEST = ".haptic-manifest.json"
-"""File name of the list of files the toolkit wrote into a result folder."""
-MANIFEST_FORMAT = "haptic-pin result folder 2"
-LOCK = ".haptic-lock"
-"""File name of a result folder's lock (held by the run writing into it, removed at its end)."""
-_STAGE = ".haptic-stage-"
-_HOST = socket.gethostname()
 _OPEN: weakref.WeakSet = weakref.WeakSet()
 
 
@@ -63,84 +55,6 @@ def discard_open_folders() -> None:
     command fails: whatever the error path, no staging folder or empty folder is left)."""
     for folder in list(_OPEN):
         folder.discard()
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process
-        return True
-    except OSError:
-        return False
-    return True
-
-
-def _stale_stage(entry: Path) -> bool:
-    pid = entry.name[len(_STAGE) :].split("-", 1)[0]
-    return entry.name.startswith(_STAGE) and pid.isdigit() and int(pid) != os.getpid() and not _alive(int(pid))
-
-
-def _remove_stale_stages(where: Path) -> None:
-    """Remove staging folders in ``where`` whose writing process no longer runs."""
-    try:
-        entries = list(where.iterdir())
-    except OSError:
-        return
-    for entry in entries:
-        if _stale_stage(entry):
-            shutil.rmtree(entry, ignore_errors=True)
-
-
-def _reason(exc: OSError) -> str:
-    return exc.strerror or str(exc) or type(exc).__name__
-
-
-def _bookkeeping(name: str) -> bool:
-    """The toolkit's hidden files in a result folder (never the user's)."""
-    return name in (LOCK, MANIFEST) or name.startswith((_STAGE, f".{MANIFEST.lstrip('.')}.tmp-"))
-
-
-def _fingerprint(path: Path) -> dict | None:
-    """Size and modification time of a regular file as the manifest records them (None: not a
-    regular file, or gone)."""
-    try:
-        info = path.lstat()
-    except OSError:
-        return None
-    if not (info.st_mode & 0o170000 == 0o100000):
-        return None
-    return {"size": info.st_size, "mtime_ns": info.st_mtime_ns}
-
-
-def _plain_name(name) -> bool:
-    return isinstance(name, str) and name not in ("", ".", "..") and "/" not in name and "\0" not in name
-
-
-def _read_manifest(folder: Path) -> dict | None:
-    """The manifest's {"files": {name: fingerprint}, "folders": {name: [patterns]}}, or None when
-    it is missing, unreadable or not one the toolkit writes."""
-    try:
-        data = load_tree(folder / MANIFEST, "manifest", fmt="json", error=ConfigError)
-    except HapticError:
-        return None
-    if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
-        return None
-    files, folders = data.get("files"), data.get("folders", {})
-    if not isinstance(files, dict) or not isinstance(folders, dict):
-        return None
-    for name, fp in files.items():
-        if not (_plain_name(name) and not _bookkeeping(name) and isinstance(fp, dict)):
-            return None
-        if not all(type(fp.get(k)) is int for k in ("size", "mtime_ns")) or set(fp) != {"size", "mtime_ns"}:
-            return None
-    for name, patterns in folders.items():
-        if not (_plain_name(name) and not _bookkeeping(name) and name not in files and isinstance(patterns, list)):
-            return None
-        if not patterns or not all(isinstance(p, str) and _plain_name(p) for p in patterns):
-            return None
-    return {"files": dict(files), "folders": {k: list(v) for k, v in folders.items()}}
 
 
 def atomic_write(target: Path, data: bytes) -> None:
@@ -164,99 +78,6 @@ def _umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
-
-
-class _Lock:
-    """An exclusive lock on a result folder: ``flock`` on its lock file (released by the kernel
-    when the process dies, even by SIGKILL), the file removed when the run ends."""
-
-    def __init__(self, folder: Path, created: bool):
-        import fcntl
-
-        path = folder / LOCK
-        for _ in range(20):
-            try:
-                fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
-            except OSError as exc:
-                raise OutputError(f"cannot write into {folder}: {_reason(exc)}", str(folder)) from None
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as exc:
-                os.close(fd)
-                if exc.errno not in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-                    raise OutputError(f"cannot lock {folder}: {_reason(exc)}", str(folder)) from None
-                holder = _lock_holder(path)
-                raise ConfigError(
-                    f"{folder} is being written by another haptic run{holder}: wait for it to end, or choose "
-                    "another --out",
-                    "out",
-                ) from None
-            try:
-                same = os.fstat(fd).st_ino == os.stat(path).st_ino  # (not a lock file its owner just removed)
-            except OSError:
-                same = False
-            if same:
-                break
-            os.close(fd)
-        else:  # pragma: no cover - another process removing the lock file 20 times in a row
-            raise ConfigError(f"{folder} is being written by another haptic run", "out")
-        os.ftruncate(fd, 0)
-        os.write(fd, json.dumps({"pid": os.getpid(), "host": _HOST, "created": created}).encode())
-        self.fd, self.path = fd, path
-
-    def release(self) -> None:
-        if self.fd is None:
-            return
-        try:
-            self.path.unlink()
-        except OSError:
-            pass
-        os.close(self.fd)
-        self.fd = None
-
-
-def _lock_holder(path: Path) -> str:
-    try:
-        data = json.loads(path.read_text()[:200])
-        return f" (process {int(data['pid'])} on {str(data['host'])[:64]})"
-    except (OSError, ValueError, KeyError, TypeError):
-        return ""
-
-
-def _remove_abandoned(parent: Path) -> None:
-    """Remove folders of ``parent`` that a killed run created and left holding only its hidden
-    bookkeeping (its lock, not held, and staging folders of dead processes)."""
-    import fcntl
-
-    try:
-        children = [c for c in parent.iterdir() if c.is_dir() and not c.is_symlink()]
-    except OSError:
-        return
-    for child in children:
-        try:
-            names = [e.name for e in child.iterdir()]
-        except OSError:
-            continue
-        if LOCK not in names or not all(n == LOCK or _stale_stage(child / n) for n in names):
-            continue
-        try:
-            info = json.loads((child / LOCK).read_text()[:200])
-            if not (info.get("created") is True and info.get("host") == _HOST and not _alive(int(info["pid"]))):
-                continue
-            fd = os.open(child / LOCK, os.O_RDWR)
-        except (OSError, ValueError, KeyError, TypeError, AttributeError):
-            continue
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            for name in names:
-                if name != LOCK:
-                    shutil.rmtree(child / name, ignore_errors=True)
-            (child / LOCK).unlink()
-            child.rmdir()
-        except OSError:
-            pass
-        finally:
-            os.close(fd)
 
 
 class ResultFolder:
@@ -287,7 +108,7 @@ class ResultFolder:
         self.written: list[Path] = []
         self._stage: Path | None = None
         self._created: list[Path] = []
-        self._lock: _Lock | None = None
+        self._lock: FolderLock | None = None
         self._previous: dict = {"files": {}, "folders": {}}
         self._live_files: dict[str, dict] = {}
         self._live_folders: dict[str, list[str]] = {}
@@ -339,13 +160,13 @@ class ResultFolder:
         if not path.exists():
             created = self._create()
         try:
-            self._lock = _Lock(path, created)
-            _remove_stale_stages(path)
+            self._lock = FolderLock(path, created)
+            remove_stale_stages(path)
             self._check_contents()
-            self._stage = Path(tempfile.mkdtemp(prefix=f"{_STAGE}{os.getpid()}-", dir=path))
+            self._stage = Path(tempfile.mkdtemp(prefix=f"{STAGE}{os.getpid()}-", dir=path))
         except OSError as exc:
             self._close()
-            raise OutputError(f"cannot write into {path}: {_reason(exc)}", str(path)) from None
+            raise OutputError(f"cannot write into {path}: {os_reason(exc)}", str(path)) from None
         except BaseException:
             self._close()
             raise
@@ -362,7 +183,7 @@ class ResultFolder:
             parent = parent.parent
         if not parent.is_dir():
             raise OutputError(f"cannot create {path}: {parent} is not a folder", str(path))
-        _remove_abandoned(path.parent if path.parent.exists() else parent)
+        remove_abandoned(path.parent if path.parent.exists() else parent)
         try:
             for folder in reversed(missing):
                 folder.mkdir()
@@ -372,23 +193,23 @@ class ResultFolder:
             return False
         except OSError as exc:
             self._remove_created()
-            raise OutputError(f"cannot create {path}: {_reason(exc)}", str(path)) from None
+            raise OutputError(f"cannot create {path}: {os_reason(exc)}", str(path)) from None
         self._created.append(path)
         return True
 
     def _check_contents(self) -> None:
         path = self.path
         try:
-            names = sorted(e.name for e in path.iterdir() if not _bookkeeping(e.name))
+            names = sorted(e.name for e in path.iterdir() if not bookkeeping(e.name))
         except OSError as exc:
-            raise OutputError(f"cannot read the result folder {path}: {_reason(exc)}", str(path)) from None
+            raise OutputError(f"cannot read the result folder {path}: {os_reason(exc)}", str(path)) from None
         has_manifest = (path / MANIFEST).exists()
         if not names and not has_manifest:
             return
         if not self.force:
             if names:
                 raise ConfigError(f"{path} is not empty; use --force to write into it", "out")
-        manifest = _read_manifest(path) if has_manifest else None
+        manifest = read_manifest(path) if has_manifest else None
         if manifest is None:
             if not names:  # (an unreadable manifest alone: the toolkit's own, replaced)
                 return
@@ -400,7 +221,7 @@ class ResultFolder:
             )
         self._manifest_before = (path / MANIFEST).read_bytes()
         for name, fp in manifest["files"].items():
-            now = _fingerprint(path / name)
+            now = fingerprint(path / name)
             if now is not None and now != fp:
                 raise ConfigError(
                     f"{path / name} was changed since the toolkit wrote it: it is kept, so --force cannot replace "
@@ -445,7 +266,7 @@ class ResultFolder:
         self._claimable(name)
         target = self.path / name
         atomic_write(target, data)
-        self._live_files[name] = _fingerprint(target)
+        self._live_files[name] = fingerprint(target)
         self._made_live.append(name)
         self._write_manifest(self._covering())
         return target
@@ -461,7 +282,7 @@ class ResultFolder:
         fp = self._previous["files"].get(name)
         if fp is None:
             raise ConfigError(f"{target} is not in the folder's manifest: not written by this toolkit", "out")
-        if _fingerprint(target) != fp:
+        if fingerprint(target) != fp:
             raise ConfigError(f"{target} was changed since the toolkit wrote it: refused", "out")
         self._live_files[name] = fp
         return target
@@ -493,7 +314,7 @@ class ResultFolder:
         return target
 
     def _claimable(self, name: str) -> None:
-        if not _plain_name(name) or _bookkeeping(name):
+        if not plain_name(name) or bookkeeping(name):
             raise ValueError(f"not a file name of a result folder: {name!r}")
         if self._stage is None:
             raise OutputError(f"the result folder {self.path} is not open", str(self.path))
@@ -532,7 +353,7 @@ class ResultFolder:
             raise
         except OSError as exc:
             self.discard()
-            raise OutputError(f"cannot write the results into {self.path}: {_reason(exc)}", str(self.path)) from None
+            raise OutputError(f"cannot write the results into {self.path}: {os_reason(exc)}", str(self.path)) from None
         except BaseException:
             self.discard()
             raise
@@ -549,22 +370,22 @@ class ResultFolder:
         names = sorted(p.name for p in stage.iterdir())
         for name in names:
             live = name in self._live_files or name in self._live_folders
-            if not (stage / name).is_file() or _bookkeeping(name) or live:
+            if not (stage / name).is_file() or bookkeeping(name) or live:
                 raise OutputError(f"cannot write {name!r} into {path}: not a file the toolkit may write", str(path))
             target = path / name
             listed = self._previous["files"].get(name)
-            if os.path.lexists(target) and (listed is None or _fingerprint(target) != listed):
+            if os.path.lexists(target) and (listed is None or fingerprint(target) != listed):
                 raise OutputError(
                     f"cannot write the results into {path}: {target} appeared or changed during the run; it is kept "
                     "and nothing was written",
                     str(path),
                 )
-        staged = {name: _fingerprint(stage / name) for name in names}
+        staged = {name: fingerprint(stage / name) for name in names}
         self._write_manifest(self._covering(staged))  # (a kill from here on leaves every file listed)
         for name, fp in self._previous["files"].items():
             if name in self._live_files or name in staged:
                 continue
-            if _fingerprint(path / name) == fp:
+            if fingerprint(path / name) == fp:
                 (path / name).unlink()
         for name, patterns in self._previous["folders"].items():
             if name in self._live_folders or not (path / name).is_dir():
@@ -578,7 +399,7 @@ class ResultFolder:
                 pass
         for name in names:
             os.replace(stage / name, path / name)
-        final = {name: _fingerprint(path / name) for name in names}
+        final = {name: fingerprint(path / name) for name in names}
         self._previous = {"files": {}, "folders": {}}
         self._write_manifest(self._covering(final))
         stage.rmdir()
@@ -610,7 +431,7 @@ class ResultFolder:
             try:
                 if target.is_dir() and not target.is_symlink():
                     target.rmdir()
-                elif _fingerprint(target) == self._live_files.get(name):
+                elif fingerprint(target) == self._live_files.get(name):
                     target.unlink()
             except OSError:
                 pass
