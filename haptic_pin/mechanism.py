@@ -23,12 +23,14 @@ import pinocchio as pin
 
 from ._kernel_chain import KernelChain
 from ._validation import as_vector
-from .exceptions import LoopClosureError, LoopError, ModelError, WorkspaceError
+from .exceptions import LoopClosureError, LoopError, ModelError
 from .kinematics import ChainState, ClosedChain
 from .loop_constraints import body_frame_id, build_loops
+from .mechanism_dynamics import MechanismDynamics
+from .mechanism_ik import MechanismInverseKinematics
 from .model import build_model, joint_kinds
 from .robot_data import example_robot_urdf
-from .rotations import euler_zyx, rotation_zyx
+from .rotations import euler_zyx
 from .sidecar import Actuator, MechanismSpec, default_spec_path, load_spec
 from .taskspace import N_TASK, PAPER_TASK, TASK_AXES, TaskSpace
 from .urdf_reader import parse_urdf, read_urdf
@@ -40,7 +42,7 @@ BACKENDS = ("kernel", "python")
 ``haptic_pin._kernel`` (the default), or "python", the numpy/Pinocchio-bindings reference."""
 
 
-class Mechanism:
+class Mechanism(MechanismInverseKinematics, MechanismDynamics):
     """A haptic mechanism: a Pinocchio tree plus loop closures, with its kinematics and dynamics.
 
     Build it with :meth:`default` (the paper's five-dof device) or :meth:`from_urdf`.
@@ -387,166 +389,6 @@ class Mechanism:
         if self.task.is_paper:
             return np.concatenate((position[:2], euler_zyx(rotation)))
         return self.task.coordinates(position, rotation)
-
-    def inverse_kinematics(
-        self, x_task, q_ind_guess=None, tolerance: float = 1e-12, max_iterations: int = 50
-    ) -> np.ndarray:
-        """Independent coordinates that put the tool at a task pose, inside the joint limits.
-
-        Newton's method on the full tree, solving the loop closure and the tool pose together,
-        from ``q_ind_guess`` (default: the last closed configuration); when that converges to a
-        branch outside the joint limits (e.g. the wrist's flipped solution), again from home.
-
-        Args:
-            x_task: task pose ([m], [rad]), shape (n_task,) (see :meth:`task_coordinates`;
-                the paper's [x, y, theta_x', theta_y', theta_z']).
-            q_ind_guess: start, shape (n_ind,).
-            tolerance: accepted pose and loop residual [m, rad].
-
-        Returns:
-            q_ind [rad], shape (n_ind,).
-
-        Raises:
-            LoopClosureError: the pose is out of reach or singular.
-            WorkspaceError: the pose is reached only outside the joint limits.
-        """
-        q = self.closed_inverse_kinematics(x_task, q_ind_guess, tolerance, max_iterations)
-        return self.chain.independent_coordinates(q)
-
-    def closed_inverse_kinematics(
-        self, x_task, q_ind_guess=None, tolerance: float = 1e-12, max_iterations: int = 50
-    ) -> np.ndarray:
-        """:meth:`inverse_kinematics`, returning the whole closed configuration q [rad], shape (nq,)."""
-        self._require_task()
-        x_task = as_vector(x_task, self.task.n, "x_task")
-        chain = self.chain
-        start, s_pas = chain.warm_start()
-        reference = chain.independent_coordinates(start)
-        if q_ind_guess is not None:
-            guess = self._q_ind(q_ind_guess)
-            start = chain.move_passive(start, s_pas @ (guess - reference))  # first order along the loop
-            chain._set_independent(start, guess)
-            reference = guess
-        starts = [start]
-        if chain.home_configuration is not None:
-            starts.append(chain.home_configuration)
-        for q_start in starts:
-            q = self._solve_pose(x_task, q_start, tolerance, max_iterations)
-            q_ind = chain.independent_coordinates(q, reference)
-            if (q_ind >= self.lower_limits).all() and (q_ind <= self.upper_limits).all():  # within_limits
-                chain.adopt(q)  # checks the assembly mode, stores the warm start
-                return q
-        outside = tuple(
-            name
-            for name, value, lo, hi in zip(self.independent_joints, q_ind, self.lower_limits, self.upper_limits)
-            if not lo <= value <= hi
-        )
-        raise WorkspaceError(
-            f"pose {np.round(x_task, 4).tolist()} is reachable only outside the limits of {', '.join(outside)}",
-            outside,
-        )
-
-    def closed_inverse_kinematics_along(self, poses, tolerance: float = 1e-12, max_iterations: int = 50):
-        """:meth:`closed_inverse_kinematics` along a motion, each sample started from the last
-        three solutions extrapolated (as ``Session.joint_trajectory`` does), for as many samples
-        as succeed: on the kernel backend the whole loop is compiled.
-
-        Args:
-            poses: task poses, shape (N, n_task) (see :meth:`task_coordinates`).
-
-        Returns:
-            (q_ind (N, n_ind), q (N, nq), done): rows [:done] are solved; done < N when sample
-            ``done`` needs :meth:`closed_inverse_kinematics` (which then raises its error), and
-            always 0 on the Python backend.
-        """
-        self._require_task()
-        poses = np.asarray(poses, dtype=np.float64)
-        n = len(poses)
-        if poses.shape != (n, self.task.n) or not np.isfinite(poses).all():
-            return np.empty((n, self.n_ind)), np.empty((n, self.model.nq)), 0
-        return self.chain.ik_along(poses, self.lower_limits, self.upper_limits, tolerance, max_iterations)
-
-    def _solve_pose(self, x_task, q, tolerance, max_iterations) -> np.ndarray:
-        """Newton iterations on [loop residual; tool pose error] over the full q (a new array), by
-        the backend (:meth:`~haptic_pin.kinematics.ClosedChain.solve_pose`)."""
-        task = self.task
-        target_rotation = rotation_zyx(x_task[2:]) if task.is_paper else task.target_rotation(x_task)
-        return self.chain.solve_pose(x_task, target_rotation, q, tolerance, max_iterations)
-
-    def within_limits(self, q_ind) -> bool:
-        """True when q_ind is inside the URDF joint limits of the independent joints."""
-        q_ind = self._q_ind(q_ind)
-        return bool((q_ind >= self.lower_limits).all() and (q_ind <= self.upper_limits).all())
-
-    # ------------------------------------------------------------------ dynamics
-    def mass_matrix(self, q_ind) -> np.ndarray:
-        """Joint-space mass matrix M_ind = S^T M S [kg m^2], shape (n_ind, n_ind)."""
-        return self.chain.mass_and_bias(self.chain.joint_state(self._q_ind(q_ind), np.zeros(self.n_ind)))[0]
-
-    def bias(self, q_ind, v_ind) -> np.ndarray:
-        """Velocity and gravity terms h_ind = S^T rnea(q, v, Sdot v_ind) [N m], shape (n_ind,)."""
-        return self.chain.mass_and_bias(self.chain.joint_state(self._q_ind(q_ind), self._v_ind(v_ind)))[1]
-
-    def gravity(self, q_ind) -> np.ndarray:
-        """Gravity terms g_ind = S^T g(q) [N m], shape (n_ind,)."""
-        return self.chain.gravity_terms(self.chain.joint_state(self._q_ind(q_ind), np.zeros(self.n_ind)))
-
-    def inverse_dynamics(self, q_ind, v_ind, a_ind) -> np.ndarray:
-        """Torques of the independent joints for a motion, passive joints free [N m], shape (n_ind,).
-
-        Args:
-            q_ind [rad], v_ind [rad/s], a_ind [rad/s^2]: shapes (n_ind,).
-        """
-        tau = self.chain.inverse_dynamics_ind(q_ind, v_ind, a_ind)  # (None: the arrays need checking)
-        if tau is not None:
-            return tau
-        q_ind, v_ind, a_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(a_ind, "a_ind")
-        return self.chain.inverse_dynamics_ind(*_contiguous(q_ind, v_ind, a_ind))
-
-    def forward_dynamics(self, q_ind, v_ind, tau_ind) -> np.ndarray:
-        """Independent accelerations under torques tau_ind [N m], passive joints free [rad/s^2], shape (n_ind,)."""
-        a_ind = self.chain.forward_dynamics_ind(q_ind, v_ind, tau_ind)  # (None: the arrays need checking)
-        if a_ind is not None:
-            return a_ind
-        q_ind, v_ind, tau_ind = self._q_ind(q_ind), self._v_ind(v_ind), self._v_ind(tau_ind, "tau_ind")
-        return self.chain.forward_dynamics_ind(*_contiguous(q_ind, v_ind, tau_ind))
-
-    def task_dynamics(self, q_ind, v_ind):
-        """Task-space dynamics of Eq. 3-5: tau_ind = J^T (M_m vdot + V_m + G_m + F).
-
-        Args:
-            q_ind [rad], v_ind [rad/s]: shapes (n_ind,) (n_ind = n_task).
-
-        Returns:
-            (M_m (n_task, n_task), V_m (n_task,), G_m (n_task,), J (n_task, n_ind)); task
-            directions as in :attr:`task` (the paper's: [xdot, ydot] in world, angular velocity in
-            the tool frame).
-        """
-        terms = self.chain.task_dynamics_ind(q_ind, v_ind)  # (None: the arrays need checking)
-        if terms is not None:
-            return terms
-        self._require_task()
-        return self.chain.task_dynamics_ind(*_contiguous(self._q_ind(q_ind), self._v_ind(v_ind)))
-
-    # ------------------------------------------------------------------ energy
-    def kinetic_energy(self, q_ind, v_ind) -> float:
-        """Kinetic energy of the whole mechanism, armature included [J]: v_ind^T M_ind v_ind / 2
-        (= v^T M v / 2 with v = S v_ind), through the backend."""
-        v_ind = self._v_ind(v_ind)
-        M_ind = self.chain.mass_and_bias(self.chain.joint_state(self._q_ind(q_ind), v_ind))[0]
-        return 0.5 * float(v_ind @ M_ind @ v_ind)
-
-    def potential_energy(self, q_ind) -> float:
-        """Gravitational potential energy [J] (zero at the world origin)."""
-        q = self.full_configuration(q_ind)
-        return float(pin.computePotentialEnergy(self.model, self.data, q))
-
-
-def _contiguous(*vectors: np.ndarray) -> tuple[np.ndarray, ...]:
-    """The checked vectors as aligned C-contiguous float64 arrays, as the kernel's one-call
-    entries read them in place (``as_vector`` passes a strided, broadcast or unaligned float64
-    view through as it is)."""
-    return tuple(np.require(x, np.float64, "CA") for x in vectors)
 
 
 def _rebuild(urdf_path, spec, backend, params, warm) -> Mechanism:
