@@ -8,25 +8,22 @@ viewer's Animations panel plays, pauses, resets and scrubs it, and interpolates 
 
 No meshcat server is started: the commands meshcat's Python API lowers are kept in memory by a
 window object (:class:`_CommandWindow`) and written, after meshcat's viewer script, into one
-HTML page that applies them in order when it opens. The page loads nothing (no network, no
-server): open the file, or serve it (:func:`serve`). This module draws only; it computes no
-placement (they all come from the scene).
+HTML page that applies them in order when it opens (:mod:`haptic_pin.view.page`). The page
+loads nothing (no network, no server): open the file, or serve it
+(:func:`haptic_pin.view.server.serve`, re-exported here). This module draws only; it computes no
+placement (they all come from the scene; the camera and the meshes: :mod:`haptic_pin.view.geometry`).
 
 Frames: the scene's WORLD is meshcat's world (z up).
 """
 
 from __future__ import annotations
 
-import base64
-import html
-import http.server
-import json
-import threading
-from pathlib import Path
-
 import numpy as np
 
+from .geometry import camera_placement, quaternions_xyzw, rotation_from_to, rotation_y_to, rotation_z_to, tube_mesh
+from .page import page_document
 from .scene import ViewScene
+from .server import serve
 
 __all__ = ["COLORS", "page_html", "serve"]
 
@@ -99,7 +96,7 @@ def page_html(scene: ViewScene, *, play: bool = True) -> str:
     window = _CommandWindow()
     vis = meshcat.Visualizer(window=window)
     _Drawing(scene, vis).draw(play)
-    return _page(scene, window.commands)
+    return page_document(scene, window.commands)
 
 
 class _Drawing:
@@ -130,7 +127,7 @@ class _Drawing:
         node = self.node(path)
         node.set_object(mg.Cylinder(length, radius), self.material(color, opacity))
         placement = np.eye(4)
-        placement[:3, :3] = _rotation_y_to((end - start) / length)
+        placement[:3, :3] = rotation_y_to((end - start) / length)
         placement[:3, 3] = 0.5 * (start + end)
         node.set_transform(placement)
 
@@ -138,7 +135,7 @@ class _Drawing:
         """A tube along a polyline (P, 3) in WORLD."""
         import meshcat.geometry as mg
 
-        vertices, faces = _tube_mesh(np.asarray(points, dtype=float), radius)
+        vertices, faces = tube_mesh(np.asarray(points, dtype=float), radius)
         if len(faces):
             self.node(path).set_object(mg.TriangularMeshGeometry(vertices, faces), self.material(color, opacity))
 
@@ -150,7 +147,7 @@ class _Drawing:
         if len(placements) > 1:
             tracks = self.tracks.setdefault(path, {})
             tracks["position"] = ("vector3", placements[:, :3, 3].tolist())
-            tracks["quaternion"] = ("quaternion", _quaternions_xyzw(placements[:, :3, :3]).tolist())
+            tracks["quaternion"] = ("quaternion", quaternions_xyzw(placements[:, :3, :3]).tolist())
 
     def animate_local(self, path: str, positions, scales) -> None:
         """A node's position and scale in its parent's frame per frame ((K, 3) each, no
@@ -193,9 +190,9 @@ class _Drawing:
         # the scene under one node, turned so that the mechanism's up (-gravity) is the view's up
         # and moved so that the point the camera looks at is meshcat's origin (where the orbit
         # controls turn about, and which three.js's lookAt of the camera aims at)
-        target, offset = _camera(self.scene)
+        target, offset = camera_placement(self.scene)
         display = np.eye(4)
-        display[:3, :3] = _rotation_from_to(self.scene.up, [0.0, 0.0, 1.0])
+        display[:3, :3] = rotation_from_to(self.scene.up, [0.0, 0.0, 1.0])
         display[:3, 3] = -display[:3, :3] @ target
         self.node("").set_transform(display)
         offset = display[:3, :3] @ offset
@@ -276,7 +273,7 @@ class _Drawing:
             node = self.node("environment/wall")
             node.set_object(mg.Box([shape.size, shape.size, thickness]), self.material(COLORS["wall"], 0.45))
             placement = np.eye(4)
-            placement[:3, :3] = _rotation_z_to(shape.normal)
+            placement[:3, :3] = rotation_z_to(shape.normal)
             placement[:3, 3] = shape.centre - 0.5 * thickness * shape.normal  # its face on the plane
             node.set_transform(placement)
         elif shape.kind == "sphere":
@@ -308,7 +305,7 @@ class _Drawing:
         placements[:, :3, 3] = origins
         for k, (vector, length) in enumerate(zip(vectors, lengths)):
             if length > 1e-12:
-                placements[k, :3, :3] = _rotation_y_to(vector / length)
+                placements[k, :3, :3] = rotation_y_to(vector / length)
         shaft = np.maximum(lengths - head, 1e-9)
         head_scale = np.clip(lengths / head, 1e-9, 1.0)
         self.node(f"{path}/shaft").set_object(mg.Cylinder(1.0, radius), self.material(color, opacity))
@@ -352,184 +349,8 @@ class _Drawing:
         self.vis.set_animation(ma.Animation(clips=clips), play=play, repetitions=1)
 
 
-# ---------------------------------------------------------------------- the page
-def _page(scene: ViewScene, commands: list[bytes]) -> str:
-    import meshcat
-
-    script = (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(encoding="utf-8")
-    packed = json.dumps([base64.b64encode(c).decode("ascii") for c in commands])
-    info = json.dumps({"frames": scene.n_frames, "duration": float(scene.time[-1] - scene.time[0]),
-                       "commands": len(commands), "title": scene.title})
-    legend = html.escape(_legend(scene))
-    title = html.escape(scene.title or "haptic view")
-    return f"""<!DOCTYPE html>
-<html>
-<head>
-<meta charset="utf-8">
-<title>{title}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#haptic-legend {{ position: absolute; left: 8px; bottom: 8px; max-width: 60vw; padding: 4px 8px;
-  font: 12px sans-serif; color: #222; background: rgba(255, 255, 255, 0.8); border-radius: 4px; }}
-</style>
-</head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="haptic-legend">{legend}</div>
-<script>
-{script}
-</script>
-<script>
-var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-window.hapticView = {info};
-(function () {{
-  // the scene's meshcat commands, in the order they were made (base64 of msgpack)
-  var commands = {packed};
-  for (var i = 0; i < commands.length; i++) {{
-    var text = atob(commands[i]);
-    var bytes = new Uint8Array(text.length);
-    for (var j = 0; j < text.length; j++) bytes[j] = text.charCodeAt(j);
-    viewer.handle_command_bytearray(bytes);
-  }}
-  window.hapticView.ready = true;
-}})();
-</script>
-</body>
-</html>
-"""
-
-
-def _legend(scene: ViewScene) -> str:
-    parts = [scene.title] if scene.title else []
-    parts.append(f"tool frame {scene.tool_frame} (x red, y green, z blue); joint axes orange (prismatic purple)")
-    if scene.loop_names:
-        parts.append("loop closures yellow")
-    if len(scene.workspace_edges):
-        parts.append("workspace box grey")
-    if scene.environment is not None:
-        names = {"path": "urethra path pink", "wall": "wall grey", "sphere": "sphere grey"}
-        parts.append(names[scene.environment.kind])
-    if scene.force_desired is not None:
-        parts.append("force at the tool: desired green (wide), rendered orange, "
-                     f"1 N = {1000 * scene.force_scale:.3g} mm")
-    if scene.saturated is not None:
-        parts.append(f"drives saturated: red ({int(np.count_nonzero(scene.saturated))} of {scene.n_frames} frames)")
-    if scene.n_frames > 1:
-        duration = scene.time[-1] - scene.time[0]
-        parts.append(f"{scene.n_frames} frames over {duration:.3g} s (Open Controls > Animations)")
-    return "; ".join(parts)
-
-
-def serve(page: str, port: int = 0, host: str = "127.0.0.1") -> http.server.ThreadingHTTPServer:
-    """A local HTTP server that serves ``page`` at ``/`` (and nothing else), on ``host`` only.
-
-    Call ``serve_forever()`` on it (or run it in a thread) and ``shutdown()`` to stop; its URL is
-    ``http://{host}:{server.server_port}/``.
-
-    Args:
-        page: the HTML text.
-        port: the port (0: any free one).
-        host: the address to listen on (the loopback by default).
-    """
-    body = page.encode("utf-8")
-
-    class Handler(http.server.BaseHTTPRequestHandler):
-        def do_GET(self):  # noqa: N802 (http.server's name)
-            if self.path not in ("/", "/index.html"):
-                self.send_error(404)
-                return
-            self.send_response(200)
-            self.send_header("Content-Type", "text/html; charset=utf-8")
-            self.send_header("Content-Length", str(len(body)))
-            self.end_headers()
-            self.wfile.write(body)
-
-        def log_message(self, *args):  # quiet
-            pass
-
-    server = http.server.ThreadingHTTPServer((host, port), Handler)
-    server.daemon_threads = True
-    return server
-
-
-def serve_in_thread(page: str, port: int = 0) -> tuple[http.server.ThreadingHTTPServer, str]:
-    """:func:`serve` in a daemon thread: (the server, its URL)."""
-    server = serve(page, port)
-    threading.Thread(target=server.serve_forever, daemon=True).start()
-    return server, f"http://127.0.0.1:{server.server_port}/"
-
-
-# ---------------------------------------------------------------------- geometry helpers
 def _safe(name: str) -> str:
     """A node name without meshcat's path separator."""
     return name.replace("/", "_") or "_"
 
 
-def _camera(scene: ViewScene) -> tuple[np.ndarray, np.ndarray]:
-    """Where the camera looks (the centre of everything drawn at the first frame) and its offset
-    from there [m] in WORLD: from the front right and above, far enough that the bounding sphere
-    fills ~85 % of the 75 deg view."""
-    points = [scene.joint_placements[0, :, :3, 3], scene.tool_positions[:1], np.zeros((1, 3))]
-    if len(scene.workspace_edges):
-        points.append(scene.workspace_edges.reshape(-1, 3))
-    shape = scene.environment
-    if shape is not None and shape.kind == "path":
-        points.append(shape.points)
-    points = np.concatenate(points)
-    low, high = points.min(axis=0), points.max(axis=0)
-    target = 0.5 * (low + high)
-    radius = max(0.5 * float(np.linalg.norm(high - low)), 0.05)
-    up = scene.up
-    front = np.cross(up, [1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.cross(up, [0.0, 1.0, 0.0])
-    front /= np.linalg.norm(front)  # (the view's -y for z up: the camera looks from there)
-    side = np.cross(front, up)
-    direction = -front + 0.45 * side + 0.5 * up
-    distance = radius / np.tan(np.radians(0.85 * 37.5))
-    return target, distance * direction / np.linalg.norm(direction)
-
-
-def _rotation_y_to(direction) -> np.ndarray:
-    """A rotation taking +y (three.js's cylinder axis) to the unit ``direction``, shape (3, 3)."""
-    return _rotation_from_to(np.array([0.0, 1.0, 0.0]), direction)
-
-
-def _rotation_z_to(direction) -> np.ndarray:
-    return _rotation_from_to(np.array([0.0, 0.0, 1.0]), direction)
-
-
-def _rotation_from_to(a, b) -> np.ndarray:
-    import pinocchio as pin
-
-    return pin.Quaternion.FromTwoVectors(np.asarray(a, dtype=float), np.asarray(b, dtype=float)).toRotationMatrix()
-
-
-def _quaternions_xyzw(rotations) -> np.ndarray:
-    """Unit quaternions [x, y, z, w] (three.js's order) of rotations (K, 3, 3)."""
-    import pinocchio as pin
-
-    return np.array([pin.Quaternion(np.asarray(r)).coeffs() for r in rotations]).reshape(-1, 4)
-
-
-def _tube_mesh(points: np.ndarray, radius: float, sides: int = 8) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (P * sides, 3) and triangles (2 (P - 1) sides, 3) of a tube of ``radius`` along
-    a polyline (P, 3) (consecutive duplicate points dropped)."""
-    keep = np.concatenate(([True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-12))
-    points = points[keep]
-    if len(points) < 2:
-        return np.empty((0, 3)), np.empty((0, 3), dtype=int)
-    tangents = np.gradient(points, axis=0)
-    tangents /= np.linalg.norm(tangents, axis=1, keepdims=True)
-    reference = np.where(np.abs(tangents[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
-    u = np.cross(tangents, reference)
-    u /= np.linalg.norm(u, axis=1, keepdims=True)
-    w = np.cross(tangents, u)
-    angles = 2.0 * np.pi * np.arange(sides) / sides
-    ring = np.cos(angles)[None, :, None] * u[:, None, :] + np.sin(angles)[None, :, None] * w[:, None, :]
-    vertices = (points[:, None, :] + radius * ring).reshape(-1, 3)
-    p = np.arange(len(points) - 1)[:, None] * sides
-    s = np.arange(sides)[None, :]
-    a, b = p + s, p + (s + 1) % sides
-    c, d = a + sides, b + sides
-    faces = np.concatenate((np.stack((a, b, d), -1).reshape(-1, 3), np.stack((a, d, c), -1).reshape(-1, 3)))
-    return vertices, faces
