@@ -124,6 +124,7 @@ def test_design_tries_the_device_changes_in_order_and_stops_at_the_first_that_re
     """interface_design.design with the tune replaced: the device as configured first, then each
     single change cheapest first, then the pairs; it stops at the first that renders (here: 2 kHz
     with 16 x the counts, the first pair), passes the buzz limit on, and keeps why each other failed."""
+    import haptic_pin.interface_design as interface_design
     import haptic_pin.tuning as tuning
     from haptic_pin import Mechanism
     from haptic_pin.config import SimulationConfig
@@ -141,7 +142,7 @@ def test_design_tries_the_device_changes_in_order_and_stops_at_the_first_that_re
             return "the law"
         raise tuning.TuningError(f"buzz at {cfg.rate:g} Hz")
 
-    monkeypatch.setattr(tuning, "tune", fake_tune)
+    monkeypatch.setattr(interface_design, "tune", fake_tune)  # (the name design calls)
     found = design(config, 2483.0, mech)
     assert found.found.option.name == "control rate 2 kHz and encoders with 16 x the counts"
     assert found.found.result == "the law" and all(limit == 1.0 for *_, limit in seen)
