@@ -16,7 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .._kernel_chain import _kernel
 from ..exceptions import DataError, DeviceError
+from ..reader import load_tree, read_bytes
 from ..schema import Name, Positive, RealOrInf, number, record, validate
 from .base import MEASURES, Device, DeviceInfo
 
@@ -83,8 +85,6 @@ class LogDevice(Device):
         Raises:
             DataError: the folder holds no run's samples.
         """
-        from ..reader import load_tree, read_bytes
-
         folder = Path(folder)
         summary = load_tree(folder / "summary.json", "a run's summary", fmt="json", error=DataError)
         if not isinstance(summary, dict) or "device" not in summary or "rate" not in summary:
@@ -124,8 +124,6 @@ class LogDevice(Device):
                               "log")
 
     def open(self, rate: float, periods: int) -> None:
-        from .._kernel_chain import _kernel
-
         info = self.info
         self._device = _kernel.LogDevice(self._q, self._v, self._a, self._wrench, self._flags, info.mechanism,
                                          ",".join(info.joints), ",".join(info.task_axes), self.rate,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .._kernel_chain import _kernel
 from ..exceptions import DeviceError
 from .base import Device, DeviceInfo
 
@@ -28,8 +29,6 @@ class PluginDevice(Device):
     """
 
     def __init__(self, path, args: str = ""):
-        from .._kernel_chain import _kernel
-
         try:
             self._device = _kernel.PluginDevice(str(Path(path).resolve()), str(args))
         except RuntimeError as exc:

@@ -31,8 +31,11 @@ import warnings
 
 import numpy as np
 
+from .._kernel_chain import _kernel
 from ..exceptions import DeviceError, HapticWarning
 from ..simulation.device import Drives, JointEstimator
+from ..simulation.kernel_loop import CompiledLoop
+from ..simulation.runner import coupled_setup
 from ..simulation.sessions import make_session
 from .base import Device, DeviceInfo, DeviceTruth
 
@@ -94,7 +97,6 @@ class SimulatedDevice(Device):
         Raises:
             DeviceError: a rate other than the config's, or the process failed to build it.
         """
-        from .._kernel_chain import _kernel
 
         if abs(rate - self._config.rate) > 1e-9 * rate:
             raise DeviceError(f"the simulated device runs at its config's rate ({self._config.rate:g} Hz), not "
@@ -129,7 +131,6 @@ class SimulatedDevice(Device):
                               HapticWarning, stacklevel=2)
 
     def compiled(self):
-        from .._kernel_chain import _kernel
 
         if self._port is None:
             raise DeviceError("open the simulated device first", "simulated")
@@ -211,9 +212,6 @@ def _serve(name, config, mech, law, periods, cpu, priority, lock) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # (Ctrl-C is the law's to handle: it stops the run)
     warnings.simplefilter("ignore", HapticWarning)  # (the law's process issues them, as one line each)
     _die_with_parent()
-    from .._kernel_chain import _kernel
-    from ..simulation.kernel_loop import CompiledLoop
-    from ..simulation.runner import coupled_setup
 
     port = _kernel.ShmPort.attach(name)
     port.set_server_pid(os.getpid())

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._json import to_json
 from ..resultdir import ResultFolder
-from ..simulation.output import _write_csv
+from ..simulation.output import write_csv
 from .stats import LATE, ON_TIME, TIMES
 
 __all__ = ["PATTERNS", "write_realtime_results"]
@@ -79,7 +79,7 @@ def write_realtime_results(result, folder, plots: bool = True) -> list[Path]:
     with folder.writing() as staging:
         (staging / "summary.json").write_text(to_json(result.summary()) + "\n")
         np.savez(staging / "timeseries.npz", **arrays)
-        _write_csv(staging / f"timeseries_{result.loop.name if result.loop else result.law}.csv",
+        write_csv(staging / f"timeseries_{result.loop.name if result.loop else result.law}.csv",
                    *_table(result, arrays))
         if plots:
             _figures(result, staging)

@@ -37,6 +37,7 @@ import warnings
 
 import numpy as np
 
+from .._kernel_chain import _kernel
 from ..config import RealtimeConfig
 from ..control import LAWS
 from ..exceptions import ConfigError, HapticWarning
@@ -79,8 +80,6 @@ def prepare_law(config, mech, law: str, controller_mech=None, torque_compensatio
     Raises:
         ConfigError: a law or option the compiled loop does not cover.
     """
-    from .._kernel_chain import _kernel
-
     setup = coupled_setup(config, mech, law, device=False, controller_mech=controller_mech,
                           torque_compensation=torque_compensation)
     reason = unsupported(setup.loop, setup.environment)
@@ -177,8 +176,6 @@ def run_realtime(config, mech, device, law: str | None = None, options: Realtime
         ConfigError, DeviceError: as :func:`check_run`, before anything starts; DeviceError: the
             device failed to open.
     """
-    from .._kernel_chain import _kernel
-
     started = _time.perf_counter()
     if options is not None:
         config = dataclasses.replace(config, realtime=options)

@@ -121,7 +121,6 @@ def write_csv(path: Path, columns, data: np.ndarray) -> None:
         pa_csv.write_csv(table, stream, pa_csv.WriteOptions(include_header=False))
 
 
-_write_csv = write_csv  # the old private name, still imported by haptic_pin.realtime.output (to go)
 
 
 def _figures(result, folder: Path, joints) -> None:
