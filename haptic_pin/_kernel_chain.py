@@ -182,6 +182,16 @@ class KernelChain(ClosedChain):
     def __getstate__(self):
         raise TypeError("a KernelChain is pickled with its Mechanism (Mechanism.__reduce__)")
 
+    @property
+    def compiled(self):
+        """The compiled chain of the moment (``haptic_pin._kernel.Chain``; the compiled loop
+        holds it: :meth:`~haptic_pin.mechanism.Mechanism.sync_backend` makes a new one)."""
+        return self._kernel
+
+    def failure(self) -> LoopClosureError:
+        """The exception of the compiled chain's last failed closure."""
+        return self._failure()
+
     def _failure(self) -> LoopClosureError:
         reason, residual, iterations, kind = self._kernel.failure()
         return (AssemblyModeError if kind == 1 else LoopClosureError)(reason, residual, iterations)

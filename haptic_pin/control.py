@@ -38,6 +38,7 @@ import numpy as np
 from .config import ControllerConfig
 from .environment import VirtualEnvironment
 from .filters import low_pass_pole
+from .kernel_types import kernel_struct
 from .kinematics import ChainState, ChainStates
 
 __all__ = [
@@ -160,6 +161,23 @@ class OpenLoopController:
         if "observer" in memory:
             self.observer.set_memory(memory["observer"])
 
+    def kernel_params(self, period: float):
+        """The force law for the compiled loop (``haptic_pin._kernel.LawParams``, src/loop_params.hpp):
+        F_in = F_des (no gains), the encoders' acceleration fed forward for inertia "full";
+        ``period`` the control period T [s]."""
+        zeros = np.zeros(self.mech.task.n)
+        return kernel_struct("LawParams", closed=False, anti_windup=False, derivative=False, kp=zeros, ki=zeros,
+                             kd=zeros, integral_limit=zeros, acceleration_feedforward=self.compensates_inertia)
+
+    def kernel_state(self):
+        """The force law's memory for the compiled loop (``haptic_pin._kernel.LawState``): none
+        in open loop (zeros)."""
+        zeros = np.zeros(self.mech.task.n)
+        return kernel_struct("LawState", integral=zeros, previous_error=zeros, bias=zeros, last_f_in=zeros)
+
+    def set_kernel_state(self, state) -> None:
+        """Take the compiled loop's :meth:`kernel_state` (nothing to take in open loop)."""
+
     def force_command(self, f_des, f_sensor, saturated: bool, period: float, f_des_of_reading=None) -> np.ndarray:
         """The wrench the computed torque renders this tick: F_des in open loop, shape (5,).
 
@@ -261,6 +279,39 @@ class ClosedLoopController(OpenLoopController):
         if "sensor_bias" in memory:
             self.bias = np.array(memory["sensor_bias"], dtype=float)
             self._last_f_in = np.array(memory["last_f_in"], dtype=float)
+
+    def kernel_params(self, period: float):
+        """Eq. 12 for the compiled loop (``haptic_pin._kernel.LawParams``): the per-row gains, the
+        integral clamp, anti-windup, the D term, and with ``bias_cutoff`` the bias observer's
+        smoothing 1 - exp(-2 pi f_b T) at the control period T = ``period`` [s]."""
+        g, m = self.gains, len(self.limit)
+        return kernel_struct(
+            "LawParams", closed=True, anti_windup=bool(g.anti_windup), derivative=bool(g.kd), kp=self._kp,
+            ki=self._ki, kd=self._kd, integral_limit=np.broadcast_to(self.limit, (m,)),
+            bias_observer=bool(g.bias_cutoff),
+            bias_smoothing=1.0 - low_pass_pole(g.bias_cutoff, period) if g.bias_cutoff else 0.0,
+            acceleration_feedforward=self.compensates_inertia,
+        )
+
+    def kernel_state(self):
+        """The law's memory for the compiled loop (``haptic_pin._kernel.LawState``): the
+        integral, the previous error, the bias estimate and the last F_in [N, N m] (n_task,),
+        with flags for what is None here."""
+        zeros = np.zeros(len(self.limit))
+        previous, last = self.previous_error, self._last_f_in
+        return kernel_struct(
+            "LawState", integral=np.broadcast_to(self.integral, zeros.shape), has_previous_error=previous is not None,
+            previous_error=zeros if previous is None else previous, bias=np.broadcast_to(self.bias, zeros.shape),
+            has_last_f_in=last is not None, last_f_in=zeros if last is None else last,
+        )
+
+    def set_kernel_state(self, state) -> None:
+        """Take the compiled loop's :meth:`kernel_state` (``haptic_pin._kernel.LawState``)."""
+        self.integral = np.array(state.integral)
+        self.previous_error = np.array(state.previous_error) if state.has_previous_error else None
+        if self.gains.bias_cutoff:
+            self.bias = np.array(state.bias)
+            self._last_f_in = np.array(state.last_f_in) if state.has_last_f_in else None
 
     def force_command(self, f_des, f_sensor, saturated, period, f_des_of_reading=None):
         """F_in of Eq. 12, shape (5,); the error is F_des - F_sen with F_des of the reading's

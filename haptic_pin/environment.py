@@ -44,6 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from .exceptions import ConfigError, SessionError
+from .kernel_types import compiled, kernel_struct
 from .path import UrethraPath
 from .schema import Boolean, NonNegative, number, record, vector
 from .session import Session, generate_session, min_jerk, smooth_noise
@@ -96,6 +97,13 @@ class VirtualEnvironment:
                 "environment.type",
             )
         return self
+
+    def kernel_params(self):
+        """Eq. 8 for the compiled loop (``haptic_pin._kernel.EnvironmentParams``): the tissue
+        gains per row and the path's geometry (:meth:`UrethraPath.kernel_params`)."""
+        stiffness, damping = self._gains
+        return kernel_struct("EnvironmentParams", kind=compiled.EnvironmentKind.urethra, stiffness=stiffness,
+                             damping=damping, path=self.path.kernel_params())
 
     def translational_gains(self) -> tuple[float, float]:
         """(k [N/m], b [N s/m]) of the tissue across the path (the x, y stiffness and damping)."""
@@ -219,6 +227,22 @@ class _ContactEnvironment:
         to_task = np.zeros((task.n, 3))
         to_task[task.translation] = axes  # a world force on the task rows
         return to_world, to_task
+
+    def kernel_params(self):
+        """The environment for the compiled loop (``haptic_pin._kernel.EnvironmentParams``,
+        src/loop_params.hpp): k, b, bilateral, the task-row maps and the wall's point and unit
+        normal (as :meth:`_depth_normal` computes it) or the sphere's centre and radius."""
+        to_world, to_task = self._maps
+        fields = dict(contact_stiffness=float(self.stiffness), contact_damping=float(self.damping),
+                      bilateral=bool(self.bilateral), to_world=to_world, to_task=to_task)
+        if isinstance(self, VirtualWall):
+            normal = np.asarray(self.normal, dtype=float)
+            fields.update(kind=compiled.EnvironmentKind.wall, point=np.asarray(self.point, dtype=float),
+                          normal=normal / np.linalg.norm(normal))
+        else:
+            fields.update(kind=compiled.EnvironmentKind.sphere, centre=np.asarray(self.centre, dtype=float),
+                          sphere_radius=float(self.radius))
+        return kernel_struct("EnvironmentParams", **fields)
 
     def translational_gains(self) -> tuple[float, float]:
         """(k [N/m], b [N s/m])."""

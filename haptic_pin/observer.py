@@ -23,6 +23,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from .kernel_types import kernel_struct
+
 __all__ = ["KalmanAcceleration", "law_observer"]
 
 
@@ -76,6 +78,21 @@ class KalmanAcceleration:
 
     def set_memory(self, x: np.ndarray) -> None:
         self.x = np.asarray(x, dtype=float).reshape(-1, 3).copy()
+
+    def kernel_params(self):
+        """The filter for the compiled loop (``haptic_pin._kernel.ObserverParams``, src/law_elements.hpp)."""
+        return kernel_struct("ObserverParams", F=self.F, gain=self.gain)
+
+    def kernel_state(self):
+        """Its state for the compiled loop (``haptic_pin._kernel.ObserverState``: zeros, not
+        started, before the first sample)."""
+        x = self.x
+        return kernel_struct("ObserverState", started=x is not None,
+                             x=np.zeros((len(self.gain), 3)) if x is None else x)
+
+    def set_kernel_state(self, state) -> None:
+        """Take the compiled loop's :meth:`kernel_state`."""
+        self.x = np.array(state.x).reshape(len(self.gain), 3) if state.started else None
 
     @classmethod
     def from_config(cls, config, mech) -> KalmanAcceleration:

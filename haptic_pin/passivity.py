@@ -89,6 +89,7 @@ import numpy as np
 
 from .exceptions import ConfigError
 from .filters import low_pass_pole
+from .kernel_types import kernel_struct
 from .schema import Boolean, Name, NonNegative, PositiveOrInf, number, record
 from .taskspace import PAPER_TASK
 
@@ -256,19 +257,17 @@ class PassivityLayer:
             self._displacement_ring = np.zeros((self.window, n))
             self._variation_ring = self._image_ring = None  # (window, m, n_ind) on the first sample
 
-    def kernel_parameters(self, n_ind: int) -> tuple[dict, dict]:
-        """The layer's constants for the compiled loop (src/law_elements.hpp, ``Passivity``):
-        ({name: value}, {name: array}); ``n_ind`` the joints (the resolution's size)."""
-        scalars = {"passivity_period": self.period, "passivity_per_axis": float(self.per_axis),
-                   "passivity_window": float(self.window), "passivity_in_flight": float(self.in_flight_samples),
-                   "passivity_smoothing": self._smoothing, "passivity_observer_gain": self._observer_gain,
-                   "passivity_sensor_pole": self._sensor_pole, "passivity_energy_margin": self.config.energy_margin,
-                   "passivity_bias_margin": float(bool(self.config.bias_margin)),
-                   "passivity_has_resolution": float(self.resolution is not None)}
-        arrays = {"passivity_mask": self.mask.astype(float), "passivity_limit": self.limit,
-                  "passivity_bias_bound": self.bias_bound,
-                  "passivity_resolution": np.zeros(n_ind) if self.resolution is None else self.resolution}
-        return scalars, arrays
+    def kernel_params(self, n_ind: int):
+        """The layer's constants for the compiled loop (``haptic_pin._kernel.PassivityParams``,
+        src/law_elements.hpp); ``n_ind`` the joints (the resolution's size)."""
+        return kernel_struct(
+            "PassivityParams", period=float(self.period), per_axis=bool(self.per_axis), window=int(self.window),
+            in_flight=int(self.in_flight_samples), smoothing=float(self._smoothing),
+            observer_gain=float(self._observer_gain), sensor_pole=float(self._sensor_pole),
+            energy_margin=float(self.config.energy_margin), bias_margin=bool(self.config.bias_margin),
+            has_resolution=self.resolution is not None, mask=[bool(x) for x in self.mask], limit=self.limit,
+            bias_bound=self.bias_bound, resolution=np.zeros(n_ind) if self.resolution is None else self.resolution,
+        )
 
     _STARTED = ("q", "q_filtered", "y", "f")
     _IMAGE = ("image", "image_first", "variation")

@@ -14,6 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from .exceptions import ConfigError
+from .kernel_types import kernel_struct
 from .schema import number, record, vector
 
 __all__ = ["UrethraPath"]
@@ -140,6 +141,17 @@ class UrethraPath:
         radius = self.corner_radius * math.copysign(1.0, turn)
         cx, cy = bx - cut * ux - radius * uy, by - cut * uy + radius * ux
         return ax, ay, ux, uy, bx + cut * wx, by + cut * wy, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total
+
+    def kernel_params(self):
+        """The closest-point geometry for the compiled loop (``haptic_pin._kernel.PathParams``,
+        src/loop_params.hpp): the two lines' starts and unit directions, the arc's centre, signed
+        radius and turn, the arc lengths, the tangent angles."""
+        ax, ay, ux, uy, bx, by, wx, wy, cx, cy, radius, phi_ab, turn, s1, s2, total = self._geometry
+        return kernel_struct(
+            "PathParams", start_x=ax, start_y=ay, first_x=ux, first_y=uy, second_x=bx, second_y=by, second_dx=wx,
+            second_dy=wy, centre_x=cx, centre_y=cy, radius=radius, first_angle=phi_ab, turn=turn, arc_start=s1,
+            arc_end=s2, length=total, second_angle=float(self.angles[1]),
+        )
 
     def closest(self, point) -> tuple[np.ndarray, float]:
         """Closest path point to ``point`` (x, y) [m] and its arc length s [m]."""

@@ -17,9 +17,6 @@ using Eigen::VectorXd;
 const std::vector<double> &entry(const ElementArrays &arrays, const std::string &key, size_t size) {
   return array_entry(arrays, key, size);
 }
-double scalar(const ElementScalars &scalars, const std::string &key) { return scalar_entry(scalars, key); }
-
-VectorXd vector_of(const std::vector<double> &x) { return Eigen::Map<const VectorXd>(x.data(), Index(x.size())); }
 
 std::vector<double> list(const double *x, Index n) { return std::vector<double>(x, x + n); }
 std::vector<double> list(const VectorXd &x) { return list(x.data(), x.size()); }
@@ -78,27 +75,27 @@ double scalar_entry(const ElementScalars &scalars, const std::string &key) {
 double sum_like_numpy(const double *x, Index n) { return pairwise(x, n); }
 
 // ------------------------------------------------------------------ Passivity
-void Passivity::load(const ElementScalars &scalars, const ElementArrays &arrays, int n_task, int joints) {
-  on = scalars.count("passivity_period") > 0;
+static void need_size(Index got, Index expected, const char *name) {
+  if (got != expected)
+    throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(expected) + " entries, got " +
+                                std::to_string(got));
+}
+
+void Passivity::load(const PassivityParams *params, int n_task, int joints) {
+  on = params != nullptr;
   n = n_task, n_ind = joints;
   if (!on) return;
-  period = scalar(scalars, "passivity_period");
-  per_axis = scalar(scalars, "passivity_per_axis") != 0.0;
-  window = int(scalar(scalars, "passivity_window"));
-  in_flight_samples = int(scalar(scalars, "passivity_in_flight"));
-  smoothing = scalar(scalars, "passivity_smoothing");
-  observer_gain = scalar(scalars, "passivity_observer_gain");
-  sensor_pole = scalar(scalars, "passivity_sensor_pole");
-  energy_margin = scalar(scalars, "passivity_energy_margin");
-  bias_margin = scalar(scalars, "passivity_bias_margin") != 0.0;
-  has_resolution = scalar(scalars, "passivity_has_resolution") != 0.0;
+  const PassivityParams &p = *params;
+  period = p.period, per_axis = p.per_axis, window = p.window, in_flight_samples = p.in_flight;
+  smoothing = p.smoothing, observer_gain = p.observer_gain, sensor_pole = p.sensor_pole;
+  energy_margin = p.energy_margin, bias_margin = p.bias_margin, has_resolution = p.has_resolution;
   if (!(period > 0.0) || window < 0 || in_flight_samples < 1) throw std::invalid_argument("bad passivity constants");
-  const std::vector<double> &mask_values = entry(arrays, "passivity_mask", size_t(n));
-  mask.assign(mask_values.begin(), mask_values.end());
-  for (size_t i = 0; i < mask.size(); ++i) mask[i] = mask_values[i] != 0.0;
-  limit = vector_of(entry(arrays, "passivity_limit", size_t(n)));
-  bias_bound = vector_of(entry(arrays, "passivity_bias_bound", size_t(n)));
-  resolution = vector_of(entry(arrays, "passivity_resolution", size_t(n_ind)));
+  need_size(Index(p.mask.size()), n, "PassivityParams.mask");
+  need_size(p.limit.size(), n, "PassivityParams.limit");
+  need_size(p.bias_bound.size(), n, "PassivityParams.bias_bound");
+  need_size(p.resolution.size(), n_ind, "PassivityParams.resolution");
+  mask.assign(p.mask.begin(), p.mask.end());
+  limit = p.limit, bias_bound = p.bias_bound, resolution = p.resolution;
   m = per_axis ? n : 1;
   for (VectorXd *x : {&f_hat_, &f_obs_, &dx_obs_, &dx_, &f_port_, &rows_, &displacement_work_}) x->setZero(n);
   for (VectorXd *x : {&qf_new_, &dq_}) x->setZero(n_ind);
@@ -334,11 +331,12 @@ void Passivity::set_state(const ElementArrays &s) {
 }
 
 // ------------------------------------------------------------------ AccelerationObserver
-void AccelerationObserver::load(const ElementArrays &arrays, int joints) {
-  on = arrays.count("observer_gain") > 0;
+void AccelerationObserver::load(const ObserverParams *params, int joints) {
+  on = params != nullptr;
   if (!on) return;
-  F = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(entry(arrays, "observer_F", 9).data());
-  gain = Eigen::Map<const RowMatrix>(entry(arrays, "observer_gain", size_t(3 * joints)).data(), joints, 3);
+  need_size(params->gain.rows(), joints, "ObserverParams.gain rows");
+  need_size(params->gain.cols(), 3, "ObserverParams.gain columns");
+  F = params->F, gain = params->gain;
   x.setZero(joints, 3), predicted.setZero(joints, 3);
   started = false;
 }
@@ -361,21 +359,21 @@ void AccelerationObserver::update(const VectorXd &q_meas, VectorXd &a) {
   a = x.col(2);
 }
 
-ElementArrays AccelerationObserver::state() const { return {{"started", flag(started)}, {"x", list(x)}}; }
-
-void AccelerationObserver::set_state(const ElementArrays &s) {
-  started = take_flag(s, "started");
-  take(s, "x", x);
+void AccelerationObserver::set_state(const ObserverState &s) {
+  need_size(s.x.rows(), x.rows(), "ObserverState.x rows");
+  need_size(s.x.cols(), 3, "ObserverState.x columns");
+  started = s.started;
+  x = s.x;
 }
 
 // ------------------------------------------------------------------ DriveCompensation
-void DriveCompensation::load(const ElementScalars &scalars, const ElementArrays &arrays, int joints) {
-  on = scalars.count("compensation_velocity") > 0;
+void DriveCompensation::load(const CompensationParams *params, int joints) {
+  on = params != nullptr;
   if (!on) return;
-  velocity = scalar(scalars, "compensation_velocity");
-  gain = vector_of(entry(arrays, "compensation_gain", size_t(joints)));
-  coulomb = vector_of(entry(arrays, "compensation_coulomb", size_t(joints)));
-  viscous = vector_of(entry(arrays, "compensation_viscous", size_t(joints)));
+  need_size(params->gain.size(), joints, "CompensationParams.gain");
+  need_size(params->coulomb.size(), joints, "CompensationParams.coulomb");
+  need_size(params->viscous.size(), joints, "CompensationParams.viscous");
+  velocity = params->velocity, gain = params->gain, coulomb = params->coulomb, viscous = params->viscous;
 }
 
 // DriveCompensation.__call__: (tau + (c tanh(v / v_c) + b v)) / G

@@ -4,9 +4,10 @@
 //   AccelerationObserver haptic_pin.observer.KalmanAcceleration (inertia "observer")
 //   DriveCompensation    haptic_pin.identification.model.DriveCompensation (a torque compensation)
 // (the sensor-bias observer, ``controller.bias_cutoff``, is part of the force law in loop.cpp).
-// Each is on when its parameters are given (keys "passivity_*", "observer_*", "compensation_*"
-// of the loop's scalars and arrays); its state crosses to Python by name (state / set_state),
-// as the Python objects keep it. The tick allocates nothing once loaded (the real-time loop).
+// Each is on when its parameter struct is given (PassivityParams, ObserverParams,
+// CompensationParams below, built by the Python element's ``kernel_params()``); its state
+// crosses to Python by name (state / set_state), as the Python objects keep it. The tick
+// allocates nothing once loaded (the real-time loop).
 //
 // Sums follow NumPy's order (sum_like_numpy: sequential below 8 terms, pairwise above); the
 // matrix-vector products are Eigen's, which round differently from NumPy's BLAS: the two
@@ -35,6 +36,45 @@ double scalar_entry(const ElementScalars &scalars, const std::string &key);
 // then halves above), so that a reduction of the Python reference rounds the same way.
 double sum_like_numpy(const double *x, Eigen::Index n);
 
+// PassivityLayer.kernel_params: the layer's constants.
+struct PassivityParams {
+  double period = 0;              // the control period T [s]
+  bool per_axis = false;          // one energy per task row (else one for the port)
+  int window = 0;                 // the energy's window W [samples] (0: from the start)
+  int in_flight = 2;              // commanded dissipations not yet measured [samples]
+  double smoothing = 1;           // the damper's velocity filter weight 1 - exp(-2 pi f T) [1]
+  double observer_gain = 1;       // the observer's matched low-pass weight [1]
+  double sensor_pole = 0;         // the F/T sensor's filter pole, undone by the observer [1]
+  double energy_margin = 0;       // [J]
+  bool bias_margin = true;        // the sensor bias times the net travel is allowed on top
+  bool has_resolution = false;    // the encoders' quantisation enters the drift bound
+  std::vector<bool> mask;         // the port's task rows (n)
+  Eigen::VectorXd limit;          // the damping's limit [N s/m, N m s/rad] (n)
+  Eigen::VectorXd bias_bound;     // the sensor's bias bound [N, N m] (n)
+  Eigen::VectorXd resolution;     // the encoders' resolution [rad] (n_ind; zeros without)
+};
+
+// KalmanAcceleration.kernel_params: the steady-state filter of [q, v, a] per joint.
+struct ObserverParams {
+  Eigen::Matrix3d F = Eigen::Matrix3d::Identity();  // the transition over a period [1, s, s^2]
+  RowMatrix gain;                                    // the Kalman gain per joint [1, 1/s, 1/s^2] (n, 3)
+};
+
+// KalmanAcceleration.kernel_state: started (its x is None in Python when not), x (n, 3)
+// [rad, rad/s, rad/s^2].
+struct ObserverState {
+  bool started = false;
+  RowMatrix x;
+};
+
+// DriveCompensation.kernel_params: tau_demand = (tau + c tanh(v / v_c) + b v) / G per joint.
+struct CompensationParams {
+  Eigen::VectorXd gain;     // G [1] (n)
+  Eigen::VectorXd coulomb;  // c [N m] (n)
+  Eigen::VectorXd viscous;  // b [N m s/rad] (n)
+  double velocity = 1;      // v_c [rad/s]
+};
+
 // PassivityLayer.apply and _bound_step (haptic_pin/passivity.py's docstring has the method): n task
 // rows, n_ind joints, m energy columns (n per axis, 1 for the port), W the window [samples].
 struct Passivity {
@@ -57,8 +97,8 @@ struct Passivity {
   Eigen::VectorXd expected, bias_term, added, alpha;  // (m), (m), (n), (n)
   double bound = 0, margin = 0, shortfall = 0;
 
-  // The layer's constants from "passivity_*" keys (on when "passivity_period" is given).
-  void load(const ElementScalars &scalars, const ElementArrays &arrays, int n_task, int joints);
+  // The layer's constants (on: given; off: nullptr).
+  void load(const PassivityParams *params, int n_task, int joints);
   void reset();
   // The wrench to render (n) into out: `wrench` plus the damping, from the last reading
   // f_sensor (n), the task Jacobian at the encoders' angles (n, n_ind) and those angles (n_ind).
@@ -87,12 +127,12 @@ struct AccelerationObserver {
   Eigen::Matrix3d F;
   RowMatrix gain, x, predicted;
 
-  void load(const ElementArrays &arrays, int joints);  // "observer_F", "observer_gain"
+  void load(const ObserverParams *params, int joints);  // (off: nullptr)
   void reset() { started = false; }
   // One sample of the encoders' angles (n) in, the acceleration estimate (n) into a.
   void update(const Eigen::VectorXd &q_meas, Eigen::VectorXd &a);
-  ElementArrays state() const;
-  void set_state(const ElementArrays &s);
+  ObserverState state() const { return {started, x}; }
+  void set_state(const ObserverState &s);
 };
 
 // DriveCompensation: tau_demand = (tau + c tanh(v / v_c) + b v) / G per joint, in place.
@@ -101,7 +141,7 @@ struct DriveCompensation {
   Eigen::VectorXd gain, coulomb, viscous;
   double velocity = 1;
 
-  void load(const ElementScalars &scalars, const ElementArrays &arrays, int joints);  // "compensation_*"
+  void load(const CompensationParams *params, int joints);  // (off: nullptr)
   void apply(Eigen::VectorXd &tau, const Eigen::VectorXd &v_ind) const;
 };
 

@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -24,13 +25,16 @@
 
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
+#include <nanobind/eigen/dense.h>
 #include <nanobind/stl/map.h>
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
 #include "chain_api.hpp"
 #include "law_elements.hpp"
+#include "loop_params.hpp"
 #include "rt_api.hpp"
 
 namespace nb = nanobind;
@@ -41,6 +45,21 @@ using Eigen::MatrixXd;
 using Eigen::VectorXd;
 using haptic::ChainApi;
 using haptic::ChainState;
+using haptic::CompensationParams;
+using haptic::DriveParams;
+using haptic::EncoderParams;
+using haptic::EnvironmentKind;
+using haptic::EnvironmentParams;
+using haptic::HandParams;
+using haptic::LawParams;
+using haptic::LawState;
+using haptic::LoopParams;
+using haptic::LoopState;
+using haptic::ObserverParams;
+using haptic::ObserverState;
+using haptic::PassivityParams;
+using haptic::RowMatrix;
+using haptic::SensorParams;
 using Mat3 = Eigen::Matrix3d;
 using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 using CMapVec = Eigen::Map<const VectorXd>;
@@ -68,19 +87,12 @@ bool finite_of_size(const CVec &x, int n) {
   return true;
 }
 
-const std::vector<double> &get(const Arrays &arrays, const std::string &key, size_t size) {
-  return haptic::array_entry(arrays, key, size);
-}
-
-double get(const Scalars &scalars, const std::string &key) { return haptic::scalar_entry(scalars, key); }
-
-VectorXd vec(const std::vector<double> &x) { return CMapVec(x.data(), Eigen::Index(x.size())); }
-
 void need(size_t got, size_t expected, const char *name) {
   if (got != expected)
     throw std::invalid_argument(std::string(name) + ": expected " + std::to_string(expected) + " entries, got " +
                                 std::to_string(got));
 }
+void need(Eigen::Index got, Eigen::Index expected, const char *name) { need(size_t(got), size_t(expected), name); }
 
 // The virtual environment's wrench F_des, one of haptic_pin.environment's:
 // kind URETHRA: the urethra path's closest point and tangent (UrethraPath._closest_xy and
@@ -186,14 +198,15 @@ struct ForceLaw {
   double bias_smoothing = 0.0;
   VectorXd bias, last_f_in, sensed;
 
-  void load(const Arrays &arrays, size_t m, bool closed_law, bool windup, bool use_derivative) {
-    closed = closed_law, anti_windup = windup, derivative = use_derivative;
-    kp = vec(get(arrays, "kp", m)), ki = vec(get(arrays, "ki", m)), kd = vec(get(arrays, "kd", m));
-    limit = vec(get(arrays, "integral_limit", m));
-    previous = VectorXd::Zero(Eigen::Index(m));
-    bias_on = closed && arrays.count("bias_smoothing") > 0;
-    if (bias_on) bias_smoothing = get(arrays, "bias_smoothing", 1)[0];
-    last_f_in = sensed = error = VectorXd::Zero(Eigen::Index(m));
+  void load(const LawParams &p, Eigen::Index m) {
+    closed = p.closed, anti_windup = p.anti_windup, derivative = p.derivative;
+    need(p.kp.size(), m, "LawParams.kp"), need(p.ki.size(), m, "LawParams.ki"), need(p.kd.size(), m, "LawParams.kd");
+    need(p.integral_limit.size(), m, "LawParams.integral_limit");
+    kp = p.kp, ki = p.ki, kd = p.kd, limit = p.integral_limit;
+    previous = VectorXd::Zero(m);
+    bias_on = closed && p.bias_observer;
+    if (bias_on) bias_smoothing = p.bias_smoothing;
+    last_f_in = sensed = error = VectorXd::Zero(m);
     reset();
   }
   void reset() {
@@ -278,14 +291,14 @@ struct Encoders {
   bool started = false;
   VectorXd q, v, a, q_meas, v_new;  // the estimate (when not exact)
 
-  void load(const Scalars &scalars, const Arrays &arrays, size_t n, bool is_exact, bool is_quantised, bool partly) {
-    exact = is_exact, quantised = is_quantised, partly_exact = partly;
-    counts_per_rad = vec(get(arrays, "counts_per_rad", n));
-    rad_per_count = vec(get(arrays, "rad_per_count", n));
-    resolution = vec(get(arrays, "resolution", n));
-    alpha_v = get(scalars, "alpha_v"), alpha_a = get(scalars, "alpha_a");
-    gain_v = get(scalars, "gain_v"), gain_a = get(scalars, "gain_a");
-    q = v = a = VectorXd::Zero(Eigen::Index(n));
+  void load(const EncoderParams &p, Eigen::Index n) {
+    exact = p.exact, quantised = p.quantised, partly_exact = p.partly_exact;
+    need(p.counts_per_rad.size(), n, "EncoderParams.counts_per_rad");
+    need(p.rad_per_count.size(), n, "EncoderParams.rad_per_count");
+    need(p.resolution.size(), n, "EncoderParams.resolution");
+    counts_per_rad = p.counts_per_rad, rad_per_count = p.rad_per_count, resolution = p.resolution;
+    alpha_v = p.alpha_v, alpha_a = p.alpha_a, gain_v = p.gain_v, gain_a = p.gain_a;
+    q = v = a = VectorXd::Zero(n);
   }
   // JointEstimator.quantise: the encoders' reading of the true angles (exact where no counts).
   void quantise(const Eigen::Ref<const VectorXd> &q_true, VectorXd &out) const {
@@ -331,14 +344,17 @@ struct DelayLine {
 
 class CoupledLoop {
  public:
-  CoupledLoop(ChainApi &controller, ChainApi &plant, const Scalars &scalars, const Arrays &arrays,
-              const std::vector<int> &row_axes, const std::vector<int> &flags)
+  CoupledLoop(ChainApi &controller, ChainApi &plant, const LoopParams &loop, const LawParams &law,
+              const EnvironmentParams &environment, const DriveParams &drives, const EncoderParams &encoders,
+              const SensorParams &sensor, const HandParams &hand, const std::optional<PassivityParams> &passivity,
+              const std::optional<ObserverParams> &observer, const std::optional<CompensationParams> &compensation)
       : ctrl_(controller), plant_(plant) {
     n_ = controller.api_n_ind();
     m_ = controller.api_n_task();
     if (plant.api_n_ind() != n_ || plant.api_n_task() != m_)
       throw std::invalid_argument("the controller's model and the device differ in size");
-    need(row_axes.size(), size_t(m_), "row_axes");
+    const std::vector<int> &row_axes = loop.row_axes;
+    need(row_axes.size(), size_t(m_), "LoopParams.row_axes");
     bool seen[3] = {false, false, false};
     for (int i = 0; i < m_; ++i) {
       const int axis = row_axes[i];
@@ -353,78 +369,79 @@ class CoupledLoop {
     }
     n_lin_ = int(trans_rows_.size());
     n_rot_ = int(rot_rows_.size());
-    need(flags.size(), 8, "flags");
-    inertia_full_ = flags[6], has_friction_ = flags[7];
-    period_ = get(scalars, "period");
-    substeps_ = int(get(scalars, "substeps"));
+    inertia_full_ = law.acceleration_feedforward, has_friction_ = drives.has_friction;
+    period_ = loop.period;
+    substeps_ = loop.substeps;
     if (!(period_ > 0.0) || substeps_ < 1) throw std::invalid_argument("bad period or substeps");
     dt_ = period_ / substeps_;
-    delay_ = int(get(scalars, "delay"));
+    delay_ = loop.delay;
     if (delay_ < 0) throw std::invalid_argument("delay must be >= 0");
     line_.delay = delay_;
-    friction_velocity_ = get(scalars, "friction_velocity");
+    friction_velocity_ = drives.friction_velocity;
     inverse_velocity_ = 1.0 / friction_velocity_;
-    sensor_.alpha = get(scalars, "sensor_alpha");
-    const size_t n = size_t(n_), m = size_t(m_);
-    drives_.peak = vec(get(arrays, "peak_demand", n));
-    drives_.gain = vec(get(arrays, "demand_gain", n));
-    coulomb_ = vec(get(arrays, "coulomb", n));
-    viscous_ = vec(get(arrays, "viscous", n));
-    enc_.load(scalars, arrays, n, flags[0], flags[1], flags[2]);
-    lower_ = vec(get(arrays, "lower", n));
-    upper_ = vec(get(arrays, "upper", n));
-    sensor_.bias = vec(get(arrays, "sensor_bias", m));
-    hand_mass_ = vec(get(arrays, "hand_mass", m));
-    hand_k_ = vec(get(arrays, "hand_stiffness", m));
-    hand_b_ = vec(get(arrays, "hand_damping", m));
-    law_.load(arrays, m, flags[3], flags[4], flags[5]);
-    passivity_.load(scalars, arrays, m_, n_);
-    observer_.load(arrays, n_);
-    compensation_.load(scalars, arrays, n_);
+    sensor_.alpha = sensor.alpha;
+    need(drives.peak_demand.size(), n_, "DriveParams.peak_demand");
+    need(drives.demand_gain.size(), n_, "DriveParams.demand_gain");
+    need(drives.coulomb.size(), n_, "DriveParams.coulomb");
+    need(drives.viscous.size(), n_, "DriveParams.viscous");
+    drives_.peak = drives.peak_demand, drives_.gain = drives.demand_gain;
+    coulomb_ = drives.coulomb, viscous_ = drives.viscous;
+    enc_.load(encoders, n_);
+    need(loop.lower.size(), n_, "LoopParams.lower"), need(loop.upper.size(), n_, "LoopParams.upper");
+    lower_ = loop.lower, upper_ = loop.upper;
+    need(sensor.bias.size(), m_, "SensorParams.bias");
+    sensor_.bias = sensor.bias;
+    need(hand.mass.size(), m_, "HandParams.mass"), need(hand.stiffness.size(), m_, "HandParams.stiffness");
+    need(hand.damping.size(), m_, "HandParams.damping");
+    hand_mass_ = hand.mass, hand_k_ = hand.stiffness, hand_b_ = hand.damping;
+    law_.load(law, m_);
+    passivity_.load(passivity ? &*passivity : nullptr, m_, n_);
+    observer_.load(observer ? &*observer : nullptr, n_);
+    compensation_.load(compensation ? &*compensation : nullptr, n_);
     q_ind_ = VectorXd::Zero(n_);
     reference_ = VectorXd::Zero(m_);
     port_work_ = true_energy_ = passivity_out_ = VectorXd::Zero(m_);
     // the translation rows' world unit vectors (n_lin, 3); a basis vector is read by index
     // (TaskSpace.translation_coordinates)
-    const std::vector<double> &axes = get(arrays, "translation_axes", size_t(3 * n_lin_));
+    need(loop.translation_axes.rows(), n_lin_, "LoopParams.translation_axes rows");
+    if (n_lin_) need(loop.translation_axes.cols(), 3, "LoopParams.translation_axes columns");
     trans_axes_.resize(n_lin_, 3);
     for (int i = 0; i < n_lin_; ++i) {
       int basis = -1, ones = 0, zeros = 0;
       for (int j = 0; j < 3; ++j) {
-        const double x = axes[3 * i + j];
+        const double x = loop.translation_axes(i, j);
         trans_axes_(i, j) = x;
         if (x == 1.0) ++ones, basis = j;
         else if (x == 0.0) ++zeros;
       }
       trans_basis_.push_back(ones == 1 && zeros == 2 ? basis : -1);
     }
-    env_.kind = int(get(scalars, "environment"));
+    env_.kind = int(environment.kind);
     if (env_.kind == URETHRA) {
-      env_.stiffness = vec(get(arrays, "env_stiffness", m));
-      env_.damping = vec(get(arrays, "env_damping", m));
+      need(environment.stiffness.size(), m_, "EnvironmentParams.stiffness");
+      need(environment.damping.size(), m_, "EnvironmentParams.damping");
+      env_.stiffness = environment.stiffness, env_.damping = environment.damping;
       const bool paper = m_ == 5 && trans_rows_ == std::vector<int>{0, 1} && rot_rows_ == std::vector<int>{2, 3, 4} &&
                          rot_axes_ == std::vector<int>{0, 1, 2} && trans_basis_ == std::vector<int>{0, 1};
       if (!paper) throw std::invalid_argument("the urethra environment needs the paper's task x, y, rx, ry, rz");
-      const std::vector<double> &path = get(arrays, "path", 17);
-      double *fields[17] = {&env_.ax, &env_.ay, &env_.ux, &env_.uy, &env_.bx, &env_.by, &env_.wx, &env_.wy, &env_.cx,
-                            &env_.cy, &env_.radius, &env_.phi_ab, &env_.turn, &env_.s1, &env_.s2, &env_.total,
-                            &env_.phi_bc};
-      for (int i = 0; i < 17; ++i) *fields[i] = path[i];
+      const haptic::PathParams &path = environment.path;
+      env_.ax = path.start_x, env_.ay = path.start_y, env_.ux = path.first_x, env_.uy = path.first_y;
+      env_.bx = path.second_x, env_.by = path.second_y, env_.wx = path.second_dx, env_.wy = path.second_dy;
+      env_.cx = path.centre_x, env_.cy = path.centre_y, env_.radius = path.radius, env_.phi_ab = path.first_angle;
+      env_.turn = path.turn, env_.s1 = path.arc_start, env_.s2 = path.arc_end, env_.total = path.length;
+      env_.phi_bc = path.second_angle;
     } else if (env_.kind == WALL || env_.kind == SPHERE) {
-      env_.k = get(scalars, "env_k"), env_.b = get(scalars, "env_b");
-      env_.bilateral = get(scalars, "env_bilateral") != 0.0;
-      const std::vector<double> &to_world = get(arrays, "env_to_world", 3 * m), &to_task = get(arrays, "env_to_task", 3 * m);
-      env_.to_world = Eigen::Map<const Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>>(to_world.data(), 3, m_);
-      env_.to_task = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(to_task.data(), m_, 3);
-      if (env_.kind == WALL) {
-        env_.point = CMapVec(get(arrays, "env_point", 3).data(), 3);
-        env_.normal = CMapVec(get(arrays, "env_normal", 3).data(), 3);
-      } else {
-        env_.centre = CMapVec(get(arrays, "env_centre", 3).data(), 3);
-        env_.sphere_radius = get(scalars, "env_radius");
-      }
+      env_.k = environment.contact_stiffness, env_.b = environment.contact_damping;
+      env_.bilateral = environment.bilateral;
+      need(environment.to_world.rows(), 3, "EnvironmentParams.to_world rows");
+      need(environment.to_world.cols(), m_, "EnvironmentParams.to_world columns");
+      need(environment.to_task.rows(), m_, "EnvironmentParams.to_task rows");
+      need(environment.to_task.cols(), 3, "EnvironmentParams.to_task columns");
+      env_.to_world = environment.to_world, env_.to_task = environment.to_task;
+      env_.point = environment.point, env_.normal = environment.normal;
+      env_.centre = environment.centre, env_.sphere_radius = environment.sphere_radius;
     } else {
-      throw std::invalid_argument("environment must be 0 (urethra), 1 (wall) or 2 (sphere)");
+      throw std::invalid_argument("environment must be urethra, wall or sphere");
     }
     // state and work buffers
     q_ = v_ = a_ = VectorXd::Zero(n_);
@@ -455,70 +472,74 @@ class CoupledLoop {
     cached_ = mass_valid_ = false;
   }
 
-  // The loop's state as the Python CoupledLoop keeps it (see kernel_loop.py): (q, v, a,
-  // estimator started, its q, v, a, has reading, reading, has sensor state, sensor state,
-  // saturated, pending primed, pending (delay * n), integral, has previous error, previous error).
-  nb::tuple get_state() const {
-    return nb::make_tuple(list(q_), list(v_), list(a_), enc_.started, list(enc_.q), list(enc_.v), list(enc_.a),
-                          has_reading_, list(reading_), sensor_.started, list(sensor_.state), saturated_,
-                          line_.primed, list(pending_flat()), list(law_.integral), law_.has_previous,
-                          list(law_.previous));
+  // The loop's state as the Python CoupledLoop keeps it (CompiledLoop.pull / push).
+  LoopState get_state() const {
+    LoopState s;
+    s.q = q_, s.v = v_, s.a = a_;
+    s.estimator_started = enc_.started;
+    s.estimator_q = enc_.q, s.estimator_v = enc_.v, s.estimator_a = enc_.a;
+    s.has_reading = has_reading_, s.reading = reading_;
+    s.sensor_started = sensor_.started, s.sensor_state = sensor_.state;
+    s.saturated = saturated_;
+    s.pending_primed = line_.primed, s.pending = line_.pending;
+    return s;
   }
 
-  void set_state(CArr q, CArr v, CArr a, bool est_started, CArr est_q, CArr est_v, CArr est_a, bool has_reading,
-                 CArr reading, bool has_sensor, CArr sensor, bool saturated, bool pending_primed, CArr pending,
-                 CArr integral, bool has_previous, CArr previous) {
-    for (const CArr *x : {&q, &v, &a, &est_q, &est_v, &est_a}) need(x->size(), n_, "joint state");
-    for (const CArr *x : {&reading, &sensor, &integral, &previous}) need(x->size(), m_, "task state");
-    need(pending.size(), size_t(delay_ * n_), "pending");
-    q_ = CMapVec(q.data(), n_), v_ = CMapVec(v.data(), n_), a_ = CMapVec(a.data(), n_);
-    enc_.started = est_started;
-    enc_.q = CMapVec(est_q.data(), n_), enc_.v = CMapVec(est_v.data(), n_), enc_.a = CMapVec(est_a.data(), n_);
-    has_reading_ = has_reading;
-    reading_ = CMapVec(reading.data(), m_);
-    sensor_.started = has_sensor;
-    sensor_.state = CMapVec(sensor.data(), m_);
-    saturated_ = saturated;
-    line_.primed = pending_primed;
-    for (int i = 0; i < delay_; ++i) line_.pending.row(i) = CMapVec(pending.data() + i * n_, n_).transpose();
-    law_.integral = CMapVec(integral.data(), m_);
-    law_.has_previous = has_previous;
-    law_.previous = CMapVec(previous.data(), m_);
+  void set_state(const LoopState &s) {
+    for (const VectorXd *x : {&s.q, &s.v, &s.a, &s.estimator_q, &s.estimator_v, &s.estimator_a})
+      need(x->size(), n_, "LoopState joint state");
+    for (const VectorXd *x : {&s.reading, &s.sensor_state}) need(x->size(), m_, "LoopState task state");
+    need(s.pending.rows(), delay_, "LoopState.pending rows");
+    if (delay_) need(s.pending.cols(), n_, "LoopState.pending columns");
+    q_ = s.q, v_ = s.v, a_ = s.a;
+    enc_.started = s.estimator_started;
+    enc_.q = s.estimator_q, enc_.v = s.estimator_v, enc_.a = s.estimator_a;
+    has_reading_ = s.has_reading;
+    reading_ = s.reading;
+    sensor_.started = s.sensor_started;
+    sensor_.state = s.sensor_state;
+    saturated_ = s.saturated;
+    line_.primed = s.pending_primed;
+    if (delay_) line_.pending = s.pending;
     cached_ = mass_valid_ = false;
   }
 
-  // The law elements' state by name (src/law_elements.hpp; kernel_loop.py's pull and push): the
-  // passivity layer's ("passivity_" + PassivityLayer.kernel_state's names), the acceleration
-  // observer's ("observer_started", "observer_x" (n, 3)), the sensor-bias observer's
-  // ("bias_estimate", "bias_has_last", "bias_last_f_in"): those the loop has.
-  Arrays get_elements() const {
-    Arrays out;
-    if (passivity_.on)
-      for (const auto &[key, value] : passivity_.state()) out["passivity_" + key] = value;
-    if (observer_.on)
-      for (const auto &[key, value] : observer_.state()) out["observer_" + key] = value;
-    if (law_.bias_on) {
-      out["bias_estimate"] = list(law_.bias);
-      out["bias_has_last"] = {law_.has_last ? 1.0 : 0.0};
-      out["bias_last_f_in"] = list(law_.last_f_in);
-    }
-    return out;
+  // The force law's memory (ClosedLoopController's integral, previous error, bias estimate, last F_in).
+  LawState get_law_state() const {
+    return {law_.integral, law_.has_previous, law_.previous, law_.bias, law_.has_last, law_.last_f_in};
   }
 
-  void set_elements(const Arrays &state) {
-    auto part = [&](const std::string &prefix) {
-      Arrays out;
-      for (const auto &[key, value] : state)
-        if (key.compare(0, prefix.size(), prefix) == 0) out[key.substr(prefix.size())] = value;
-      return out;
-    };
-    if (passivity_.on) passivity_.set_state(part("passivity_"));
-    if (observer_.on) observer_.set_state(part("observer_"));
+  void set_law_state(const LawState &s) {
+    for (const VectorXd *x : {&s.integral, &s.previous_error, &s.bias, &s.last_f_in})
+      need(x->size(), m_, "LawState task state");
+    law_.integral = s.integral;
+    law_.has_previous = s.has_previous_error;
+    law_.previous = s.previous_error;
     if (law_.bias_on) {
-      law_.bias = vec(get(state, "bias_estimate", size_t(m_)));
-      law_.has_last = get(state, "bias_has_last", 1)[0] != 0.0;
-      law_.last_f_in = vec(get(state, "bias_last_f_in", size_t(m_)));
+      law_.bias = s.bias;
+      law_.has_last = s.has_last_f_in;
+      law_.last_f_in = s.last_f_in;
     }
+  }
+
+  // The acceleration observer's state (None without one).
+  std::optional<ObserverState> get_observer_state() const {
+    if (!observer_.on) return std::nullopt;
+    return observer_.state();
+  }
+  void set_observer_state(const ObserverState &s) {
+    if (!observer_.on) throw std::invalid_argument("the loop has no acceleration observer");
+    observer_.set_state(s);
+  }
+
+  // The passivity layer's state by PassivityLayer.kernel_state's names (None without the layer).
+  std::optional<Arrays> get_passivity_state() const {
+    if (!passivity_.on) return std::nullopt;
+    return passivity_.state();
+  }
+  void set_passivity_state(const Arrays &state) {
+    if (!passivity_.on) throw std::invalid_argument("the loop has no passivity layer");
+    passivity_.set_state(state);
   }
 
   // The passivity layer's record of run(): from begin_record on, each period's row (the layer's
@@ -715,11 +736,6 @@ class CoupledLoop {
 
  private:
   static std::vector<double> list(const VectorXd &x) { return std::vector<double>(x.data(), x.data() + x.size()); }
-  VectorXd pending_flat() const {
-    VectorXd out(delay_ * n_);
-    for (int i = 0; i < delay_; ++i) out.segment(i * n_, n_) = line_.pending.row(i).transpose();
-    return out;
-  }
 
   // JointEstimator.update: the encoders' (q, v, a) of the device's (q_, v_, a_) into q_e_, v_e_, a_e_.
   void estimate() {
@@ -1137,12 +1153,15 @@ class DeviceStep : public haptic::DeviceModelApi {
 // motion (N samples, n joints, m task axes): J^-T of the device (N, m, n), the torque its own
 // dynamics and friction take (N, n), the law's model torque M_ind a + h_ind (N, n), its J^T
 // (N, n, m) and F_des at the estimates (N, m); the sensor's white noise per reading (N + 1, m:
-// the last is unused with the hold). Fills F_T, the reading (N, m), the applied torque (N, n)
-// and the saturation (N). With a passivity layer (its "passivity_*" constants given): the law's
-// task Jacobian (N, m, n) and its encoders' angles (N, n) along the motion, and the layer's
-// record (N, Passivity::record_width) filled; else those three empty.
+// the last is unused with the hold); the law's, the drives' and the sensor's parameters, the
+// command delay [periods], the control period T [s] and whether the drives hold each command
+// (device.zero_order_hold). Fills F_T, the reading (N, m), the applied torque (N, n) and the
+// saturation (N). With a passivity layer (its parameters given): the law's task Jacobian
+// (N, m, n) and its encoders' angles (N, n) along the motion, and the layer's record
+// (N, Passivity::record_width) filled; else those three empty.
 void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, CArr noise, bool noisy,
-            const Scalars &scalars, const Arrays &arrays, const std::vector<int> &flags, Arr f_user, Arr f_sensor,
+            const LawParams &law_params, const std::optional<PassivityParams> &passivity,
+            const DriveParams &drive_params, const SensorParams &sensor_params, int delay, double period, bool hold, Arr f_user, Arr f_sensor,
             Arr tau_out, BoolArr saturated, CArr jacobian, CArr q_ind, Arr record) {
   if (tau_model.ndim() != 2 || f_des.ndim() != 2) throw std::invalid_argument("tau_model and f_des must be 2-D");
   const size_t N = tau_model.shape(0), n = tau_model.shape(1), m = f_des.shape(1);
@@ -1155,26 +1174,27 @@ void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, 
   need(f_sensor.size(), N * m, "f_sensor");
   need(tau_out.size(), N * n, "tau");
   need(saturated.size(), N, "saturated");
-  need(flags.size(), 4, "flags");
+  need(drive_params.peak_demand.size(), Eigen::Index(n), "DriveParams.peak_demand");
+  need(drive_params.demand_gain.size(), Eigen::Index(n), "DriveParams.demand_gain");
+  need(sensor_params.bias.size(), Eigen::Index(m), "SensorParams.bias");
+  if (delay < 0) throw std::invalid_argument("delay must be >= 0");
   if (N == 0) return;
   ForceLaw law;
-  law.load(arrays, m, flags[0], flags[1], flags[2]);
+  law.load(law_params, Eigen::Index(m));
   haptic::Passivity layer;
-  layer.load(scalars, arrays, int(m), int(n));
+  layer.load(passivity ? &*passivity : nullptr, int(m), int(n));
   if (layer.on) {
     need(jacobian.size(), N * m * n, "jacobian");
     need(q_ind.size(), N * n, "q_ind");
     need(record.size(), N * size_t(layer.record_width()), "record");
   }
-  const bool hold = flags[3];
-  DriveModel drives{vec(get(arrays, "peak_demand", n)), vec(get(arrays, "demand_gain", n))};
+  DriveModel drives{drive_params.peak_demand, drive_params.demand_gain};
   SensorModel sensor;
-  sensor.bias = vec(get(arrays, "sensor_bias", m));
-  sensor.alpha = get(scalars, "sensor_alpha");
+  sensor.bias = sensor_params.bias;
+  sensor.alpha = sensor_params.alpha;
   DelayLine line;
-  line.delay = int(get(scalars, "delay"));
+  line.delay = delay;
   line.pending = MatrixXd::Zero(line.delay, Eigen::Index(n));
-  const double period = get(scalars, "period");
   using CRow = Eigen::Map<const haptic::RowMatrix>;
   const Eigen::Index ni = Eigen::Index(n), mi = Eigen::Index(m);
   auto row = [](const CArr &x, size_t k, Eigen::Index size) { return CMapVec(x.data() + k * size, size); };
@@ -1229,14 +1249,13 @@ void replay(CArr jac_inv_t, CArr taken, CArr tau_model, CArr jac_t, CArr f_des, 
 
 // JointEstimator.along (not exact): the encoders' estimates along N samples of the true angles
 // (N, n) from a fresh start into q_out, v_out, a_out (N, n).
-void estimate_along(CArr q_true, const Scalars &scalars, const Arrays &arrays, const std::vector<int> &flags, Arr q_out,
-                    Arr v_out, Arr a_out) {
+void estimate_along(CArr q_true, const EncoderParams &params, Arr q_out, Arr v_out, Arr a_out) {
   if (q_true.ndim() != 2) throw std::invalid_argument("q must be (N, n)");
   const size_t N = q_true.shape(0), n = q_true.shape(1);
-  need(flags.size(), 2, "flags");
   for (const Arr *x : {&q_out, &v_out, &a_out}) need(x->size(), N * n, "estimate");
   Encoders enc;
-  enc.load(scalars, arrays, n, false, flags[0], flags[1]);
+  enc.load(params, Eigen::Index(n));
+  enc.exact = false;
   const Eigen::Index ni = Eigen::Index(n);
   for (size_t k = 0; k < N; ++k) {
     enc.update(CMapVec(q_true.data() + k * n, ni));
@@ -1250,13 +1269,163 @@ void estimate_along(CArr q_true, const Scalars &scalars, const Arrays &arrays, c
 
 void bind_rt(nb::module_ &m);  // src/rt.cpp
 
+// The parameter and state structs of src/loop_params.hpp and src/law_elements.hpp, each field by
+// name (units: the headers' comments); built by the Python elements' kernel_params() / kernel_state().
+void bind_params(nb::module_ &m) {
+  using namespace haptic;
+  nb::class_<LoopParams>(m, "LoopParams", "The loop's period, substeps, delay, joint limits and task rows.")
+      .def(nb::init<>())
+      .def_rw("period", &LoopParams::period, "control period T [s]")
+      .def_rw("substeps", &LoopParams::substeps, "RK4 steps per period")
+      .def_rw("delay", &LoopParams::delay, "command delay [periods]")
+      .def_rw("lower", &LoopParams::lower, "joint lower limits [rad] (n_ind,)")
+      .def_rw("upper", &LoopParams::upper, "joint upper limits [rad] (n_ind,)")
+      .def_rw("row_axes", &LoopParams::row_axes, "per task row: -1 translation, else the tool axis 0..2")
+      .def_rw("translation_axes", &LoopParams::translation_axes, "translation rows' world unit vectors (n_lin, 3)");
+  nb::class_<LawParams>(m, "LawParams", "The force law (Eq. 9 / Eq. 12), its bias observer and feed-forward.")
+      .def(nb::init<>())
+      .def_rw("closed", &LawParams::closed, "PI(D) on the reading (else F_in = F_des)")
+      .def_rw("anti_windup", &LawParams::anti_windup, "the integral holds while a drive saturates")
+      .def_rw("derivative", &LawParams::derivative, "the D term on")
+      .def_rw("kp", &LawParams::kp, "proportional gain [1] (n_task,)")
+      .def_rw("ki", &LawParams::ki, "integral gain [1/s] (n_task,)")
+      .def_rw("kd", &LawParams::kd, "derivative gain [s] (n_task,)")
+      .def_rw("integral_limit", &LawParams::integral_limit, "integral clamp [N, N m] (n_task,)")
+      .def_rw("bias_observer", &LawParams::bias_observer, "the sensor-bias observer on")
+      .def_rw("bias_smoothing", &LawParams::bias_smoothing, "its smoothing 1 - exp(-2 pi f_b T)")
+      .def_rw("acceleration_feedforward", &LawParams::acceleration_feedforward,
+              "inertia 'full': the encoders' acceleration feeds the computed torque");
+  nb::class_<DriveParams>(m, "DriveParams", "The drives: current limit, gains, friction.")
+      .def(nb::init<>())
+      .def_rw("peak_demand", &DriveParams::peak_demand, "torque demand at the current limit [N m] (n_ind,)")
+      .def_rw("demand_gain", &DriveParams::demand_gain, "applied per demanded torque [1] (n_ind,)")
+      .def_rw("coulomb", &DriveParams::coulomb, "Coulomb friction [N m] (n_ind,)")
+      .def_rw("viscous", &DriveParams::viscous, "viscous friction [N m s/rad] (n_ind,)")
+      .def_rw("friction_velocity", &DriveParams::friction_velocity, "tanh friction's velocity scale [rad/s]")
+      .def_rw("has_friction", &DriveParams::has_friction, "any friction");
+  nb::class_<EncoderParams>(m, "EncoderParams", "The encoders' quantisation and filters.")
+      .def(nb::init<>())
+      .def_rw("exact", &EncoderParams::exact, "the true state passes through")
+      .def_rw("quantised", &EncoderParams::quantised, "angles on the count grid")
+      .def_rw("partly_exact", &EncoderParams::partly_exact, "some joints without counts")
+      .def_rw("counts_per_rad", &EncoderParams::counts_per_rad, "[count/rad] (n_ind,)")
+      .def_rw("rad_per_count", &EncoderParams::rad_per_count, "[rad/count] (n_ind,)")
+      .def_rw("resolution", &EncoderParams::resolution, "one count [rad] (n_ind,)")
+      .def_rw("alpha_v", &EncoderParams::alpha_v, "velocity filter pole [1]")
+      .def_rw("alpha_a", &EncoderParams::alpha_a, "acceleration filter pole [1]")
+      .def_rw("gain_v", &EncoderParams::gain_v, "velocity filter's weight of the difference [1/s]")
+      .def_rw("gain_a", &EncoderParams::gain_a, "acceleration filter's weight of the difference [1/s]");
+  nb::class_<SensorParams>(m, "SensorParams", "The F/T sensor's bias and low-pass.")
+      .def(nb::init<>())
+      .def_rw("bias", &SensorParams::bias, "constant bias [N, N m] (n_task,)")
+      .def_rw("alpha", &SensorParams::alpha, "low-pass pole exp(-2 pi f_s T) [1]");
+  nb::class_<HandParams>(m, "HandParams", "The hand beyond the sensor, per task row.")
+      .def(nb::init<>())
+      .def_rw("mass", &HandParams::mass, "[kg; kg m^2] (n_task,)")
+      .def_rw("stiffness", &HandParams::stiffness, "[N/m; N m/rad] (n_task,)")
+      .def_rw("damping", &HandParams::damping, "[N s/m; N m s/rad] (n_task,)");
+  nb::class_<PathParams>(m, "PathParams", "The urethra path's closest-point geometry (world x-y plane).")
+      .def(nb::init<>())
+      .def_rw("start_x", &PathParams::start_x, "[m]").def_rw("start_y", &PathParams::start_y, "[m]")
+      .def_rw("first_x", &PathParams::first_x, "[1]").def_rw("first_y", &PathParams::first_y, "[1]")
+      .def_rw("second_x", &PathParams::second_x, "[m]").def_rw("second_y", &PathParams::second_y, "[m]")
+      .def_rw("second_dx", &PathParams::second_dx, "[1]").def_rw("second_dy", &PathParams::second_dy, "[1]")
+      .def_rw("centre_x", &PathParams::centre_x, "[m]").def_rw("centre_y", &PathParams::centre_y, "[m]")
+      .def_rw("radius", &PathParams::radius, "signed arc radius [m]")
+      .def_rw("first_angle", &PathParams::first_angle, "[rad]").def_rw("turn", &PathParams::turn, "[rad]")
+      .def_rw("arc_start", &PathParams::arc_start, "[m]").def_rw("arc_end", &PathParams::arc_end, "[m]")
+      .def_rw("length", &PathParams::length, "[m]").def_rw("second_angle", &PathParams::second_angle, "[rad]");
+  nb::enum_<EnvironmentKind>(m, "EnvironmentKind")
+      .value("urethra", EnvironmentKind::urethra)
+      .value("wall", EnvironmentKind::wall)
+      .value("sphere", EnvironmentKind::sphere);
+  nb::class_<EnvironmentParams>(m, "EnvironmentParams", "The law's virtual environment F_des.")
+      .def(nb::init<>())
+      .def_rw("kind", &EnvironmentParams::kind)
+      .def_rw("stiffness", &EnvironmentParams::stiffness, "urethra K_r [N/m, N m/rad] (n_task,)")
+      .def_rw("damping", &EnvironmentParams::damping, "urethra B_r [N s/m, N m s/rad] (n_task,)")
+      .def_rw("path", &EnvironmentParams::path)
+      .def_rw("contact_stiffness", &EnvironmentParams::contact_stiffness, "wall/sphere k [N/m]")
+      .def_rw("contact_damping", &EnvironmentParams::contact_damping, "wall/sphere b [N s/m]")
+      .def_rw("bilateral", &EnvironmentParams::bilateral)
+      .def_rw("to_world", &EnvironmentParams::to_world, "(3, n_task)")
+      .def_rw("to_task", &EnvironmentParams::to_task, "(n_task, 3)")
+      .def_rw("point", &EnvironmentParams::point, "wall point [m] (3,)")
+      .def_rw("normal", &EnvironmentParams::normal, "wall unit normal (3,)")
+      .def_rw("centre", &EnvironmentParams::centre, "sphere centre [m] (3,)")
+      .def_rw("sphere_radius", &EnvironmentParams::sphere_radius, "[m]");
+  nb::class_<PassivityParams>(m, "PassivityParams", "The passivity layer's constants.")
+      .def(nb::init<>())
+      .def_rw("period", &PassivityParams::period, "[s]")
+      .def_rw("per_axis", &PassivityParams::per_axis)
+      .def_rw("window", &PassivityParams::window, "[samples]")
+      .def_rw("in_flight", &PassivityParams::in_flight, "[samples]")
+      .def_rw("smoothing", &PassivityParams::smoothing, "[1]")
+      .def_rw("observer_gain", &PassivityParams::observer_gain, "[1]")
+      .def_rw("sensor_pole", &PassivityParams::sensor_pole, "[1]")
+      .def_rw("energy_margin", &PassivityParams::energy_margin, "[J]")
+      .def_rw("bias_margin", &PassivityParams::bias_margin)
+      .def_rw("has_resolution", &PassivityParams::has_resolution)
+      .def_rw("mask", &PassivityParams::mask, "port rows (n_task,)")
+      .def_rw("limit", &PassivityParams::limit, "damping limit [N s/m, N m s/rad] (n_task,)")
+      .def_rw("bias_bound", &PassivityParams::bias_bound, "[N, N m] (n_task,)")
+      .def_rw("resolution", &PassivityParams::resolution, "[rad] (n_ind,)");
+  nb::class_<ObserverParams>(m, "ObserverParams", "The acceleration observer's steady-state Kalman filter.")
+      .def(nb::init<>())
+      .def_rw("F", &ObserverParams::F, "transition over a period (3, 3)")
+      .def_rw("gain", &ObserverParams::gain, "Kalman gain (n_ind, 3)");
+  nb::class_<ObserverState>(m, "ObserverState", "The acceleration observer's state.")
+      .def(nb::init<>())
+      .def_rw("started", &ObserverState::started)
+      .def_rw("x", &ObserverState::x, "[rad, rad/s, rad/s^2] (n_ind, 3)");
+  nb::class_<CompensationParams>(m, "CompensationParams", "An identified model's torque compensation.")
+      .def(nb::init<>())
+      .def_rw("gain", &CompensationParams::gain, "G [1] (n_ind,)")
+      .def_rw("coulomb", &CompensationParams::coulomb, "[N m] (n_ind,)")
+      .def_rw("viscous", &CompensationParams::viscous, "[N m s/rad] (n_ind,)")
+      .def_rw("velocity", &CompensationParams::velocity, "v_c [rad/s]");
+  nb::class_<LoopState>(m, "LoopState", "The loop's state (the flags: what is None in Python).")
+      .def(nb::init<>())
+      .def_rw("q", &LoopState::q, "[rad] (n_ind,)")
+      .def_rw("v", &LoopState::v, "[rad/s] (n_ind,)")
+      .def_rw("a", &LoopState::a, "[rad/s^2] (n_ind,)")
+      .def_rw("estimator_started", &LoopState::estimator_started)
+      .def_rw("estimator_q", &LoopState::estimator_q, "[rad] (n_ind,)")
+      .def_rw("estimator_v", &LoopState::estimator_v, "[rad/s] (n_ind,)")
+      .def_rw("estimator_a", &LoopState::estimator_a, "[rad/s^2] (n_ind,)")
+      .def_rw("has_reading", &LoopState::has_reading)
+      .def_rw("reading", &LoopState::reading, "[N, N m] (n_task,)")
+      .def_rw("sensor_started", &LoopState::sensor_started)
+      .def_rw("sensor_state", &LoopState::sensor_state, "[N, N m] (n_task,)")
+      .def_rw("saturated", &LoopState::saturated)
+      .def_rw("pending_primed", &LoopState::pending_primed)
+      .def_rw("pending", &LoopState::pending, "[N m] (delay, n_ind)");
+  nb::class_<LawState>(m, "LawState", "The force law's memory.")
+      .def(nb::init<>())
+      .def_rw("integral", &LawState::integral, "[N, N m] (n_task,)")
+      .def_rw("has_previous_error", &LawState::has_previous_error)
+      .def_rw("previous_error", &LawState::previous_error, "[N, N m] (n_task,)")
+      .def_rw("bias", &LawState::bias, "[N, N m] (n_task,)")
+      .def_rw("has_last_f_in", &LawState::has_last_f_in)
+      .def_rw("last_f_in", &LawState::last_f_in, "[N, N m] (n_task,)");
+}
+
 void bind_loop(nb::module_ &m) {
+  bind_params(m);
   m.def("estimate_along", &estimate_along);
-  m.def("replay", &replay);
+  m.def("replay", &replay, nb::arg("jac_inv_t"), nb::arg("taken"), nb::arg("tau_model"), nb::arg("jac_t"),
+        nb::arg("f_des"), nb::arg("noise"), nb::arg("noisy"), nb::arg("law"), nb::arg("passivity").none(),
+        nb::arg("drives"), nb::arg("sensor"), nb::arg("delay"), nb::arg("period"), nb::arg("hold"), nb::arg("f_user"),
+        nb::arg("f_sensor"), nb::arg("tau"), nb::arg("saturated"), nb::arg("jacobian"), nb::arg("q_ind"),
+        nb::arg("record"));
   nb::class_<CoupledLoop>(m, "CoupledLoop")
-      .def(nb::init<ChainApi &, ChainApi &, const Scalars &, const Arrays &, const std::vector<int> &,
-                    const std::vector<int> &>(),
-           nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>())
+      .def(nb::init<ChainApi &, ChainApi &, const LoopParams &, const LawParams &, const EnvironmentParams &,
+                    const DriveParams &, const EncoderParams &, const SensorParams &, const HandParams &,
+                    const std::optional<PassivityParams> &, const std::optional<ObserverParams> &,
+                    const std::optional<CompensationParams> &>(),
+           nb::arg("controller"), nb::arg("plant"), nb::arg("loop"), nb::arg("law"), nb::arg("environment"),
+           nb::arg("drives"), nb::arg("encoders"), nb::arg("sensor"), nb::arg("hand"), nb::arg("passivity").none(),
+           nb::arg("observer").none(), nb::arg("compensation").none(), nb::keep_alive<1, 2>(), nb::keep_alive<1, 3>())
       .def_prop_ro("n_ind", &CoupledLoop::n_ind)
       .def_prop_ro("n_task", &CoupledLoop::n_task)
       .def_prop_ro("delay", &CoupledLoop::delay)
@@ -1265,8 +1434,12 @@ void bind_loop(nb::module_ &m) {
       .def("start", &CoupledLoop::start)
       .def("get_state", &CoupledLoop::get_state)
       .def("set_state", &CoupledLoop::set_state)
-      .def("get_elements", &CoupledLoop::get_elements)
-      .def("set_elements", &CoupledLoop::set_elements)
+      .def("get_law_state", &CoupledLoop::get_law_state)
+      .def("set_law_state", &CoupledLoop::set_law_state)
+      .def("get_observer_state", &CoupledLoop::get_observer_state)
+      .def("set_observer_state", &CoupledLoop::set_observer_state)
+      .def("get_passivity_state", &CoupledLoop::get_passivity_state)
+      .def("set_passivity_state", &CoupledLoop::set_passivity_state)
       .def("begin_record", &CoupledLoop::begin_record)
       .def("end_record", &CoupledLoop::end_record)
       .def_prop_ro("record_width", &CoupledLoop::record_width)

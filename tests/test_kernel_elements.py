@@ -293,13 +293,14 @@ def test_the_default_config_still_runs_without_elements():
     """No element configured: the kernel holds none (no state to carry)."""
     setup = runner.coupled_setup(SimulationConfig().replace({"session": {"duration": 0.1}}), Mechanism.default(),
                                  "closed")
-    assert CompiledLoop(setup.loop, setup.environment)._kernel.get_elements() == {}
+    kernel = CompiledLoop(setup.loop, setup.environment)._kernel
+    assert kernel.get_passivity_state() is None and kernel.get_observer_state() is None
 
 
 def test_the_loop_protocols_state_vector_carries_the_elements_memory():
     """CompiledLoop.state_vector / set_state_vector (the Loop protocol, laid out as the Python
     loop's state_layout) with every element on: the observer's [q, v, a], the bias estimate and
-    the last F_in in the law's memory; set from a vector (the layer's own state kept), the next
+    the last F_in in the law's memory, the passivity layer's state; set from a vector, the next
     periods are the Python loop's set from the same vector."""
     overrides, compensation = ELEMENTS["all together"]
     python, twin = (_setup(_config(overrides, 0.2), compensation) for _ in range(2))
@@ -310,7 +311,10 @@ def test_the_loop_protocols_state_vector_carries_the_elements_memory():
     layout = python.loop.state_layout()
     assert compiled.state_layout() == layout and {"law_observer", "law_sensor_bias", "law_last_f_in"} <= set(layout)
     np.testing.assert_array_equal(compiled.state_vector(), python.loop.state_vector())
-    x = python.loop.state_vector() * (1.0 + 1e-6)  # (a state neither loop was in)
+    # a state neither loop was in (the layer's entries as they are: its flags and counters are integers)
+    scale = np.concatenate([np.full(size, 1.0 if name.startswith("passivity_") else 1.0 + 1e-6)
+                            for name, size in layout.items()])
+    x = python.loop.state_vector() * scale
     python.loop.set_state_vector(x)
     compiled.set_state_vector(x)
     np.testing.assert_array_equal(compiled.state_vector(), x)

@@ -22,6 +22,7 @@ import pinocchio as pin
 from pydantic import Field, Strict
 
 from ..exceptions import ConfigError, ModelError
+from ..kernel_types import kernel_struct
 from ..reader import load_tree
 from ..schema import Name, NonNegative, Positive, Real, record, validate
 
@@ -59,6 +60,13 @@ class DriveCompensation:
     def __call__(self, tau_ind: np.ndarray, v_ind: np.ndarray) -> np.ndarray:
         """The demand for joint torques tau_ind at velocities v_ind (shapes (n_ind,) or (N, n_ind))."""
         return (tau_ind + self.friction(v_ind)) / self.gain
+
+    def kernel_params(self, n_ind: int):
+        """The compensation for the compiled loop (``haptic_pin._kernel.CompensationParams``,
+        src/law_elements.hpp), each array on the ``n_ind`` joints."""
+        return kernel_struct("CompensationParams", velocity=float(self.velocity),
+                             **{k: np.broadcast_to(np.asarray(getattr(self, k), dtype=float), (n_ind,))
+                                for k in ("gain", "coulomb", "viscous")})
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from ..config import HandConfig
 from ..exceptions import ConfigError, LoopClosureError
 from ..hands import handle_mass, resolved_hand
 from ..integrators import rk4_step
+from ..kernel_types import kernel_struct
 from ..taskspace import PAPER_TASK
 from .device import Drives, ForceSensor, JointEstimator
 
@@ -68,6 +69,10 @@ class Hand:
     def from_config(cls, config: HandConfig, task=None) -> Hand:
         return cls(*(np.array(getattr(config, name), dtype=float) for name in ("mass", "stiffness", "damping")),
                    task or PAPER_TASK)
+
+    def kernel_params(self):
+        """The hand for the compiled loop (``haptic_pin._kernel.HandParams``, src/loop_params.hpp)."""
+        return kernel_struct("HandParams", mass=self.mass, stiffness=self.stiffness, damping=self.damping)
 
     def spring(self, x_error: np.ndarray, velocity_error: np.ndarray) -> np.ndarray:
         """F_s = K_h x_err + B_h v_err: the arm's pull on the hand [N, N m], shape (5,)."""
@@ -218,8 +223,10 @@ class CoupledLoop:
     def state_layout(self) -> dict:
         """{name: size} of :meth:`state_vector`, in order: the device (q, v and the last physics
         step's a, which exact encoders pass on), the estimator's memory (when it filters), the
-        sensor's last reading, the commands still in the delay line, and the law's memory
-        (``controller.memory``)."""
+        sensor's last reading, the commands still in the delay line, the law's memory
+        (``controller.memory``) and with a passivity layer its state (``passivity_<name>``, the
+        names of :meth:`PassivityLayer.kernel_state <haptic_pin.passivity.PassivityLayer.kernel_state>`,
+        flags and counters as 0/1 and floats)."""
         layout = {"q": self.n, "v": self.n, "a": self.n}
         if len(self.compliant):
             layout.update(motor_q=len(self.compliant), motor_v=len(self.compliant), motor_a=len(self.compliant))
@@ -230,7 +237,13 @@ class CoupledLoop:
             layout["sensor_filter"] = self.true_mech.task.n
             for i in range(self.sensor.delay):
                 layout[f"sensor_pending_{i}"] = self.true_mech.task.n
-        return {**layout, **line_and_law_layout(self.delay, self.n, self.controller)}
+        layout.update(line_and_law_layout(self.delay, self.n, self.controller))
+        return {**layout, **{"passivity_" + k: np.size(v) for k, v in self._passivity_state().items()}}
+
+    def _passivity_state(self) -> dict:
+        """The law's passivity layer's state by name ({} without one)."""
+        layer = getattr(self.controller, "passivity", None)
+        return {} if layer is None else layer.kernel_state(self.n)
 
     def state_vector(self) -> np.ndarray:
         """Every state of the loop at a tick boundary (before the tick), shape (n_state,)."""
@@ -247,6 +260,7 @@ class CoupledLoop:
             parts += self.sensor.pending or [held] * self.sensor.delay
         parts += self._pending or [np.zeros(self.n)] * self.delay  # (none yet before the first tick)
         parts += list(self.controller.memory().values())
+        parts += [np.ravel(v) for v in self._passivity_state().values()]
         return np.concatenate(parts)
 
     def set_state_vector(self, x: np.ndarray) -> None:
@@ -268,12 +282,70 @@ class CoupledLoop:
             self.sensor.pending = [values[f"sensor_pending_{i}"] for i in range(self.sensor.delay)]
         self._pending = [values[f"pending_{i}"] for i in range(self.delay)]
         self.controller.set_memory({k[4:]: v for k, v in values.items() if k.startswith("law_")})
+        layer = {k[len("passivity_"):]: v for k, v in values.items() if k.startswith("passivity_")}
+        if layer:
+            self.controller.passivity.set_kernel_state(layer)
         self.saturated = False
 
     def set_environment(self, environment) -> None:
         """The law's virtual environment (F_des) replaced by ``environment`` (same class and task
         rows; e.g. ``environment.with_gains(k, b)``), the state kept."""
         self.controller.environment = environment
+
+    # ------------------------------------------------------------------ the compiled twin's view
+    def kernel_params(self):
+        """The loop's own constants for the compiled loop (``haptic_pin._kernel.LoopParams``,
+        src/loop_params.hpp): period, substeps, delay, the device's joint limits, the task rows
+        (per row -1 for a translation, else the tool axis it rotates about; the translations'
+        world axes)."""
+        task = self.controller.mech.task
+        row_axes = [-1] * task.n
+        for row, axis in zip(task.rotation, task.rotation_axes):
+            row_axes[int(row)] = int(axis)
+        return kernel_struct(
+            "LoopParams", period=float(self.period), substeps=self.substeps, delay=self.delay,
+            lower=np.asarray(self.true_mech.lower_limits), upper=np.asarray(self.true_mech.upper_limits),
+            row_axes=row_axes, translation_axes=np.asarray(task.translation_axes).reshape(len(task.translation), 3),
+        )
+
+    def kernel_state(self):
+        """The state of device, encoders, sensor and delay line as the compiled loop keeps it
+        (``haptic_pin._kernel.LoopState``: zeros and a false flag for what is None here)."""
+        n, m, est, sensor = self.n, self.controller.mech.task.n, self.estimator, self.sensor
+        zeros_n, zeros_m = np.zeros(n), np.zeros(m)
+        started = not est.exact and est.q is not None
+
+        def vec(x, size):
+            return np.broadcast_to(np.asarray(x, dtype=np.float64), (size,))
+
+        return kernel_struct(
+            "LoopState", q=vec(zeros_n if self.q is None else self.q, n),
+            v=vec(zeros_n if self.v is None else self.v, n), a=vec(zeros_n if self.a is None else self.a, n),
+            estimator_started=started,
+            estimator_q=vec(est.q if started else zeros_n, n), estimator_v=vec(est.v if started else zeros_n, n),
+            estimator_a=vec(est.a if started else zeros_n, n), has_reading=self.reading is not None,
+            reading=vec(zeros_m if self.reading is None else self.reading, m),
+            sensor_started=sensor.state is not None,
+            sensor_state=vec(zeros_m if sensor.state is None else sensor.state, m), saturated=bool(self.saturated),
+            pending_primed=bool(self._pending),
+            pending=np.array(self._pending).reshape(self.delay, n) if self._pending else np.zeros((self.delay, n)),
+        )
+
+    def set_kernel_state(self, state, plant_only: bool = False) -> None:
+        """Take the compiled loop's :meth:`kernel_state`; ``plant_only``: the device and the
+        sensor only (what the compiled physics moves on; the encoders and the delay line stay)."""
+        self.q, self.v, self.a = np.array(state.q), np.array(state.v), np.array(state.a)
+        self._cached = None
+        self.reading = np.array(state.reading) if state.has_reading else None
+        self.sensor.state = np.array(state.sensor_state) if state.sensor_started else None
+        if plant_only:
+            return
+        est = self.estimator
+        if not est.exact:
+            est.q, est.v, est.a = (np.array(x) if state.estimator_started else None
+                                   for x in (state.estimator_q, state.estimator_v, state.estimator_a))
+        self.saturated = bool(state.saturated)
+        self._pending = [row.copy() for row in np.array(state.pending)] if state.pending_primed else []
 
     # ------------------------------------------------------------------ the loop
     def tick(self) -> np.ndarray:

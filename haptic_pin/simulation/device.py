@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import DeviceConfig, EncoderConfig, SensorConfig
+from ..kernel_types import kernel_struct
 
 __all__ = ["Drives", "ForceSensor", "JointEstimator", "instruments"]
 
@@ -93,6 +94,14 @@ class Drives:
         self.has_compliance = bool(np.any(self.stiffness > 0))
         self._has_friction = bool(np.any(self.coulomb) or np.any(self.viscous) or self.has_stribeck)
         self.has_friction = self._has_friction
+
+    def kernel_params(self):
+        """The drives for the compiled loop (``haptic_pin._kernel.DriveParams``, src/loop_params.hpp):
+        the demand at the current limit and the true gain per joint, the friction (the Stribeck,
+        cogging and compliance effects are not in it: ``kernel_loop.unsupported_plant`` refuses them)."""
+        return kernel_struct("DriveParams", peak_demand=self._peak_demand, demand_gain=self._demand_gain,
+                             coulomb=self.coulomb, viscous=self.viscous,
+                             friction_velocity=float(self.friction_velocity), has_friction=self._has_friction)
 
     @property
     def peak_demand(self) -> np.ndarray:
@@ -208,6 +217,16 @@ class JointEstimator:
         self._gain_a = (1.0 - self.alpha_a) / period
         self.q = self.v = self.a = None
 
+    def kernel_params(self):
+        """The encoders for the compiled loop (``haptic_pin._kernel.EncoderParams``): the count
+        grid, the filters' poles and weights (the grid's phase is not in it: ``kernel_loop``
+        refuses a loop with one)."""
+        return kernel_struct(
+            "EncoderParams", exact=self.exact, quantised=bool(self.quantised), partly_exact=self._partly_exact,
+            counts_per_rad=self._counts_per_rad, rad_per_count=self._rad_per_count, resolution=self.resolution,
+            alpha_v=self.alpha_v, alpha_a=self.alpha_a, gain_v=self._gain_v, gain_a=self._gain_a,
+        )
+
     def quantise(self, q: np.ndarray) -> np.ndarray:
         """Encoder reading of joint angles q [rad] (exact where the resolution is 0)."""
         if not self.quantised:
@@ -277,6 +296,17 @@ class ForceSensor:
         self._block = block
         self._draws = np.empty((0, len(self.noise)))
         self._next = 0
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the readings carry white noise (any noise std > 0)."""
+        return self._noisy
+
+    def kernel_params(self, n_task: int):
+        """The sensor for the compiled loop (``haptic_pin._kernel.SensorParams``): the bias on
+        the ``n_task`` rows and the low-pass pole (the noise is drawn here, :meth:`white`; the
+        reading delay is not in it: ``kernel_loop`` refuses it)."""
+        return kernel_struct("SensorParams", bias=np.broadcast_to(self.bias, (n_task,)), alpha=float(self.alpha))
 
     def _white(self) -> np.ndarray:
         """Next white-noise sample (drawn in blocks: the same stream, fewer calls)."""

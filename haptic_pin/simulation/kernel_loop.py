@@ -9,8 +9,16 @@ sensor's white noise beforehand (the same stream the Python sensor reads, so bot
 same numbers); :meth:`CompiledLoop.run` then runs a whole session in one call, and
 :meth:`CompiledLoop.tick_at` is the per-tick entry of a real-time loop.
 
-Covered (:func:`unsupported` returns None): both models on the compiled backend; the laws
-:class:`~haptic_pin.control.OpenLoopController` (Eq. 9) and
+Parameters cross to C++ as typed structs (src/loop_params.hpp, :mod:`haptic_pin.kernel_types`),
+each built by its element's own ``kernel_params()``: the loop's (``CoupledLoop.kernel_params``),
+the law's, its environment's, the drives', the encoders', the sensor's, the hand's, and the
+passivity layer's, the acceleration observer's and the torque compensation's when the law has
+them; the state as named structs (``LoopState``, ``LawState``, ``ObserverState``, the layer's
+named arrays), laid out in :meth:`CompiledLoop.state_vector` by the Python loop's
+``state_layout()`` names.
+
+Covered (:func:`~.kernel_coverage.unsupported` returns None): both models on the compiled backend;
+the laws :class:`~haptic_pin.control.OpenLoopController` (Eq. 9) and
 :class:`~haptic_pin.control.ClosedLoopController` (PI(D), Eq. 12, anti-windup and the integral
 clamp, ``rotation_scale``, the sensor-bias observer of ``bias_cutoff``), inertia "full", "none" or
 "observer" (:class:`~haptic_pin.observer.KalmanAcceleration`), the passivity layer
@@ -18,45 +26,30 @@ clamp, ``rotation_scale``, the sensor-bias observer of ``bias_cutoff``), inertia
 the torque compensation of an identified model
 (:class:`~haptic_pin.identification.model.DriveCompensation`); the drives, the encoders (quantised or
 exact, filtered), the sensor (bias, white noise, low-pass) and the command delay of
-:mod:`.device`; the :class:`~haptic_pin.simulation.coupled.Hand`; any task space
-(:class:`~haptic_pin.taskspace.TaskSpace`: the paper's five rows, the delta's x, y, z, ...) with
-the law's environment one of :class:`~haptic_pin.environment.VirtualEnvironment` (the paper's
-task), :class:`~haptic_pin.environment.VirtualWall`, :class:`~haptic_pin.environment.VirtualSphere`.
+:mod:`.device`; the :class:`~haptic_pin.simulation.coupled.Hand`; any task space with the law's
+environment one of :class:`~haptic_pin.environment.VirtualEnvironment` (the paper's task),
+:class:`~haptic_pin.environment.VirtualWall`, :class:`~haptic_pin.environment.VirtualSphere`.
 The law's elements are src/law_elements.cpp, step for step their Python reference's, to rounding
-(the matrix-vector products are Eigen's, not NumPy's BLAS).
-Anything else runs the Python loop (:func:`unsupported` says why): the Python backend, a law,
-environment, observer, passivity layer, torque compensation or instrument of another class,
-models or a hand on different task rows.
-
-Replay: :func:`replay_force_loop` runs :class:`~.replay.ReplayLoop`'s force loop (the sensor, F_in,
-the drives, the delay line, with or without the hold, the passivity layer and its record) on the
-terms precomputed along the motion, for the same laws (any inertia option and torque
-compensation: those are in the precomputed terms); :func:`estimates_along` is the encoders'
-filters along a motion (``JointEstimator.along`` without importing scipy.signal).
+(the matrix-vector products are Eigen's, not NumPy's BLAS). Anything else runs the Python loop
+(:func:`~.kernel_coverage.unsupported` says why). The replay's compiled force loop is
+:mod:`.kernel_replay`.
 
 Threads: a CompiledLoop holds the two chains' compiled objects (their warm starts move with
-every tick); do not share one between threads. It copies the instruments', hand's, law's and
-environment's constants and holds the chains' compiled objects of the moment it is built: build
-it after the models are final (``Mechanism.sync_backend`` makes new compiled objects).
+every tick); do not share one between threads. It copies the elements' constants and holds the
+chains' compiled objects of the moment it is built: build it after the models are final
+(``Mechanism.sync_backend`` makes new compiled objects).
 """
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
-from .._kernel_chain import KernelChain
-from .._kernel_chain import _kernel as _compiled
 from .._validation import as_vector
-from ..control import ClosedLoopController, OpenLoopController
-from ..environment import VirtualEnvironment, VirtualSphere, VirtualWall
 from ..exceptions import InputError, LoopClosureError
-from ..filters import low_pass_pole
-from ..observer import KalmanAcceleration
-from ..passivity import PassivityLayer
-from .coupled import CoupledLoop, Hand
-from .device import Drives, ForceSensor, JointEstimator
+from ..kernel_types import compiled, kernel_struct
+from .coupled import CoupledLoop
+from .kernel_coverage import unsupported, unsupported_plant
+from .kernel_replay import estimates_along, passivity_record, replay_force_loop
 
 __all__ = [
     "CompiledLoop",
@@ -70,259 +63,15 @@ __all__ = [
 
 # the kernel's statuses (src/loop.cpp)
 _CONTROLLER_CLOSURE, _PLANT_CLOSURE, _LIMITS, _SINGULAR, _BAD_INPUT = 1, 2, 3, 4, 5
-_ENVIRONMENTS = {VirtualEnvironment: 0, VirtualWall: 1, VirtualSphere: 2}  # the kernel's kinds
-
-
-def unsupported(loop: CoupledLoop, environment) -> str | None:
-    """Why ``loop`` (with this virtual environment) cannot run compiled, or None when it can."""
-    controller = loop.controller
-    reason = _unsupported_law(controller)
-    if reason is not None:
-        return reason
-    if not isinstance(loop.true_mech.chain, KernelChain):
-        return "the Python backend"
-    if controller.gains.inertia not in ("full", "none", "observer"):
-        return f'inertia "{controller.gains.inertia}"'
-    observer = controller.observer
-    if observer is not None and (type(observer) is not KalmanAcceleration or observer.gain.shape != (loop.n, 3)):
-        return f"the observer {type(observer).__name__}"
-    compensation = controller.torque_compensation
-    if compensation is not None and not _drive_compensation(compensation):
-        return f"a torque compensation of another kind than DriveCompensation ({type(compensation).__name__})"
-    if type(environment) not in _ENVIRONMENTS or not _same_environment(environment, controller.environment):
-        return "an environment other than the law's VirtualEnvironment, VirtualWall or VirtualSphere"
-    reason = unsupported_plant(loop)
-    if reason is not None:
-        return reason
-    if loop.estimator.phase.any():  # (the plant alone runs compiled with it: its encoders tick in Python)
-        return "an encoder phase"
-    if type(environment) is VirtualEnvironment and not controller.mech.task.is_paper:
-        return "the urethra environment on task rows other than the paper's"
-    return None
-
-
-def unsupported_plant(loop: CoupledLoop) -> str | None:
-    """Why the physics of ``loop`` (device, drives, encoders, sensor, hand: all but the law)
-    cannot run compiled, or None when it can."""
-    if _compiled is None:
-        return "the compiled kernel is not available"
-    if not isinstance(loop.true_mech.chain, KernelChain) or not isinstance(loop.controller.mech.chain, KernelChain):
-        return "the Python backend"
-    for obj, cls in ((loop.drives, Drives), (loop.estimator, JointEstimator), (loop.sensor, ForceSensor),
-                     (loop.hand, Hand)):
-        if type(obj) is not cls:
-            return f"the instrument {type(obj).__name__}"
-    task = loop.controller.mech.task
-    for other in (loop.true_mech.task, loop.hand.task):
-        if other.axes != task.axes or not np.array_equal(other.selection, task.selection):
-            return "the law's model, the device and the hand on different task rows"
-    if loop.friction_position_share != 0.5:  # (src/loop.cpp: q += dt / 2 dv)
-        return "a friction position share other than 1/2"
-    return _python_only_effect(loop.drives, loop.sensor)
-
-
-def _python_only_effect(drives, sensor) -> str | None:
-    """The device effect the kernel does not model (run by the Python loop), named by its
-    config field, or None."""
-    if getattr(drives, "has_stribeck", False):
-        return "device.stribeck_friction (Stribeck friction)"
-    if getattr(drives, "has_cogging", False):
-        return "device.cogging_torque (cogging)"
-    if getattr(drives, "has_compliance", False):
-        return "device.joint_stiffness (a compliant drive)"
-    if getattr(sensor, "delay", 0):
-        return "sensor.delay (a delayed F/T reading)"
-    return None
-
-
-def _same_environment(environment, law_environment) -> bool:
-    """Whether ``environment`` is the law's (the same object, or a contact environment with the
-    same parameters: the law's is bound to its task by ``for_task``, a copy)."""
-    if environment is law_environment:
-        return True
-    if type(environment) is VirtualEnvironment or type(environment) is not type(law_environment):
-        return False
-    return environment == law_environment
-
-
-def _environment_constants(environment, m: int) -> tuple[dict, dict]:
-    """The environment's constants for the kernel: ({name: value}, {name: array})."""
-    kind = _ENVIRONMENTS[type(environment)]
-    if kind == 0:  # VirtualEnvironment: the urethra path and the tissue gains per row
-        path = environment.path
-        return {"environment": 0}, {"env_stiffness": environment._gains[0], "env_damping": environment._gains[1],
-                                    "path": list(path._geometry) + [float(path.angles[1])]}
-    to_world, to_task = environment._maps
-    scalars = {"environment": kind, "env_k": float(environment.stiffness), "env_b": float(environment.damping),
-               "env_bilateral": float(bool(environment.bilateral))}
-    arrays = {"env_to_world": to_world, "env_to_task": to_task}
-    if kind == 1:  # VirtualWall._depth_normal: the unit normal as it computes it
-        normal = np.asarray(environment.normal, dtype=float)
-        arrays.update(env_point=np.asarray(environment.point, dtype=float), env_normal=normal / np.linalg.norm(normal))
-    else:
-        arrays["env_centre"] = np.asarray(environment.centre, dtype=float)
-        scalars["env_radius"] = float(environment.radius)
-    return scalars, arrays
-
-
-def _unsupported_law(controller) -> str | None:
-    """Why the law's force loop cannot run compiled (None: it can)."""
-    if _compiled is None:
-        return "the compiled kernel is not available"
-    if not isinstance(controller.mech.chain, KernelChain):
-        return "the Python backend"
-    if type(controller) not in (OpenLoopController, ClosedLoopController):
-        return f"the law {type(controller).__name__}"
-    layer = controller.passivity
-    if layer is not None and type(layer) is not PassivityLayer:
-        return f"the passivity layer {type(layer).__name__}"
-    if layer is not None and layer.task.n != controller.mech.task.n:
-        return "a passivity layer on other task rows than the law's"
-    return None
-
-
-_ELEMENT_MEMORY = {"observer": ("observer_x", "observer_started"), "sensor_bias": ("bias_estimate", None),
-                   "last_f_in": ("bias_last_f_in", "bias_has_last")}
-"""The law's memory (``controller.memory()``) the kernel's elements keep: its name there ->
-(the kernel's name, the kernel's flag of whether it started; None: always)."""
-
-
-def _drive_compensation(compensation) -> bool:
-    """Whether ``compensation`` is an identified model's DriveCompensation (its module is loaded
-    when it is one: no import of the identification from here)."""
-    module = sys.modules.get("haptic_pin.identification.model")
-    return module is not None and type(compensation) is module.DriveCompensation
-
-
-def _element_constants(controller, n: int) -> tuple[dict, dict]:
-    """The law elements' constants for the kernel (src/law_elements.hpp: each is on when its
-    keys are given): the passivity layer's, the acceleration observer's, the torque compensation's."""
-    scalars, arrays = {}, {}
-    if controller.passivity is not None:
-        scalars, arrays = controller.passivity.kernel_parameters(n)
-    if controller.observer is not None:
-        arrays.update(observer_F=controller.observer.F, observer_gain=controller.observer.gain)
-    compensation = controller.torque_compensation
-    if compensation is not None:
-        scalars["compensation_velocity"] = float(compensation.velocity)
-        arrays.update({f"compensation_{k}": np.broadcast_to(np.asarray(getattr(compensation, k), dtype=float), (n,))
-                       for k in ("gain", "coulomb", "viscous")})
-    return scalars, arrays
-
-
-def _passivity_record(rows, layer, n: int, truth: bool) -> dict:
-    """The layer's record as ``runner._PassivityRecord.arrays`` gives it, from the kernel's rows
-    (src/law_elements.hpp ``Passivity::record``, then the true port energy with ``truth``), N = n
-    periods, NaN on the rows not done."""
-    m, n_task = len(layer.energy), len(layer.added)
-    sizes = [m, m, 1, 1, 1, n_task] + ([m] if truth else [])
-    full = np.full((n, sum(sizes)), np.nan)
-    rows = np.asarray(rows, dtype=float).reshape(-1, sum(sizes))
-    full[: len(rows)] = rows
-    parts = [np.ascontiguousarray(x) for x in np.split(full, np.cumsum(sizes)[:-1], axis=1)]
-    out = dict(zip(("energy", "expected", "bound", "shortfall", "margin", "added", "true_energy"), parts))
-    for key in ("bound", "shortfall", "margin"):
-        out[key] = out[key][:, 0].copy()
-    return {**out, "axes": tuple(layer.task.wrench_axes)}
-
-
-def _law_arrays(controller, m: int, period: float) -> tuple[dict, list]:
-    """The law's gains for the kernel ({name: list}) and its flags [closed, anti-windup, derivative];
-    with the sensor-bias observer its smoothing 1 - exp(-2 pi f_b T) at the period T [s]
-    (``ClosedLoopController.force_command``'s)."""
-    closed = isinstance(controller, ClosedLoopController)
-    if closed:
-        kp, ki, kd, limit = controller._kp, controller._ki, controller._kd, controller.limit
-    else:
-        kp = ki = kd = limit = np.zeros(m)
-    arrays = {"kp": kp, "ki": ki, "kd": kd, "integral_limit": np.broadcast_to(limit, (m,))}
-    if closed and controller.gains.bias_cutoff:
-        arrays["bias_smoothing"] = [1.0 - low_pass_pole(controller.gains.bias_cutoff, period)]
-    flags = [closed, closed and controller.gains.anti_windup, closed and bool(controller.gains.kd)]
-    return arrays, flags
-
-
-def _lists(arrays: dict) -> dict:
-    return {k: [float(x) for x in np.ravel(v)] for k, v in arrays.items()}
-
-
-def replay_force_loop(controller, drives: Drives, sensor: ForceSensor, period: float, hold: bool, plant, estimates,
-                      out: dict | None = None):
-    """:class:`~.replay.ReplayLoop` along a whole motion in one compiled call, on the terms precomputed along
-    the motion (``plant``: J^-T, the torque the device takes, F_des; ``estimates``: the law's
-    model torque, J^T, F_des, and for a passivity layer its Jacobian and angles): (F_T (N, n_task),
-    the readings (N, n_task), the applied torque (N, n_ind), saturated (N,)), or None when the law
-    is not covered (a law of another class, the Python backend: the Python loop runs). With a
-    passivity layer, ``out`` (a dict) receives its record as :attr:`LoopResult.passivity
-    <haptic_pin.simulation.runner.LoopResult.passivity>`. The sensor's noise is drawn from
-    ``sensor`` beforehand (the stream the Python loop reads)."""
-    if _unsupported_law(controller) is not None or type(drives) is not Drives or type(sensor) is not ForceSensor:
-        return None
-    if getattr(sensor, "delay", 0):  # (friction and cogging are in the precomputed terms; the delay is not)
-        return None
-    c = np.ascontiguousarray
-    tau_model, f_des = c(estimates.tau_model, dtype=np.float64), c(estimates.f_des, dtype=np.float64)
-    n, m = tau_model.shape[0], f_des.shape[1]
-    draws = n + (not hold)
-    noise = np.zeros((n + 1, m))
-    if sensor._noisy:
-        noise[:draws] = sensor.white(draws)
-    law, flags = _law_arrays(controller, m, period)
-    layer = controller.passivity
-    layer_scalars, layer_arrays = ({}, {}) if layer is None else layer.kernel_parameters(tau_model.shape[1])
-    arrays = _lists({"peak_demand": drives._peak_demand, "demand_gain": drives._demand_gain,
-                     "sensor_bias": np.broadcast_to(sensor.bias, (m,)), **law, **layer_arrays})
-    scalars = {"period": period, "delay": drives.delay, "sensor_alpha": sensor.alpha, **layer_scalars}
-    f_user, f_sensor = np.empty((n, m)), np.empty((n, m))
-    tau, saturated = np.empty_like(tau_model), np.zeros(n, dtype=bool)
-    empty = np.zeros(0)
-    if layer is None:
-        jacobian = angles = rows = empty
-    else:
-        jacobian, angles = c(estimates.jacobian, dtype=np.float64), c(estimates.q_ind, dtype=np.float64)
-        rows = np.empty((n, 2 * len(layer.energy) + 3 + m))
-    controller.reset()
-    _compiled.replay(
-        c(plant.jac_inv_t, dtype=np.float64), c(plant.tau_taken, dtype=np.float64), tau_model,
-        c(estimates.jac_t, dtype=np.float64), f_des, noise, sensor._noisy, scalars, arrays,
-        [int(bool(x)) for x in (*flags, hold)], f_user, f_sensor, tau, saturated, jacobian, angles, rows,
-    )
-    if layer is not None and out is not None:
-        out.update(_passivity_record(rows, layer, n, False))
-    return f_user, f_sensor, tau, saturated
-
-
-def _encoder_arrays(est: JointEstimator) -> tuple[dict, dict]:
-    """The encoders' constants for the kernel: ({name: value}, {name: list})."""
-    scalars = {"alpha_v": est.alpha_v, "alpha_a": est.alpha_a, "gain_v": est._gain_v, "gain_a": est._gain_a}
-    arrays = {"counts_per_rad": est._counts_per_rad, "rad_per_count": est._rad_per_count,
-              "resolution": est.resolution}
-    return scalars, _lists(arrays)
-
-
-def estimates_along(estimator: JointEstimator, q: np.ndarray, v: np.ndarray, a: np.ndarray):
-    """:meth:`JointEstimator.along <haptic_pin.simulation.device.JointEstimator.along>` compiled
-    (the same recursion as its ``update``, without importing scipy.signal): the estimates (q, v,
-    a) along the motion (shapes (N, n_ind)), the estimator left as after the last sample; None
-    without the compiled kernel."""
-    if _compiled is None or type(estimator) is not JointEstimator or estimator.phase.any():
-        return None
-    if estimator.exact:
-        return q, v, a
-    q = np.ascontiguousarray(q, dtype=np.float64)
-    out = tuple(np.empty_like(q) for _ in range(3))
-    scalars, arrays = _encoder_arrays(estimator)
-    _compiled.estimate_along(q, scalars, arrays, [int(estimator.quantised), int(estimator._partly_exact)], *out)
-    if len(q):
-        estimator.q, estimator.v, estimator.a = (x[-1].copy() for x in out)
-    return out
+_LAW_MEMORY = ("integral", "previous_error", "observer", "sensor_bias", "last_f_in")
+"""The law's memory (``controller.memory()``'s names) the kernel keeps."""
 
 
 def compiled_plant(loop: CoupledLoop) -> CompiledLoop | None:
     """The compiled physics of ``loop`` whose law runs in Python (e.g. the excitation's
     :class:`~haptic_pin.identification.tracking.JointTrackingLaw`): a :class:`CompiledLoop`
     of which only :meth:`~CompiledLoop.physics`, :meth:`~CompiledLoop.pull` and
-    :meth:`~CompiledLoop.push` are used (its own tick is no law: it must not be called), or
+    :meth:`~CompiledLoop.push_plant` are used (its own tick is no law: it must not be called), or
     None when :func:`unsupported_plant` gives a reason (then run ``loop.physics``)."""
     if unsupported_plant(loop) is not None:
         return None
@@ -335,6 +84,17 @@ def compiled_loop(loop: CoupledLoop, environment) -> CompiledLoop | None:
     if unsupported(loop, environment) is not None:
         return None
     return CompiledLoop(loop, environment)
+
+
+def _idle_law(m: int):
+    """The kernel's law and environment of a plant-only loop (never ticked): an open loop on a
+    wall of zero stiffness, ``m`` task rows."""
+    zeros = np.zeros(m)
+    law = kernel_struct("LawParams", closed=False, anti_windup=False, derivative=False, kp=zeros, ki=zeros, kd=zeros,
+                        integral_limit=zeros)
+    wall = kernel_struct("EnvironmentParams", kind=compiled.EnvironmentKind.wall, to_world=np.zeros((3, m)),
+                         to_task=np.zeros((m, 3)))
+    return law, wall
 
 
 class CompiledLoop:
@@ -352,66 +112,24 @@ class CompiledLoop:
         if reason is not None:
             raise ValueError(f"this loop runs in Python only: {reason}")
         self.loop = loop
-        controller, drives, est, sensor, hand = loop.controller, loop.drives, loop.estimator, loop.sensor, loop.hand
+        controller = loop.controller
         task = controller.mech.task
         n, m = loop.n, task.n
-        if plant_only:  # (the kernel's law and environment unused: an open loop of a wall of zero stiffness)
-            zeros = np.zeros(m)
-            law, law_flags = {"kp": zeros, "ki": zeros, "kd": zeros, "integral_limit": zeros}, [False, False, False]
-            env_scalars = {"environment": 1, "env_k": 0.0, "env_b": 0.0, "env_bilateral": 0.0}
-            env_arrays = {"env_to_world": np.zeros((3, m)), "env_to_task": np.zeros((m, 3)), "env_point": np.zeros(3),
-                          "env_normal": np.array([0.0, 0.0, 1.0])}
+        self.plant_only = plant_only
+        if plant_only:  # (the kernel's law and its elements unused)
+            (law, environment_params), elements = _idle_law(m), (None, None, None)
         else:
-            law, law_flags = _law_arrays(controller, m, loop.period)
-            env_scalars, env_arrays = _environment_constants(controller.environment, m)
-        closed = law_flags[0]
-        element_scalars, element_arrays = _element_constants(controller, n)
-        encoder_scalars, encoder_arrays = _encoder_arrays(est)
-        scalars = {
-            "period": loop.period,
-            "substeps": loop.substeps,
-            "delay": loop.delay,
-            "friction_velocity": drives.friction_velocity,
-            "sensor_alpha": sensor.alpha,
-            **encoder_scalars,
-            **env_scalars,
-            **element_scalars,
-        }
-        arrays = {
-            "peak_demand": drives._peak_demand,
-            "demand_gain": drives._demand_gain,
-            "coulomb": drives.coulomb,
-            "viscous": drives.viscous,
-            **encoder_arrays,
-            "lower": loop.true_mech.lower_limits,
-            "upper": loop.true_mech.upper_limits,
-            "sensor_bias": np.broadcast_to(sensor.bias, (m,)),
-            "hand_mass": hand.mass,
-            "hand_stiffness": hand.stiffness,
-            "hand_damping": hand.damping,
-            "translation_axes": task.translation_axes,
-            **env_arrays,
-            **law,
-            **element_arrays,
-        }
-        arrays = _lists(arrays)
-        flags = [
-            est.exact,
-            est.quantised,
-            est._partly_exact,
-            *law_flags,
-            not plant_only and controller.gains.inertia == "full",
-            drives.has_friction,
-        ]
-        row_axes = [-1] * m  # per task row: -1 a translation, else the tool axis of the rotation
-        for row, axis in zip(task.rotation, task.rotation_axes):
-            row_axes[int(row)] = int(axis)
-        self._kernel = _compiled.CoupledLoop(
-            controller.mech.chain._kernel, loop.true_mech.chain._kernel, scalars, arrays, row_axes,
-            [int(bool(f)) for f in flags],
+            law, environment_params = controller.kernel_params(loop.period), controller.environment.kernel_params()
+            compensation = controller.torque_compensation
+            elements = (None if controller.passivity is None else controller.passivity.kernel_params(n),
+                        None if controller.observer is None else controller.observer.kernel_params(),
+                        None if compensation is None else compensation.kernel_params(n))
+        self._kernel = compiled.CoupledLoop(
+            controller.mech.chain.compiled, loop.true_mech.chain.compiled, loop.kernel_params(), law,
+            environment_params, loop.drives.kernel_params(), loop.estimator.kernel_params(),
+            loop.sensor.kernel_params(m), loop.hand.kernel_params(), *elements,
         )
-        self.n_ind, self.n_task, self.n_translation, self.closed = n, m, len(task.translation), closed
-        self._bias = "bias_smoothing" in law
+        self.n_ind, self.n_task, self.n_translation, self.closed = n, m, len(task.translation), law.closed
         self.port_work = None
         """The energy the hand put into the device over the last :meth:`physics` period [J] per task
         row (n_task,) when the Python loop's ``measure_port_work`` is set, else None."""
@@ -420,99 +138,38 @@ class CompiledLoop:
 
     # ------------------------------------------------------------------ the loop's state
     def pull(self, loop: CoupledLoop | None = None) -> None:
-        """Take the Python loop's state (device, encoders, reading, sensor, delay line, law):
-        this one's, or that of ``loop`` (another loop of the same models and instruments)."""
+        """Take the Python loop's state (device, encoders, reading, sensor, delay line, law and
+        its elements): this one's, or that of ``loop`` (another loop of the same models and
+        instruments)."""
         loop = self.loop if loop is None else loop
-        n, m = self.n_ind, self.n_task
-        est, sensor, controller = loop.estimator, loop.sensor, loop.controller
-        zeros_n, zeros_m = np.zeros(n), np.zeros(m)
-        started = not est.exact and est.q is not None
-        closed = self.closed
-        previous = getattr(controller, "previous_error", None) if closed else None
-
-        def vec(x, size):
-            return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), (size,)))
-
-        self._kernel.set_state(
-            vec(zeros_n if loop.q is None else loop.q, n),
-            vec(zeros_n if loop.v is None else loop.v, n),
-            vec(zeros_n if loop.a is None else loop.a, n),
-            started,
-            vec(est.q if started else zeros_n, n),
-            vec(est.v if started else zeros_n, n),
-            vec(est.a if started else zeros_n, n),
-            loop.reading is not None,
-            vec(zeros_m if loop.reading is None else loop.reading, m),
-            sensor.state is not None,
-            vec(zeros_m if sensor.state is None else sensor.state, m),
-            bool(loop.saturated),
-            bool(loop._pending),
-            np.ascontiguousarray(np.ravel(loop._pending) if loop._pending else np.zeros(loop.delay * n)),
-            vec(controller.integral if closed else zeros_m, m),
-            previous is not None,
-            vec(zeros_m if previous is None else previous, m),
-        )
-        self._kernel.set_elements(_lists(self._element_state(controller)))
-
-    def _element_state(self, controller) -> dict:
-        """The law elements' state by the kernel's names (``CoupledLoop::get_elements``)."""
-        state = {}
-        if controller.passivity is not None:
-            state.update({"passivity_" + k: v for k, v in controller.passivity.kernel_state(self.n_ind).items()})
+        self._kernel.set_state(loop.kernel_state())
+        if self.plant_only:
+            return
+        controller = loop.controller
+        self._kernel.set_law_state(controller.kernel_state())
         if controller.observer is not None:
-            x = controller.observer.x
-            state.update(observer_started=float(x is not None),
-                         observer_x=np.zeros((self.n_ind, 3)) if x is None else x)
-        if self._bias:
-            last = controller._last_f_in  # (None before the first tick: no bias update then)
-            state.update(bias_estimate=controller.bias, bias_has_last=float(last is not None),
-                         bias_last_f_in=np.zeros(self.n_task) if last is None else last)
-        return state
-
-    def _set_element_state(self, controller) -> None:
-        elements = self._kernel.get_elements()
+            self._kernel.set_observer_state(controller.observer.kernel_state())
         if controller.passivity is not None:
-            prefix = "passivity_"
-            controller.passivity.set_kernel_state(
-                {k[len(prefix):]: v for k, v in elements.items() if k.startswith(prefix)})
-        if controller.observer is not None:
-            started = elements["observer_started"][0]
-            controller.observer.x = np.array(elements["observer_x"]).reshape(self.n_ind, 3) if started else None
-        if self._bias:
-            controller.bias = np.array(elements["bias_estimate"])
-            controller._last_f_in = np.array(elements["bias_last_f_in"]) if elements["bias_has_last"][0] else None
+            self._kernel.set_passivity_state(
+                {k: [float(x) for x in np.ravel(v)] for k, v in controller.passivity.kernel_state(self.n_ind).items()})
 
     def push(self) -> None:
         """Give the state back to the Python loop (which can then step on, or report its
         :meth:`~haptic_pin.simulation.coupled.CoupledLoop.state_vector`)."""
-        loop, n = self.loop, self.n_ind
-        (q, v, a, started, est_q, est_v, est_a, has_reading, reading, has_sensor, sensor_state, saturated, primed,
-         pending, integral, has_previous, previous) = self._kernel.get_state()
-        loop.q, loop.v, loop.a = np.array(q), np.array(v), np.array(a)
-        loop._cached = None
-        est = loop.estimator
-        if not est.exact:
-            est.q, est.v, est.a = (np.array(x) if started else None for x in (est_q, est_v, est_a))
-        loop.reading = np.array(reading) if has_reading else None
-        loop.sensor.state = np.array(sensor_state) if has_sensor else None
-        loop.saturated = bool(saturated)
-        pending = np.array(pending).reshape(loop.delay, n)
-        loop._pending = [row.copy() for row in pending] if primed else []
-        if self.closed:
-            loop.controller.integral = np.array(integral)
-            loop.controller.previous_error = np.array(previous) if has_previous else None
-        self._set_element_state(loop.controller)
+        loop = self.loop
+        loop.set_kernel_state(self._kernel.get_state())
+        controller = loop.controller
+        controller.set_kernel_state(self._kernel.get_law_state())
+        if controller.observer is not None:
+            controller.observer.set_kernel_state(self._kernel.get_observer_state())
+        if controller.passivity is not None:
+            controller.passivity.set_kernel_state(self._kernel.get_passivity_state())
 
     def push_plant(self) -> None:
         """Give the plant's state back to the Python loop: the device (q, v, a), the sensor's
         reading and filter, what :meth:`physics` moves on (the encoders, the delay line and the
         law stay the Python loop's: a Python law's ticks change them)."""
-        loop = self.loop
-        q, v, a, *_, has_reading, reading, has_sensor, sensor_state = self._kernel.get_state()[:11]
-        loop.q, loop.v, loop.a = np.array(q), np.array(v), np.array(a)
-        loop._cached = None
-        loop.reading = np.array(reading) if has_reading else None
-        loop.sensor.state = np.array(sensor_state) if has_sensor else None
+        self.loop.set_kernel_state(self._kernel.get_state(), plant_only=True)
 
     # ------------------------------------------------------------------ one tick
     @property
@@ -573,7 +230,7 @@ class CompiledLoop:
             numpy.linalg.LinAlgError: singular mass matrix.
         """
         sensor = self.loop.sensor
-        noisy = sensor._noisy
+        noisy = sensor.noisy
         if noise is None:
             noise = sensor.white(1)[0] if noisy else np.zeros(self.n_task)
         n, m, n_t = self.n_ind, self.n_task, self.n_translation
@@ -625,7 +282,7 @@ class CompiledLoop:
             if x.shape != shape or not np.all(np.isfinite(x)):
                 raise InputError(f"{name} must be finite, shape {shape}, got {x.shape}", name, shape, x.shape)
         sensor = self.loop.sensor
-        noisy = sensor._noisy
+        noisy = sensor.noisy
         if noise is None:
             noise = sensor.white(n) if noisy else np.zeros((n, self.n_task))
         noise = c(noise, dtype=np.float64)
@@ -651,16 +308,16 @@ class CompiledLoop:
         out["saturated"] = saturated
         out["diverged"], out["error"] = (done, self._error(status)) if status else (None, None)
         if layer is not None:
-            out["passivity"] = _passivity_record(self._kernel.end_record(), layer, n, True)
+            out["passivity"] = passivity_record(self._kernel.end_record(), layer, n, True)
         return out
 
     # ------------------------------------------------------------------ failures
     def _error(self, status: int) -> Exception | None:
         """The exception the Python loop raises for a kernel status."""
         if status == _CONTROLLER_CLOSURE:
-            return self.loop.controller.mech.chain._failure()
+            return self.loop.controller.mech.chain.failure()
         if status == _PLANT_CLOSURE:
-            return self.loop.true_mech.chain._failure()
+            return self.loop.true_mech.chain.failure()
         if status == _LIMITS:
             return LoopClosureError("the device left its joint limits", float("nan"), 0)
         if status == _SINGULAR:
@@ -685,65 +342,67 @@ class CompiledLoop:
         (the same names, sizes and order)."""
         return self.loop.state_layout()
 
+    def _named_state(self) -> dict:
+        """Every entry of :meth:`state_layout` by name, from the kernel's named state."""
+        s, law, n = self._kernel.get_state(), self._kernel.get_law_state(), self.n_ind
+        zeros = np.zeros(self.n_task)
+        values = {"q": s.q, "v": s.v, "a": s.a, "estimator_q": s.estimator_q, "estimator_v": s.estimator_v,
+                  "estimator_a": s.estimator_a, "reading": s.reading}
+        pending = np.array(s.pending) if s.pending_primed else np.zeros((self.loop.delay, n))
+        values.update({f"pending_{i}": row for i, row in enumerate(pending)})
+        observer = self._kernel.get_observer_state()  # (the law's memory() gives zeros before a start)
+        memory = {"integral": law.integral, "previous_error": law.previous_error if law.has_previous_error else zeros,
+                  "sensor_bias": law.bias, "last_f_in": law.last_f_in if law.has_last_f_in else zeros,
+                  "observer": (np.ravel(observer.x) if observer.started else np.zeros(3 * n)) if observer else None}
+        values.update({"law_" + name: memory[name] for name in self._memory})
+        layer = self._kernel.get_passivity_state()
+        values.update({"passivity_" + k: v for k, v in (layer or {}).items()})
+        return values
+
     def state_vector(self) -> np.ndarray:
         """Every state of the loop at a tick boundary, laid out as :meth:`state_layout`, shape
         (n_state,): the Python loop's :meth:`~haptic_pin.simulation.coupled.CoupledLoop.state_vector`
         of the same state."""
-        (q, v, a, started, est_q, est_v, est_a, _, reading, _, _, _, primed, pending, integral, has_previous,
-         previous) = self._kernel.get_state()
-        parts = [q, v, a]
-        if not self.loop.estimator.exact:
-            parts += [est_q, est_v, est_a]
-        parts.append(reading)
-        if self.loop.delay:
-            parts.append(pending if primed else [0.0] * len(pending))
-        elements = self._kernel.get_elements() if set(self._memory) & set(_ELEMENT_MEMORY) else {}
-        zeros = [0.0] * self.n_task
-        for name in self._memory:
-            if name in _ELEMENT_MEMORY:  # (as the law's memory() gives them: zeros before they start)
-                key, flag = _ELEMENT_MEMORY[name]
-                started = flag is None or elements[flag][0]
-                parts.append(elements[key] if started else [0.0] * len(elements[key]))
-            else:
-                parts.append(integral if name == "integral" else previous if has_previous else zeros)
-        return np.concatenate(parts)
+        values = self._named_state()
+        return np.concatenate([np.ravel(values[name]) for name in self.state_layout()])
 
     def set_state_vector(self, x: np.ndarray) -> None:
         """Set every state from ``x`` laid out as :meth:`state_layout` (the sensor's filter state
         is the reading, the saturation flag cleared: as the Python loop's
         :meth:`~haptic_pin.simulation.coupled.CoupledLoop.set_state_vector`)."""
-        n, m, delay = self.n_ind, self.n_task, self.loop.delay
         x = np.ascontiguousarray(x, dtype=np.float64)
-        q, v, a = x[:n], x[n : 2 * n], x[2 * n : 3 * n]
-        i = 3 * n
-        exact = self.loop.estimator.exact
-        if exact:
-            est = (np.zeros(n),) * 3
-        else:
-            est, i = (x[i : i + n], x[i + n : i + 2 * n], x[i + 2 * n : i + 3 * n]), i + 3 * n
-        reading, i = x[i : i + m], i + m
-        pending, i = (x[i : i + delay * n], i + delay * n) if delay else (np.zeros(0), i)
-        memory = {}
-        for name in self._memory:
-            size = 3 * n if name == "observer" else m
-            memory[name], i = x[i : i + size], i + size
-        zeros = np.zeros(m)
-        integral, previous = memory.get("integral", zeros), memory.get("previous_error")
-        self._kernel.set_state(q, v, a, not exact, *est, True, reading, True, reading, False, bool(delay), pending,
-                               integral, previous is not None, zeros if previous is None else previous)
-        if set(self._memory) & set(_ELEMENT_MEMORY):  # (the law's set_memory: each started; the layer kept)
-            elements = self._kernel.get_elements()
-            for name, (key, flag) in _ELEMENT_MEMORY.items():
-                if name in memory:
-                    elements[key] = [float(x) for x in memory[name]]
-                    if flag is not None:
-                        elements[flag] = [1.0]
-            self._kernel.set_elements(elements)
+        values, i = {}, 0
+        for name, size in self.state_layout().items():
+            values[name], i = x[i : i + size], i + size
+        n, delay, exact = self.n_ind, self.loop.delay, self.loop.estimator.exact
+        zeros_n, zeros_m = np.zeros(n), np.zeros(self.n_task)
+        reading = values["reading"]
+        self._kernel.set_state(kernel_struct(
+            "LoopState", q=values["q"], v=values["v"], a=values["a"], estimator_started=not exact,
+            **{f"estimator_{k}": zeros_n if exact else values[f"estimator_{k}"] for k in "qva"},
+            has_reading=True, reading=reading, sensor_started=True, sensor_state=reading, saturated=False,
+            pending_primed=bool(delay),
+            pending=np.array([values[f"pending_{i}"] for i in range(delay)]).reshape(delay, n),
+        ))
+        law = self._kernel.get_law_state()  # (the law's set_memory: what is in the layout, each started)
+        law.integral = values.get("law_integral", zeros_m)
+        law.has_previous_error = "law_previous_error" in values
+        law.previous_error = values.get("law_previous_error", zeros_m)
+        if "law_sensor_bias" in values:
+            law.bias, law.last_f_in, law.has_last_f_in = values["law_sensor_bias"], values["law_last_f_in"], True
+        self._kernel.set_law_state(law)
+        if "law_observer" in values:
+            self._kernel.set_observer_state(kernel_struct("ObserverState", started=True,
+                                                          x=values["law_observer"].reshape(n, 3)))
+        prefix = "passivity_"
+        layer = {k[len(prefix):]: [float(v) for v in x] for k, x in values.items() if k.startswith(prefix)}
+        if layer:
+            self._kernel.set_passivity_state(layer)
 
     def _memory_names(self) -> tuple:
         """The law's memory in the state vector, in its order (``controller.memory()``'s keys)."""
         names = tuple(self.loop.controller.memory())
-        unknown = set(names) - {"integral", "previous_error", *_ELEMENT_MEMORY}
+        unknown = set(names) - set(_LAW_MEMORY)
         if unknown:  # (unsupported() refuses the laws that keep other memory)
             raise ValueError(f"the compiled loop does not keep the law's {sorted(unknown)}")
         return names
@@ -764,32 +423,31 @@ class CompiledLoop:
     def set_environment(self, environment) -> None:
         """The law's virtual environment (F_des) replaced by ``environment`` (same class and task;
         e.g. ``environment.with_gains(k, b)``): the kernel's constants rebuilt, the state kept."""
-        x, elements = self.state_vector(), self._kernel.get_elements()  # (the layer's state is not in x)
+        x = self.state_vector()
         self.loop.controller.environment = environment
         self.__init__(self.loop, environment)
-        self._kernel.set_elements(elements)
         self.set_state_vector(x)
 
     # the device's state at the tick boundary, and what the analysis reads of the loop's parameters
     @property
     def q(self) -> np.ndarray:
         """The device's independent joint angles [rad], shape (n_ind,)."""
-        return np.array(self._kernel.get_state()[0])
+        return np.array(self._kernel.get_state().q)
 
     @property
     def v(self) -> np.ndarray:
         """Their velocities [rad/s], shape (n_ind,)."""
-        return np.array(self._kernel.get_state()[1])
+        return np.array(self._kernel.get_state().v)
 
     @property
     def a(self) -> np.ndarray:
         """Their accelerations at the last physics step's end [rad/s^2], shape (n_ind,)."""
-        return np.array(self._kernel.get_state()[2])
+        return np.array(self._kernel.get_state().a)
 
     @property
     def reading(self) -> np.ndarray:
         """The sensor's last reading the law takes [N, N m], shape (n_task,)."""
-        return np.array(self._kernel.get_state()[8])
+        return np.array(self._kernel.get_state().reading)
 
     @property
     def last_wrench(self) -> np.ndarray | None:
