@@ -29,15 +29,9 @@ import numpy as np
 import pinocchio  # noqa: F401  (loads the Pinocchio libraries the kernel links, when not beside it)
 
 from .exceptions import AssemblyModeError, LoopClosureError, ModelError
+from .kernel_types import IMPORT_ERROR as _IMPORT_ERROR
+from .kernel_types import compiled as _kernel
 from .kinematics import ChainState, ChainStates, ClosedChain, JointState
-
-try:
-    from . import _kernel
-except ImportError as _exc:  # pragma: no cover - a build without the extension
-    _kernel = None
-    _IMPORT_ERROR = str(_exc)
-else:
-    _IMPORT_ERROR = ""
 
 __all__ = ["KernelChain", "available"]
 

@@ -16,11 +16,14 @@ import pinocchio  # noqa: F401  (loads the Pinocchio libraries the kernel links,
 
 try:
     from . import _kernel as compiled
-except ImportError:  # pragma: no cover - a build without the extension
+except ImportError as _exc:  # pragma: no cover - a build without the extension
     compiled = None
-"""The compiled extension ``haptic_pin._kernel`` (None in a build without it)."""
+    IMPORT_ERROR = str(_exc)
+else:
+    IMPORT_ERROR = ""
+"""The compiled extension ``haptic_pin._kernel`` (None in a build without it, IMPORT_ERROR why)."""
 
-__all__ = ["available", "compiled", "kernel_struct"]
+__all__ = ["IMPORT_ERROR", "available", "compiled", "kernel_struct"]
 
 
 def available() -> bool:

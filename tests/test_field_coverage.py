@@ -3,7 +3,12 @@ compiled loop or makes it refuse (issue 26 item 3's check): a field changed from
 loop build_loop returns ("auto") runs the same periods as the Python reference loop of the same
 config, or it is the Python loop itself and ``unsupported`` names why. A field the compiled loop
 silently ignored would make the two loops differ here (the field changes the Python loop's
-numbers: checked for the fields the coupled loop must feel)."""
+numbers: checked for the fields the coupled loop must feel).
+
+The static check below reads the typed parameters the compiled loop is built from
+(``kernel_loop.kernel_parameters``: each element's ``kernel_params()`` struct): each field,
+changed, moves a struct field or makes ``unsupported`` refuse (or is listed with how else it
+reaches the loop), and each struct field is moved by some config field or listed with its source."""
 
 from __future__ import annotations
 
@@ -19,7 +24,7 @@ from haptic_pin.config import load_config
 from haptic_pin.exceptions import HapticError
 from haptic_pin.simulation import SimulationConfig, runner
 from haptic_pin.simulation.coupled import CoupledLoop, HandReference
-from haptic_pin.simulation.kernel_loop import unsupported
+from haptic_pin.simulation.kernel_loop import kernel_parameters, unsupported
 from haptic_pin.simulation.loop import build_loop
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -179,3 +184,165 @@ def test_the_check_has_teeth(change, mechs):
     auto, python = _both(config.replace(change), mechs["paper"])
     assert np.abs(python - python0).max() > 1e-6
     np.testing.assert_allclose(auto, python, rtol=0, atol=1e-7)
+
+
+# ---------------------------------------------------------------- the typed parameters (static)
+# Every field of the sections above, changed from its default, either moves a field of the
+# kernel's typed parameters (kernel_loop.kernel_parameters: the structs each element builds with
+# its kernel_params()) or makes unsupported() refuse; or it reaches the compiled loop another way,
+# named here (and followed there: the dynamic check above runs both loops on it).
+OUTSIDE_STRUCTS = {
+    "seed": "the sensor's noise stream, drawn in Python and passed to the kernel per period",
+    "sensor.noise": "the sensor's noise stream, drawn in Python and passed to the kernel per period",
+    "device.mass_scale": "the simulated device's model: the plant's compiled chain",
+    "passivity.velocity_cutoff_from_modes": "resolved into passivity.velocity_cutoff before the loop is built "
+                                            "(runner.resolved_damper; the configured cut-off where no mode asks)",
+    **NOT_READ,
+}
+# fields that do nothing on a device (the Python loop's periods do not move either: the check above)
+NO_EFFECT = {"delta": {"controller.rotation_scale": "no rotation rows"}}
+# fields read only with another one set (checked with it; j: the independent joints)
+WITH = {
+    "device.stribeck_velocity": lambda j: {"device": {"stribeck_friction": [1e-3] * j}},
+    "device.cogging_periods": lambda j: {"device": {"cogging_torque": [1e-3] * j}},
+    "device.joint_damping": lambda j: {"device": {"joint_stiffness": [50.0] * j}},
+    "controller.observer_jerk": lambda j: {"controller": {"inertia": "observer"}},
+    "hand.grasp": lambda j: {"hand": {"grip": "light"}},
+}
+# values to try where the default says nothing (None, or zeros sized later; n: the task rows, j: the
+# independent joints)
+CANDIDATES = {
+    "device.handle_mass": lambda n, j: [(0.02,) * n],
+    "device.stribeck_friction": lambda n, j: [(1e-3,) * j],
+    "device.cogging_torque": lambda n, j: [(1e-3,) * j],
+    "device.joint_stiffness": lambda n, j: [(50.0,) * j],
+    "hand.grip": lambda n, j: ["light"],
+    "passivity.axes": lambda n, j: [("x", "y")],
+    "passivity.damping_limit": lambda n, j: [(5.0,) * n],
+    "passivity.bias_bound": lambda n, j: [(0.05,) * n],
+}
+# struct fields no config field of these sections moves, and where they come from
+FROM_ELSEWHERE = {
+    "loop.lower", "loop.upper",  # the URDF's joint limits
+    "loop.row_axes", "loop.translation_axes",  # the task rows ([mechanism], axes)
+    "environment.kind",  # environment.type
+    "environment.to_world", "environment.to_task",  # the task's translation rows
+    "law.closed",  # the law ("closed" here)
+    "drives.has_friction", "encoders.exact", "encoders.quantised", "encoders.partly_exact",  # derived flags
+    "passivity.period", "passivity.per_axis", "passivity.window", "passivity.in_flight", "passivity.smoothing",
+    "passivity.observer_gain", "passivity.sensor_pole", "passivity.energy_margin", "passivity.bias_margin",
+    "passivity.has_resolution", "passivity.mask", "passivity.limit", "passivity.bias_bound", "passivity.resolution",
+    "observer.F", "observer.gain", "compensation.gain", "compensation.coulomb", "compensation.viscous",
+    "compensation.velocity",  # (elements present only with their section on: None in the base)
+    "loop.period",  # (rate)
+}
+
+
+# each environment type's own fields of EnvironmentParams (the others' are not read)
+KIND_FIELDS = {"urethra": {"stiffness", "damping", "path"},
+               "wall": {"contact_stiffness", "contact_damping", "bilateral", "point", "normal"},
+               "sphere": {"contact_stiffness", "contact_damping", "bilateral", "centre", "sphere_radius"}}
+
+
+def _struct_fields(params: dict) -> dict:
+    """{"element.field": value} of kernel_parameters' structs (nested structs by dotted name;
+    an absent element: {"element": None})."""
+    out = {}
+
+    def walk(prefix, obj):
+        if obj is None:
+            out[prefix] = None
+            return
+        for name in dir(obj):
+            value = getattr(obj, name)
+            if name.startswith("_") or callable(value):
+                continue
+            if type(value).__name__.endswith("Params"):
+                walk(f"{prefix}.{name}", value)
+            else:
+                kind = type(value).__name__.endswith("Kind")
+                out[f"{prefix}.{name}"] = str(value) if kind else np.array(value, float)
+    for key, value in params.items():
+        walk(key, value)
+    return out
+
+
+def _moved(a: dict, b: dict) -> set:
+    """The struct fields that differ between two _struct_fields (an element that appears or
+    goes: its every field)."""
+    keys = set(a) | set(b)
+    return {k for k in keys if k not in a or k not in b or type(a[k]) is not type(b[k]) or (
+        a[k] is not None and not (np.shape(a[k]) == np.shape(b[k]) and np.array_equal(a[k], b[k])))}
+
+
+def _kernel_view(config, mech):
+    """(unsupported's reason, or None and the kernel's typed parameters by field) of the loop of
+    ``config`` (its session start; the Python loop, from which the compiled one is built)."""
+    start, _ = _setup(config, mech)
+    config = runner.resolved_damper(config.replace({"control": "closed"}), mech)
+    loop = build_loop(config, mech, law="closed", backend="python", start=start)
+    reason = unsupported(loop, loop.controller.environment)
+    return reason, None if reason else _struct_fields(kernel_parameters(loop))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("device", list(CASES))
+def test_every_field_reaches_the_kernels_typed_parameters_or_is_refused(device, mechs):
+    """Each config field of the loop's sections, changed, moves a field of the compiled loop's
+    parameter structs or makes it refuse (or is listed above with how else it reaches the loop);
+    and every struct field is moved by some config field or listed with where it comes from."""
+    mech, make = mechs[device], CASES[device][0]
+    base = make()
+    n = mech.task.n
+    reached, unreached = set(), []
+    fields = _fields(base)
+    if getattr(base.environment, "type", "") == "urethra":  # the path's record, field by field
+        path = base.environment.path
+        hints = typing.get_type_hints(type(path))
+        fields += [("environment", "path", (f.name, hints.get(f.name))) for f in dataclasses.fields(path)]
+    for field in fields:
+        key = ".".join(field[:2])
+        nested = key == "environment.path" and isinstance(field[2], tuple)
+        if key == "environment.path" and not nested:  # (the record: its fields one by one)
+            continue
+        if key in OUTSIDE_STRUCTS or key in NO_EFFECT.get(device, {}):
+            continue
+        config = base.replace({"passivity": {"mode": "axis"}}) if field[0] == "passivity" else base
+        if key in WITH:
+            config = config.replace(WITH[key](mech.n_ind))
+        if len(field) == 1:
+            candidates, change = {"rate": [500.0], "substeps": [2]}[key], (lambda v: {key: v})
+        elif nested:
+            sub, hint = field[2]
+            key = f"environment.path.{sub}"
+            default = getattr(config.environment.path, sub)
+            candidates = [tuple(x + 1e-3 for x in default)] if isinstance(default, tuple) else _perturbed(default, hint)
+            change = (lambda v: {"environment": {"path": {sub: v}}})
+        else:
+            section, name, annotation = field
+            default = getattr(getattr(config, section), name)
+            candidates = CANDIDATES[key](n, mech.n_ind) if key in CANDIDATES else _perturbed(default, annotation)
+            change = (lambda v: {section: {name: v}})
+        _, before = _kernel_view(config, mech)
+        for value in candidates:
+            try:
+                reason, after = _kernel_view(config.replace(change(value)), mech)
+            except HapticError:
+                continue
+            break
+        else:
+            pytest.fail(f"{key}: no value to try runs")
+        if reason is not None:
+            continue
+        moved = _moved(before, after) if before is not None else set()
+        if not moved:
+            unreached.append(key)
+        reached |= moved
+    assert not unreached, f"config fields the compiled loop's parameters ignore (and nothing refuses): {unreached}"
+    _, base_fields = _kernel_view(base.replace({"passivity": {"mode": "axis"}}), mech)
+    kind = getattr(base.environment, "type", "urethra")
+    others = {"environment." + f for other in KIND_FIELDS.values() for f in other} - {
+        "environment." + f for f in KIND_FIELDS[kind]}
+    left = {k for k in base_fields if base_fields[k] is not None and not k.startswith(tuple(others))}
+    left -= reached | FROM_ELSEWHERE
+    assert not left, f"struct fields no config field moves, with no source named: {sorted(left)}"

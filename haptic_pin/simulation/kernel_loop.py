@@ -56,6 +56,7 @@ __all__ = [
     "compiled_loop",
     "compiled_plant",
     "estimates_along",
+    "kernel_parameters",
     "replay_force_loop",
     "unsupported",
     "unsupported_plant",
@@ -86,6 +87,28 @@ def compiled_loop(loop: CoupledLoop, environment) -> CompiledLoop | None:
     return CompiledLoop(loop, environment)
 
 
+def kernel_parameters(loop: CoupledLoop, plant_only: bool = False) -> dict:
+    """The typed parameters the compiled loop of ``loop`` is built from (``haptic_pin._kernel``'s
+    structs, src/loop_params.hpp), by the kernel's argument names: "loop", "law", "environment",
+    "drives", "encoders", "sensor", "hand", and "passivity", "observer", "compensation" (None when
+    the law has none), each its element's own ``kernel_params()``. ``plant_only``: an idle law
+    (:func:`compiled_plant`). The two chains go to the kernel as their compiled objects."""
+    controller, n, m = loop.controller, loop.n, loop.controller.mech.task.n
+    if plant_only:  # (the kernel's law and its elements unused)
+        law, environment = _idle_law(m)
+        passivity = observer = compensation = None
+    else:
+        law, environment = controller.kernel_params(loop.period), controller.environment.kernel_params()
+        layer, observer, compensation = controller.passivity, controller.observer, controller.torque_compensation
+        passivity = None if layer is None else layer.kernel_params(n)
+        observer = None if observer is None else observer.kernel_params()
+        compensation = None if compensation is None else compensation.kernel_params(n)
+    return {"loop": loop.kernel_params(), "law": law, "environment": environment, "drives": loop.drives.kernel_params(),
+            "encoders": loop.estimator.kernel_params(), "sensor": loop.sensor.kernel_params(m),
+            "hand": loop.hand.kernel_params(), "passivity": passivity, "observer": observer,
+            "compensation": compensation}
+
+
 def _idle_law(m: int):
     """The kernel's law and environment of a plant-only loop (never ticked): an open loop on a
     wall of zero stiffness, ``m`` task rows."""
@@ -112,24 +135,13 @@ class CompiledLoop:
         if reason is not None:
             raise ValueError(f"this loop runs in Python only: {reason}")
         self.loop = loop
-        controller = loop.controller
-        task = controller.mech.task
-        n, m = loop.n, task.n
+        task = loop.controller.mech.task
         self.plant_only = plant_only
-        if plant_only:  # (the kernel's law and its elements unused)
-            (law, environment_params), elements = _idle_law(m), (None, None, None)
-        else:
-            law, environment_params = controller.kernel_params(loop.period), controller.environment.kernel_params()
-            compensation = controller.torque_compensation
-            elements = (None if controller.passivity is None else controller.passivity.kernel_params(n),
-                        None if controller.observer is None else controller.observer.kernel_params(),
-                        None if compensation is None else compensation.kernel_params(n))
-        self._kernel = compiled.CoupledLoop(
-            controller.mech.chain.compiled, loop.true_mech.chain.compiled, loop.kernel_params(), law,
-            environment_params, loop.drives.kernel_params(), loop.estimator.kernel_params(),
-            loop.sensor.kernel_params(m), loop.hand.kernel_params(), *elements,
-        )
-        self.n_ind, self.n_task, self.n_translation, self.closed = n, m, len(task.translation), law.closed
+        params = kernel_parameters(loop, plant_only)
+        chains = (loop.controller.mech.chain.compiled, loop.true_mech.chain.compiled)
+        self._kernel = compiled.CoupledLoop(*chains, **params)
+        self.n_ind, self.n_task, self.n_translation = loop.n, task.n, len(task.translation)
+        self.closed = params["law"].closed
         self.port_work = None
         """The energy the hand put into the device over the last :meth:`physics` period [J] per task
         row (n_task,) when the Python loop's ``measure_port_work`` is set, else None."""
