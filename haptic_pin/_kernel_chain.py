@@ -29,15 +29,9 @@ import numpy as np
 import pinocchio  # noqa: F401  (loads the Pinocchio libraries the kernel links, when not beside it)
 
 from .exceptions import AssemblyModeError, LoopClosureError, ModelError
+from .kernel_types import IMPORT_ERROR as _IMPORT_ERROR
+from .kernel_types import compiled as _kernel
 from .kinematics import ChainState, ChainStates, ClosedChain, JointState
-
-try:
-    from . import _kernel
-except ImportError as _exc:  # pragma: no cover - a build without the extension
-    _kernel = None
-    _IMPORT_ERROR = str(_exc)
-else:
-    _IMPORT_ERROR = ""
 
 __all__ = ["KernelChain", "available"]
 
@@ -181,6 +175,16 @@ class KernelChain(ClosedChain):
 
     def __getstate__(self):
         raise TypeError("a KernelChain is pickled with its Mechanism (Mechanism.__reduce__)")
+
+    @property
+    def compiled(self):
+        """The compiled chain of the moment (``haptic_pin._kernel.Chain``; the compiled loop
+        holds it: :meth:`~haptic_pin.mechanism.Mechanism.sync_backend` makes a new one)."""
+        return self._kernel
+
+    def failure(self) -> LoopClosureError:
+        """The exception of the compiled chain's last failed closure."""
+        return self._failure()
 
     def _failure(self) -> LoopClosureError:
         reason, residual, iterations, kind = self._kernel.failure()
