@@ -1,6 +1,6 @@
 """The user's hand at the grip: published grips, their spread, and the hand set robust analyses run over.
 
-The coupled simulation's hand (:class:`haptic_pin.simulation.coupled.Hand`) is a diagonal
+The coupled simulation's hand (:class:`haptic_pin.simulation.hand.Hand`) is a diagonal
 mass-spring-damper per task row beyond the device's force/torque sensor: the sensor reads
 F_T = M (J a + Jdot v) + g - F_s with M everything rigidly beyond it. That mass has two owners:
 

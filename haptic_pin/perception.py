@@ -59,7 +59,7 @@ def hand_impedance(frequency, mass, stiffness, damping) -> np.ndarray:
     """|Z(j w)| [N s/m] of a mass-spring-damper hand, Z = j w m + b + k / (j w), w = 2 pi f
     (``frequency`` [Hz], any shape; ``mass`` [kg], ``stiffness`` [N/m], ``damping`` [N s/m]):
     the force [N] it takes per velocity [m/s] of a sinusoidal motion (the simulator's
-    :class:`~haptic_pin.simulation.coupled.Hand` on a translation row, its arm still)."""
+    :class:`~haptic_pin.simulation.hand.Hand` on a translation row, its arm still)."""
     w = 2.0 * np.pi * np.asarray(frequency, dtype=float)
     return np.abs(1j * w * mass + damping + stiffness / (1j * w))
 

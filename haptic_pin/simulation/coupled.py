@@ -27,19 +27,15 @@ the law and its options are covered there.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
-import pinocchio as pin
 from scipy.linalg.lapack import dgesv
 
-from ..config import HandConfig
 from ..exceptions import ConfigError, LoopClosureError
-from ..hands import handle_mass, resolved_hand
 from ..integrators import rk4_step
 from ..kernel_types import kernel_struct
-from ..taskspace import PAPER_TASK
+from .compliant import CompliantDrives
 from .device import Drives, ForceSensor, JointEstimator
+from .hand import Hand, HandReference, coupled_hand
 
 __all__ = ["CoupledLoop", "Hand", "HandReference", "coupled_hand"]
 
@@ -50,96 +46,6 @@ _FRICTION_NEWTON_REGION = 1e-3
 """Below this times v_s a Newton step is taken whole (no line search)."""
 
 
-@dataclass(frozen=True)
-class Hand:
-    """The user's hand as a diagonal mass-spring-damper on the task rows.
-
-    Arrays of shape (n_task,): ``mass`` [kg on translation rows, kg m^2 on rotation rows: the
-    diagonal inertia I_h in the tool frame], ``stiffness`` [N/m, N m/rad], ``damping`` [N s/m,
-    N m s/rad]; for the paper's task [kg, kg, kg m^2 x 3] and so on. ``task``: the rows (default:
-    the paper's five).
-    """
-
-    mass: np.ndarray
-    stiffness: np.ndarray
-    damping: np.ndarray
-    task: object = PAPER_TASK
-
-    @classmethod
-    def from_config(cls, config: HandConfig, task=None) -> Hand:
-        return cls(*(np.array(getattr(config, name), dtype=float) for name in ("mass", "stiffness", "damping")),
-                   task or PAPER_TASK)
-
-    def kernel_params(self):
-        """The hand for the compiled loop (``haptic_pin._kernel.HandParams``, src/loop_params.hpp)."""
-        return kernel_struct("HandParams", mass=self.mass, stiffness=self.stiffness, damping=self.damping)
-
-    def spring(self, x_error: np.ndarray, velocity_error: np.ndarray) -> np.ndarray:
-        """F_s = K_h x_err + B_h v_err: the arm's pull on the hand [N, N m], shape (5,)."""
-        return self.stiffness * x_error + self.damping * velocity_error
-
-    def gyroscopic(self, v_task: np.ndarray) -> np.ndarray:
-        """g_h: omega x (I_h omega) on the rotation rows, 0 on the translations [N m], shape
-        (n_task,); omega the angular velocity of the rotation rows (tool frame; 0 about a tool
-        axis that is not a row, which then has no inertia either). Euler's equations."""
-        task = self.task
-        if task.is_paper:
-            (wx, wy, wz), (ix, iy, iz) = v_task[2:].tolist(), self.mass[2:].tolist()
-            return np.array([0.0, 0.0, (iz - iy) * wy * wz, (ix - iz) * wz * wx, (iy - ix) * wx * wy])
-        out = np.zeros(task.n)
-        if len(task.rotation) == 0:
-            return out
-        w, inertia = np.zeros(3), np.zeros(3)
-        w[task.rotation_axes], inertia[task.rotation_axes] = v_task[task.rotation], self.mass[task.rotation]
-        (wx, wy, wz), (ix, iy, iz) = w.tolist(), inertia.tolist()
-        g = np.array([(iz - iy) * wy * wz, (ix - iz) * wz * wx, (iy - ix) * wx * wy])
-        out[task.rotation] = g[task.rotation_axes]
-        return out
-
-    def pose_error(self, p_ref: np.ndarray, r_ref: np.ndarray, position: np.ndarray, rotation: np.ndarray):
-        """x_err on the task rows: p_ref - axis . p on the translations [m] (p_ref: the reference's
-        translation coordinates), log3(R^T R_ref) about the rotation rows' tool axes [rad]."""
-        task = self.task
-        if task.is_paper:
-            return np.concatenate((p_ref - position[:2], pin.log3(rotation.T @ r_ref)))
-        out = np.empty(task.n)
-        out[task.translation] = p_ref - task.translation_coordinates(position)
-        if len(task.rotation):
-            out[task.rotation] = pin.log3(rotation.T @ r_ref)[task.rotation_axes]
-        return out
-
-    def reference_rotation(self, reference, t: float) -> np.ndarray:
-        """The reference orientation at t [s] into the period: turned at its angular velocity."""
-        task = self.task
-        if task.is_paper:
-            return reference.rotation @ pin.exp3(reference.velocity[2:] * t)
-        if len(task.rotation) == 0:
-            return reference.rotation
-        w = np.zeros(3)
-        w[task.rotation_axes] = reference.velocity[task.rotation]
-        return reference.rotation @ pin.exp3(w * t)
-
-
-@dataclass(frozen=True)
-class HandReference:
-    """Where the hand pulls the tool over one control period [t_k, t_k+1]: the tool point [m]
-    (shape (2,)) and task velocity (shape (5,)) at both ends (linearly interpolated), the
-    orientation at t_k (shape (3, 3), turned at the angular velocity of t_k)."""
-
-    position: np.ndarray
-    position_next: np.ndarray
-    rotation: np.ndarray
-    velocity: np.ndarray
-    velocity_next: np.ndarray
-
-    @classmethod
-    def still(cls, position: np.ndarray, rotation: np.ndarray, n_task: int = 5) -> HandReference:
-        """A hand holding still at a tool point (its translation coordinates: shape (2,) for the
-        paper's task) and orientation; ``n_task`` task rows."""
-        zero = np.zeros(n_task)
-        return cls(position, position, rotation, zero, zero)
-
-
 def _positive_definite(matrix: np.ndarray) -> bool:
     try:
         np.linalg.cholesky(matrix)
@@ -148,7 +54,7 @@ def _positive_definite(matrix: np.ndarray) -> bool:
     return True
 
 
-class CoupledLoop:
+class CoupledLoop(CompliantDrives):
     """The coupled control loop with every state explicit: device, encoders, sensor, law.
 
     Args:
@@ -432,52 +338,6 @@ class CoupledLoop:
         x_err = hand.pose_error(p_ref, r_ref, st.position_tool_in_world, st.rotation_tool_to_world)
         return jac, jdv, hand.spring(x_err, v_ref - v_task), hand.gyroscopic(v_task)
 
-    def rotor_dynamics(self, x: np.ndarray, w: np.ndarray, tau_applied, reference: HandReference, t: float,
-                       friction: bool = True):
-        """The dynamics with compliant drives, x = [q; theta_m], w = [v; omega_m] (shapes
-        (n_ind + n_c,); theta_m, omega_m the compliant joints' rotors, joint side):
-
-            (M_ind - J_m + J^T M_h J) a = tau_R - h_ind + J^T (F_s - M_h Jdot v - g_h) + tau_s,
-            J_m omega_m' = tau_C - tau_s - tau_f(omega_m) - tau_cog(theta_m),
-            tau_s = k (theta_m - q_C) + d (omega_m - v_C),
-
-        J_m the rotors' inertias taken off the link's diagonal, tau_R the drive torque (less
-        friction and cogging) of the rigid joints, tau_s acting on the compliant ones.
-
-        Returns:
-            ([a; omega_m'] shape (n_ind + n_c,), F_T (n_task,), the chain state, the block
-            diagonal mass [[M_ind - J_m + J^T M_h J, 0], [0, J_m]]).
-        """
-        n, c, drives, hand = self.n, self.compliant, self.drives, self.hand
-        q, v = x[:n], w[:n]
-        st, mass, h_ind = self._terms(q, v)
-        jac, jdv, f_spring, gyro = self._hand_pull(st, v, reference, t)
-        spring = drives.stiffness[c] * (x[n:] - q[c]) + drives.damping[c] * (w[n:] - v[c])
-        drive = np.array(tau_applied, dtype=float)
-        if drives.has_cogging or friction:  # on each joint's rigid link or its rotor
-            at = np.concatenate((q, x[n:]))[self._friction_index]
-            speed = np.concatenate((v, w[n:]))[self._friction_index]
-            if drives.has_cogging:
-                drive = drive - drives.cogging(at)
-            if friction:
-                drive = drive - drives.friction(speed)
-        rhs = -h_ind + jac.T @ (f_spring - hand.mass * jdv - gyro)
-        rigid = np.ones(n, dtype=bool)
-        rigid[c] = False
-        rhs[rigid] += drive[rigid]
-        rhs[c] += spring
-        lhs = mass + (jac.T * hand.mass) @ jac
-        lhs[c, c] -= self.rotor_inertia
-        _, _, a, info = dgesv(lhs, rhs)
-        if info:
-            raise np.linalg.LinAlgError("singular mass matrix")
-        motor = (drive[c] - spring) / self.rotor_inertia
-        wrench = hand.mass * (jac @ a + jdv) + gyro - f_spring
-        full = np.zeros((n + len(c), n + len(c)))
-        full[:n, :n] = lhs
-        full[n + np.arange(len(c)), n + np.arange(len(c))] = self.rotor_inertia
-        return np.concatenate((a, motor)), wrench, st, full
-
     def step(self, reference: HandReference, environment=None):
         """One control period: :meth:`tick`, then :meth:`physics` with the torque held.
 
@@ -626,37 +486,6 @@ class CoupledLoop:
         self.reading = self.sensor.read(wrench)
         return f_user, f_des
 
-    def _compliant_physics(self, tau_applied: np.ndarray, reference: HandReference, environment=None):
-        """:meth:`physics` of the state with the rotors (:meth:`rotor_dynamics`): the same RK4 +
-        backward-Euler split, the friction acting on each rigid link or compliant rotor (the true
-        port work, :attr:`measure_port_work`, is not integrated here: refused)."""
-        if self.measure_port_work:
-            raise ConfigError("device.joint_stiffness: the true port work (the passivity layer's check) is not "
-                              "integrated with compliant drives; make them rigid (0)", "device.joint_stiffness")
-        n, dt, drives = self.n, self.dt, self.drives
-        x, w = np.concatenate((self.q, self.motor_q)), np.concatenate((self.v, self.motor_v))
-        _, f_user, st, _ = self.rotor_dynamics(x, w, tau_applied, reference, 0.0)
-        f_des = None
-        if environment is not None:
-            f_des = environment.wrench(st.position_tool_in_world, st.rotation_tool_to_world, st.jacobian @ self.v)
-
-        def smooth(x_, w_, t_):
-            return self.rotor_dynamics(x_, w_, tau_applied, reference, t_, friction=False)[0]
-
-        for j in range(self.substeps):
-            x, w = rk4_step(smooth, x, w, dt, j * dt)
-            if drives.has_friction:
-                mass = self.rotor_dynamics(x, w, tau_applied, reference, (j + 1) * dt, friction=False)[3]
-                dw = self.friction_step(mass, w, dt, self._friction_index)
-                x, w = x + (self.friction_position_share * dt) * dw, w + dw  # (as physics)
-        if not np.all(np.isfinite(x)) or not np.all(np.isfinite(w)) or not self.true_mech.within_limits(x[:n]):
-            raise LoopClosureError("the device left its joint limits", float("nan"), 0)
-        acc, wrench, _, _ = self.rotor_dynamics(x, w, tau_applied, reference, self.period)
-        self.q, self.v, self.a = x[:n], w[:n], acc[:n]
-        self.motor_q, self.motor_v, self.motor_a = x[n:], w[n:], acc[n:]
-        self.last_wrench = wrench
-        self.reading = self.sensor.read(wrench)
-        return f_user, f_des
 
 def line_and_law_layout(delay: int, n: int, controller) -> dict:
     """The state layout's tail every loop shares: the ``delay`` commands of ``n`` joints in the
@@ -664,10 +493,3 @@ def line_and_law_layout(delay: int, n: int, controller) -> dict:
     layout = {f"pending_{i}": n for i in range(delay)}
     layout.update({"law_" + name: len(value) for name, value in controller.memory().items()})
     return layout
-
-
-def coupled_hand(config, task) -> Hand:
-    """The :class:`Hand` the coupled loop simulates: its mass the handle's plus the hand's
-    (everything rigidly beyond the sensor, :mod:`haptic_pin.hands`), the hand's spring and damper."""
-    mass, stiffness, damping = resolved_hand(config.hand, task)
-    return Hand(handle_mass(config.device, task) + mass, stiffness, damping, task)

@@ -26,7 +26,7 @@ clamp, ``rotation_scale``, the sensor-bias observer of ``bias_cutoff``), inertia
 the torque compensation of an identified model
 (:class:`~haptic_pin.identification.model.DriveCompensation`); the drives, the encoders (quantised or
 exact, filtered), the sensor (bias, white noise, low-pass) and the command delay of
-:mod:`.device`; the :class:`~haptic_pin.simulation.coupled.Hand`; any task space with the law's
+:mod:`.device`; the :class:`~haptic_pin.simulation.hand.Hand`; any task space with the law's
 environment one of :class:`~haptic_pin.environment.VirtualEnvironment` (the paper's task),
 :class:`~haptic_pin.environment.VirtualWall`, :class:`~haptic_pin.environment.VirtualSphere`.
 The law's elements are src/law_elements.cpp, step for step their Python reference's, to rounding

@@ -246,7 +246,7 @@ def _displacement_buzz(position, n_t: int, rate: float, steady, threshold) -> li
 
 def _hand_record(hand, task) -> dict | None:
     """The translation rows of the hand that loads the handle (per-row arrays of a
-    :class:`~haptic_pin.config.HandConfig` or :class:`~.coupled.Hand`), as lists; None."""
+    :class:`~haptic_pin.config.HandConfig` or :class:`~.hand.Hand`), as lists; None."""
     if hand is None:
         return None
     rows = task.translation
@@ -270,7 +270,7 @@ def rendering_metrics(time, error, force, saturated, steady_start: float | None 
             rows [m], shape (N, n_t), columns in ``task.translation`` order (world x, y for the
             paper's device); None (a replay, where the hand imposes the motion): the ratios are NaN.
         hand: the hand loading the handle (a :class:`~haptic_pin.config.HandConfig` or
-            :class:`~.coupled.Hand` with per-task-row arrays), recorded in the result; None.
+            :class:`~.hand.Hand` with per-task-row arrays), recorded in the result; None.
 
     Returns:
         {"axes": {axis: {metric: value}}, "buzz_ratio", "buzz_axis", "steady_saturated_fraction",
