@@ -280,7 +280,8 @@ def test_a_stiff_viscous_friction_falls_back_to_the_simulators_plant(mech, monke
     """0.5 N m s/rad of viscous friction on the light last joint: the simulator's implicit
     friction step is then far from the exact ZOH of the continuous plant, Newton's first chord
     fails to halve the residual and the closer one takes over; the same answers as the former
-    numerics."""
+    numerics. (On the Python loop: the compiled loop's chord is the simulator's plant from the
+    start, its substeps costing less than the Python loop's continuous dynamics.)"""
     from haptic_pin.simulation.device import Drives
 
     ratio = Drives(mech.actuators, DEFAULT.device).ratio
@@ -294,9 +295,13 @@ def test_a_stiff_viscous_friction_falls_back_to_the_simulators_plant(mech, monke
         return chord(*args, exact_zoh=exact_zoh)
 
     monkeypatch.setattr(L, "_chord_jacobian", spy)
-    fast = P.predict(config, mech.clone(), refine=False)
+    fast = P.predict(config, mech.clone(), refine=False, backend="python")
     assert chords[0] and not chords[-1]
-    _same_prediction(fast, P.predict(config, mech.clone(), refine=False, fast=False))
+    _same_prediction(fast, P.predict(config, mech.clone(), refine=False, fast=False, backend="python"))
+    chords.clear()
+    compiled = P.predict(config, mech.clone(), refine=False, backend="compiled")
+    assert chords and not any(chords)
+    _same_prediction(compiled, fast)
 
 
 def test_the_fast_numerics_on_another_task_space():

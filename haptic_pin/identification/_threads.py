@@ -9,12 +9,20 @@ with the default threads and 3 ms with one (measured). The heavy numerical entry
 from __future__ import annotations
 
 import contextlib
+import sys
+
+_CONTROLLER: list = [None, -1]
+"""[threadpoolctl's ThreadpoolController, len(sys.modules) when it was made]: finding the loaded
+BLAS libraries costs 2-5 ms (it walks the process's shared objects), more than a linearisation's
+small matrices gain; it is redone only after imports (a new extension may bring its own BLAS)."""
 
 
 def single_blas_thread():
     """A context manager limiting BLAS/LAPACK to one thread (a no-op without threadpoolctl)."""
     try:
-        from threadpoolctl import threadpool_limits
+        from threadpoolctl import ThreadpoolController
     except ImportError:  # pragma: no cover
         return contextlib.nullcontext()
-    return threadpool_limits(limits=1, user_api="blas")
+    if _CONTROLLER[0] is None or _CONTROLLER[1] != len(sys.modules):
+        _CONTROLLER[:] = [ThreadpoolController(), len(sys.modules)]
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")

@@ -14,7 +14,7 @@ import numpy as np
 
 from .margins import bisect_boundary
 
-__all__ = ["AffineFamily", "first_unstable"]
+__all__ = ["AffineFamily", "first_unstable", "live_states"]
 
 
 @dataclass(frozen=True)
@@ -41,6 +41,33 @@ class AffineFamily:
     def radius(self, ks, bs=None) -> np.ndarray:
         """Spectral radius of A(k, b) for arrays of k (and b), shape like ``ks``."""
         return np.abs(np.linalg.eigvals(self.stack(ks, bs))).max(axis=1).reshape(np.shape(ks))
+
+    def deflated(self) -> AffineFamily:
+        """The same family on its :func:`live_states` only: every A(k, b) has the eigenvalues of
+        the deflated one and as many zeros as states dropped (the eigenvalue work falls as the
+        cube of the size: the device's acceleration, which no state of the loop reads, drops 5
+        of the paper's 40 states and a third of the cost)."""
+        live = live_states(*(m for m in (self.A0, self.Ak, self.Ab) if m is not None))
+        if len(live) == len(self.A0):
+            return self
+        cut = np.ix_(live, live)
+        return AffineFamily(self.A0[cut], self.Ak[cut], None if self.Ab is None else self.Ab[cut], self.k0, self.b0)
+
+
+def live_states(*matrices: np.ndarray) -> np.ndarray:
+    """The states (indices into (n,)) left once those that no state reads (a zero column in every
+    matrix) or that no state writes (a zero row) are dropped, repeatedly. Each dropped state is
+    an exact eigenvalue 0 of every combination of the matrices (the matrix is block triangular
+    with a 1 x 1 zero block there), the others are the eigenvalues of the rest."""
+    used = np.any([m != 0.0 for m in matrices], axis=0)
+    live = np.arange(len(used))
+    while len(live):
+        block = used[np.ix_(live, live)]
+        keep = block.any(axis=0) & block.any(axis=1)
+        if keep.all():
+            break
+        live = live[keep]
+    return live
 
 
 def first_unstable(radius, ks: np.ndarray, stride: int = 1, chunk: int | None = None, xtol: float = 1e-10,

@@ -48,7 +48,7 @@ import functools
 import threading
 
 import numpy as np
-from scipy.linalg import expm
+from scipy.linalg import expm, lstsq
 
 from ..control import ClosedLoopController, OpenLoopController
 from ..exceptions import ConfigError, LoopClosureError
@@ -235,6 +235,12 @@ def _chord_jacobian(loop, x: np.ndarray, reference, exact_zoh: bool = False) -> 
     return _compose(loop, T, C, plant)
 
 
+def _compiled(loop) -> bool:
+    """Whether ``loop`` is the compiled twin of a Python loop (its period costs ~0.1 ms against
+    the Python loop's ~0.7 ms: it sets which chord is the cheaper, see :func:`_equilibrium`)."""
+    return getattr(loop, "twin", None) is not None
+
+
 def _initial_state(loop, point: OperatingPoint) -> np.ndarray:
     """A first guess of the equilibrium: at rest at the pose, the estimator there, the sensor
     reading F_des + bias, the law's memory zero (computed on the Python loop: it reads the law's
@@ -279,25 +285,35 @@ def _static_integral(loop, parts: dict, wrench: np.ndarray) -> np.ndarray:
     return np.clip(parts["law_integral"] + change, -limit, limit)
 
 
-def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, fast: bool = True):
+def _equilibrium(loop, point: OperatingPoint, reference, iterations: int = 60, fast: bool = True, near=None):
     """The equilibrium x = step(x) by chord-Newton iterations (a step halved while it leaves the
     workspace) to a residual of 1e-12 relative or, when rounding stops it above that, the floor
     it reaches below 1e-9; and whether it was found (False: a loop that runs away from every
     start, returned at rest at the pose). The chord is refreshed whenever an iteration does not
     halve the residual, else given Broyden's rank-one update along the step taken; it is
-    :func:`_chord_jacobian` with the exact-ZOH plant, then (once a fresh one fails to halve the
-    residual) with the simulator's plant; ``fast`` False: :func:`_jacobian`, no update."""
+    :func:`_chord_jacobian` with the exact-ZOH plant (on the Python loop, whose continuous
+    dynamics cost less than its substeps), then (once a fresh one fails to halve the residual,
+    and from the start on the compiled loop, whose substeps cost less) with the simulator's
+    plant; ``fast`` False: :func:`_jacobian`, no update. ``near``: (x, A) of the same loop at
+    nearby gains (the equilibrium and the map of a linearisation there) start the iterations
+    instead of :func:`_initial_state` and a first chord (only the speed changes: the residual
+    they converge on is this loop's)."""
     chords = [functools.partial(_chord_jacobian, exact_zoh=True), _chord_jacobian] if fast else [_jacobian]
-    level, fresh = 0, True
-    x = _initial_state(loop, point)
-    A = chords[0](loop, x, reference)
+    level, fresh = (1 if fast and _compiled(loop) else 0), True
+    if near is not None and fast:
+        x, A = near[0].copy(), near[1].copy()
+    else:
+        x = _initial_state(loop, point)
+        A = chords[level](loop, x, reference)
     eye = np.eye(len(x))
     r = _period(loop, x, reference) - x
     refreshes = 0
     for _ in range(iterations):
         if np.all(np.abs(r) <= 1e-12 * np.maximum(1.0, np.abs(x))):
             break
-        dx, *_ = np.linalg.lstsq(A - eye, -r, rcond=None)
+        # (complete orthogonal factorisation, gelsy: the minimum-norm step as the SVD's, a third of its cost)
+        dx = lstsq(A - eye, -r, lapack_driver="gelsy", check_finite=False)[0] if fast else np.linalg.lstsq(
+            A - eye, -r, rcond=None)[0]
         scale, norm = 1.0, np.abs(r).max()
         for _ in range(12):
             try:
@@ -348,7 +364,7 @@ def _check_drives(loop, x, point) -> None:
 
 def linearise(config, mech=None, pose=None, substeps: int | None = None,
               exact_zoh: bool = False, fast: bool = True,
-              backend: str = "auto") -> tuple[LinearisedLoop, OperatingPoint]:
+              backend: str = "auto", near: LinearisedLoop | None = None) -> tuple[LinearisedLoop, OperatingPoint]:
     """Linearise the simulated coupled loop about its equilibrium at an operating pose.
 
     Args:
@@ -364,6 +380,9 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
         fast: False finds the equilibrium by Newton on the full Jacobian (:func:`_jacobian`)
             instead of its cheaper approximation (:func:`_chord_jacobian`): the former, slower
             path that the tests compare the default with.
+        near: a linearisation of the same loop at the same pose and other gains (e.g. the
+            stiffness moved to k_max): its equilibrium and its map there start the equilibrium's
+            iterations (fewer periods, no first chord; the equilibrium is this config's).
 
     Raises:
         LinearisationError: no equilibrium, a pose outside the workspace, saturated drives.
@@ -372,7 +391,7 @@ def linearise(config, mech=None, pose=None, substeps: int | None = None,
     # solution, and the caller's stays as it was (so the result does not depend on its history)
     mech = Mechanism.from_config(config) if mech is None else _fresh_copy(mech)
     with single_blas_thread():  # small matrices: OpenBLAS's threads only spin (expm: 0.02 -> 16 ms loaded)
-        return _linearise(config, mech, pose, substeps, exact_zoh, fast, backend)
+        return _linearise(config, mech, pose, substeps, exact_zoh, fast, backend, near)
 
 
 _COPIES: dict = {}
@@ -410,7 +429,7 @@ def _rigid_drives(config) -> None:
                           "compliant device with haptic simulate in coupled mode)", "device.joint_stiffness")
 
 
-def _linearise(config, mech, pose, substeps, exact_zoh, fast, backend):
+def _linearise(config, mech, pose, substeps, exact_zoh, fast, backend, near):
     config = config.for_joints(mech.independent_joints).for_task(mech.task)  # (a named grip as its numbers)
     _rigid_drives(config)
     released = released_handle(config, mech.task)
@@ -427,7 +446,10 @@ def _linearise(config, mech, pose, substeps, exact_zoh, fast, backend):
     position, rotation = mech.tool_pose(point.q_ind)
     reference = still_reference(mech, position, rotation)
     try:
-        x_eq, at_equilibrium = _equilibrium(loop, point, reference, fast=fast)
+        start = None
+        if near is not None and near.layout == loop.state_layout() and "no equilibrium" not in near.assumptions[4]:
+            start = (near.x_eq, near.matrix(k0, b0))
+        x_eq, at_equilibrium = _equilibrium(loop, point, reference, fast=fast, near=start)
         if at_equilibrium:
             _check_drives(loop, x_eq, point)
         loop.set_state_vector(x_eq)

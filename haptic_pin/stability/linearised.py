@@ -7,6 +7,7 @@ virtual environment's translational stiffness k and damping b, A(k, b) = A0 + k 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,11 @@ class LinearisedLoop:
     the modes: at each (k, b) the ``neutral`` eigenvalues nearest 1, when within
     ``_NEUTRAL_TOLERANCE`` of it."""
 
+    @functools.cached_property
+    def _family(self) -> AffineFamily:
+        """A(k, b) on the states that reach the eigenvalues other than 0 (:meth:`AffineFamily.deflated`)."""
+        return AffineFamily(self.A0, self.Ak, self.Ab, self.k0, self.b0).deflated()
+
     def matrix(self, k: float, b: float | None = None) -> np.ndarray:
         """A(k, b), shape (n, n)."""
         b = self.b0 if b is None else b
@@ -71,7 +77,7 @@ class LinearisedLoop:
     def radius(self, ks, bs=None) -> np.ndarray:
         """Spectral radius of A(k, b) for arrays of k (and b), shape like ``ks`` (the neutral
         eigenvalues left out)."""
-        w = np.linalg.eigvals(AffineFamily(self.A0, self.Ak, self.Ab, self.k0, self.b0).stack(ks, bs))
+        w = np.linalg.eigvals(self._family.stack(ks, bs))
         return np.where(self._kept(w), np.abs(w), 0.0).max(axis=1).reshape(np.shape(ks))
 
     def first_unstable(self, k_lo: float, k_hi: float, b=None, points: int = 120, fast: bool = True) -> float | None:
@@ -125,5 +131,7 @@ def neutral_count(A0, Ak, Ab, k0: float, b0: float) -> int:
     environment's range of k and b: those of A0, of A at half and twice k0 (+1e3 N/m) and at
     twice b0 (+1 N s/m), the fewest of the four."""
     b = max(2.0 * b0, b0 + 1.0)
-    mats = (A0, A0 + (-0.5 * k0 + 1.0) * Ak, A0 + (k0 + 1e3) * Ak, A0 + (b - b0) * Ab)
-    return int(min(np.count_nonzero(np.abs(np.linalg.eigvals(m) - 1.0) <= _NEUTRAL_TOLERANCE) for m in mats))
+    family = AffineFamily(A0, Ak, Ab, k0, b0).deflated()  # (the states dropped: eigenvalues 0, not 1)
+    ks = np.array([k0, 0.5 * k0 + 1.0, 2.0 * k0 + 1e3, k0])
+    w = np.linalg.eigvals(family.stack(ks, np.array([b0, b0, b0, b])))
+    return int(np.count_nonzero(np.abs(w - 1.0) <= _NEUTRAL_TOLERANCE, axis=1).min())

@@ -83,7 +83,8 @@ def predict(config, mech=None, pose=None, k_range=(0.0, 20000.0), substeps: int 
     k_max = lin.first_unstable(k_search, k_hi, fast=fast)
     at_k_max = lin  # the linearisation k_max was found on (its mode just above k_max is unstable)
     if refine and k_max is not None and k_max > k_search:
-        lin_at = linearise(with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh, fast, backend)[0]
+        lin_at = linearise(with_stiffness(config, k_max), mech, point.pose, substeps, exact_zoh, fast, backend,
+                           near=lin)[0]
         k_ref = lin_at.first_unstable(max(k_search, 0.8 * k_max), min(k_hi, 1.25 * k_max), fast=fast)
         if k_ref is not None:
             k_max, at_k_max = k_ref, lin_at
