@@ -7,6 +7,7 @@ import pytest
 from haptic_pin import Mechanism
 from haptic_pin.simulation import SimulationConfig
 from haptic_pin.stability import routh
+from haptic_pin.stability.routh import hurwitz_stable
 from haptic_pin.stability.reduced import reduced_loop
 
 DEFAULT = SimulationConfig().replace({"mode": "coupled", "control": "closed"})
@@ -42,3 +43,25 @@ def test_the_map_is_linear(loop):
     A = loop.sampled_matrix(500.0, 0.4)
     x, y = rng.normal(size=len(A)), rng.normal(size=len(A))
     assert np.allclose(loop.step(2.0 * x - y, 500.0, 0.4), A @ (2.0 * x - y), rtol=1e-12, atol=1e-12)
+
+
+def test_the_batched_hurwitz_test_is_the_roots_verdict(loop):
+    """hurwitz_stable against the roots: random real polynomials of degree 1 to 7 (half of them
+    Hurwitz by construction), and the continuous loop's polynomial over a stiffness grid against
+    the eigenvalues of its state matrix (continuous_stable's former derivation)."""
+    rng = np.random.default_rng(3)
+    for degree in range(1, 8):
+        roots = rng.normal(size=(400, degree)) + 1j * rng.normal(size=(400, degree))
+        roots.real[:200] = -np.abs(roots.real[:200]) - 0.05  # (the first half: all in the left half-plane)
+        roots.imag[:, degree // 2 * 2 :] = 0.0  # (conjugate pairs, then real roots)
+        roots[:, 1 : degree // 2 * 2 : 2] = np.conj(roots[:, 0 : degree // 2 * 2 : 2])
+        coeffs = np.array([np.poly(r).real for r in roots]) * rng.choice([-1.0, 1.0], size=(400, 1))
+        expected = np.array([np.all(np.roots(c).real < 0) for c in coeffs])
+        assert expected[:200].all() and not expected[200:].all()
+        np.testing.assert_array_equal(hurwitz_stable(coeffs), expected)
+    ks = np.linspace(0.0, 20000.0, 801)
+    for b in (0.0, 0.4, 5.0, 20.0):
+        a0, a1 = loop.continuous_matrices(b)
+        eig = np.linalg.eigvals(a0[None] + ks[:, None, None] * a1[None]).real.max(axis=1) < 0
+        assert eig.any() and not eig.all()
+        np.testing.assert_array_equal(loop.continuous_stable(ks, b), eig)

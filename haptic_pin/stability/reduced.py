@@ -35,6 +35,7 @@ from ..simulation.coupled import coupled_hand
 from ..simulation.device import Drives
 from .ksearch import AffineFamily, first_unstable
 from .operating import operating_point
+from .routh import hurwitz_stable
 
 __all__ = ["ReducedLoop", "reduced_loop"]
 
@@ -203,11 +204,11 @@ class ReducedLoop:
         return p0, p1
 
     def continuous_stable(self, ks, b: float = 0.0) -> np.ndarray:
-        """Whether the continuous loop is stable at each k, shape like ``ks``."""
+        """Whether the continuous loop is stable at each k, shape like ``ks``: the Hurwitz test
+        of p0 + k p1 (:meth:`characteristic_polynomial`, :func:`.routh.hurwitz_stable`)."""
         ks = np.asarray(ks, dtype=float)
-        a0, a1 = self.continuous_matrices(b)
-        stack = a0[None] + ks.ravel()[:, None, None] * a1[None]
-        return (np.linalg.eigvals(stack).real.max(axis=1) < 0).reshape(ks.shape)
+        p0, p1 = self.characteristic_polynomial(b)
+        return hurwitz_stable(p0 + ks.ravel()[:, None] * p1).reshape(ks.shape)
 
 
 def reduced_loop(config, mech=None, pose=None, axis=None) -> ReducedLoop:

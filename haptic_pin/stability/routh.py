@@ -12,7 +12,7 @@ import numpy as np
 
 from ..exceptions import InputError
 
-__all__ = ["RouthResult", "hurwitz_cubic", "hurwitz_quartic", "routh"]
+__all__ = ["RouthResult", "hurwitz_cubic", "hurwitz_quartic", "hurwitz_stable", "routh"]
 
 
 @dataclass(frozen=True)
@@ -112,3 +112,35 @@ def hurwitz_cubic(a3: float, a2: float, a1: float, a0: float) -> bool:
 def hurwitz_quartic(a4: float, a3: float, a2: float, a1: float, a0: float) -> bool:
     """a4 s^4 + ... + a0 is Hurwitz iff all a_i > 0, a3 a2 > a4 a1 and a3 a2 a1 > a4 a1^2 + a3^2 a0."""
     return bool(min(a4, a3, a2, a1, a0) > 0 and a3 * a2 > a4 * a1 and a3 * a2 * a1 > a4 * a1**2 + a3**2 * a0)
+
+
+def hurwitz_stable(coeffs) -> np.ndarray:
+    """Whether each real polynomial of a batch has all its roots in the open left half-plane:
+    every entry of its Routh array's first column of the sign of the leading coefficient (the
+    leading principal minors of the Hurwitz matrix positive; a zero pivot is not stable, as
+    :func:`routh` calls it marginal or unstable). Vectorised over the batch (a 1-dof loop's
+    polynomial at 2001 stiffnesses: one numpy pass per row of the array instead of 2001
+    eigenvalue problems).
+
+    Args:
+        coeffs: shape (..., n + 1), highest power first, the leading coefficient non-zero.
+
+    Returns:
+        bool, shape (...).
+    """
+    c = np.asarray(coeffs, dtype=float)
+    c = c * np.sign(c[..., :1])
+    n = c.shape[-1] - 1
+    width = n // 2 + 1
+
+    def padded(row):
+        return np.concatenate((row, np.zeros(row.shape[:-1] + (width - row.shape[-1],))), axis=-1)
+
+    above, row = padded(c[..., 0::2]), padded(c[..., 1::2])
+    ok = above[..., 0] > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for i in range(n):
+            ok &= row[..., 0] > 0
+            pivot = np.where(ok[..., None], row[..., :1], 1.0)
+            above, row = row, padded((pivot * above[..., 1:] - above[..., :1] * row[..., 1:]) / pivot)
+    return ok
