@@ -8,9 +8,9 @@ Pinocchio's own cost of one forward dynamics (pin.aba) in the same run; `haptic 
     python benchmarks/bench_predictive.py --steps     (the finite-difference step study)
 
 ``--steps``: k_max of the paper's device and the delta (each at its session pose, refinement off)
-by central differences with the analysis' steps times 1/30 (the former steps), 1 and 3, on both
-loops, against a Richardson extrapolation (4 A(h) - A(2h)) / 3 of the steps times 2 and 4 on the
-compiled loop (its error O(h^4)): how far each is off and how far the two loops are apart.
+by central differences with the analysis' steps times 1, 30 and 90, on both loops, against a
+Richardson extrapolation (4 A(h) - A(2h)) / 3 of the steps times 60 and 120 on the compiled loop
+(its error O(h^4)): how far each is off and how far the two loops are apart.
 """
 
 from __future__ import annotations
@@ -126,14 +126,14 @@ def step_study() -> None:
     print(f"finite-difference steps: k_max [N/m] at the session pose, no refinement ({load()})")
     print(f"{'device':<7}{'steps':>7}{'Python loop':>18}{'compiled loop':>18}{'apart':>10}{'off (Richardson)':>18}")
     for name, config, mech in cases:
-        two, four = (linearised(config, mech, "compiled", s) for s in (2.0, 4.0))
+        two, four = (linearised(config, mech, "compiled", s) for s in (60.0, 120.0))
         reference = k_max(dataclasses.replace(two, A0=(4 * two.A0 - four.A0) / 3, Ak=(4 * two.Ak - four.Ak) / 3,
                                               Ab=(4 * two.Ab - four.Ab) / 3))
-        for scale in (1.0 / 30.0, 1.0, 3.0):
+        for scale in (1.0, 30.0, 90.0):
             kp, kc = (k_max(linearised(config, mech, b, scale)) for b in ("python", "compiled"))
             print(f"{name:<7}{'x' + format(scale, '.3g'):>7}{kp:>18.9f}{kc:>18.9f}{abs(kc - kp) / kp:>10.1e}"
                   f"{abs(kc - reference) / reference:>18.1e}")
-        print(f"{name:<7}{'Richardson x2, x4 (compiled)':>43}{reference:>18.9f}")
+        print(f"{name:<7}{'Richardson x60, x120 (compiled)':>43}{reference:>18.9f}")
 
 
 if __name__ == "__main__":

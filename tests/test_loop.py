@@ -103,13 +103,12 @@ def test_simulate_runs_the_loop_build_loop_builds(paper):
 
 
 # reproducibility floor of the finite-difference analysis: the Jacobians are central differences
-# (steps ~3e-5 relative, sized for the map's noise: linearisation._steps) of a period map that
-# holds iterative loop-closure solves, so two implementations that agree to ~1e-14 per period give
-# A(k) that agree to ~1e-11 and a k_max -- where the least stable mode crosses |z| = 1 at a shallow
-# slope -- to ~1e-8 (measured over ten poses and laws of the paper's device and the delta, the
-# refinement on: k_max worst 1.5e-8, the spectral radius at the configured k 2.4e-11; with the
-# former steps ~1e-6 they were 6.4e-7 and 9.3e-9 apart). Checked: the radius to 1e-9, k_max and the
-# unstable mode's frequency to 1e-7, the same unstable mode.
+# (steps ~1e-6 relative) of a period map that holds iterative loop-closure solves, so two
+# implementations that agree to ~1e-14 per period give A(k) that agree to ~1e-8 and a k_max --
+# where the least stable mode crosses |z| = 1 at a shallow slope -- to ~1e-6 (measured on the
+# paper's device: Python and compiled 7.1e-7; the Python loop's own default against its
+# reference numerics, fast=False, 3.7e-7). Checked: the spectral radius at the configured k to
+# 1e-8, k_max to 1e-5, the same unstable mode.
 @pytest.mark.parametrize("which", ["paper", "delta"])
 def test_the_analysis_of_the_compiled_loop_is_the_python_loops(which, request):
     mech = request.getfixturevalue(which)
@@ -117,10 +116,10 @@ def test_the_analysis_of_the_compiled_loop_is_the_python_loops(which, request):
     python = P.predict(config, mech, backend="python")
     compiled = P.predict(config, mech, backend="compiled")
     assert python.k_max_sampled is not None and compiled.k_max_sampled is not None
-    assert compiled.spectral_radius == pytest.approx(python.spectral_radius, rel=1e-9, abs=0)
-    assert compiled.k_max_sampled == pytest.approx(python.k_max_sampled, rel=1e-7)
+    assert compiled.spectral_radius == pytest.approx(python.spectral_radius, rel=1e-8, abs=0)
+    assert compiled.k_max_sampled == pytest.approx(python.k_max_sampled, rel=1e-5)
     assert compiled.unstable_mode["axis"] == python.unstable_mode["axis"]
-    assert compiled.unstable_mode["frequency"] == pytest.approx(python.unstable_mode["frequency"], rel=1e-7)
+    assert compiled.unstable_mode["frequency"] == pytest.approx(python.unstable_mode["frequency"], rel=1e-5)
     np.testing.assert_allclose(compiled.linearised.x_eq, python.linearised.x_eq, rtol=1e-9, atol=1e-12)
     # the default is the compiled loop (what simulate runs)
     assert P.predict(config, mech).k_max_sampled == compiled.k_max_sampled

@@ -178,14 +178,13 @@ def test_with_coulomb_friction_the_describing_function_predicts_the_simulation(m
 
 
 # ---------------------------------------------------------------------------- the fast numerics
-# ``fast`` (the default) takes the equilibrium's Newton chord by one-sided differences (on the
-# Python loop the plant by its exact ZOH first) with Broyden's updates, the
+# ``fast`` (the default) takes the equilibrium's Newton chord by one-sided differences (the plant
+# by its exact ZOH first) with Broyden's updates, the plant's torque columns one-sided, the
 # environment's terms along the states that reach the estimate only, and scans the k grid at every
 # 4th point with Brent's root; ``fast=False`` is the former numerics (full central-difference
 # Jacobian, every column, the whole grid, bisection). Both linearise by central differences with
-# steps ~3e-5 (sized for the map's noise, linearisation._steps) whose error is ~1e-10 relative in
-# A, which moves k_max where the spectral radius crosses 1 slowly by up to ~1e-7: the tolerances
-# below.
+# steps ~1e-6 whose rounding noise is ~1e-10 relative in A, which moves k_max where the spectral
+# radius crosses 1 slowly by up to ~1e-6 (measured): the tolerances below.
 FAST_CONFIGS = {
     "default": DEFAULT,
     "ideal": IDEAL,

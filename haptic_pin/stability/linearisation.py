@@ -32,14 +32,13 @@ of the linearised continuous plant (a second derivation of the same map, used to
 result does not depend on the integrator).
 
 Cost (a sweep runs thousands of these): the map's Jacobian is taken by central differences at
-the equilibrium (steps sized for the map's noise, :func:`_steps`), but the equilibrium's Newton
-iterations run on a cheaper chord (one-sided, on the Python loop the plant by its exact ZOH,
-Broyden-updated: the chord sets the speed, not the answer; a refinement at another stiffness
-starts from the first linearisation's equilibrium and map), the environment's k and b terms are
+the equilibrium, but the equilibrium's Newton iterations run on a cheaper chord (one-sided, the
+plant by its exact ZOH, Broyden-updated: the chord sets the speed, not the answer), the plant is
+one-sided along the held torque (affine in it to ~1e-11), the environment's k and b terms are
 differentiated only along the states that reach the law's estimate (the others are exactly
 zero), and the k grid is scanned at every 4th point (:meth:`.linearised.LinearisedLoop.first_unstable`).
 ``fast=False`` runs the former numerics (full Jacobian Newton, every column, the whole grid), which
-the tests compare with: k_max to 1e-5 relative (measured: ~1e-7, the noise of the differences).
+the tests compare with: k_max to 1e-5 relative (measured: ~1e-6, the rounding of the differences).
 """
 
 from __future__ import annotations
@@ -77,27 +76,18 @@ def _period(loop, x: np.ndarray, reference) -> np.ndarray:
 
 
 def _steps(loop, x: np.ndarray) -> np.ndarray:
-    """Central-difference steps per state: angles 3e-5 rad, velocities 3e-4 rad/s,
-    accelerations 3e-2 rad/s^2, forces 3e-5 N (relative above 1).
-
-    The size that balances a central difference's two errors, truncation ~h^2 against the period
-    map's own noise eps_f / h, where eps_f (the loop-closure solves' tolerance, the observer's
-    iterations) lies far above the machine epsilon. Measured by ``python
-    benchmarks/bench_predictive.py --steps`` (k_max at the session pose against a Richardson
-    extrapolation of steps 2x and 4x these, and between the Python and compiled loops): these
-    steps, 6.6e-8 (paper's device) and 6.1e-9 (delta) off, the two loops 4.5e-9 and 6.0e-11
-    apart; 30x smaller (the former steps) 6.9e-8 and 8.8e-9 off, 3.8e-7 and 2.1e-8 apart (at
-    other poses up to 1e-6: the noise), 3x larger 6.3e-7 off (the truncation)."""
+    """Central-difference steps per state: angles 1e-6 rad, velocities 1e-5 rad/s,
+    accelerations 1e-3 rad/s^2, forces 1e-6 N (relative above 1)."""
     h = np.empty_like(x)
     i = 0
-    scale = {"q": 3e-5, "v": 3e-4, "a": 3e-2, "estimator_q": 3e-5, "estimator_v": 3e-4, "estimator_a": 3e-2}
+    scale = {"q": 1e-6, "v": 1e-5, "a": 1e-3, "estimator_q": 1e-6, "estimator_v": 1e-5, "estimator_a": 1e-3}
     for name, size in loop.state_layout().items():
-        h[i : i + size] = scale.get(name, 3e-5)
+        h[i : i + size] = scale.get(name, 1e-6)
         i += size
     return h * np.maximum(1.0, np.abs(x))
 
 
-_TAU_STEP = 3e-5  # [N m] (as the angles': see _steps)
+_TAU_STEP = 1e-6  # [N m]
 
 
 def _tick_jacobian(loop, x: np.ndarray, central: bool = True, columns=None, base=None) -> tuple[np.ndarray, np.ndarray]:
@@ -147,14 +137,14 @@ def _environment_columns(loop, C: np.ndarray):
     return np.nonzero(np.any(C[rows] != 0.0, axis=0))[0]
 
 
-def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bool = True) -> np.ndarray:
+def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bool = True,
+                    torque_one_sided: bool = False) -> np.ndarray:
     """The physics of one period by the simulator's substeps, linearised: d [q+, v+, a+, F_T]
     / d [q, v, tau], shape (3 n_ind + 5, 3 n_ind) (F_T: the wrench the sensor reads).
-    ``central`` False: one-sided differences (for Newton's chord only). (The torque columns are
-    central too: the period is affine in the held torque only up to the mass matrix's change
-    over the period's O(T^2) motion, and one-sided columns at the step that suits the noise erred
-    by that curvature, and at a small step the noise set the Python and compiled loops' k_max
-    ~1e-6 apart.)"""
+    ``central`` False: one-sided differences (for Newton's chord only). ``torque_one_sided``:
+    one-sided along the held torque only, where the period is affine up to the mass matrix's
+    change over the period's O(T^2) motion (one-sided and central columns agree to ~1e-11
+    relative, the rounding of either)."""
     n = loop.n
     z0 = np.concatenate((x[:n], x[n : 2 * n], tau))
     h = np.concatenate((_steps(loop, x)[: 2 * n], np.full(n, _TAU_STEP)))
@@ -166,14 +156,15 @@ def _plant_jacobian(loop, x: np.ndarray, tau: np.ndarray, reference, central: bo
         loop.physics(z[2 * n :], reference)
         return np.concatenate((loop.q, loop.v, loop.a, loop.last_wrench))
 
-    base = None if central else outputs(z0)
+    base = None if central and not torque_one_sided else outputs(z0)
     for i in range(3 * n):
+        both = central and not (torque_one_sided and i >= 2 * n)
         out = []
-        for sign in (1.0, -1.0) if central else (1.0,):
+        for sign in (1.0, -1.0) if both else (1.0,):
             z = z0.copy()
             z[i] += sign * h[i]
             out.append(outputs(z))
-        P[:, i] = (out[0] - out[1]) / (2.0 * h[i]) if central else (out[0] - base) / h[i]
+        P[:, i] = (out[0] - out[1]) / (2.0 * h[i]) if both else (out[0] - base) / h[i]
     return P
 
 
@@ -466,7 +457,7 @@ def _linearise(config, mech, pose, substeps, exact_zoh, fast, backend, near):
         if exact_zoh:
             P = _plant_jacobian_exact(loop, x_eq, tau, reference)  # the plant does not see k or b
         else:
-            P = _plant_jacobian(loop, x_eq, tau, reference)
+            P = _plant_jacobian(loop, x_eq, tau, reference, torque_one_sided=fast)
         dk, db = max(1.0, 0.05 * k0), max(0.1, 0.05 * b0)
         tick0 = _tick_jacobian(loop, x_eq)
         A0 = _compose(loop, *tick0, P)
