@@ -10,11 +10,20 @@ numerical entry points run inside :func:`single_blas_thread`.
 
 from __future__ import annotations
 
-from threadpoolctl import threadpool_limits
+import sys
+
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["single_blas_thread"]
+
+_CONTROLLER: list = [None, -1]
+"""[threadpoolctl's ThreadpoolController, len(sys.modules) when it was made]: finding the loaded
+BLAS libraries costs 2-5 ms (it walks the process's shared objects), more than a linearisation's
+small matrices gain; it is redone only after imports (a new extension may bring its own BLAS)."""
 
 
 def single_blas_thread():
     """A context manager limiting BLAS/LAPACK to one thread (threadpoolctl: a dependency)."""
-    return threadpool_limits(limits=1, user_api="blas")
+    if _CONTROLLER[0] is None or _CONTROLLER[1] != len(sys.modules):
+        _CONTROLLER[:] = [ThreadpoolController(), len(sys.modules)]
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")

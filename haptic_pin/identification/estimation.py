@@ -47,8 +47,8 @@ import scipy.linalg
 import scipy.optimize
 import scipy.signal
 
+from .._threads import single_blas_thread
 from ..exceptions import IdentificationError
-from ._threads import single_blas_thread
 from .base import BaseParameters
 from .consistency import complete, consistency_violations, consistent_fit, parameter_scales
 from .experiment import FixtureData

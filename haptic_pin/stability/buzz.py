@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..identification._threads import single_blas_thread
+from .._threads import single_blas_thread
 from ..mechanism import Mechanism
 from ..perception import pen_hold_threshold
 from ..session import Session, min_jerk
