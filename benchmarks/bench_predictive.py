@@ -68,8 +68,8 @@ def timings(quick: bool) -> None:
         loop = build_loop(small, mech, small_signal=True, gains=(331.0, 0.4), backend=backend)
         reference = still_reference(mech, *mech.tool_pose(point.q_ind))
         x = L._initial_state(loop, point)
-        period = timed(lambda: [L._period(loop, x, reference) for _ in range(100)])
-        tick = timed(lambda: [(loop.set_state_vector(x), loop.tick()) for _ in range(100)])
+        period = timed(lambda loop=loop, x=x, reference=reference: [L._period(loop, x, reference) for _ in range(100)])
+        tick = timed(lambda loop=loop, x=x: [(loop.set_state_vector(x), loop.tick()) for _ in range(100)])
         per_backend[backend] = [
             (f"one control period, set + step + read the state ({backend}) [ms]", (period[0] * 10, period[1] * 10)),
             (f"one tick, set + tick ({backend}) [ms]", (tick[0] * 10, tick[1] * 10)),
@@ -83,12 +83,13 @@ def timings(quick: bool) -> None:
     for backend, targets in (("compiled", (0.04, 0.2, 1.5)), ("python", (None, None, None))):
         rows += [
             (f"predict: one pose, k_max refined ({backend}) [s]",
-             timed(lambda: P.predict(CONFIG, mech, backend=backend), 5), targets[0], None),
+             timed(lambda backend=backend: P.predict(CONFIG, mech, backend=backend), 5), targets[0], None),
         ]
     rows += [
-        ("Z-width 20 x 20 (compiled) [s]", timed(lambda: zwidth(CONFIG, mech, pose, (0, 20), (0, 8000), 20)), 0.2, None),
-        (f"workspace map, {side * side} poses (compiled) [s]", timed(lambda: P.stiffness_map(CONFIG, mech, side, side), 1),
-         1.5 * side * side / 100, None),
+        ("Z-width 20 x 20 (compiled) [s]",
+         timed(lambda: zwidth(CONFIG, mech, pose, (0, 20), (0, 8000), 20)), 0.2, None),
+        (f"workspace map, {side * side} poses (compiled) [s]",
+         timed(lambda: P.stiffness_map(CONFIG, mech, side, side), 1), 1.5 * side * side / 100, None),
         ("haptic stability --config /dev/null --json (process start to exit) [s]", timed(lambda: subprocess.run(
             [sys.executable, "-m", "haptic_pin.cli.main", "stability", "--config", "/dev/null", "--json"], check=True,
             capture_output=True), 1), None, "child"),

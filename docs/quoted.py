@@ -541,8 +541,9 @@ FACTS = [
            "a": f"{_hand_json_k(r, 'stylus spread: mass low, damping low, stiffness high'):.0f}",
            "b": f"{_hand_json_k(r, 'stylus spread: mass low, damping low, stiffness low'):.0f}",
            "k": f"{_hand_json_k(r, 'released handle (no hand)'):.0f}"}),
-    _f(HAND, f"stable at every hand but buzz at or just above the threshold (the first hand that fails: {FIRST_FAILS[0]}, "
-       f"{{r1}} x at {{f1}} Hz); a faster F/T sensor does not change that ({FIRST_FAILS[1]}, {{r2}} x at {{f2}} Hz)",
+    _f(HAND, "stable at every hand but buzz at or just above the threshold (the first hand that fails: "
+       f"{FIRST_FAILS[0]}, {{r1}} x at {{f1}} Hz); a faster F/T sensor does not change that "
+       f"({FIRST_FAILS[1]}, {{r2}} x at {{f2}} Hz)",
        ["tune-bone-every-hand"], lambda r: {**_tried(r["tune-bone-every-hand"], "the device as configured", "1"),
                                             **_tried(r["tune-bone-every-hand"], "F/T sensor bandwidth", "2")}),
     _f(HAND, "unsaturated and below the detection threshold at every hand of the set (at most {m} x)",

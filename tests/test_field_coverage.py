@@ -311,18 +311,20 @@ def test_every_field_reaches_the_kernels_typed_parameters_or_is_refused(device, 
         if key in WITH:
             config = config.replace(WITH[key](mech.n_ind))
         if len(field) == 1:
-            candidates, change = {"rate": [500.0], "substeps": [2]}[key], (lambda v: {key: v})
+            candidates, change = {"rate": [500.0], "substeps": [2]}[key], (lambda v, key=key: {key: v})
         elif nested:
             sub, hint = field[2]
             key = f"environment.path.{sub}"
             default = getattr(config.environment.path, sub)
             candidates = [tuple(x + 1e-3 for x in default)] if isinstance(default, tuple) else _perturbed(default, hint)
-            change = (lambda v: {"environment": {"path": {sub: v}}})
+            def change(v, sub=sub):
+                return {"environment": {"path": {sub: v}}}
         else:
             section, name, annotation = field
             default = getattr(getattr(config, section), name)
             candidates = CANDIDATES[key](n, mech.n_ind) if key in CANDIDATES else _perturbed(default, annotation)
-            change = (lambda v: {section: {name: v}})
+            def change(v, section=section, name=name):
+                return {section: {name: v}}
         _, before = _kernel_view(config, mech)
         for value in candidates:
             try:

@@ -7,8 +7,8 @@ import pytest
 from haptic_pin import Mechanism
 from haptic_pin.simulation import SimulationConfig
 from haptic_pin.stability import routh
-from haptic_pin.stability.routh import hurwitz_stable
 from haptic_pin.stability.reduced import reduced_loop
+from haptic_pin.stability.routh import hurwitz_stable
 
 DEFAULT = SimulationConfig().replace({"mode": "coupled", "control": "closed"})
 

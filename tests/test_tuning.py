@@ -201,8 +201,9 @@ def test_a_tuned_config_names_its_device_relative_to_its_own_folder(monkeypatch,
     monkeypatch.setattr(tuning, "tune", lambda *args, **kwargs: canned)
     out = tmp_path / "designs" / "t.toml"
     out.parent.mkdir()
-    result = CliRunner().invoke(main, ["tune", "--loops", str(delta), "--config", str(delta.with_name("delta_sim.toml")),
-                                       "--target", "3000", "--out", str(out)])
+    sim = delta.with_name("delta_sim.toml")
+    result = CliRunner().invoke(main, ["tune", "--loops", str(delta), "--config", str(sim), "--target", "3000",
+                                       "--out", str(out)])
     assert result.exit_code == 0, result.output
     import tomllib
 
