@@ -58,7 +58,7 @@ _DURATION = Quantity(0.0, 3600.0, "s", low_open=True)
     metavar="B",
     help="Repeat the simulated experiment B times on the identified model (new sensor noise and encoder "
     "count grids) for bias-corrected parameters and their sigma (docs/guide/identification.md; ~5 s of CPU "
-    "a replicate). 0: the least squares' HAC sigma. Not with --data.",
+    "a replicate; the guide's coverage used 10). 0: the least squares' HAC sigma. Not with --data.",
 )
 @click.option("--seed", type=SEED, default=0, show_default=True, help="Seeds the excitation and the sensor noise.")
 @click.option("--out", type=click.Path(), metavar="DIRECTORY", help="Result folder (default: new, timestamped).")
@@ -104,6 +104,9 @@ def identify_cmd(
         raise click.BadParameter(
             "must be in [2, 50] (the first harmonic is fixed by the start at rest)", param_hint="--harmonics"
         )
+    if bootstrap == 1:
+        raise click.BadParameter("0 (no bootstrap) or at least 2 replicates (a covariance needs two)",
+                                 param_hint="--bootstrap")
     if bootstrap and data_file:
         raise click.UsageError("--bootstrap repeats the simulated experiment; a log given by --data cannot be "
                                "repeated (its trajectory and law are not known)")

@@ -197,18 +197,21 @@ def tune(target, config_file, delay, margin, robust, device_options, buzz_limit,
         return
     click.echo("\n".join(header))
     click.echo(f"{result.evaluated} analyses, {len(result.ranked)} simulated; written to {path}")
-    where = "".join(f" --{name} {value}" for name, value in (("urdf", urdf), ("loops", loops)) if value)
-    click.echo(f"run it (coupled mode, closed loop): haptic simulate{where} --config {path}")
+    click.echo(f"run it (coupled mode, closed loop; its [mechanism] names the device): haptic simulate --config {path}")
 
 
 def _relative_mechanism(data: dict, folder: Path) -> dict:
     """The written config's ``[mechanism]`` files relative to the folder it is written to (a config
-    resolves them against its own folder): the tuned config and its device move together."""
+    resolves them against its own folder) when both lie in one tree below the file system's root
+    (a project's devices and designs move together); absolute otherwise (a path climbing to ``/``
+    would break as soon as the config moved)."""
     mechanism = dict(data.get("mechanism") or {})
+    folder = folder.resolve()
     for key in ("urdf", "loops"):
         value = mechanism.get(key)
         if isinstance(value, str) and Path(value).is_absolute():
-            mechanism[key] = os.path.relpath(value, folder.resolve())
+            if Path(os.path.commonpath([value, folder])) != Path(folder.anchor):
+                mechanism[key] = os.path.relpath(value, folder)
     return {**data, "mechanism": mechanism} if mechanism else data
 
 

@@ -714,6 +714,11 @@ def main(argv=None) -> int:
                 mark = "  [record: " + run.record + "]" if run.record else ""
                 print(f"    {name:28s} haptic {' '.join(run.args)}{mark}")
         return 0
+    if options.only:
+        try:
+            groups(set(options.only))
+        except Problem as exc:
+            parser.error(str(exc))  # (one line, exit 2)
     started, cpu = time.time(), _cpu()
     report = regenerate(set(options.only) if options.only else None, write=not options.check, cheap=options.cheap,
                         say=lambda text: print(text, file=sys.stderr, flush=True))
@@ -727,6 +732,8 @@ def main(argv=None) -> int:
           f"builds{': ' + ', '.join(report.tolerated) if report.tolerated else ''}; "
           f"{time.time() - started:.0f} s wall, {_cpu() - cpu:.0f} s CPU ({sum(report.cpu.values()):.0f} s in the "
           f"runs), load {os.getloadavg()[0]:.1f}")
+    if options.check and not report.stale and not report.problems:
+        print("check: the pages, configs and figures agree with what the commands print")
     return 1 if report.problems or (options.check and report.stale) else 0
 
 

@@ -467,17 +467,25 @@ def load_config(path: str | Path) -> SimulationConfig:
     if isinstance(data, dict) and "parameters" in data:
         data = data["parameters"]
     if isinstance(data, dict) and isinstance(data.get("mechanism"), dict):
-        data = dict(data, mechanism=_resolved(data["mechanism"], path.parent))
+        data = dict(data, mechanism=_resolved(data["mechanism"], path.parent, path))
     return SimulationConfig.from_mapping(data, str(path))
 
 
-def _resolved(mechanism: dict, folder: Path) -> dict:
-    """The ``[mechanism]`` table with its paths made absolute against ``folder``."""
+def _resolved(mechanism: dict, folder: Path, source: Path | None = None) -> dict:
+    """The ``[mechanism]`` table with its paths made absolute against ``folder``.
+
+    Raises:
+        ConfigError: a relative path names no file there (the config moved without its device:
+            the key, the value as written and the folder it was taken against named).
+    """
     out = dict(mechanism)
     for key in ("urdf", "loops"):
         value = out.get(key)
         if isinstance(value, str) and value and not Path(value).is_absolute():
             out[key] = str((folder / value).resolve())
+            if not Path(out[key]).is_file():
+                raise ConfigError(f"{source or folder}: mechanism.{key} = {value!r} is relative to the config's folder "
+                                  f"{folder.resolve()}, where it names no file ({out[key]})", f"mechanism.{key}")
     return out
 
 

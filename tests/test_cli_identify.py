@@ -139,6 +139,8 @@ def test_bootstrap_goes_with_the_simulated_device_only(tmp_path):
     log.write_text("t\n0\n")
     result = CliRunner().invoke(main, ["identify", "--data", str(log), "--bootstrap", "3"])
     assert result.exit_code == 2 and "cannot be repeated" in result.output and "Traceback" not in result.output
+    result = CliRunner().invoke(main, ["identify", "--bootstrap", "1"])  # (refused before any run)
+    assert result.exit_code == 2 and "at least 2 replicates" in result.output
     assert not (tmp_path / "out").exists()
 
 

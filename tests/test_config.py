@@ -128,6 +128,10 @@ def test_the_mechanism_section_round_trips_with_resolved_paths(tmp_path):
     rel = tmp_path / "sub"
     rel.mkdir()
     (rel / "run.toml").write_text('[mechanism]\nloops = "../delta_loops.toml"\n')
+    with pytest.raises(ConfigError, match=r"mechanism\.loops = '\.\./delta_loops\.toml' is relative to the config's "
+                       r"folder .*sub, where it names no file"):
+        load_config(rel / "run.toml")  # (moved without its device: said where it looked)
+    (tmp_path / "delta_loops.toml").write_text("")
     assert load_config(rel / "run.toml").mechanism.loops == str(tmp_path / "delta_loops.toml")
     assert "mechanism" not in SimulationConfig().to_dict()  # the built-in device's configs read as before
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from haptic_pin import ConfigError
 from haptic_pin.cli.main import main
 from haptic_pin.simulation import load_config, simulate
 from haptic_pin.stability.predictive import predict
@@ -184,11 +185,14 @@ def test_a_tuned_config_names_its_device_relative_to_its_own_folder(monkeypatch,
     (a config resolves them against its own folder), so the config and the device move together;
     loaded back from another working folder it names the same files (the search replaced by a
     canned result on the delta)."""
+    import shutil
+
     import haptic_pin.tuning as tuning
     from haptic_pin.perception import pen_hold_threshold
     from haptic_pin.simulation import SimulationConfig
 
-    delta = ROOT / "examples" / "delta" / "delta.toml"
+    shutil.copytree(ROOT / "examples" / "delta", tmp_path / "devices")  # (the device and the designs: one tree)
+    delta = tmp_path / "devices" / "delta.toml"
     config = SimulationConfig().replace({"mechanism": {"loops": str(delta), "urdf": str(delta.with_suffix(".urdf"))}})
     law = {"kp": 1.0, "ki": 10.0, "rotation_scale": 1.0, "inertia": "none", "velocity_cutoff": 50.0,
            "acceleration_cutoff": 10.0, "damping": None, "k_max_sampled": None, "score": 0.1, "buzz_ratio": 0.5}
@@ -213,3 +217,20 @@ def test_a_tuned_config_names_its_device_relative_to_its_own_folder(monkeypatch,
     loaded = load_config(out)
     assert Path(loaded.mechanism.loops) == delta.resolve()
     assert Path(loaded.mechanism.urdf) == delta.with_suffix(".urdf").resolve()
+    # moved without its device: one line naming the key, the value as written, the folder
+    moved = tmp_path / "a" / "b" / "c" / "t.toml"
+    moved.parent.mkdir(parents=True)
+    moved.write_text(out.read_text())
+    with pytest.raises(ConfigError, match=r"mechanism\.(loops|urdf) = '.*' is relative to the config's folder"):
+        load_config(moved)
+
+
+def test_a_device_in_no_common_tree_with_the_tuned_config_is_named_absolutely(tmp_path):
+    """Relative [mechanism] paths only where the device and the config share a folder below the
+    root: a path that climbs to / would break as soon as the config moved."""
+    from haptic_pin.cli.tune_cmd import _relative_mechanism
+
+    data = {"mechanism": {"loops": "/opt/devices/x.toml", "urdf": str(tmp_path / "dev" / "x.urdf")}}
+    written = _relative_mechanism(data, tmp_path / "designs")["mechanism"]
+    assert written["loops"] == "/opt/devices/x.toml" or tmp_path.parts[1] == "opt"
+    assert written["urdf"] == "../dev/x.urdf"
