@@ -29,7 +29,8 @@ from ._output import result_folder
     "'log:FOLDER' (a 'haptic run' result folder replayed) or 'plugin:LIB.so[:ARGS]' (an adapter library).",
 )
 @click.option(
-    "--duration", type=Quantity(0.0, 3600.0, "s", low_open=True), help="Run length [s].  [default: the config's, 10 s]"
+    "--duration", type=Quantity(0.0, 3600.0, "s", low_open=True),
+    help="Run length [s] (a generated session: at least 0.1 s).  [default: the config's, 10 s]"
 )
 @click.option(
     "--rate", type=Quantity(1.0, MAX_RATE, "Hz"), help="Control rate [Hz].  [default: the config's, 1000 Hz]"

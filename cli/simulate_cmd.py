@@ -58,7 +58,8 @@ class DivergedRun(click.ClickException):
 @click.option(
     "--duration",
     type=Quantity(0.0, 3600.0, "s", low_open=True),
-    help="Session length [s]; cuts a --session file (with a warning).  [default: 10 s generated, a file whole]",
+    help="Session length [s] (a generated one: at least 0.1 s); cuts a --session file (with a warning).  "
+    "[default: 10 s generated, a file whole]",
 )
 @click.option(
     "--session",
