@@ -46,6 +46,12 @@ def _options(**kw):
     return RealtimeConfig(**{"cpu": LAW_CPU, "lock_memory": False, "device_timeout": 0.025, **kw})
 
 
+# the fault tests' watchdog for missed deadlines out of the way: a run of 10 late periods in a row
+# (this VM's vCPUs stall for milliseconds, seen at 0.85 s of a clean checkout's serial run) would
+# stop the run before the fault it injects
+NO_MISS_STOP = {"max_misses": 10**6}
+
+
 def _first_miss(result) -> int:
     """The first period whose command missed its deadline (late or skipped), or the run's length.
     Up to it the device took every command in its window, as simulate's loop does (the device
@@ -184,7 +190,7 @@ def test_the_device_process_killed_at_1s_stops_the_run(tmp_path):
     config = _config(3.0)
     mech = Mechanism.default()
     device = _device(config, mech)
-    result = run_realtime(config, mech, device, options=_options(),
+    result = run_realtime(config, mech, device, options=_options(**NO_MISS_STOP),
                           progress=_at_period(None, 1000, lambda: os.kill(device.pid, signal.SIGKILL)))
     stop = _check_stop(result, "device_timeout", tmp_path)
     assert "its process died" in stop["reason"]
@@ -202,7 +208,8 @@ def test_the_device_blocked_for_50ms_stops_the_run(tmp_path):
         os.kill(device.pid, signal.SIGSTOP)
         threading.Timer(0.05, os.kill, (device.pid, signal.SIGCONT)).start()
 
-    result = run_realtime(config, mech, device, options=_options(), progress=_at_period(None, 1000, block))
+    result = run_realtime(config, mech, device, options=_options(**NO_MISS_STOP),
+                          progress=_at_period(None, 1000, block))
     stop = _check_stop(result, "device_timeout", tmp_path)
     assert "its process died" not in stop["reason"] and 1000 <= stop["period"] <= 1300, stop
     # the device, running again, saw the disable
@@ -213,7 +220,8 @@ def test_the_device_blocked_for_50ms_stops_the_run(tmp_path):
 def test_a_signal_to_haptic_run_stops_it(tmp_path, signo, name, code):
     out = tmp_path / "out"
     config = tmp_path / "config.toml"
-    config.write_text('mode = "coupled"\ncontrol = "closed"\n')
+    config.write_text('mode = "coupled"\ncontrol = "closed"\n'
+                      f'[realtime]\nmax_misses = {NO_MISS_STOP["max_misses"]}\n')
     proc = subprocess.Popen(
         [sys.executable, "-m", "haptic_pin.cli.main", "run", "--config", str(config), "--duration", "20", "--out",
          str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
