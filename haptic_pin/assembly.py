@@ -2,14 +2,13 @@
 independent constraint rows) against the declared independent joints, the motions the loops leave
 free when there are too few, the passive block's rank when the set is invalid; and the pivot ratio
 of the passive block's LU factors, whose sign is the assembly mode and whose size is the distance
-to a singular configuration. Used by :class:`haptic_pin.kinematics.ClosedChain`.
+to a singular configuration. Used by :class:`haptic_pin.kinematics.ClosedChain`; each function takes
+that chain as ``chain`` (not imported here: this module stands below kinematics).
 
 Shapes as there: J_c (n_c, nv), samples of it (K, n_c, nv) [m, rad per rad or m].
 """
 
 from __future__ import annotations
-
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
@@ -19,13 +18,10 @@ from scipy.linalg.lapack import dgesv
 from .exceptions import MobilityError
 from .loop_constraints import stacked_residual_jacobian
 
-if TYPE_CHECKING:
-    from .kinematics import ClosedChain
-
 __all__ = ["check_independent", "closed_near_neutral", "free_motions", "neg_inv_det", "pivot_ratio", "pivot_ratios"]
 
 
-def closed_near_neutral(chain: ClosedChain) -> np.ndarray | None:
+def closed_near_neutral(chain) -> np.ndarray | None:
     """J_c at a closed configuration found from the neutral one by least-squares Newton on all
     passive coordinates (the declared set may not be solvable), or None."""
     model, q = chain.model, pin.neutral(chain.model)
@@ -40,7 +36,7 @@ def closed_near_neutral(chain: ClosedChain) -> np.ndarray | None:
     return None
 
 
-def free_motions(chain: ClosedChain, samples: np.ndarray) -> list[tuple[str, ...]]:
+def free_motions(chain, samples: np.ndarray) -> list[tuple[str, ...]]:
     """The motions that the loops leave free with the declared independent joints held: the
     null space of [J_c; E_ind] (E_ind picks the independent velocities) at a closed
     configuration (else at the sampled one of largest rank: a motion that only closed loops
@@ -85,7 +81,7 @@ def free_motions(chain: ClosedChain, samples: np.ndarray) -> list[tuple[str, ...
     return groups
 
 
-def check_independent(chain: ClosedChain, names: tuple[str, ...], samples: np.ndarray) -> None:
+def check_independent(chain, names: tuple[str, ...], samples: np.ndarray) -> None:
     """The declared independent joints against the mobility, and as a valid set: the block of
     J_c over the passive joints must be invertible at the sampled configurations (generic
     rank n_pas), else the loops cannot solve them.

@@ -1,6 +1,7 @@
 """Shared fixtures: the paper's device, loaded once, and random task poses inside its workspace."""
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before NumPy: the toolkit's matrices are small
 import numpy as np  # noqa: E402
@@ -48,6 +49,18 @@ def backend(request):
 def mech_each_backend(request):
     """The paper's device on each backend in turn (a module's own ``mech`` can alias it)."""
     return Mechanism.default(backend=request.param)
+
+
+@pytest.fixture(scope="module")
+def paper():
+    """The paper's device, one per test module (tests that change its closure's warm start)."""
+    return Mechanism.default()
+
+
+@pytest.fixture(scope="module")
+def delta():
+    """The delta of examples/delta (its sidecar delta.toml and delta.urdf), one per test module."""
+    return Mechanism.from_urdf(None, loops=Path(__file__).resolve().parents[1] / "examples" / "delta" / "delta.toml")
 
 
 @pytest.fixture(scope="module")

@@ -23,11 +23,6 @@ TUNED = ROOT / "examples" / "delta" / "delta_wall_3000.toml"
 SIM = ROOT / "examples" / "delta" / "delta_sim.toml"  # the paper's law on the delta: k_max 891 N/m at b = 0
 
 
-@pytest.fixture(scope="module")
-def delta():
-    return Mechanism.from_urdf(None, loops=DELTA)
-
-
 def test_the_press_starts_outside_the_wall_and_holds_depth_beyond_the_pose(delta):
     config = load_config(TUNED)
     pose = operating_point(config, delta).pose

@@ -19,7 +19,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from haptic_pin import Mechanism
 from haptic_pin.simulation import load_config
 from haptic_pin.stability import predictive as P
 from haptic_pin.stability.validation import agrees, boundary_check
@@ -45,11 +44,6 @@ def hand_of_mass(config, mass):
     scale = mass / h.mass[0]
     return config.replace({"hand": {"mass": [x * scale for x in h.mass], "stiffness": list(h.stiffness),
                                     "damping": list(h.damping)}})
-
-
-@pytest.fixture(scope="module")
-def delta():
-    return Mechanism.from_urdf(None, loops=DELTA)
 
 
 def _both_sides(config, prediction, mech, **kwargs):

@@ -24,16 +24,6 @@ DELTA, DELTA_SIM = ROOT / "examples/delta/delta.toml", ROOT / "examples/delta/de
 CLOSED = SimulationConfig().replace({"mode": "coupled", "control": "closed", "session": {"duration": 0.3}})
 
 
-@pytest.fixture(scope="module")
-def paper():
-    return Mechanism.default()
-
-
-@pytest.fixture(scope="module")
-def delta():
-    return Mechanism.from_urdf(None, loops=DELTA)
-
-
 def _delta_config():
     return load_config(DELTA_SIM).replace({"mode": "coupled", "control": "closed", "session": {"duration": 0.3}})
 

@@ -56,16 +56,6 @@ def browser():
 
 
 @pytest.fixture(scope="module")
-def paper():
-    return Mechanism.default()
-
-
-@pytest.fixture(scope="module")
-def delta():
-    return Mechanism.from_urdf(None, loops=DELTA)
-
-
-@pytest.fixture(scope="module")
 def replay_result(tmp_path_factory, paper):
     """A 10 s replay of the generated session on the paper's device, written as a result folder."""
     folder = tmp_path_factory.mktemp("replay") / "run"
